@@ -1,0 +1,43 @@
+"""sopi: stop operator-based Prandtl-Ishlinskii models for smart actuator hysteresis.
+
+Model a piezo stage with a play model (POPI), cancel its hysteresis with a stop model
+(SOPI) or the exact inverse, and run it all per sample with explicit state. The
+recurrences run in a Rust core (`sopi._core`).
+
+    >>> import numpy as np, sopi
+    >>> plant = sopi.PlayModel.exponential(3.548, 0.097, 0.034, q=0.65, n=10)
+    >>> v = 40 * np.sin(2 * np.pi * np.arange(0, 2, 1e-3))
+    >>> y = sopi.series(plant.compensator(), plant)(v)
+    >>> bool(np.max(np.abs(y - v)) < 1e-9)
+    True
+"""
+
+from . import metrics
+from ._core import __version__
+from ._state import PlayState, SeriesState, StopState
+from .models import (
+    Model,
+    PlayModel,
+    Series,
+    StopModel,
+    Stream,
+    from_dict,
+    load,
+    series,
+)
+
+__all__ = [
+    "Model",
+    "PlayModel",
+    "PlayState",
+    "Series",
+    "SeriesState",
+    "StopModel",
+    "StopState",
+    "Stream",
+    "__version__",
+    "from_dict",
+    "load",
+    "metrics",
+    "series",
+]

@@ -1,0 +1,61 @@
+"""Conversion of user input to the contiguous float64 arrays the core reads.
+
+Only types and shapes are checked here; finiteness and ordering are checked once, in
+the Rust core, whose messages name the offending element.
+"""
+
+from __future__ import annotations
+
+import numbers
+import operator
+from typing import Any
+
+import numpy as np
+
+_REAL_KINDS = "biuf"
+
+
+def as_vector(x: Any, name: str) -> np.ndarray:
+    """`x` as a 1-D C-contiguous float64 array (no copy when it already is one)."""
+    if (
+        isinstance(x, np.ndarray)
+        and x.dtype == np.float64
+        and x.ndim == 1
+        and x.flags.c_contiguous
+    ):
+        return x
+    try:
+        a = np.asarray(x)
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"{name} must be a 1-D array of real numbers: {e}") from None
+    if a.dtype.kind not in _REAL_KINDS:
+        raise TypeError(f"{name} must hold real numbers, got dtype {a.dtype}")
+    if a.ndim != 1:
+        raise ValueError(f"{name} must be 1-D, got an array of shape {a.shape}")
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def as_real(x: Any, name: str) -> float:
+    """`x` as a float; TypeError for anything that is not a real number."""
+    if isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in _REAL_KINDS:
+        return float(x)
+    if not isinstance(x, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {type(x).__name__}")
+    return float(x)
+
+
+def as_count(n: Any, name: str, minimum: int = 1) -> int:
+    """`n` as an int >= minimum; TypeError for non-integers."""
+    try:
+        k = operator.index(n)
+    except TypeError:
+        raise TypeError(f"{name} must be an integer, got {type(n).__name__}") from None
+    if k < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {k}")
+    return k
+
+
+def frozen(a: np.ndarray) -> np.ndarray:
+    """`a`, made read-only. Callers pass arrays that no one else holds."""
+    a.flags.writeable = False
+    return a

@@ -1,0 +1,135 @@
+"""Immutable, picklable model states.
+
+A state is what a model remembers between samples; passing the final state of one
+`simulate` call to the next continues the signal exactly (like `zi`/`zf` of
+`scipy.signal.lfilter`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ._arrays import as_real, as_vector, frozen
+
+
+class _State:
+    __slots__ = ()
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable")
+
+    def _flat(self) -> np.ndarray:  # the core's layout
+        raise NotImplementedError
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and np.array_equal(
+            self._flat(), other._flat()  # type: ignore[attr-defined]
+        )
+
+    def __hash__(self) -> int:
+        return hash((type(self).__name__, self._flat().tobytes()))
+
+
+class PlayState(_State):
+    """State of a play model: `z`, each play operator's output after the last sample
+    (2.1). The zero state, before any sample, has z = 0."""
+
+    __slots__ = ("_z",)
+
+    def __init__(self, z: Any) -> None:
+        object.__setattr__(self, "_z", frozen(as_vector(z, "z").copy()))
+
+    @property
+    def z(self) -> np.ndarray:
+        return self._z
+
+    def _flat(self) -> np.ndarray:
+        return self._z
+
+    @classmethod
+    def _from_flat(cls, flat: np.ndarray) -> PlayState:
+        obj = cls.__new__(cls)
+        object.__setattr__(obj, "_z", frozen(flat))
+        return obj
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (PlayState, (np.array(self._z),))
+
+    def __repr__(self) -> str:
+        return f"PlayState(z={self._z.tolist()!r})"
+
+
+class StopState(_State):
+    """State of a stop model: `w`, each stop operator's output after the last sample, and
+    `v_prev`, that sample (2.7). The zero state has w = 0 and v_prev = 0.
+
+    Internally the state keeps the companion play outputs z = v_prev - w (2.15): the core
+    evaluates the stop operator as E_s = v - F_s, which does not drift over long streams.
+    """
+
+    __slots__ = ("_z", "_v_prev")
+
+    def __init__(self, w: Any, v_prev: Any = 0.0) -> None:
+        w = as_vector(w, "w")
+        v_prev = as_real(v_prev, "v_prev")
+        object.__setattr__(self, "_z", frozen(v_prev - w))
+        object.__setattr__(self, "_v_prev", v_prev)
+
+    @property
+    def w(self) -> np.ndarray:
+        return frozen(self._v_prev - self._z)
+
+    @property
+    def v_prev(self) -> float:
+        return self._v_prev
+
+    def _flat(self) -> np.ndarray:
+        return np.append(self._z, self._v_prev)
+
+    @classmethod
+    def _from_flat(cls, flat: np.ndarray) -> StopState:
+        obj = cls.__new__(cls)
+        object.__setattr__(obj, "_z", frozen(flat[:-1]))
+        object.__setattr__(obj, "_v_prev", float(flat[-1]))
+        return obj
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (StopState._from_flat, (self._flat(),))
+
+    def __repr__(self) -> str:
+        return f"StopState(w={self.w.tolist()!r}, v_prev={self._v_prev!r})"
+
+
+class SeriesState(_State):
+    """State of a series: `states`, one state per model, first-acting first."""
+
+    __slots__ = ("_states",)
+
+    def __init__(self, states: Any) -> None:
+        states = tuple(states)
+        for s in states:
+            if not isinstance(s, (PlayState, StopState)):
+                raise TypeError(
+                    f"a SeriesState holds PlayState/StopState objects, got {type(s).__name__}"
+                )
+        object.__setattr__(self, "_states", states)
+
+    @property
+    def states(self) -> tuple[PlayState | StopState, ...]:
+        return self._states
+
+    def _flat(self) -> np.ndarray:
+        if not self._states:
+            return np.zeros(0)
+        return np.concatenate([s._flat() for s in self._states])
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (SeriesState, (self._states,))
+
+    def __repr__(self) -> str:
+        return f"SeriesState(states={self._states!r})"

@@ -1,0 +1,67 @@
+"""Error measures of the dissertation's tables, and the sense of a hysteresis loop."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+
+from ._arrays import as_vector
+
+
+def _pair(y: Any, ref: Any, names: tuple[str, str] = ("y", "ref")) -> tuple[np.ndarray, np.ndarray]:
+    a, b = as_vector(y, names[0]), as_vector(ref, names[1])
+    if len(a) != len(b):
+        raise ValueError(f"length mismatch: {names[0]} has {len(a)} samples, {names[1]} {len(b)}")
+    if len(a) == 0:
+        raise ValueError(f"{names[0]} and {names[1]} are empty")
+    for name, x in zip(names, (a, b), strict=True):
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{name} must be finite, but holds NaN or inf")
+    return a, b
+
+
+def peak_error(y: Any, ref: Any) -> float:
+    """max |y - ref|: the peak error (Tables 3.1, 3.4, 4.3, in the signal's units)."""
+    a, b = _pair(y, ref)
+    return float(np.max(np.abs(a - b)))
+
+
+def peak_percent_error(y: Any, ref: Any) -> float:
+    """100 max |y - ref| / max |ref| (Tables 3.1, 3.4, 4.3)."""
+    a, b = _pair(y, ref)
+    scale = np.max(np.abs(b))
+    if scale == 0:
+        raise ValueError("ref is identically zero, so a percent error is undefined")
+    return float(100.0 * np.max(np.abs(a - b)) / scale)
+
+
+def norm_percent_error(y: Any, ref: Any) -> float:
+    """100 ||y - ref||_2 / ||ref||_2 (Table 3.4)."""
+    a, b = _pair(y, ref)
+    scale = np.linalg.norm(b)
+    if scale == 0:
+        raise ValueError("ref is identically zero, so a percent error is undefined")
+    return float(100.0 * np.linalg.norm(a - b) / scale)
+
+
+def loop_area(v: Any, y: Any) -> float:
+    """The signed area enclosed by the path (v, y), closed back to its start (shoelace
+    formula): positive when the loops run counterclockwise in the (v, y) plane."""
+    a, b = _pair(v, y, ("v", "y"))
+    # centring first keeps the shoelace sum from cancelling large offsets
+    a = a - a.mean()
+    b = b - b.mean()
+    return float(0.5 * (np.dot(a, np.roll(b, -1)) - np.dot(np.roll(a, -1), b)))
+
+
+def loop_orientation(v: Any, y: Any) -> Literal["counterclockwise", "clockwise"]:
+    """The sense in which the (v, y) loops run, from the sign of their enclosed area:
+    "counterclockwise" for a piezo stage and a POPI model (Figure 2.3), "clockwise" for a
+    SOPI model (Figure 2.5). ValueError when the path encloses no area."""
+    area = loop_area(v, y)
+    a, b = as_vector(v, "v"), as_vector(y, "y")
+    scale = float(np.ptp(a) * np.ptp(b))
+    if scale == 0 or abs(area) <= 1e-12 * scale:
+        raise ValueError("the (v, y) path encloses no area: there is no loop to orient")
+    return "counterclockwise" if area > 0 else "clockwise"

@@ -1,0 +1,387 @@
+"""The Prandtl-Ishlinskii models: play (POPI), stop (SOPI) and their series composition.
+
+The classes here hold a compiled core model and convert arguments; every recurrence
+and formula runs in the Rust core (`sopi._core`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from ._arrays import as_count, as_real, as_vector, frozen
+from ._state import PlayState, SeriesState, StopState
+
+SCHEMA = "sopi-model"
+SCHEMA_VERSION = 1
+
+State = PlayState | StopState | SeriesState
+
+
+class Model:
+    """What every model offers: evaluation, explicit state, streaming and JSON I/O."""
+
+    __slots__ = ("_core",)
+    _state_type: type = object
+
+    def __init__(self) -> None:  # pragma: no cover - abstract
+        raise TypeError("use PlayModel, StopModel or sopi.series")
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable")
+
+    def _set_core(self, core: _core.Model) -> None:
+        object.__setattr__(self, "_core", core)
+
+    # -- evaluation -------------------------------------------------------------------
+    def __call__(self, v: Any) -> np.ndarray:
+        """The output for the input samples `v` from the zero state (every operator
+        output 0 and the previous input 0 before the first sample, as in 2.1 and 2.7)."""
+        y, _ = self._core.simulate(as_vector(v, "v"))
+        return y
+
+    def simulate(self, v: Any, state: State | None = None) -> tuple[np.ndarray, State]:
+        """(y, final state) for the input `v` from `state` (default: the zero state).
+
+        `simulate(v[:k])` followed by `simulate(v[k:], state)` gives exactly `m(v)`.
+        """
+        y, flat = self._core.simulate(as_vector(v, "v"), self._flat_state(state))
+        return y, self._state_from_flat(flat)
+
+    def stream(self, state: State | None = None) -> Stream:
+        """A per-sample stream starting from `state` (default: the zero state)."""
+        return Stream(self, self._flat_state(state))
+
+    # -- state conversion -------------------------------------------------------------
+    def _flat_state(self, state: State | None) -> np.ndarray | None:
+        if state is None:
+            return None
+        if not isinstance(state, self._state_type):
+            raise TypeError(
+                f"state must be a {self._state_type.__name__} for a {type(self).__name__}, "
+                f"got {type(state).__name__}"
+            )
+        return state._flat()
+
+    def _state_from_flat(self, flat: np.ndarray) -> State:
+        raise NotImplementedError
+
+    # -- serialisation ----------------------------------------------------------------
+    def _params(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict with a versioned schema; `sopi.from_dict` reads it back."""
+        return {"schema": SCHEMA, "version": SCHEMA_VERSION, **self._params()}
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the model as JSON; floats are written so they read back bit for bit."""
+        with open(path, "w", encoding="utf-8") as f:
+            json.dump(self.to_dict(), f, indent=1)
+            f.write("\n")
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and self._params() == other._params()  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash(json.dumps(self._params()))
+
+
+class _OperatorModel(Model):
+    """Shared by the play and stop models: thresholds, weights and a linear term q."""
+
+    __slots__ = ("_thresholds", "_weights", "_q")
+
+    def _set_core(self, core: _core.Model) -> None:
+        super()._set_core(core)
+        object.__setattr__(self, "_thresholds", frozen(core.thresholds()))
+        object.__setattr__(self, "_weights", frozen(core.weights()))
+        object.__setattr__(self, "_q", core.q())
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> Any:
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        return obj
+
+    @property
+    def thresholds(self) -> np.ndarray:
+        """The operator thresholds (read-only)."""
+        return self._thresholds
+
+    @property
+    def weights(self) -> np.ndarray:
+        """The operator weights, the density at each threshold (read-only)."""
+        return self._weights
+
+    @property
+    def q(self) -> float:
+        """The linear term."""
+        return self._q
+
+    @property
+    def n(self) -> int:
+        """The number of operators."""
+        return len(self._thresholds)
+
+    def operators(self, v: Any, state: State | None = None) -> np.ndarray:
+        """Each operator's output, shape (len(v), n), from `state` (default: zero)."""
+        out, _ = self._core.operators(as_vector(v, "v"), self._flat_state(state))
+        return out
+
+    def initial_loading(self, x: Any) -> np.ndarray:
+        """The initial loading curve (shape function, 2.18-2.25): the output when the
+        input rises monotonically from 0 to x >= 0 from the zero state. Odd in x, so a
+        negative x gives the curve of an input falling from 0."""
+        a = np.asarray(x)
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"x must hold real numbers, got dtype {a.dtype}")
+        flat = np.ascontiguousarray(a.ravel(), dtype=np.float64)
+        return self._core.initial_loading(flat).reshape(a.shape)
+
+    def _params(self) -> dict[str, Any]:
+        return {
+            "type": type(self).__name__,
+            "thresholds": [float(x) for x in self._thresholds],
+            "weights": [float(x) for x in self._weights],
+            "q": float(self._q),
+        }
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (np.array(self._thresholds), np.array(self._weights), self._q))
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(thresholds={self._thresholds.tolist()!r}, "
+            f"weights={self._weights.tolist()!r}, q={self._q!r})"
+        )
+
+
+class PlayModel(_OperatorModel):
+    """The play operator-based Prandtl-Ishlinskii (POPI) model (2.4, 2.5)
+
+        y = q v + sum_j p_j F_{r_j}[v],
+
+    the usual description of a piezo stage: counterclockwise loops, convex initial
+    loading. Thresholds r_j: finite, strictly increasing, >= 0 (r = 0 is a linear
+    term). Weights p_j: finite, any sign (inverses have negative weights).
+    """
+
+    __slots__ = ()
+    _state_type = PlayState
+
+    def __init__(self, thresholds: Any, weights: Any, q: Any = 0.0) -> None:
+        core = _core.Model.new_play(
+            as_vector(thresholds, "thresholds"), as_vector(weights, "weights"), as_real(q, "q")
+        )
+        self._set_core(core)
+
+    @classmethod
+    def exponential(cls, sigma: Any, alpha: Any, beta: Any, q: Any, n: Any) -> PlayModel:
+        """The paper's parametrisation (3.1, 3.2): r_j = sigma j, p_j = alpha exp(-beta r_j),
+        j = 1..n, with linear term q (Table 3.2: sigma 3.548, alpha 0.097, beta 0.034,
+        q 0.650, n 10)."""
+        core = _core.Model.play_exponential(
+            as_real(sigma, "sigma"),
+            as_real(alpha, "alpha"),
+            as_real(beta, "beta"),
+            as_real(q, "q"),
+            as_count(n, "n"),
+        )
+        return cls._wrap(core)
+
+    def _state_from_flat(self, flat: np.ndarray) -> PlayState:
+        return PlayState._from_flat(flat)
+
+    def inverse(self) -> PlayModel:
+        """The exact inverse (Krejci-Kuhnen, 4.10-4.14), itself a play model with
+        thresholds h_j = q r_j + sum_{i<j} p_i (r_j - r_i), weights
+        p'_j = -p_j / ((q + sum_{i<=j} p_i)(q + sum_{i<j} p_i)) and linear term 1/q.
+
+        Raises ValueError when no inverse exists: q <= 0 or a partial sum
+        q + p_1 + ... + p_j <= 0 (an operator with r = 0 counts as part of q)."""
+        return PlayModel._wrap(self._core.inverse())
+
+    def compensator(self) -> StopModel:
+        """The exact inverse in stop form: a linear term 1/(q + sum_j p_j) plus stop
+        operators with thresholds h_j and weights -p'_j (4.10-4.14 with F = v - E, 2.17).
+        `sopi.series(plant.compensator(), plant)(v)` equals v to rounding."""
+        return StopModel._wrap(self._core.compensator())
+
+    def as_stop(self) -> StopModel:
+        """The same input-output map as a stop model, through F_r = v - E_r (2.17)."""
+        return StopModel._wrap(self._core.as_stop())
+
+
+class StopModel(_OperatorModel):
+    """The stop operator-based Prandtl-Ishlinskii (SOPI) model (2.10, 2.11)
+
+        y = q v + sum_j g_j E_{s_j}[v],
+
+    clockwise loops and concave initial loading: a feedforward compensator for a POPI
+    plant. Thresholds s_j: finite, strictly increasing, > 0. Weights: finite, any sign.
+    """
+
+    __slots__ = ()
+    _state_type = StopState
+
+    def __init__(self, thresholds: Any, weights: Any, q: Any = 0.0) -> None:
+        core = _core.Model.new_stop(
+            as_vector(thresholds, "thresholds"), as_vector(weights, "weights"), as_real(q, "q")
+        )
+        self._set_core(core)
+
+    @classmethod
+    def exponential(
+        cls, sigma: Any, alpha: Any, beta: Any, n: Any, q: Any = 0.0
+    ) -> StopModel:
+        """The paper's SOPI parametrisation (4.5): s_j = sigma j, g_j = alpha exp(-beta s_j),
+        j = 1..n, plus an optional linear term q (Table 4.1: sigma 9.8722, alpha 0.1683,
+        beta 0.0058, n 10)."""
+        core = _core.Model.stop_exponential(
+            as_real(sigma, "sigma"),
+            as_real(alpha, "alpha"),
+            as_real(beta, "beta"),
+            as_count(n, "n"),
+            as_real(q, "q"),
+        )
+        return cls._wrap(core)
+
+    def _state_from_flat(self, flat: np.ndarray) -> StopState:
+        return StopState._from_flat(flat)
+
+    def as_play(self) -> PlayModel:
+        """The same input-output map as a play model, through E_s = v - F_s (2.17)."""
+        return PlayModel._wrap(self._core.as_play())
+
+
+class Series(Model):
+    """Models in series: the first acts first, its output drives the next (like
+    `control.series`). Runs sample-interleaved in the core, storing no intermediate
+    signal. Nested series are flattened. Build one with `sopi.series(first, second, ...)`.
+    """
+
+    __slots__ = ("_models",)
+    _state_type = SeriesState
+
+    def __init__(self, models: Any) -> None:
+        models = tuple(models)
+        if not models:
+            raise ValueError("a series needs at least one model")
+        for m in models:
+            if not isinstance(m, Model):
+                raise TypeError(f"series takes sopi models, got {type(m).__name__}")
+        self._set_core(_core.Model.new_series([m._core for m in models]))
+        stages = tuple(_wrap_core(c) for c in self._core.stages())
+        object.__setattr__(self, "_models", stages)
+
+    @property
+    def models(self) -> tuple[PlayModel | StopModel, ...]:
+        """The models of the series, first-acting first (nested series flattened)."""
+        return self._models
+
+    def _state_from_flat(self, flat: np.ndarray) -> SeriesState:
+        states = []
+        start = 0
+        for m in self._models:
+            stop = start + m._core.state_len
+            states.append(m._state_from_flat(flat[start:stop].copy()))
+            start = stop
+        return SeriesState(states)
+
+    def _params(self) -> dict[str, Any]:
+        return {"type": "Series", "models": [m._params() for m in self._models]}
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Series, (self._models,))
+
+    def __repr__(self) -> str:
+        return f"series({', '.join(repr(m) for m in self._models)})"
+
+
+def _wrap_core(core: _core.Model) -> PlayModel | StopModel:
+    if core.kind == "play":
+        return PlayModel._wrap(core)
+    return StopModel._wrap(core)
+
+
+def series(*models: Model) -> Series:
+    """The series composition of `models`, the first acting first:
+    `series(comp, plant)(v) == plant(comp(v))`."""
+    return Series(models)
+
+
+class Stream:
+    """A model with its own state, advanced sample by sample (real-time loops) or block by
+    block. Agrees with `model(v)` sample for sample. Get one from `model.stream()`."""
+
+    __slots__ = ("_model", "_core", "_start")
+
+    def __init__(self, model: Model, state: np.ndarray | None = None) -> None:
+        self._model = model
+        self._core = model._core.stream(state)
+        self._start = self._core.get_state()
+
+    def step(self, x: float) -> float:
+        """One input sample in, one output sample out. A NaN/inf sample raises ValueError
+        and leaves the state untouched."""
+        return self._core.step(x)
+
+    def process(self, block: Any) -> np.ndarray:
+        """A block of input samples; checked in full before any is applied."""
+        return self._core.process(as_vector(block, "block"))
+
+    @property
+    def state(self) -> State:
+        """The current state (immutable), usable with `model.simulate(v, state)`."""
+        return self._model._state_from_flat(self._core.get_state())
+
+    @property
+    def model(self) -> Model:
+        return self._model
+
+    def reset(self) -> None:
+        """Return to the state the stream started from."""
+        self._core.set_state(self._start)
+
+
+def from_dict(d: dict[str, Any]) -> Model:
+    """A model from `Model.to_dict()` output (schema "sopi-model", version 1)."""
+    if not isinstance(d, dict):
+        raise TypeError(f"expected a dict, got {type(d).__name__}")
+    if d.get("schema") != SCHEMA:
+        raise ValueError(f"not a sopi model: schema is {d.get('schema')!r}, expected {SCHEMA!r}")
+    if d.get("version") != SCHEMA_VERSION:
+        raise ValueError(
+            f"unsupported sopi model version {d.get('version')!r} (this sopi reads version "
+            f"{SCHEMA_VERSION})"
+        )
+    return _from_params(d)
+
+
+def _from_params(d: dict[str, Any]) -> Model:
+    kind = d.get("type")
+    try:
+        if kind == "PlayModel":
+            return PlayModel(d["thresholds"], d["weights"], d["q"])
+        if kind == "StopModel":
+            return StopModel(d["thresholds"], d["weights"], d["q"])
+        if kind == "Series":
+            return Series([_from_params(m) for m in d["models"]])
+    except KeyError as e:
+        raise ValueError(f"model dict of type {kind!r} lacks the field {e.args[0]!r}") from None
+    raise ValueError(f"unknown model type {kind!r}")
+
+
+def load(path: str | os.PathLike[str]) -> Model:
+    """Read a model written by `Model.save`."""
+    with open(path, encoding="utf-8") as f:
+        try:
+            d = json.load(f)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{os.fspath(path)} is not valid JSON: {e}") from None
+    return from_dict(d)

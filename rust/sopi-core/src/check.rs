@@ -1,0 +1,69 @@
+//! Validation of parameters, states and input samples, shared by every model.
+
+use crate::error::{Error, Result};
+
+/// Every element of `values` is finite.
+pub fn finite(what: &'static str, values: &[f64]) -> Result<()> {
+    match values.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(Error::NonFinite {
+            what,
+            index,
+            value: values[index],
+        }),
+    }
+}
+
+/// One finite scalar.
+pub fn finite_scalar(what: &'static str, value: f64) -> Result<()> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::NonFinite {
+            what,
+            index: 0,
+            value,
+        })
+    }
+}
+
+/// `got == expected`, else a length mismatch naming `what`.
+pub fn length(what: &'static str, expected: usize, got: usize) -> Result<()> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(Error::LengthMismatch {
+            what,
+            expected,
+            got,
+        })
+    }
+}
+
+/// Thresholds: finite, strictly increasing, and `>= 0` (play, r = 0 is a linear term)
+/// or `> 0` (stop, E_0 would be identically zero).
+pub fn thresholds(what: &'static str, values: &[f64], allow_zero: bool) -> Result<()> {
+    finite(what, values)?;
+    if let Some(&first) = values.first() {
+        let ok = if allow_zero { first >= 0.0 } else { first > 0.0 };
+        if !ok {
+            return Err(Error::ThresholdOutOfRange {
+                what,
+                index: 0,
+                value: first,
+                bound: if allow_zero { ">= 0" } else { "> 0" },
+            });
+        }
+    }
+    for (index, pair) in values.windows(2).enumerate() {
+        if pair[1] <= pair[0] {
+            return Err(Error::NotIncreasing {
+                what,
+                index: index + 1,
+                previous: pair[0],
+                value: pair[1],
+            });
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,79 @@
+//! The errors of the core: every invalid input is reported, nothing panics.
+
+use std::fmt;
+
+/// Why a model could not be built, run or inverted.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Error {
+    /// A value that must be finite is NaN or infinite.
+    NonFinite {
+        what: &'static str,
+        index: usize,
+        value: f64,
+    },
+    /// Thresholds must be strictly increasing.
+    NotIncreasing {
+        what: &'static str,
+        index: usize,
+        previous: f64,
+        value: f64,
+    },
+    /// A threshold below its lower bound (negative for play, non-positive for stop).
+    ThresholdOutOfRange {
+        what: &'static str,
+        index: usize,
+        value: f64,
+        bound: &'static str,
+    },
+    /// Two arrays that must have the same length do not.
+    LengthMismatch {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    /// A play model without an inverse (4.10-4.14 need every slope to be positive).
+    NotInvertible { reason: String },
+    /// A scalar parameter outside its admissible set.
+    InvalidParameter { what: &'static str, reason: String },
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::NonFinite { what, index, value } => {
+                write!(f, "{what} must be finite, but element {index} is {value}")
+            }
+            Error::NotIncreasing {
+                what,
+                index,
+                previous,
+                value,
+            } => write!(
+                f,
+                "{what} must be strictly increasing, but element {index} ({value}) \
+                 does not exceed element {} ({previous})",
+                index - 1
+            ),
+            Error::ThresholdOutOfRange {
+                what,
+                index,
+                value,
+                bound,
+            } => write!(f, "{what} must be {bound}, but element {index} is {value}"),
+            Error::LengthMismatch {
+                what,
+                expected,
+                got,
+            } => write!(f, "length mismatch: {what} has length {got}, expected {expected}"),
+            Error::NotInvertible { reason } => {
+                write!(f, "the play model cannot be inverted: {reason}")
+            }
+            Error::InvalidParameter { what, reason } => write!(f, "invalid {what}: {reason}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// Result with the core's error.
+pub type Result<T> = std::result::Result<T, Error>;

@@ -1,0 +1,32 @@
+//! sopi-core: play and stop hysteresis operators, the Prandtl-Ishlinskii models built on
+//! them, their exact inverse and series composition, as exact stateful recurrences.
+//!
+//! Pure Rust with no Python dependency, so a stage controller can link it directly.
+//! Equation numbers refer to Al Janaideh's dissertation "A Stop Operator-Based
+//! Prandtl-Ishlinskii Model for Compensation of Smart Actuator Hysteresis Effects".
+//!
+//! ```
+//! use sopi_core::{Hysteresis, PlayModel, Series, Model};
+//! let plant = PlayModel::exponential(3.548, 0.097, 0.034, 0.65, 10).unwrap();
+//! let comp = plant.compensator().unwrap();
+//! let chain = Series::new(vec![Model::Stop(comp), Model::Play(plant)]).unwrap();
+//! let v: Vec<f64> = (0..1000).map(|k| 40.0 * (k as f64 * 0.01).sin()).collect();
+//! let y = chain.simulate(&v).unwrap();
+//! assert!(v.iter().zip(&y).all(|(a, b)| (a - b).abs() < 1e-9));
+//! ```
+
+pub mod check;
+pub mod error;
+pub mod inverse;
+pub mod model;
+pub mod play;
+pub mod series;
+pub mod stop;
+pub mod stream;
+
+pub use error::{Error, Result};
+pub use model::{Hysteresis, Model};
+pub use play::{play, PlayModel};
+pub use series::Series;
+pub use stop::{stop, StopModel};
+pub use stream::Stream;

@@ -1,0 +1,179 @@
+//! The play operator F_r (2.1, 2.2) and the play operator-based Prandtl-Ishlinskii
+//! (POPI) model y = q v + sum_j p_j F_{r_j}[v] (2.4, 2.5).
+//!
+//! State layout (a flat slice, so a controller can keep it in a fixed buffer):
+//! `[z_1, ..., z_n]`, the operator outputs after the last sample; all zero initially.
+
+use crate::check;
+use crate::error::Result;
+use crate::model::Hysteresis;
+use crate::stop::StopModel;
+
+/// f_r(v, z) = max(v - r, min(v + r, z)) (2.2): one step of the play operator.
+#[inline(always)]
+pub fn play(v: f64, r: f64, z: f64) -> f64 {
+    z.min(v + r).max(v - r)
+}
+
+/// Advance every operator by one sample and return sum_j p_j z_j.
+///
+/// The kernel shared by the play and stop models; kept apart from the state
+/// bookkeeping so that a faster kernel can replace it.
+#[inline(always)]
+pub fn play_sample(r: &[f64], p: &[f64], z: &mut [f64], x: f64) -> f64 {
+    let mut acc = 0.0;
+    for ((zj, &rj), &pj) in z.iter_mut().zip(r).zip(p) {
+        let next = play(x, rj, *zj);
+        *zj = next;
+        acc += pj * next;
+    }
+    acc
+}
+
+/// Run the operators over `v`, writing each operator's output into row k of `out`
+/// (row-major, `v.len()` rows of `r.len()`).
+pub fn play_operators_kernel(r: &[f64], z: &mut [f64], v: &[f64], out: &mut [f64]) {
+    let n = r.len();
+    if n == 0 {
+        return;
+    }
+    for (&x, row) in v.iter().zip(out.chunks_exact_mut(n)) {
+        for ((zj, &rj), o) in z.iter_mut().zip(r).zip(row) {
+            *zj = play(x, rj, *zj);
+            *o = *zj;
+        }
+    }
+}
+
+/// The POPI model (2.4, 2.5) with thresholds r_j >= 0 (r = 0 acts as a linear term).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlayModel {
+    r: Vec<f64>,
+    p: Vec<f64>,
+    q: f64,
+}
+
+impl PlayModel {
+    /// A POPI model; thresholds finite, strictly increasing and >= 0, weights finite
+    /// (any sign: inverses have negative weights), q finite.
+    pub fn new(thresholds: Vec<f64>, weights: Vec<f64>, q: f64) -> Result<Self> {
+        check::thresholds("thresholds", &thresholds, true)?;
+        check::length("weights", thresholds.len(), weights.len())?;
+        check::finite("weights", &weights)?;
+        check::finite_scalar("q", q)?;
+        Ok(Self {
+            r: thresholds,
+            p: weights,
+            q,
+        })
+    }
+
+    /// The paper's parametrisation: r_j = sigma j, p_j = alpha exp(-beta r_j), j = 1..n
+    /// (3.1, 3.2).
+    pub fn exponential(sigma: f64, alpha: f64, beta: f64, q: f64, n: usize) -> Result<Self> {
+        let (r, p) = exponential_density(sigma, alpha, beta, n)?;
+        Self::new(r, p, q)
+    }
+
+    pub fn thresholds(&self) -> &[f64] {
+        &self.r
+    }
+
+    pub fn weights(&self) -> &[f64] {
+        &self.p
+    }
+
+    pub fn q(&self) -> f64 {
+        self.q
+    }
+
+    /// Number of play operators.
+    pub fn n(&self) -> usize {
+        self.r.len()
+    }
+
+    /// Each operator's output over `v` from `state` (updated), row-major into `out`.
+    pub fn operators_into(&self, v: &[f64], state: &mut [f64], out: &mut [f64]) -> Result<()> {
+        self.check_state(state)?;
+        check::finite("input", v)?;
+        check::length("operator output buffer", v.len() * self.n(), out.len())?;
+        play_operators_kernel(&self.r, state, v, out);
+        Ok(())
+    }
+
+    /// The initial loading curve (2.25): the output for an input rising monotonically
+    /// from 0 to x from the zero state, theta_f(x) = q x + sum_j p_j max(x - r_j, 0).
+    /// Odd in x (2.24), so a falling start gives -theta_f(-x).
+    pub fn initial_loading(&self, x: f64) -> f64 {
+        let a = x.abs();
+        let y = self.q * a
+            + self
+                .r
+                .iter()
+                .zip(&self.p)
+                .map(|(&r, &p)| p * (a - r).max(0.0))
+                .sum::<f64>();
+        if x < 0.0 {
+            -y
+        } else {
+            y
+        }
+    }
+
+    /// The same map as a stop model, through F_r = v - E_r (2.17):
+    /// q v + sum p_j F_{r_j} = (q + sum p_j) v - sum p_j E_{r_j}; an operator with
+    /// r = 0 is the identity and joins the linear term.
+    pub fn as_stop(&self) -> StopModel {
+        let q = self.q + self.p.iter().sum::<f64>();
+        let (mut s, mut g) = (Vec::with_capacity(self.n()), Vec::with_capacity(self.n()));
+        for (&r, &p) in self.r.iter().zip(&self.p) {
+            if r == 0.0 {
+                // F_0[v] = v exactly, so this weight stays in the linear term only.
+                continue;
+            }
+            s.push(r);
+            g.push(-p);
+        }
+        StopModel::from_parts_unchecked(s, g, q)
+    }
+
+    pub(crate) fn from_parts_unchecked(r: Vec<f64>, p: Vec<f64>, q: f64) -> Self {
+        Self { r, p, q }
+    }
+}
+
+impl Hysteresis for PlayModel {
+    fn state_len(&self) -> usize {
+        self.n()
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        check::length("play state", self.n(), state.len())?;
+        check::finite("play state", state)
+    }
+
+    #[inline]
+    fn advance(&self, state: &mut [f64], x: f64) -> f64 {
+        self.q * x + play_sample(&self.r, &self.p, state, x)
+    }
+}
+
+/// r_j = sigma j and w_j = alpha exp(-beta r_j) for j = 1..n (3.1, 3.2, 4.5).
+pub(crate) fn exponential_density(
+    sigma: f64,
+    alpha: f64,
+    beta: f64,
+    n: usize,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    check::finite_scalar("alpha", alpha)?;
+    check::finite_scalar("beta", beta)?;
+    if !(sigma.is_finite() && sigma > 0.0) {
+        return Err(crate::error::Error::InvalidParameter {
+            what: "sigma",
+            reason: format!("the threshold spacing must be finite and > 0, got {sigma}"),
+        });
+    }
+    let r: Vec<f64> = (1..=n).map(|j| sigma * j as f64).collect();
+    let p = r.iter().map(|&rj| alpha * (-beta * rj).exp()).collect();
+    Ok((r, p))
+}

@@ -1,0 +1,76 @@
+//! Series composition: `first` acts first, its output drives the next model, and so on.
+//! It runs sample-interleaved, so no intermediate signal is ever stored.
+//!
+//! State layout: the stages' states one after the other.
+
+use crate::error::{Error, Result};
+use crate::model::{Hysteresis, Model};
+
+/// Models in series; nested series are flattened (composition is associative).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    stages: Vec<Model>,
+    // offsets[i]..offsets[i + 1] is stage i's part of the state.
+    offsets: Vec<usize>,
+}
+
+impl Series {
+    /// The composition stages[last] o ... o stages[0].
+    pub fn new(stages: Vec<Model>) -> Result<Self> {
+        let mut flat = Vec::with_capacity(stages.len());
+        for stage in stages {
+            match stage {
+                Model::Series(inner) => flat.extend(inner.stages),
+                other => flat.push(other),
+            }
+        }
+        if flat.is_empty() {
+            return Err(Error::InvalidParameter {
+                what: "series",
+                reason: "needs at least one model".into(),
+            });
+        }
+        let mut offsets = Vec::with_capacity(flat.len() + 1);
+        offsets.push(0);
+        for stage in &flat {
+            offsets.push(offsets[offsets.len() - 1] + stage.state_len());
+        }
+        Ok(Self {
+            stages: flat,
+            offsets,
+        })
+    }
+
+    /// The stages, first-acting first.
+    pub fn stages(&self) -> &[Model] {
+        &self.stages
+    }
+
+    /// Stage i's slice of a series state.
+    pub fn stage_state<'a>(&self, state: &'a [f64], i: usize) -> &'a [f64] {
+        &state[self.offsets[i]..self.offsets[i + 1]]
+    }
+}
+
+impl Hysteresis for Series {
+    fn state_len(&self) -> usize {
+        self.offsets[self.offsets.len() - 1]
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        crate::check::length("series state", self.state_len(), state.len())?;
+        for (i, stage) in self.stages.iter().enumerate() {
+            stage.check_state(self.stage_state(state, i))?;
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn advance(&self, state: &mut [f64], x: f64) -> f64 {
+        let mut u = x;
+        for (stage, bounds) in self.stages.iter().zip(self.offsets.windows(2)) {
+            u = stage.advance(&mut state[bounds[0]..bounds[1]], u);
+        }
+        u
+    }
+}

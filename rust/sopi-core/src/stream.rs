@@ -1,0 +1,59 @@
+//! Per-sample streaming: a model and its state, for a real-time loop.
+
+use crate::check;
+use crate::error::Result;
+use crate::model::Hysteresis;
+
+/// A model with its own state, advanced one sample (or one block) at a time.
+///
+/// The state is validated once, when it is set; a rejected sample leaves it untouched.
+#[derive(Debug, Clone)]
+pub struct Stream<M: Hysteresis> {
+    model: M,
+    state: Vec<f64>,
+}
+
+impl<M: Hysteresis> Stream<M> {
+    /// A stream starting from `state` (`None`: the zero state).
+    pub fn new(model: M, state: Option<Vec<f64>>) -> Result<Self> {
+        let state = match state {
+            Some(s) => {
+                model.check_state(&s)?;
+                s
+            }
+            None => model.zero_state(),
+        };
+        Ok(Self { model, state })
+    }
+
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    /// The current state (its layout is the model's).
+    pub fn state(&self) -> &[f64] {
+        &self.state
+    }
+
+    /// Replace the state after checking it.
+    pub fn set_state(&mut self, state: &[f64]) -> Result<()> {
+        self.model.check_state(state)?;
+        self.state.copy_from_slice(state);
+        Ok(())
+    }
+
+    /// One sample in, one sample out.
+    #[inline]
+    pub fn step(&mut self, x: f64) -> Result<f64> {
+        check::finite_scalar("input sample", x)?;
+        Ok(self.model.advance(&mut self.state, x))
+    }
+
+    /// A block of samples; all are checked before any is applied.
+    pub fn process(&mut self, v: &[f64], y: &mut [f64]) -> Result<()> {
+        check::length("output buffer", v.len(), y.len())?;
+        check::finite("input", v)?;
+        self.model.run(&mut self.state, v, y);
+        Ok(())
+    }
+}

@@ -1,0 +1,270 @@
+//! The Python binding of sopi-core, compiled as `sopi._core`.
+//!
+//! Thin on purpose: convert arrays, release the GIL around the loops, turn core errors
+//! into `ValueError`. Every formula lives in sopi-core; the public API is in `python/sopi`.
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use sopi_core::{Hysteresis, Model, PlayModel, Series, StopModel, Stream};
+
+fn value_error(e: sopi_core::Error) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// A borrowed slice of a 1-D float64 array; a non-contiguous array is an error, never a
+/// panic (the Python layer makes inputs contiguous first).
+fn slice<'a>(a: &'a PyReadonlyArray1<'_, f64>, what: &str) -> PyResult<&'a [f64]> {
+    a.as_slice()
+        .map_err(|_| PyValueError::new_err(format!("{what} must be a contiguous array")))
+}
+
+/// Any core model.
+#[pyclass(frozen, module = "sopi._core", name = "Model")]
+struct PyModel {
+    inner: Model,
+}
+
+impl PyModel {
+    fn wrap(inner: Model) -> Self {
+        Self { inner }
+    }
+
+    fn play(&self) -> PyResult<&PlayModel> {
+        match &self.inner {
+            Model::Play(m) => Ok(m),
+            _ => Err(PyTypeError::new_err("not a play model")),
+        }
+    }
+
+    fn stop(&self) -> PyResult<&StopModel> {
+        match &self.inner {
+            Model::Stop(m) => Ok(m),
+            _ => Err(PyTypeError::new_err("not a stop model")),
+        }
+    }
+
+    /// The state to start from: a copy of `state`, or the zero state.
+    fn start_state(&self, state: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<Vec<f64>> {
+        match state {
+            Some(s) => Ok(slice(&s, "state")?.to_vec()),
+            None => Ok(self.inner.zero_state()),
+        }
+    }
+
+    /// (thresholds, weights, q) of a play or stop model.
+    fn parts(&self) -> PyResult<(&[f64], &[f64], f64)> {
+        match &self.inner {
+            Model::Play(m) => Ok((m.thresholds(), m.weights(), m.q())),
+            Model::Stop(m) => Ok((m.thresholds(), m.weights(), m.q())),
+            Model::Series(_) => Err(PyTypeError::new_err("a series has no thresholds")),
+        }
+    }
+}
+
+#[pymethods]
+impl PyModel {
+    #[staticmethod]
+    fn new_play(
+        thresholds: PyReadonlyArray1<'_, f64>,
+        weights: PyReadonlyArray1<'_, f64>,
+        q: f64,
+    ) -> PyResult<Self> {
+        let r = slice(&thresholds, "thresholds")?.to_vec();
+        let p = slice(&weights, "weights")?.to_vec();
+        let m = PlayModel::new(r, p, q).map_err(value_error)?;
+        Ok(Self::wrap(Model::Play(m)))
+    }
+
+    #[staticmethod]
+    fn new_stop(
+        thresholds: PyReadonlyArray1<'_, f64>,
+        weights: PyReadonlyArray1<'_, f64>,
+        q: f64,
+    ) -> PyResult<Self> {
+        let s = slice(&thresholds, "thresholds")?.to_vec();
+        let g = slice(&weights, "weights")?.to_vec();
+        let m = StopModel::new(s, g, q).map_err(value_error)?;
+        Ok(Self::wrap(Model::Stop(m)))
+    }
+
+    #[staticmethod]
+    fn new_series(stages: Vec<Bound<'_, PyModel>>) -> PyResult<Self> {
+        let stages = stages.iter().map(|m| m.get().inner.clone()).collect();
+        let m = Series::new(stages).map_err(value_error)?;
+        Ok(Self::wrap(Model::Series(m)))
+    }
+
+    #[staticmethod]
+    fn play_exponential(sigma: f64, alpha: f64, beta: f64, q: f64, n: usize) -> PyResult<Self> {
+        let m = PlayModel::exponential(sigma, alpha, beta, q, n).map_err(value_error)?;
+        Ok(Self::wrap(Model::Play(m)))
+    }
+
+    #[staticmethod]
+    fn stop_exponential(sigma: f64, alpha: f64, beta: f64, n: usize, q: f64) -> PyResult<Self> {
+        let m = StopModel::exponential(sigma, alpha, beta, n, q).map_err(value_error)?;
+        Ok(Self::wrap(Model::Stop(m)))
+    }
+
+    #[getter]
+    fn kind(&self) -> &'static str {
+        match self.inner {
+            Model::Play(_) => "play",
+            Model::Stop(_) => "stop",
+            Model::Series(_) => "series",
+        }
+    }
+
+    fn thresholds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        Ok(PyArray1::from_slice(py, self.parts()?.0))
+    }
+
+    fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        Ok(PyArray1::from_slice(py, self.parts()?.1))
+    }
+
+    fn q(&self) -> PyResult<f64> {
+        Ok(self.parts()?.2)
+    }
+
+    /// The stages of a series, first-acting first.
+    fn stages(&self) -> PyResult<Vec<PyModel>> {
+        match &self.inner {
+            Model::Series(s) => Ok(s.stages().iter().cloned().map(Self::wrap).collect()),
+            _ => Err(PyTypeError::new_err("not a series")),
+        }
+    }
+
+    #[getter]
+    fn state_len(&self) -> usize {
+        self.inner.state_len()
+    }
+
+    /// (y, final state) for the input `v` from `state` (`None`: the zero state).
+    #[pyo3(signature = (v, state=None))]
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        v: PyReadonlyArray1<'py, f64>,
+        state: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+        let v = slice(&v, "input")?;
+        let mut state = self.start_state(state)?;
+        let mut y = vec![0.0; v.len()];
+        py.detach(|| self.inner.simulate_into(v, &mut state, &mut y))
+            .map_err(value_error)?;
+        Ok((y.into_pyarray(py), state.into_pyarray(py)))
+    }
+
+    /// (operator outputs of shape (len(v), n), final state).
+    #[pyo3(signature = (v, state=None))]
+    fn operators<'py>(
+        &self,
+        py: Python<'py>,
+        v: PyReadonlyArray1<'py, f64>,
+        state: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+        let v = slice(&v, "input")?;
+        let mut state = self.start_state(state)?;
+        let n = self.parts()?.0.len();
+        let mut out = vec![0.0; v.len() * n];
+        py.detach(|| match &self.inner {
+            Model::Play(m) => m.operators_into(v, &mut state, &mut out),
+            Model::Stop(m) => m.operators_into(v, &mut state, &mut out),
+            Model::Series(_) => unreachable!("parts() rejected a series"),
+        })
+        .map_err(value_error)?;
+        let out = Array2::from_shape_vec((v.len(), n), out)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok((out.into_pyarray(py), state.into_pyarray(py)))
+    }
+
+    /// The initial loading curve at each x (2.18-2.25).
+    fn initial_loading<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = slice(&x, "x")?;
+        sopi_core::check::finite("x", x).map_err(value_error)?;
+        let y: Vec<f64> = match &self.inner {
+            Model::Play(m) => x.iter().map(|&a| m.initial_loading(a)).collect(),
+            Model::Stop(m) => x.iter().map(|&a| m.initial_loading(a)).collect(),
+            Model::Series(_) => return Err(PyTypeError::new_err("a series has no shape function")),
+        };
+        Ok(y.into_pyarray(py))
+    }
+
+    fn inverse(&self) -> PyResult<Self> {
+        let m = self.play()?.inverse().map_err(value_error)?;
+        Ok(Self::wrap(Model::Play(m)))
+    }
+
+    fn compensator(&self) -> PyResult<Self> {
+        let m = self.play()?.compensator().map_err(value_error)?;
+        Ok(Self::wrap(Model::Stop(m)))
+    }
+
+    fn as_stop(&self) -> PyResult<Self> {
+        Ok(Self::wrap(Model::Stop(self.play()?.as_stop())))
+    }
+
+    fn as_play(&self) -> PyResult<Self> {
+        Ok(Self::wrap(Model::Play(self.stop()?.as_play())))
+    }
+
+    /// A stream from `state` (`None`: the zero state).
+    #[pyo3(signature = (state=None))]
+    fn stream(&self, state: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<PyStream> {
+        let state = state
+            .map(|s| slice(&s, "state").map(<[f64]>::to_vec))
+            .transpose()?;
+        let inner = Stream::new(self.inner.clone(), state).map_err(value_error)?;
+        Ok(PyStream { inner })
+    }
+}
+
+/// A model with its state, for per-sample loops.
+#[pyclass(module = "sopi._core", name = "Stream")]
+struct PyStream {
+    inner: Stream<Model>,
+}
+
+#[pymethods]
+impl PyStream {
+    fn step(&mut self, x: f64) -> PyResult<f64> {
+        self.inner.step(x).map_err(value_error)
+    }
+
+    fn process<'py>(
+        &mut self,
+        py: Python<'py>,
+        v: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let v = slice(&v, "input")?;
+        let mut y = vec![0.0; v.len()];
+        let inner = &mut self.inner;
+        py.detach(|| inner.process(v, &mut y)).map_err(value_error)?;
+        Ok(y.into_pyarray(py))
+    }
+
+    fn get_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.state())
+    }
+
+    fn set_state(&mut self, state: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        self.inner
+            .set_state(slice(&state, "state")?)
+            .map_err(value_error)
+    }
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyModel>()?;
+    m.add_class::<PyStream>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
