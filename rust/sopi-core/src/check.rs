@@ -45,7 +45,11 @@ pub fn length(what: &'static str, expected: usize, got: usize) -> Result<()> {
 pub fn thresholds(what: &'static str, values: &[f64], allow_zero: bool) -> Result<()> {
     finite(what, values)?;
     if let Some(&first) = values.first() {
-        let ok = if allow_zero { first >= 0.0 } else { first > 0.0 };
+        let ok = if allow_zero {
+            first >= 0.0
+        } else {
+            first > 0.0
+        };
         if !ok {
             return Err(Error::ThresholdOutOfRange {
                 what,

@@ -64,7 +64,10 @@ impl fmt::Display for Error {
                 what,
                 expected,
                 got,
-            } => write!(f, "length mismatch: {what} has length {got}, expected {expected}"),
+            } => write!(
+                f,
+                "length mismatch: {what} has length {got}, expected {expected}"
+            ),
             Error::NotInvertible { reason } => {
                 write!(f, "the play model cannot be inverted: {reason}")
             }

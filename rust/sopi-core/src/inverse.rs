@@ -81,3 +81,103 @@ impl PlayModel {
         StopModel::new(inv.h, g, 1.0 / inv.last_slope)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Hysteresis, Model};
+    use crate::series::Series;
+    use crate::testing::{max_abs_diff, random_input, random_model};
+
+    fn identity_error(first: Model, second: Model, v: &[f64]) -> f64 {
+        let y = Series::new(vec![first, second])
+            .unwrap()
+            .simulate(v)
+            .unwrap();
+        max_abs_diff(&y, v)
+    }
+
+    #[test]
+    fn inverse_and_compensator_cancel_the_plant() {
+        for seed in 0..20 {
+            let (r, p) = random_model(seed, 1 + seed as usize % 12);
+            let plant = PlayModel::new(r, p, 0.3 + 0.05 * seed as f64).unwrap();
+            let v = random_input(100 + seed, 20_000, 30.0);
+            let inv = plant.inverse().unwrap();
+            let comp = plant.compensator().unwrap();
+            let (pl, iv, cp) = (
+                Model::Play(plant.clone()),
+                Model::Play(inv),
+                Model::Stop(comp),
+            );
+            assert!(identity_error(iv.clone(), pl.clone(), &v) < 1e-9);
+            assert!(identity_error(pl.clone(), iv, &v) < 1e-9);
+            assert!(identity_error(cp, pl, &v) < 1e-9);
+        }
+    }
+
+    #[test]
+    fn follows_4_12_and_4_13_literally() {
+        let (r, p) = random_model(40, 9);
+        let q = 0.7;
+        let inv = PlayModel::new(r.clone(), p.clone(), q)
+            .unwrap()
+            .inverse()
+            .unwrap();
+        for j in 0..r.len() {
+            let h: f64 = q * r[j] + (0..j).map(|i| p[i] * (r[j] - r[i])).sum::<f64>();
+            let a_j: f64 = q + p[..=j].iter().sum::<f64>();
+            let a_prev: f64 = q + p[..j].iter().sum::<f64>();
+            assert!((inv.thresholds()[j] - h).abs() < 1e-12 * h);
+            assert!((inv.weights()[j] + p[j] / (a_j * a_prev)).abs() < 1e-14);
+        }
+        assert_eq!(inv.q(), 1.0 / q);
+    }
+
+    #[test]
+    fn inverse_of_inverse_is_the_plant() {
+        let (r, p) = random_model(41, 10);
+        let plant = PlayModel::new(r, p, 0.65).unwrap();
+        let back = plant.inverse().unwrap().inverse().unwrap();
+        assert!(max_abs_diff(back.thresholds(), plant.thresholds()) < 1e-12);
+        assert!(max_abs_diff(back.weights(), plant.weights()) < 1e-12);
+        assert!((back.q() - plant.q()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn compensator_linear_term_is_one_over_total_slope() {
+        let plant = PlayModel::new(vec![1.0, 2.0], vec![0.5, 0.25], 0.25).unwrap();
+        let comp = plant.compensator().unwrap();
+        assert_eq!(comp.q(), 1.0);
+        assert!(comp.weights().iter().all(|&g| g > 0.0));
+    }
+
+    #[test]
+    fn zero_threshold_joins_the_linear_term() {
+        let plant = PlayModel::new(vec![0.0, 1.0], vec![0.5, 0.25], 0.0).unwrap();
+        let inv = plant.inverse().unwrap();
+        assert_eq!(inv.q(), 2.0);
+        assert_eq!(inv.n(), 1);
+        let v = random_input(42, 5000, 4.0);
+        let e = identity_error(Model::Play(inv), Model::Play(plant), &v);
+        assert!(e < 1e-12);
+    }
+
+    #[test]
+    fn refuses_models_without_inverse() {
+        let no_q = PlayModel::new(vec![1.0], vec![1.0], 0.0).unwrap();
+        let err = no_q.inverse().unwrap_err();
+        assert!(matches!(err, Error::NotInvertible { .. }));
+        assert!(err.to_string().contains("q = 0"));
+        let falling = PlayModel::new(vec![1.0, 2.0], vec![-0.5, -0.6], 1.0).unwrap();
+        let err = falling.compensator().unwrap_err();
+        assert!(err.to_string().contains("p_2"), "{err}");
+        // a negative weight that keeps every slope positive is fine
+        let fine = PlayModel::new(vec![1.0, 2.0], vec![-0.5, 0.6], 1.0).unwrap();
+        assert!(fine.inverse().is_ok());
+        assert!(PlayModel::new(vec![], vec![], -1.0)
+            .unwrap()
+            .inverse()
+            .is_err());
+    }
+}

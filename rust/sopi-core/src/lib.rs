@@ -23,6 +23,8 @@ pub mod play;
 pub mod series;
 pub mod stop;
 pub mod stream;
+#[cfg(test)]
+mod testing;
 
 pub use error::{Error, Result};
 pub use model::{Hysteresis, Model};

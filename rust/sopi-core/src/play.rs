@@ -177,3 +177,142 @@ pub(crate) fn exponential_density(
     let p = r.iter().map(|&rj| alpha * (-beta * rj).exp()).collect();
     Ok((r, p))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::Error;
+    use crate::testing::{max_abs_diff, random_input, random_model};
+
+    #[test]
+    fn play_operator_follows_2_2() {
+        // r = 1: from 0, up to 2 (drags z to 1), back to 1.5 (inside the gap), down to -1.
+        let m = PlayModel::new(vec![1.0], vec![1.0], 0.0).unwrap();
+        let y = m.simulate(&[0.0, 2.0, 1.5, -1.0, -0.5]).unwrap();
+        assert_eq!(y, vec![0.0, 1.0, 1.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn first_sample_uses_zero_state() {
+        // z(0) = f_r(v(0), 0): a start above the threshold is dragged at once.
+        let m = PlayModel::new(vec![1.0, 3.0], vec![1.0, 10.0], 2.0).unwrap();
+        let y = m.simulate(&[2.5]).unwrap();
+        assert_eq!(y, vec![2.0 * 2.5 + 1.5]);
+    }
+
+    #[test]
+    fn zero_threshold_is_a_linear_term() {
+        let v = random_input(1, 500, 5.0);
+        let with_zero = PlayModel::new(vec![0.0, 1.0], vec![0.7, 0.3], 0.2).unwrap();
+        let merged = PlayModel::new(vec![1.0], vec![0.3], 0.9).unwrap();
+        let d = max_abs_diff(
+            &with_zero.simulate(&v).unwrap(),
+            &merged.simulate(&v).unwrap(),
+        );
+        assert!(d < 1e-12, "{d}");
+    }
+
+    #[test]
+    fn initial_loading_matches_a_rising_ramp() {
+        let (r, p) = random_model(2, 8);
+        let m = PlayModel::new(r, p, 0.4).unwrap();
+        let ramp: Vec<f64> = (0..=1000).map(|k| k as f64 * 0.01).collect();
+        let y = m.simulate(&ramp).unwrap();
+        for (x, yk) in ramp.iter().zip(&y) {
+            assert!((m.initial_loading(*x) - yk).abs() < 1e-12);
+            assert_eq!(m.initial_loading(-*x), -m.initial_loading(*x));
+        }
+    }
+
+    #[test]
+    fn as_stop_keeps_the_map() {
+        let (mut r, p) = random_model(3, 6);
+        r[0] = 0.0;
+        let m = PlayModel::new(r, p, 0.3).unwrap();
+        let v = random_input(4, 2000, 8.0);
+        let d = max_abs_diff(&m.simulate(&v).unwrap(), &m.as_stop().simulate(&v).unwrap());
+        assert!(d < 1e-12, "{d}");
+        assert_eq!(m.as_stop().n(), 5);
+    }
+
+    #[test]
+    fn operators_match_the_model() {
+        let (r, p) = random_model(5, 4);
+        let m = PlayModel::new(r.clone(), p.clone(), 0.5).unwrap();
+        let v = random_input(6, 300, 3.0);
+        let mut state = m.zero_state();
+        let mut out = vec![0.0; v.len() * 4];
+        m.operators_into(&v, &mut state, &mut out).unwrap();
+        let y = m.simulate(&v).unwrap();
+        for (k, row) in out.chunks(4).enumerate() {
+            let sum: f64 = 0.5 * v[k] + row.iter().zip(&p).map(|(z, p)| z * p).sum::<f64>();
+            assert!((sum - y[k]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn chunked_equals_whole() {
+        let (r, p) = random_model(7, 5);
+        let m = PlayModel::new(r, p, 0.5).unwrap();
+        let v = random_input(8, 1000, 4.0);
+        let whole = m.simulate(&v).unwrap();
+        let mut state = m.zero_state();
+        let mut y = vec![0.0; v.len()];
+        let (a, b) = y.split_at_mut(377);
+        m.simulate_into(&v[..377], &mut state, a).unwrap();
+        m.simulate_into(&v[377..], &mut state, b).unwrap();
+        assert_eq!(y, whole);
+    }
+
+    #[test]
+    fn rejects_bad_parameters() {
+        let bad = |r: Vec<f64>, p: Vec<f64>, q: f64| PlayModel::new(r, p, q).unwrap_err();
+        assert!(matches!(
+            bad(vec![1.0, f64::NAN], vec![1.0, 1.0], 0.0),
+            Error::NonFinite { index: 1, .. }
+        ));
+        assert!(matches!(
+            bad(vec![2.0, 1.0], vec![1.0, 1.0], 0.0),
+            Error::NotIncreasing { index: 1, .. }
+        ));
+        assert!(matches!(
+            bad(vec![1.0, 1.0], vec![1.0, 1.0], 0.0),
+            Error::NotIncreasing { .. }
+        ));
+        assert!(matches!(
+            bad(vec![-1.0], vec![1.0], 0.0),
+            Error::ThresholdOutOfRange { .. }
+        ));
+        assert!(matches!(
+            bad(vec![1.0], vec![1.0, 2.0], 0.0),
+            Error::LengthMismatch { .. }
+        ));
+        assert!(matches!(
+            bad(vec![1.0], vec![f64::INFINITY], 0.0),
+            Error::NonFinite { .. }
+        ));
+        assert!(matches!(
+            bad(vec![1.0], vec![1.0], f64::NAN),
+            Error::NonFinite { .. }
+        ));
+        assert!(PlayModel::exponential(0.0, 1.0, 0.1, 1.0, 3).is_err());
+        assert!(PlayModel::exponential(f64::NAN, 1.0, 0.1, 1.0, 3).is_err());
+    }
+
+    #[test]
+    fn rejects_bad_input_and_state_without_change() {
+        let m = PlayModel::new(vec![1.0], vec![1.0], 0.0).unwrap();
+        let mut state = vec![0.25];
+        let mut y = vec![0.0; 3];
+        let e = m.simulate_into(&[0.0, f64::NAN, 1.0], &mut state, &mut y);
+        assert!(matches!(e, Err(Error::NonFinite { index: 1, .. })));
+        assert_eq!(state, vec![0.25]);
+        assert!(m
+            .simulate_into(&[0.0], &mut [0.0, 0.0], &mut [0.0])
+            .is_err());
+        assert!(m.step(&mut state, f64::INFINITY).is_err());
+        assert_eq!(state, vec![0.25]);
+        let e = m.simulate_into(&[1.0], &mut state, &mut [0.0, 0.0]);
+        assert!(matches!(e, Err(Error::LengthMismatch { .. })));
+    }
+}

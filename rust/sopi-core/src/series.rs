@@ -74,3 +74,54 @@ impl Hysteresis for Series {
         u
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::play::PlayModel;
+    use crate::stop::StopModel;
+    use crate::stream::Stream;
+    use crate::testing::random_input;
+
+    fn chain() -> Series {
+        let a = Model::Stop(StopModel::new(vec![1.0, 2.0], vec![0.5, 0.2], 0.3).unwrap());
+        let b = Model::Play(PlayModel::new(vec![0.5], vec![0.4], 1.1).unwrap());
+        let inner = Series::new(vec![a.clone(), b.clone()]).unwrap();
+        Series::new(vec![Model::Series(inner), a]).unwrap()
+    }
+
+    #[test]
+    fn flattens_and_lays_out_state() {
+        let s = chain();
+        assert_eq!(s.stages().len(), 3);
+        assert_eq!(s.state_len(), 3 + 1 + 3);
+        assert!(Series::new(vec![]).is_err());
+    }
+
+    #[test]
+    fn equals_stage_by_stage_evaluation() {
+        let s = chain();
+        let v = random_input(50, 3000, 5.0);
+        let mut u = v.clone();
+        for stage in s.stages() {
+            u = stage.simulate(&u).unwrap();
+        }
+        assert_eq!(s.simulate(&v).unwrap(), u);
+    }
+
+    #[test]
+    fn stream_matches_batch_and_rejects_nan_untouched() {
+        let s = chain();
+        let v = random_input(51, 1000, 5.0);
+        let batch = s.simulate(&v).unwrap();
+        let mut st = Stream::new(s.clone(), None).unwrap();
+        let stepped: Vec<f64> = v.iter().map(|&x| st.step(x).unwrap()).collect();
+        assert_eq!(stepped, batch);
+        let before = st.state().to_vec();
+        assert!(st.step(f64::NAN).is_err());
+        let mut y = vec![0.0; 2];
+        assert!(st.process(&[1.0, f64::INFINITY], &mut y).is_err());
+        assert_eq!(st.state(), &before[..]);
+        assert!(Stream::new(s, Some(vec![0.0; 2])).is_err());
+    }
+}

@@ -171,3 +171,137 @@ impl Hysteresis for StopModel {
         y
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::Error;
+    use crate::testing::{max_abs_diff, random_input, random_model};
+
+    /// The textbook recurrence (2.7): w_k = e_s(v_k - v_{k-1} + w_{k-1}).
+    fn recurrence(s: &[f64], v: &[f64]) -> Vec<Vec<f64>> {
+        let mut w = vec![0.0; s.len()];
+        let mut prev = 0.0;
+        v.iter()
+            .map(|&x| {
+                for (wj, &sj) in w.iter_mut().zip(s) {
+                    *wj = stop(x - prev + *wj, sj);
+                }
+                prev = x;
+                w.clone()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn e_s_clamps_to_both_sides() {
+        assert_eq!(stop(5.0, 2.0), 2.0);
+        assert_eq!(stop(-5.0, 2.0), -2.0);
+        assert_eq!(stop(1.5, 2.0), 1.5);
+    }
+
+    #[test]
+    fn matches_the_recurrence_2_7() {
+        let (s, _) = random_model(11, 7);
+        let m = StopModel::new(s.clone(), vec![1.0; 7], 0.0).unwrap();
+        let v = random_input(12, 3000, 6.0);
+        let mut state = m.zero_state();
+        let mut out = vec![0.0; v.len() * 7];
+        m.operators_into(&v, &mut state, &mut out).unwrap();
+        let reference = recurrence(&s, &v);
+        for (row, expected) in out.chunks(7).zip(&reference) {
+            assert!(max_abs_diff(row, expected) < 1e-12);
+        }
+        let w = m.outputs_of_state(&state).unwrap();
+        assert!(max_abs_diff(&w, reference.last().unwrap()) < 1e-12);
+        assert_eq!(state[7], *v.last().unwrap());
+    }
+
+    #[test]
+    fn complementary_to_play_2_17() {
+        let (s, _) = random_model(13, 5);
+        let v = random_input(14, 2000, 5.0);
+        let stop_m = StopModel::new(s.clone(), vec![1.0; 5], 0.0).unwrap();
+        let play_m = PlayModel::new(s, vec![1.0; 5], 0.0).unwrap();
+        let (mut a, mut b) = (vec![0.0; v.len() * 5], vec![0.0; v.len() * 5]);
+        stop_m
+            .operators_into(&v, &mut stop_m.zero_state(), &mut a)
+            .unwrap();
+        play_m
+            .operators_into(&v, &mut play_m.zero_state(), &mut b)
+            .unwrap();
+        for (k, (ra, rb)) in a.chunks(5).zip(b.chunks(5)).enumerate() {
+            for (e, f) in ra.iter().zip(rb) {
+                assert!((e + f - v[k]).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn no_drift_over_ten_million_samples() {
+        // A periodic input whose samples repeat bit for bit: once past the first period
+        // the exact operator is periodic too, so every later period must equal the second
+        // one exactly, and each output must stay within [-s, s].
+        let period = 1000;
+        let one: Vec<f64> = (0..period)
+            .map(|k| 10.0 * (std::f64::consts::TAU * k as f64 / period as f64).sin() + 0.1)
+            .collect();
+        let s = vec![0.3, 2.5, 7.0];
+        let m = StopModel::new(s.clone(), vec![1.0, 0.5, 0.25], 0.0).unwrap();
+        let mut state = m.zero_state();
+        let mut second = vec![0.0; period];
+        let mut y = vec![0.0; period];
+        m.simulate_into(&one, &mut state, &mut y).unwrap();
+        m.simulate_into(&one, &mut state, &mut second).unwrap();
+        for _ in 2..10_000 {
+            m.simulate_into(&one, &mut state, &mut y).unwrap();
+        }
+        assert_eq!(y, second);
+        let w = m.outputs_of_state(&state).unwrap();
+        for (wj, sj) in w.iter().zip(&s) {
+            assert!(wj.abs() <= *sj);
+        }
+    }
+
+    #[test]
+    fn initial_loading_is_concave_and_matches_a_ramp() {
+        let (s, g) = random_model(15, 6);
+        let m = StopModel::new(s, g, 0.1).unwrap();
+        let ramp: Vec<f64> = (0..=800).map(|k| k as f64 * 0.01).collect();
+        let y = m.simulate(&ramp).unwrap();
+        for (x, yk) in ramp.iter().zip(&y) {
+            assert!((m.initial_loading(*x) - yk).abs() < 1e-12);
+        }
+        for w in y.windows(3) {
+            assert!(w[2] - 2.0 * w[1] + w[0] <= 1e-12);
+        }
+    }
+
+    #[test]
+    fn as_play_keeps_the_map() {
+        let (s, g) = random_model(16, 5);
+        let m = StopModel::new(s, g, 0.2).unwrap();
+        let v = random_input(17, 2000, 8.0);
+        let d = max_abs_diff(&m.simulate(&v).unwrap(), &m.as_play().simulate(&v).unwrap());
+        assert!(d < 1e-12, "{d}");
+    }
+
+    #[test]
+    fn state_from_outputs_round_trips() {
+        let m = StopModel::new(vec![1.0, 2.0], vec![1.0, 1.0], 0.0).unwrap();
+        let state = m.state_from_outputs(&[0.5, -1.0], 3.0).unwrap();
+        assert_eq!(m.outputs_of_state(&state).unwrap(), vec![0.5, -1.0]);
+        // continuing from it follows (2.7): w = e_s(v - v_prev + w)
+        let mut st = state.clone();
+        let y = m.step(&mut st, 3.25).unwrap();
+        assert_eq!(y, stop(0.75, 1.0) + stop(-0.75, 2.0));
+        assert!(m.state_from_outputs(&[0.5], 3.0).is_err());
+    }
+
+    #[test]
+    fn rejects_zero_threshold() {
+        let e = StopModel::new(vec![0.0, 1.0], vec![1.0, 1.0], 0.0).unwrap_err();
+        assert!(matches!(e, Error::ThresholdOutOfRange { index: 0, .. }));
+        assert!(e.to_string().contains("> 0"));
+    }
+}

@@ -9,6 +9,9 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use sopi_core::{Hysteresis, Model, PlayModel, Series, StopModel, Stream};
 
+/// An output array and the final state.
+type WithState<'py, T> = (Bound<'py, T>, Bound<'py, PyArray1<f64>>);
+
 fn value_error(e: sopi_core::Error) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
@@ -149,7 +152,7 @@ impl PyModel {
         py: Python<'py>,
         v: PyReadonlyArray1<'py, f64>,
         state: Option<PyReadonlyArray1<'py, f64>>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    ) -> PyResult<WithState<'py, PyArray1<f64>>> {
         let v = slice(&v, "input")?;
         let mut state = self.start_state(state)?;
         let mut y = vec![0.0; v.len()];
@@ -165,7 +168,7 @@ impl PyModel {
         py: Python<'py>,
         v: PyReadonlyArray1<'py, f64>,
         state: Option<PyReadonlyArray1<'py, f64>>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+    ) -> PyResult<WithState<'py, PyArray2<f64>>> {
         let v = slice(&v, "input")?;
         let mut state = self.start_state(state)?;
         let n = self.parts()?.0.len();
@@ -246,7 +249,8 @@ impl PyStream {
         let v = slice(&v, "input")?;
         let mut y = vec![0.0; v.len()];
         let inner = &mut self.inner;
-        py.detach(|| inner.process(v, &mut y)).map_err(value_error)?;
+        py.detach(|| inner.process(v, &mut y))
+            .map_err(value_error)?;
         Ok(y.into_pyarray(py))
     }
 
