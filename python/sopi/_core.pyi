@@ -1,11 +1,15 @@
 # Stubs of the compiled core (rust/sopi-py); checked with `python -m mypy.stubtest sopi._core`.
+from typing import final
+
 import numpy as np
 import numpy.typing as npt
 
+__all__ = ["Model", "Stream", "__version__"]
 __version__: str
 
 _F64 = npt.NDArray[np.float64]
 
+@final
 class Model:
     @staticmethod
     def new_play(thresholds: _F64, weights: _F64, q: float) -> Model: ...
@@ -34,6 +38,7 @@ class Model:
     def as_play(self) -> Model: ...
     def stream(self, state: _F64 | None = None) -> Stream: ...
 
+@final
 class Stream:
     def step(self, x: float) -> float: ...
     def process(self, v: _F64) -> _F64: ...

@@ -236,9 +236,7 @@ class StopModel(_OperatorModel):
         self._set_core(core)
 
     @classmethod
-    def exponential(
-        cls, sigma: Any, alpha: Any, beta: Any, n: Any, q: Any = 0.0
-    ) -> StopModel:
+    def exponential(cls, sigma: Any, alpha: Any, beta: Any, n: Any, q: Any = 0.0) -> StopModel:
         """The paper's SOPI parametrisation (4.5): s_j = sigma j, g_j = alpha exp(-beta s_j),
         j = 1..n, plus an optional linear term q (Table 4.1: sigma 9.8722, alpha 0.1683,
         beta 0.0058, n 10)."""
