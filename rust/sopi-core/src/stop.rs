@@ -6,6 +6,8 @@
 //! complementary property (2.15-2.17) instead: w_k = v_k - z_k with z_k the output of the
 //! play operator of the same threshold. z_k is always either z_{k-1} or a fresh v_k -+ s,
 //! so nothing accumulates, and the result equals the recurrence in exact arithmetic.
+//! The difference x - z is clamped to [-s, s] once more, since rounding can put it one
+//! ulp outside the band that (2.14) guarantees.
 //!
 //! State layout: `[z_1, ..., z_n, v_prev]`, the companion play outputs and the previous
 //! input, so w_j = v_prev - z_j. All zero initially (w = 0, v_prev = 0, as in 2.7).
@@ -28,7 +30,7 @@ pub fn stop_sample(s: &[f64], g: &[f64], z: &mut [f64], x: f64) -> f64 {
     for ((zj, &sj), &gj) in z.iter_mut().zip(s).zip(g) {
         let next = play(x, sj, *zj);
         *zj = next;
-        acc += gj * (x - next);
+        acc += gj * stop(x - next, sj);
     }
     acc
 }
@@ -42,7 +44,7 @@ pub fn stop_operators_kernel(s: &[f64], z: &mut [f64], v: &[f64], out: &mut [f64
     for (&x, row) in v.iter().zip(out.chunks_exact_mut(n)) {
         for ((zj, &sj), o) in z.iter_mut().zip(s).zip(row) {
             *zj = play(x, sj, *zj);
-            *o = x - *zj;
+            *o = stop(x - *zj, sj);
         }
     }
 }
