@@ -15,6 +15,7 @@ recurrences run in a Rust core (`sopi._core`).
 from . import metrics
 from ._core import __version__
 from ._state import PlayState, SeriesState, StopState
+from .identify import Fit, LoadedFit, Relations, fit_compensator, fit_play, relations
 from .models import (
     Model,
     PlayModel,
@@ -27,6 +28,12 @@ from .models import (
 )
 
 __all__ = [
+    "Fit",
+    "LoadedFit",
+    "Relations",
+    "fit_compensator",
+    "fit_play",
+    "relations",
     "Model",
     "PlayModel",
     "PlayState",

@@ -143,6 +143,21 @@ class _OperatorModel(Model):
         flat = np.ascontiguousarray(a.ravel(), dtype=np.float64)
         return self._core.initial_loading(flat).reshape(a.shape)
 
+    def loading_shape(self) -> str:
+        """The shape of the initial loading curve (2.18-2.27): "convex", "concave",
+        "linear" or "neither". Its slope changes by p_j at r_j for a play model (2.26) and
+        by -g_j at s_j for a stop model (2.22): a POPI with a positive density is convex
+        (counterclockwise loops), a SOPI with a positive density concave (clockwise)."""
+        kinks = self._weights if isinstance(self, PlayModel) else -self._weights
+        kinks = kinks[self._thresholds > 0]
+        if np.all(kinks == 0):
+            return "linear"
+        if np.all(kinks >= 0):
+            return "convex"
+        if np.all(kinks <= 0):
+            return "concave"
+        return "neither"
+
     def _params(self) -> dict[str, Any]:
         return {
             "type": type(self).__name__,
@@ -375,11 +390,15 @@ def _from_params(d: dict[str, Any]) -> Model:
     raise ValueError(f"unknown model type {kind!r}")
 
 
-def load(path: str | os.PathLike[str]) -> Model:
-    """Read a model written by `Model.save`."""
+def load(path: str | os.PathLike[str]) -> Any:
+    """Read a model written by `Model.save` (or a fit written by `Fit.save`)."""
     with open(path, encoding="utf-8") as f:
         try:
             d = json.load(f)
         except json.JSONDecodeError as e:
             raise ValueError(f"{os.fspath(path)} is not valid JSON: {e}") from None
+    if isinstance(d, dict) and d.get("schema") == "sopi-fit":
+        from .identify import LoadedFit
+
+        return LoadedFit(d)
     return from_dict(d)
