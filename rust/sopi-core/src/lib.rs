@@ -15,6 +15,7 @@
 //! assert!(v.iter().zip(&y).all(|(a, b)| (a - b).abs() < 1e-9));
 //! ```
 
+pub mod bouc_wen;
 pub mod check;
 pub mod error;
 pub mod inverse;
@@ -26,6 +27,7 @@ pub mod stream;
 #[cfg(test)]
 mod testing;
 
+pub use bouc_wen::BoucWen;
 pub use error::{Error, Result};
 pub use model::{Hysteresis, Model};
 pub use play::{play, PlayModel};

@@ -1,6 +1,7 @@
 //! What every hysteresis model offers: a flat state, a per-sample step, and batch
 //! evaluation into a caller's buffer (no allocation per sample).
 
+use crate::bouc_wen::BoucWen;
 use crate::check;
 use crate::error::Result;
 use crate::play::PlayModel;
@@ -66,6 +67,7 @@ pub enum Model {
     Play(PlayModel),
     Stop(StopModel),
     Series(Series),
+    BoucWen(BoucWen),
 }
 
 impl Hysteresis for Model {
@@ -74,6 +76,7 @@ impl Hysteresis for Model {
             Model::Play(m) => m.state_len(),
             Model::Stop(m) => m.state_len(),
             Model::Series(m) => m.state_len(),
+            Model::BoucWen(m) => m.state_len(),
         }
     }
 
@@ -82,6 +85,7 @@ impl Hysteresis for Model {
             Model::Play(m) => m.check_state(state),
             Model::Stop(m) => m.check_state(state),
             Model::Series(m) => m.check_state(state),
+            Model::BoucWen(m) => m.check_state(state),
         }
     }
 
@@ -91,6 +95,7 @@ impl Hysteresis for Model {
             Model::Play(m) => m.advance(state, x),
             Model::Stop(m) => m.advance(state, x),
             Model::Series(m) => m.advance(state, x),
+            Model::BoucWen(m) => m.advance(state, x),
         }
     }
 
@@ -100,6 +105,7 @@ impl Hysteresis for Model {
             Model::Play(m) => m.run(state, v, y),
             Model::Stop(m) => m.run(state, v, y),
             Model::Series(m) => m.run(state, v, y),
+            Model::BoucWen(m) => m.run(state, v, y),
         }
     }
 }

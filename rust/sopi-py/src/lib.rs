@@ -7,7 +7,7 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use sopi_core::{Hysteresis, Model, PlayModel, Series, StopModel, Stream};
+use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream};
 
 /// An output array and the final state.
 type WithState<'py, T> = (Bound<'py, T>, Bound<'py, PyArray1<f64>>);
@@ -61,7 +61,7 @@ impl PyModel {
         match &self.inner {
             Model::Play(m) => Ok((m.thresholds(), m.weights(), m.q())),
             Model::Stop(m) => Ok((m.thresholds(), m.weights(), m.q())),
-            Model::Series(_) => Err(PyTypeError::new_err("a series has no thresholds")),
+            _ => Err(PyTypeError::new_err("this model has no thresholds")),
         }
     }
 }
@@ -111,12 +111,19 @@ impl PyModel {
         Ok(Self::wrap(Model::Stop(m)))
     }
 
+    #[staticmethod]
+    fn new_bouc_wen(d: f64, alpha: f64, beta: f64, gamma: f64) -> PyResult<Self> {
+        let m = BoucWen::new(d, alpha, beta, gamma).map_err(value_error)?;
+        Ok(Self::wrap(Model::BoucWen(m)))
+    }
+
     #[getter]
     fn kind(&self) -> &'static str {
         match self.inner {
             Model::Play(_) => "play",
             Model::Stop(_) => "stop",
             Model::Series(_) => "series",
+            Model::BoucWen(_) => "bouc-wen",
         }
     }
 
@@ -176,7 +183,7 @@ impl PyModel {
         py.detach(|| match &self.inner {
             Model::Play(m) => m.operators_into(v, &mut state, &mut out),
             Model::Stop(m) => m.operators_into(v, &mut state, &mut out),
-            Model::Series(_) => unreachable!("parts() rejected a series"),
+            _ => unreachable!("parts() accepts play and stop models only"),
         })
         .map_err(value_error)?;
         let out = Array2::from_shape_vec((v.len(), n), out)
@@ -195,7 +202,7 @@ impl PyModel {
         let y: Vec<f64> = match &self.inner {
             Model::Play(m) => x.iter().map(|&a| m.initial_loading(a)).collect(),
             Model::Stop(m) => x.iter().map(|&a| m.initial_loading(a)).collect(),
-            Model::Series(_) => return Err(PyTypeError::new_err("a series has no shape function")),
+            _ => return Err(PyTypeError::new_err("this model has no shape function")),
         };
         Ok(y.into_pyarray(py))
     }
