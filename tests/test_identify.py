@@ -178,8 +178,10 @@ def test_noisy_offset_data_with_the_true_thresholds(seed, noise):
 @given(seed=seeds, noise=st.floats(min_value=0.0, max_value=0.3), neg=st.booleans())
 def test_noisy_random_plants_with_automatic_thresholds(seed, noise, neg):
     """Any invertible plant (weights of either sign), random input, noise and offsets: the
-    fit is invertible and its error against the clean output stays at the noise level
-    plus a small model mismatch (the automatic thresholds are not the plant's)."""
+    fit is invertible, and the noise moves it by no more than the noise itself. The free
+    fit is a least-squares projection onto a closed convex set (slopes in a box, 3.3), so
+    it is non-expansive: ||fit(y + e) - fit(y)|| <= ||e||. The thresholds depend on v only,
+    so both fits share them."""
     rng = np.random.default_rng(seed)
     n_plant = int(rng.integers(1, 8))
     r = random_thresholds(rng, n_plant, r_max=20.0)
@@ -190,14 +192,25 @@ def test_noisy_random_plants_with_automatic_thresholds(seed, noise, neg):
     amp = rng.uniform(5.0, 25.0, size=2)
     u = amp[0] * np.sin(2 * np.pi * t) * np.linspace(1.0, 0.3, len(t))
     u = u + amp[1] * np.sin(2 * np.pi * rng.uniform(2.0, 5.0) * t)
-    clean = plant(u)
+    clean = SENSOR_OFFSET + plant(u)
     v = INPUT_OFFSET + u
-    y = SENSOR_OFFSET + clean + noise * rng.standard_normal(len(u))
-    fit = sopi.fit_play(v, y, n=N, offset=True)
+    e = noise * rng.standard_normal(len(u))
+    fit = sopi.fit_play(v, clean + e, n=N, offset=True)
+    ref = sopi.fit_play(v, clean, n=N, offset=True)
+    np.testing.assert_array_equal(fit.model.thresholds, ref.model.thresholds)
     assert_invertible(fit.model)
+    assert_invertible(ref.model)
     assert np.all(np.isfinite(fit.prediction))
-    err = fit.predict(v) - (SENSOR_OFFSET + clean)
-    assert rms(err) <= 0.5 * noise + 0.01 * np.ptp(clean), (rms(err), noise, np.ptp(clean))
+    # non-expansive (the slope floor 1e-6 * gain moves with the data: a tiny allowance)
+    slack = 1e-5 * float(np.ptp(clean))
+    assert rms(fit.prediction - ref.prediction) <= rms(e) * (1 + 1e-9) + slack
+    # each is optimal for its own data, so neither beats the other there
+    assert rms(fit.prediction - clean - e) <= rms(ref.prediction - clean - e) + slack
+    assert rms(ref.prediction - clean) <= rms(fit.prediction - clean) + slack
+    # hence against the clean output: the model mismatch plus at most the noise
+    mismatch = rms(ref.prediction - clean)
+    assert rms(fit.prediction - clean) <= mismatch + rms(e) + slack
+    assert mismatch <= 0.05 * float(np.ptp(clean))  # sanity: even odd plants fit roughly
 
 
 @pytest.mark.parametrize("noise", [0.05, 0.2, 0.5])
@@ -272,13 +285,9 @@ def test_start_up_transient_excluded_with_warmup(family):
     assert np.max(np.abs(late_spoiled)) > 5 * np.max(np.abs(late))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="library: the automatic thresholds span half of ptp(v - v[0]); an excitation "
-    "that rises from its start (a 0-100 V stage from 0 V) needs thresholds up to "
-    "max|v - v[0]|, and the free fit is then ~1 % off instead of ~0.06 %",
-)
 def test_free_fit_of_a_one_sided_excitation():
+    # An excitation that rises from its start (a 0-100 V stage from 0 V) needs automatic
+    # thresholds up to max|v - v[0]|, not half the span.
     plant = table_plant()
     t = times(4.0)
     v = 20.0 - 20.0 * np.cos(2 * np.pi * t)  # from 0 V up to 40 V and back, repeatedly

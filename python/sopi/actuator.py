@@ -41,13 +41,13 @@ class ActuatorOptions:
     about 1 um/V over 0-100 V, 12-16 % peak hysteresis error, resonance near 2.9 kHz,
     a few nm of sensor noise."""
 
-    d: float = 1.0
+    d: float = 1.06
     """Piezo coefficient, um/V: the small-signal slope without hysteresis."""
     alpha: float = 0.2
     """Bouc-Wen alpha: how strongly the hysteretic part h follows the voltage."""
-    beta: float = 0.02
+    beta: float = 0.04
     """Bouc-Wen beta, 1/V: width of the loops (h saturates near alpha d / (beta + gamma))."""
-    gamma: float = 0.01
+    gamma: float = 0.02
     """Bouc-Wen gamma, 1/V: asymmetry between loading and unloading (|gamma| <= beta)."""
     resonance: float = 2900.0
     """Mechanical resonance frequency, Hz (the datasheet's 2.9 kHz)."""

@@ -106,8 +106,8 @@ class Fit:
             "model": self.model.to_dict(),
             "input_offset": float(self.input_offset),
             "output_offset": float(self.output_offset),
-            "peak_percent_error": self.peak_percent_error,
-            "norm_percent_error": self.norm_percent_error,
+            "peak_percent_error": _json_number(self.peak_percent_error),
+            "norm_percent_error": _json_number(self.norm_percent_error),
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
@@ -124,21 +124,61 @@ class Fit:
         )
 
 
-class LoadedFit:
-    """A fit read back from JSON: the model and offsets, without the fitting data."""
+def _json_number(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
-    def __init__(self, d: dict[str, Any]) -> None:
+
+class LoadedFit:
+    """A fit read back from JSON (or assembled by hand): the model and its offsets,
+    without the fitting data. `kind` is "plant" (predict = output_offset +
+    model(v - input_offset)) or "compensator" (the same formula maps a desired output to
+    a command)."""
+
+    def __init__(
+        self,
+        model: PlayModel | StopModel,
+        input_offset: float = 0.0,
+        output_offset: float = 0.0,
+        kind: str = "plant",
+        peak_percent_error: float = float("nan"),
+        norm_percent_error: float = float("nan"),
+    ) -> None:
+        if kind not in ("plant", "compensator"):
+            raise ValueError(f"kind must be 'plant' or 'compensator', got {kind!r}")
+        self.model = model
+        self.input_offset = as_real(input_offset, "input_offset")
+        self.output_offset = as_real(output_offset, "output_offset")
+        self.kind = kind
+        self.peak_percent_error = float(peak_percent_error)
+        self.norm_percent_error = float(norm_percent_error)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> LoadedFit:
+        """Read `Fit.to_dict()` output."""
+        if d.get("schema") != FIT_SCHEMA:
+            raise ValueError(f"not a sopi fit: schema is {d.get('schema')!r}")
         if d.get("version") != SCHEMA_VERSION:
             raise ValueError(f"unsupported sopi fit version {d.get('version')!r}")
         try:
-            self.model = from_dict(d["model"])
-            self.input_offset = float(d["input_offset"])
-            self.output_offset = float(d["output_offset"])
-            self.kind = d.get("kind", "plant")
-            self.peak_percent_error = float(d["peak_percent_error"])
-            self.norm_percent_error = float(d["norm_percent_error"])
+            model = from_dict(d["model"])
+            if not isinstance(model, (PlayModel, StopModel)):
+                raise ValueError("a fit holds a PlayModel or a StopModel")
+            return cls(
+                model,
+                d["input_offset"],
+                d["output_offset"],
+                d.get("kind", "plant"),
+                d.get("peak_percent_error") or float("nan"),
+                d.get("norm_percent_error") or float("nan"),
+            )
         except KeyError as e:
             raise ValueError(f"fit file lacks the field {e.args[0]!r}") from None
+
+    def __repr__(self) -> str:
+        return (
+            f"LoadedFit({self.kind}: {type(self.model).__name__} n={self.model.n}, "
+            f"input_offset={self.input_offset:g}, output_offset={self.output_offset:g})"
+        )
 
     predict = Fit.predict
     compensate = Fit.compensate
@@ -170,10 +210,11 @@ def _bounded_lstsq(
 
 # -- fitting a plant ------------------------------------------------------------------------
 def _auto_thresholds(u: np.ndarray, n: int) -> np.ndarray:
-    # Spread over half the input's span: a play operator with a larger threshold, started
-    # at the offset, moves at most once and cannot be told apart from the linear term.
-    half_span = 0.5 * float(np.ptp(u))
-    return half_span * np.arange(1, n + 1) / (n + 1)
+    # A play operator started from the zero state at u = 0 moves only while
+    # |u - z| > r, so no threshold beyond max |u| can ever move; spread them below it.
+    # (For a sine about its start that is half the span, as in the paper's Table 3.3.)
+    reach = float(np.max(np.abs(u)))
+    return reach * np.arange(1, n + 1) / (n + 1)
 
 
 def fit_play(
@@ -262,7 +303,7 @@ def _fit_exponential(
     u: np.ndarray, y: np.ndarray, n: int, offset: bool, warmup: int
 ) -> tuple[PlayModel, float]:
     j = np.arange(1, n + 1)
-    span = 0.5 * float(np.ptp(u))
+    span = float(np.max(np.abs(u)))
     yw = y[warmup:]
 
     def design(sigma: float) -> np.ndarray:

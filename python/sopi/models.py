@@ -400,5 +400,5 @@ def load(path: str | os.PathLike[str]) -> Any:
     if isinstance(d, dict) and d.get("schema") == "sopi-fit":
         from .identify import LoadedFit
 
-        return LoadedFit(d)
+        return LoadedFit.from_dict(d)
     return from_dict(d)

@@ -1,0 +1,170 @@
+"""The `sopi` command line: the demo, the paper's tables, and the same pipeline on a
+user's own measurement files. Errors end the command with one line naming the problem
+and a non-zero exit status, never a traceback."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from . import io
+from .identify import LoadedFit, fit_play
+from .models import PlayModel, StopModel, load
+
+
+class CliError(Exception):
+    """A user-facing error: printed as one line, exit status 1."""
+
+
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _read(path: str, *columns: str) -> io.Measurement:
+    m = io.read(path)
+    m.require(*columns)
+    return m
+
+
+def _load_fit(path: str) -> LoadedFit:
+    obj = load(path)
+    if isinstance(obj, LoadedFit):
+        return obj
+    if isinstance(obj, (PlayModel, StopModel)):
+        # A bare model file: no offsets.
+        return LoadedFit(obj, kind="compensator" if isinstance(obj, StopModel) else "plant")
+    raise CliError(f"{path}: not a sopi model or fit file")
+
+
+def cmd_demo(args: argparse.Namespace) -> None:
+    from .demo import run_demo
+
+    kwargs = {"fs": 2_000.0, "duration": 2.0} if args.quick else {}
+    result = run_demo(args.out, seed=args.seed, progress=_say, **kwargs)
+    for title, table in result.tables.items():
+        print(f"\n{title}\n\n{table}")
+    print(f"\nReport and figures are in {result.out.resolve()} (open {result.report.name}).")
+
+
+def cmd_reproduce(args: argparse.Namespace) -> None:
+    from .reproduce import reproduce
+
+    print(reproduce(progress=_say))
+
+
+def cmd_fit(args: argparse.Namespace) -> None:
+    m = _read(args.data, "v", "y")
+    fit = fit_play(m.v, m.y, n=args.n, family=args.family, warmup=args.warmup)
+    fit.save(args.output)
+    print(f"{fit}\nwrote {args.output}")
+
+
+def cmd_compensate(args: argparse.Namespace) -> None:
+    fit = _load_fit(args.model)
+    if fit.kind != "plant":
+        raise CliError(f"{args.model}: holds a compensator already, not a plant")
+    comp = fit.model.compensator()
+    # The compensator maps desired output to command: it acts on deviations from the
+    # plant's output offset and adds the plant's input offset.
+    out = LoadedFit(comp, fit.output_offset, fit.input_offset, "compensator", 0.0, 0.0)
+    out.save(args.output)
+    print(
+        f"exact compensator: {comp.n} stop operators + linear term {comp.q:.6g}\n"
+        f"wrote {args.output}"
+    )
+
+
+def cmd_apply(args: argparse.Namespace) -> None:
+    fit = _load_fit(args.model)
+    column = args.column or ("y" if fit.kind == "compensator" else "v")
+    m = _read(args.data, column)
+    x = getattr(m, column)
+    out = fit.output_offset + fit.model(x - fit.input_offset)
+    result = (
+        io.Measurement(v=out, y=x, fs=m.fs, t=m.t)
+        if fit.kind == "compensator"
+        else io.Measurement(v=x, y=out, fs=m.fs, t=m.t)
+    )
+    io.write(args.output, result)
+    what = "command v for the desired y" if fit.kind == "compensator" else "predicted y"
+    print(f"{what}: {len(x)} samples, wrote {args.output}")
+
+
+def cmd_plot(args: argparse.Namespace) -> None:
+    from . import plot
+
+    m = _read(args.data, "v", "y")
+    prediction = None
+    if args.model:
+        fit = _load_fit(args.model)
+        prediction = fit.output_offset + fit.model(m.v - fit.input_offset)
+    t = m.time if (m.t is not None or m.fs) else None
+    plot.measurement(m.v, m.y, prediction, args.output, t)
+    print(f"wrote {args.output}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sopi",
+        description="Hysteresis modelling and compensation for piezo stages "
+        "(play/stop operator Prandtl-Ishlinskii models).",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    d = sub.add_parser("demo", help="the whole pipeline on the simulated stage, with figures")
+    d.add_argument("--out", default="sopi-demo", help="output folder (default: ./sopi-demo)")
+    d.add_argument("--seed", type=int, default=0, help="noise seed of the simulated stage")
+    d.add_argument("--quick", action="store_true", help="short records (2 s at 2 kHz)")
+    d.set_defaults(func=cmd_demo)
+
+    r = sub.add_parser("reproduce", help="the dissertation's simulation tables, beside sopi's")
+    r.set_defaults(func=cmd_reproduce)
+
+    f = sub.add_parser("fit", help="identify a POPI model from a measurement file")
+    f.add_argument("data", help="CSV (columns v, y, optional t), NPZ or MAT file")
+    f.add_argument("-o", "--output", required=True, help="model file to write (JSON)")
+    f.add_argument("-n", type=int, default=10, help="number of play operators (default 10)")
+    f.add_argument("--family", choices=["free", "exponential"], default="free")
+    f.add_argument("--warmup", type=int, default=0, help="start-up samples left out of the fit")
+    f.set_defaults(func=cmd_fit)
+
+    c = sub.add_parser("compensate", help="the exact compensator of a fitted model")
+    c.add_argument("model", help="a model file written by 'sopi fit'")
+    c.add_argument("-o", "--output", required=True, help="compensator file to write (JSON)")
+    c.set_defaults(func=cmd_compensate)
+
+    a = sub.add_parser("apply", help="run a model or compensator file on a measurement file")
+    a.add_argument("model", help="a file written by 'sopi fit' or 'sopi compensate'")
+    a.add_argument("data", help="input file; a compensator reads the desired output y")
+    a.add_argument("-o", "--output", required=True, help="CSV, NPZ or MAT file to write")
+    a.add_argument(
+        "--column",
+        choices=["v", "y"],
+        help="input column (default: y for a compensator, v for a plant)",
+    )
+    a.set_defaults(func=cmd_apply)
+
+    pl = sub.add_parser("plot", help="plot a measurement, with a model's prediction")
+    pl.add_argument("data")
+    pl.add_argument("model", nargs="?", help="optional model file")
+    pl.add_argument("-o", "--output", required=True, help="PNG file to write")
+    pl.set_defaults(func=cmd_plot)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (CliError, ValueError, TypeError, OSError) as e:
+        _say(f"sopi {args.command}: error: {e}")
+        return 1
+    except ImportError as e:
+        _say(f"sopi {args.command}: error: {e}")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
