@@ -12,9 +12,10 @@ recurrences run in a Rust core (`sopi._core`).
     True
 """
 
-from . import metrics
+from . import io, metrics
 from ._core import __version__
 from ._state import PlayState, SeriesState, StopState
+from .actuator import ActuatorOptions, ActuatorStream, SimulatedActuator, Stage
 from .identify import Fit, LoadedFit, Relations, fit_compensator, fit_play, relations
 from .models import (
     Model,
@@ -28,6 +29,11 @@ from .models import (
 )
 
 __all__ = [
+    "ActuatorOptions",
+    "ActuatorStream",
+    "SimulatedActuator",
+    "Stage",
+    "io",
     "Fit",
     "LoadedFit",
     "Relations",
