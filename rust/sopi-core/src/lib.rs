@@ -15,10 +15,13 @@
 //! assert!(v.iter().zip(&y).all(|(a, b)| (a - b).abs() < 1e-9));
 //! ```
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 pub mod bouc_wen;
 pub mod check;
 pub mod error;
 pub mod inverse;
+pub mod kernel;
 pub mod model;
 pub mod play;
 pub mod series;

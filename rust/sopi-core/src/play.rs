@@ -6,6 +6,7 @@
 
 use crate::check;
 use crate::error::Result;
+use crate::kernel;
 use crate::model::Hysteresis;
 use crate::stop::StopModel;
 
@@ -13,36 +14,6 @@ use crate::stop::StopModel;
 #[inline(always)]
 pub fn play(v: f64, r: f64, z: f64) -> f64 {
     z.min(v + r).max(v - r)
-}
-
-/// Advance every operator by one sample and return sum_j p_j z_j.
-///
-/// The kernel shared by the play and stop models; kept apart from the state
-/// bookkeeping so that a faster kernel can replace it.
-#[inline(always)]
-pub fn play_sample(r: &[f64], p: &[f64], z: &mut [f64], x: f64) -> f64 {
-    let mut acc = 0.0;
-    for ((zj, &rj), &pj) in z.iter_mut().zip(r).zip(p) {
-        let next = play(x, rj, *zj);
-        *zj = next;
-        acc += pj * next;
-    }
-    acc
-}
-
-/// Run the operators over `v`, writing each operator's output into row k of `out`
-/// (row-major, `v.len()` rows of `r.len()`).
-pub fn play_operators_kernel(r: &[f64], z: &mut [f64], v: &[f64], out: &mut [f64]) {
-    let n = r.len();
-    if n == 0 {
-        return;
-    }
-    for (&x, row) in v.iter().zip(out.chunks_exact_mut(n)) {
-        for ((zj, &rj), o) in z.iter_mut().zip(r).zip(row) {
-            *zj = play(x, rj, *zj);
-            *o = *zj;
-        }
-    }
 }
 
 /// The POPI model (2.4, 2.5) with thresholds r_j >= 0 (r = 0 acts as a linear term).
@@ -97,7 +68,7 @@ impl PlayModel {
         self.check_state(state)?;
         check::finite("input", v)?;
         check::length("operator output buffer", v.len() * self.n(), out.len())?;
-        play_operators_kernel(&self.r, state, v, out);
+        kernel::operators::<false>(&self.r, state, v, out);
         Ok(())
     }
 
@@ -154,7 +125,11 @@ impl Hysteresis for PlayModel {
 
     #[inline]
     fn advance(&self, state: &mut [f64], x: f64) -> f64 {
-        self.q * x + play_sample(&self.r, &self.p, state, x)
+        self.q * x + kernel::sample::<false>(&self.r, &self.p, state, x)
+    }
+
+    fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+        kernel::run::<false>(&self.r, &self.p, self.q, state, v, y);
     }
 }
 

@@ -1,10 +1,16 @@
 //! Series composition: `first` acts first, its output drives the next model, and so on.
-//! It runs sample-interleaved, so no intermediate signal is ever stored.
+//! Batches run in tiles of `TILE` samples: each stage processes the tile with its fast
+//! kernel, in place, before the next stage takes it. Memory stays constant (one tile,
+//! never a signal-length intermediate array), and the result is bit-identical to
+//! stepping every sample through all stages, which the per-sample `advance` does.
 //!
 //! State layout: the stages' states one after the other.
 
 use crate::error::{Error, Result};
 use crate::model::{Hysteresis, Model};
+
+/// Samples per tile of a batch run: small enough to stay in L1 cache.
+pub const TILE: usize = 256;
 
 /// Models in series; nested series are flattened (composition is associative).
 #[derive(Debug, Clone, PartialEq)]
@@ -72,6 +78,20 @@ impl Hysteresis for Series {
             u = stage.advance(&mut state[bounds[0]..bounds[1]], u);
         }
         u
+    }
+
+    fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+        // Two tiles, ping-pong: each stage reads one and writes the other.
+        let (mut a, mut b) = ([0.0; TILE], [0.0; TILE]);
+        for (vin, yout) in v.chunks(TILE).zip(y.chunks_mut(TILE)) {
+            let len = vin.len();
+            a[..len].copy_from_slice(vin);
+            for (stage, bounds) in self.stages.iter().zip(self.offsets.windows(2)) {
+                stage.run(&mut state[bounds[0]..bounds[1]], &a[..len], &mut b[..len]);
+                std::mem::swap(&mut a, &mut b);
+            }
+            yout.copy_from_slice(&a[..len]);
+        }
     }
 }
 

@@ -14,39 +14,14 @@
 
 use crate::check;
 use crate::error::Result;
+use crate::kernel;
 use crate::model::Hysteresis;
-use crate::play::{exponential_density, play, PlayModel};
+use crate::play::{exponential_density, PlayModel};
 
 /// e_s(v) = min(max(-s, v), s) (2.14; 2.8 drops the minus sign).
 #[inline(always)]
 pub fn stop(v: f64, s: f64) -> f64 {
     v.max(-s).min(s)
-}
-
-/// Advance every stop operator by one sample; returns sum_j g_j E_{s_j}.
-#[inline(always)]
-pub fn stop_sample(s: &[f64], g: &[f64], z: &mut [f64], x: f64) -> f64 {
-    let mut acc = 0.0;
-    for ((zj, &sj), &gj) in z.iter_mut().zip(s).zip(g) {
-        let next = play(x, sj, *zj);
-        *zj = next;
-        acc += gj * stop(x - next, sj);
-    }
-    acc
-}
-
-/// Each stop operator's output over `v`, row-major into `out`.
-pub fn stop_operators_kernel(s: &[f64], z: &mut [f64], v: &[f64], out: &mut [f64]) {
-    let n = s.len();
-    if n == 0 {
-        return;
-    }
-    for (&x, row) in v.iter().zip(out.chunks_exact_mut(n)) {
-        for ((zj, &sj), o) in z.iter_mut().zip(s).zip(row) {
-            *zj = play(x, sj, *zj);
-            *o = stop(x - *zj, sj);
-        }
-    }
 }
 
 /// The SOPI model (2.10, 2.11) with thresholds s_j > 0 and an optional linear term q.
@@ -101,7 +76,7 @@ impl StopModel {
         check::finite("input", v)?;
         check::length("operator output buffer", v.len() * self.n(), out.len())?;
         let n = self.n();
-        stop_operators_kernel(&self.s, &mut state[..n], v, out);
+        kernel::operators::<true>(&self.s, &mut state[..n], v, out);
         if let Some(&last) = v.last() {
             state[n] = last;
         }
@@ -168,9 +143,17 @@ impl Hysteresis for StopModel {
     #[inline]
     fn advance(&self, state: &mut [f64], x: f64) -> f64 {
         let n = self.n();
-        let y = self.q * x + stop_sample(&self.s, &self.g, &mut state[..n], x);
+        let y = self.q * x + kernel::sample::<true>(&self.s, &self.g, &mut state[..n], x);
         state[n] = x;
         y
+    }
+
+    fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+        let n = self.n();
+        kernel::run::<true>(&self.s, &self.g, self.q, &mut state[..n], v, y);
+        if let Some(&last) = v.last() {
+            state[n] = last;
+        }
     }
 }
 

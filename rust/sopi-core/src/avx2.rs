@@ -1,0 +1,144 @@
+//! AVX2 builds of the dense kernels (x86_64, chosen at run time by `kernel::run`).
+//!
+//! Same arithmetic and the same lane order as the portable kernels in `kernel.rs`, so
+//! the results are bit-identical: `_mm256_min_pd(a, b)` is `a < b ? a : b` and
+//! `_mm256_max_pd(a, b)` is `a > b ? a : b`, exactly `kernel::min`/`kernel::max`.
+
+use std::arch::x86_64::*;
+
+use crate::kernel::{combine, op, LANES};
+
+/// One block of four operators: advance z, return the weighted contribution.
+/// `neg` is -r, hoisted by the callers (used by stop operators only).
+#[inline(always)]
+unsafe fn quad<const STOP: bool>(
+    x: __m256d,
+    r: __m256d,
+    neg: __m256d,
+    w: __m256d,
+    z: &mut __m256d,
+) -> __m256d {
+    let old = *z;
+    let next = _mm256_max_pd(_mm256_sub_pd(x, r), _mm256_min_pd(_mm256_add_pd(x, r), old));
+    *z = next;
+    let out = if STOP {
+        _mm256_min_pd(_mm256_max_pd(_mm256_sub_pd(x, old), neg), r)
+    } else {
+        next
+    };
+    _mm256_mul_pd(w, out)
+}
+
+/// `kernel::combine` on registers: (a0 + a1) + (a2 + a3), then (t0 + t1) + (t2 + t3).
+#[inline(always)]
+unsafe fn reduce(acc: [__m256d; 4]) -> f64 {
+    let t = _mm256_add_pd(_mm256_add_pd(acc[0], acc[1]), _mm256_add_pd(acc[2], acc[3]));
+    let lo = _mm256_castpd256_pd128(t);
+    let hi = _mm256_extractf128_pd(t, 1);
+    let s_lo = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
+    let s_hi = _mm_add_sd(hi, _mm_unpackhi_pd(hi, hi));
+    _mm_cvtsd_f64(_mm_add_sd(s_lo, s_hi))
+}
+
+#[inline(always)]
+unsafe fn lanes(acc: [__m256d; 4]) -> [f64; LANES] {
+    let mut out = [0.0; LANES];
+    for (k, a) in acc.iter().enumerate() {
+        _mm256_storeu_pd(out.as_mut_ptr().add(4 * k), *a);
+    }
+    out
+}
+
+/// n <= 16: thresholds, weights and state live in four registers each.
+#[target_feature(enable = "avx2")]
+unsafe fn run_small<const STOP: bool>(
+    r: &[f64],
+    w: &[f64],
+    q: f64,
+    z: &mut [f64],
+    v: &[f64],
+    y: &mut [f64],
+) {
+    let n = r.len();
+    let (mut rr, mut ww, mut zz) = ([f64::MAX; LANES], [0.0; LANES], [0.0; LANES]);
+    rr[..n].copy_from_slice(r);
+    ww[..n].copy_from_slice(w);
+    zz[..n].copy_from_slice(z);
+    let load = |a: &[f64; LANES], k: usize| _mm256_loadu_pd(a.as_ptr().add(4 * k));
+    let rv = [load(&rr, 0), load(&rr, 1), load(&rr, 2), load(&rr, 3)];
+    let wv = [load(&ww, 0), load(&ww, 1), load(&ww, 2), load(&ww, 3)];
+    let mut zv = [load(&zz, 0), load(&zz, 1), load(&zz, 2), load(&zz, 3)];
+    let zero = _mm256_setzero_pd();
+    let nv = rv.map(|r| _mm256_sub_pd(zero, r));
+    // Registers past the last live operator hold inert padding and are skipped.
+    let live = n.div_ceil(4);
+    for (&x, out) in v.iter().zip(y.iter_mut()) {
+        let xv = _mm256_set1_pd(x);
+        let mut acc = [_mm256_setzero_pd(); 4];
+        for k in 0..live {
+            acc[k] = quad::<STOP>(xv, rv[k], nv[k], wv[k], &mut zv[k]);
+        }
+        *out = q * x + reduce(acc);
+    }
+    for (k, zk) in zv.iter().enumerate() {
+        _mm256_storeu_pd(zz.as_mut_ptr().add(4 * k), *zk);
+    }
+    z.copy_from_slice(&zz[..n]);
+}
+
+/// n > 16: state in memory, four accumulators to hide the addition latency.
+#[target_feature(enable = "avx2")]
+unsafe fn run_large<const STOP: bool>(
+    r: &[f64],
+    w: &[f64],
+    q: f64,
+    z: &mut [f64],
+    v: &[f64],
+    y: &mut [f64],
+) {
+    let n = r.len();
+    let full = n / LANES * LANES;
+    let (rp, wp, zp) = (r.as_ptr(), w.as_ptr(), z.as_mut_ptr());
+    for (&x, out) in v.iter().zip(y.iter_mut()) {
+        let xv = _mm256_set1_pd(x);
+        let mut acc = [_mm256_setzero_pd(); 4];
+        let mut c = 0;
+        while c < full {
+            for (k, a) in acc.iter_mut().enumerate() {
+                let j = c + 4 * k;
+                let mut zk = _mm256_loadu_pd(zp.add(j));
+                let rk = _mm256_loadu_pd(rp.add(j));
+                let nk = _mm256_sub_pd(_mm256_setzero_pd(), rk);
+                let contrib = quad::<STOP>(xv, rk, nk, _mm256_loadu_pd(wp.add(j)), &mut zk);
+                _mm256_storeu_pd(zp.add(j), zk);
+                *a = _mm256_add_pd(*a, contrib);
+            }
+            c += LANES;
+        }
+        let mut sums = lanes(acc);
+        for (l, j) in (full..n).enumerate() {
+            sums[l] += w[j] * op::<STOP>(x, r[j], &mut z[j]);
+        }
+        *out = q * x + combine(sums);
+    }
+}
+
+/// The AVX2 block kernel.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[target_feature(enable = "avx2")]
+pub unsafe fn run<const STOP: bool>(
+    r: &[f64],
+    w: &[f64],
+    q: f64,
+    z: &mut [f64],
+    v: &[f64],
+    y: &mut [f64],
+) {
+    if r.len() <= LANES {
+        run_small::<STOP>(r, w, q, z, v, y)
+    } else {
+        run_large::<STOP>(r, w, q, z, v, y)
+    }
+}
