@@ -584,3 +584,13 @@ def test_wrong_types():
         sopi.fit_play(["a", "b", "c"], y[:3])
     with pytest.raises(ValueError, match=r"(?i)\by\b.*1-D"):
         sopi.fit_play(v, np.stack([y, y]))
+
+
+def test_loaded_fit_keeps_zero_error_figures(tmp_path):
+    # 0.0 is a number, not a missing value: it must not come back as NaN
+    comp = table_plant().compensator()
+    sopi.LoadedFit(comp, 1.5, -2.0, "compensator", 0.0, 0.0).save(tmp_path / "c.json")
+    back = sopi.load(tmp_path / "c.json")
+    assert back.peak_percent_error == 0.0 and back.norm_percent_error == 0.0
+    assert (back.input_offset, back.output_offset, back.kind) == (1.5, -2.0, "compensator")
+    assert back.model == comp

@@ -112,12 +112,8 @@ def test_windows_line_endings(tmp_path):
     assert np.array_equal(m.y, [2.0, 4.0])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="library bug: a UTF-8 byte-order mark (Excel's 'CSV UTF-8') hides the first "
-    "column's name, so column v is silently dropped",
-)
 def test_a_byte_order_mark_does_not_hide_the_first_column(tmp_path):
+    # Excel's "CSV UTF-8" starts with a byte-order mark
     m = io.read(write_text(tmp_path / "excel.csv", "\ufeffv,y\n1,2\n3,4\n"))
     assert m.v is not None and np.array_equal(m.v, [1.0, 3.0])
 
@@ -231,15 +227,21 @@ def test_bad_cell_message_names_line_and_column(tmp_path):
     assert "line 4" in msg and "'y'" in msg and "x7" in msg
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="library bug: a row with more cells than the header is read silently "
-    "(e.g. decimal commas '1,5,2,25' become v=1, y=5)",
-)
 def test_a_row_longer_than_the_header_is_an_error(tmp_path):
+    # decimal commas: "1,5,2,25" must not be read as v = 1, y = 5
     path = write_text(tmp_path / "ragged.csv", "v,y\n1,2\n1,5,2,25\n")
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="line 3 has 4 cells"):
         io.read(path)
+
+
+def test_duplicate_columns_header_only_and_matrices_are_errors(tmp_path):
+    with pytest.raises(ValueError, match="twice"):
+        io.read(write_text(tmp_path / "dup.csv", "v,y,v\n1,2,3\n"))
+    with pytest.raises(ValueError, match="no data rows"):
+        io.read(write_text(tmp_path / "empty.csv", "v,y\n"))
+    np.savez(tmp_path / "m.npz", v=np.ones((3, 2)), y=np.ones(6))
+    with pytest.raises(ValueError, match="vector"):
+        io.read(tmp_path / "m.npz")
 
 
 def test_undecodable_csv(tmp_path):

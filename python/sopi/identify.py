@@ -128,6 +128,10 @@ def _json_number(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
+def _number_or_nan(x: Any) -> float:
+    return float("nan") if x is None else float(x)
+
+
 class LoadedFit:
     """A fit read back from JSON (or assembled by hand): the model and its offsets,
     without the fitting data. `kind` is "plant" (predict = output_offset +
@@ -168,8 +172,8 @@ class LoadedFit:
                 d["input_offset"],
                 d["output_offset"],
                 d.get("kind", "plant"),
-                d.get("peak_percent_error") or float("nan"),
-                d.get("norm_percent_error") or float("nan"),
+                _number_or_nan(d.get("peak_percent_error")),
+                _number_or_nan(d.get("norm_percent_error")),
             )
         except KeyError as e:
             raise ValueError(f"fit file lacks the field {e.args[0]!r}") from None

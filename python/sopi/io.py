@@ -84,9 +84,13 @@ class Measurement:
 
 def _vector(a: Any, name: str, path: str | os.PathLike[str]) -> np.ndarray:
     try:
-        return as_vector(np.asarray(a, dtype=float).ravel(), name)
+        x = np.asarray(a, dtype=float)
     except (TypeError, ValueError) as e:
         raise ValueError(f"{os.fspath(path)}: column {name!r} is not numeric ({e})") from None
+    # MATLAB stores vectors as 1 x N or N x 1; anything with two real axes is not a signal
+    if x.ndim > 1 and sorted(x.shape)[-2] > 1:
+        raise ValueError(f"{os.fspath(path)}: {name!r} must be a vector, got shape {x.shape}")
+    return as_vector(x.ravel(), name)
 
 
 def read(path: str | os.PathLike[str]) -> Measurement:
@@ -129,7 +133,8 @@ def _from_arrays(data: dict[str, Any], path: Path) -> Measurement:
 def _read_csv(path: Path) -> Measurement:
     fs = None
     try:
-        with open(path, newline="", encoding="utf-8") as f:
+        # utf-8-sig: a byte-order mark (Excel's "CSV UTF-8") must not hide column v
+        with open(path, newline="", encoding="utf-8-sig") as f:
             lines = [line for line in f if line.strip()]
     except (OSError, UnicodeDecodeError) as e:
         raise ValueError(f"{path}: cannot read ({e})") from None
@@ -151,6 +156,18 @@ def _read_csv(path: Path) -> Measurement:
     names = [h.split("[")[0].split("(")[0].strip() for h in header]
     if "v" not in names and "y" not in names:
         raise ValueError(f"{path}: the header must name a column 'v' or 'y' (found {rows[0]})")
+    for name in ("v", "y", "t"):
+        if names.count(name) > 1:
+            raise ValueError(f"{path}: the header names column {name!r} twice")
+    if len(rows) < 2:
+        raise ValueError(f"{path}: the file has a header but no data rows")
+    for k, row in enumerate(rows[1:], start=2):
+        if len(row) > len(header):
+            # e.g. decimal commas: "1,5,2,25" would otherwise be read as v = 1, y = 5
+            raise ValueError(
+                f"{path}: line {k} has {len(row)} cells but the header names {len(header)} "
+                "columns (decimal commas? use '.' for decimals)"
+            )
     data = {}
     for name in ("v", "y", "t"):
         if name in names:
