@@ -40,26 +40,31 @@ class PlayState(_State):
     """State of a play model: `z`, each play operator's output after the last sample
     (2.1). The zero state, before any sample, has z = 0."""
 
-    __slots__ = ("_z",)
+    __slots__ = ("_z", "_memory")
 
     def __init__(self, z: Any) -> None:
         object.__setattr__(self, "_z", frozen(as_vector(z, "z").copy()))
+        object.__setattr__(self, "_memory", None)
 
     @property
     def z(self) -> np.ndarray:
         return self._z
 
     def _flat(self) -> np.ndarray:
-        return self._z
+        return self._z if self._memory is None else np.concatenate([self._z, self._memory])
 
     @classmethod
-    def _from_flat(cls, flat: np.ndarray) -> PlayState:
+    def _from_flat(cls, flat: np.ndarray, n: int | None = None) -> PlayState:
+        # Models with many operators append their memory stack after z (see
+        # rust/sopi-core/src/stack.rs); it makes continued runs bit-identical.
+        n = len(flat) if n is None else n
         obj = cls.__new__(cls)
-        object.__setattr__(obj, "_z", frozen(flat))
+        object.__setattr__(obj, "_z", frozen(flat[:n].copy()))
+        object.__setattr__(obj, "_memory", frozen(flat[n:].copy()) if len(flat) > n else None)
         return obj
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (PlayState, (np.array(self._z),))
+        return (PlayState._from_flat, (self._flat().copy(), len(self._z)))
 
     def __repr__(self) -> str:
         return f"PlayState(z={self._z.tolist()!r})"
@@ -73,13 +78,14 @@ class StopState(_State):
     evaluates the stop operator as E_s = v - F_s, which does not drift over long streams.
     """
 
-    __slots__ = ("_z", "_v_prev")
+    __slots__ = ("_z", "_v_prev", "_memory")
 
     def __init__(self, w: Any, v_prev: Any = 0.0) -> None:
         w = as_vector(w, "w")
         v_prev = as_real(v_prev, "v_prev")
         object.__setattr__(self, "_z", frozen(v_prev - w))
         object.__setattr__(self, "_v_prev", v_prev)
+        object.__setattr__(self, "_memory", None)
 
     @property
     def w(self) -> np.ndarray:
@@ -90,17 +96,21 @@ class StopState(_State):
         return self._v_prev
 
     def _flat(self) -> np.ndarray:
-        return np.append(self._z, self._v_prev)
+        parts = [self._z, [self._v_prev]] + ([] if self._memory is None else [self._memory])
+        return np.concatenate(parts)
 
     @classmethod
-    def _from_flat(cls, flat: np.ndarray) -> StopState:
+    def _from_flat(cls, flat: np.ndarray, n: int | None = None) -> StopState:
+        n = len(flat) - 1 if n is None else n
         obj = cls.__new__(cls)
-        object.__setattr__(obj, "_z", frozen(flat[:-1]))
-        object.__setattr__(obj, "_v_prev", float(flat[-1]))
+        object.__setattr__(obj, "_z", frozen(flat[:n].copy()))
+        object.__setattr__(obj, "_v_prev", float(flat[n]))
+        memory = frozen(flat[n + 1 :].copy()) if len(flat) > n + 1 else None
+        object.__setattr__(obj, "_memory", memory)
         return obj
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (StopState._from_flat, (self._flat(),))
+        return (StopState._from_flat, (self._flat().copy(), len(self._z)))
 
     def __repr__(self) -> str:
         return f"StopState(w={self.w.tolist()!r}, v_prev={self._v_prev!r})"

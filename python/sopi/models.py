@@ -65,6 +65,10 @@ class Model:
                 f"state must be a {self._state_type.__name__} for a {type(self).__name__}, "
                 f"got {type(state).__name__}"
             )
+        return self._encode(state)
+
+    def _encode(self, state: Any) -> np.ndarray:
+        """The core's flat state."""
         return state._flat()
 
     def _state_from_flat(self, flat: np.ndarray) -> State:
@@ -127,6 +131,16 @@ class _OperatorModel(Model):
     def n(self) -> int:
         """The number of operators."""
         return len(self._thresholds)
+
+    def _encode(self, state: Any) -> np.ndarray:
+        # A state without the memory stack that models with many operators keep (one
+        # built by hand) gets an empty stack, rebuilt from z on first use.
+        flat = state._flat()
+        if state._memory is None and len(state._z) == self.n:
+            missing = self._core.state_len - len(flat)
+            if missing > 0:
+                flat = np.concatenate([flat, np.zeros(missing)])
+        return flat
 
     def operators(self, v: Any, state: State | None = None) -> np.ndarray:
         """Each operator's output, shape (len(v), n), from `state` (default: zero)."""
@@ -210,7 +224,7 @@ class PlayModel(_OperatorModel):
         return cls._wrap(core)
 
     def _state_from_flat(self, flat: np.ndarray) -> PlayState:
-        return PlayState._from_flat(flat)
+        return PlayState._from_flat(flat, self.n)
 
     def inverse(self) -> PlayModel:
         """The exact inverse (Krejci-Kuhnen, 4.10-4.14), itself a play model with
@@ -265,7 +279,7 @@ class StopModel(_OperatorModel):
         return cls._wrap(core)
 
     def _state_from_flat(self, flat: np.ndarray) -> StopState:
-        return StopState._from_flat(flat)
+        return StopState._from_flat(flat, self.n)
 
     def as_play(self) -> PlayModel:
         """The same input-output map as a play model, through E_s = v - F_s (2.17)."""
@@ -296,6 +310,15 @@ class Series(Model):
     def models(self) -> tuple[PlayModel | StopModel, ...]:
         """The models of the series, first-acting first (nested series flattened)."""
         return self._models
+
+    def _encode(self, state: Any) -> np.ndarray:
+        if len(state.states) != len(self._models):
+            raise ValueError(
+                f"length mismatch: the series has {len(self._models)} models but the state "
+                f"holds {len(state.states)} states"
+            )
+        parts = [m._flat_state(s) for m, s in zip(self._models, state.states, strict=True)]
+        return np.concatenate(parts) if parts else np.zeros(0)
 
     def _state_from_flat(self, flat: np.ndarray) -> SeriesState:
         states = []

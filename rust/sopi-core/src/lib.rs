@@ -25,6 +25,7 @@ pub mod kernel;
 pub mod model;
 pub mod play;
 pub mod series;
+pub mod stack;
 pub mod stop;
 pub mod stream;
 #[cfg(test)]

@@ -22,6 +22,10 @@ pub trait Hysteresis {
     /// One sample, without validation: the caller has checked the state and `x`.
     fn advance(&self, state: &mut [f64], x: f64) -> f64;
 
+    /// Bring the state's documented part (the operator outputs) up to date after `run`
+    /// or `advance`: kernels that keep a lazy representation write it out here.
+    fn sync_state(&self, _state: &mut [f64]) {}
+
     /// The state before the first sample.
     fn zero_state(&self) -> Vec<f64> {
         vec![0.0; self.state_len()]
@@ -41,6 +45,7 @@ pub trait Hysteresis {
         check::length("output buffer", v.len(), y.len())?;
         check::finite("input", v)?;
         self.run(state, v, y);
+        self.sync_state(state);
         Ok(())
     }
 
@@ -96,6 +101,15 @@ impl Hysteresis for Model {
             Model::Stop(m) => m.advance(state, x),
             Model::Series(m) => m.advance(state, x),
             Model::BoucWen(m) => m.advance(state, x),
+        }
+    }
+
+    fn sync_state(&self, state: &mut [f64]) {
+        match self {
+            Model::Play(m) => m.sync_state(state),
+            Model::Stop(m) => m.sync_state(state),
+            Model::Series(m) => m.sync_state(state),
+            Model::BoucWen(m) => m.sync_state(state),
         }
     }
 

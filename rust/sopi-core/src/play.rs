@@ -8,6 +8,7 @@ use crate::check;
 use crate::error::Result;
 use crate::kernel;
 use crate::model::Hysteresis;
+use crate::stack::{self, Stack};
 use crate::stop::StopModel;
 
 /// f_r(v, z) = max(v - r, min(v + r, z)) (2.2): one step of the play operator.
@@ -22,6 +23,8 @@ pub struct PlayModel {
     r: Vec<f64>,
     p: Vec<f64>,
     q: f64,
+    // Many operators: the memory-stack kernel, whose stack follows z in the state.
+    stack: Option<Stack>,
 }
 
 impl PlayModel {
@@ -32,11 +35,7 @@ impl PlayModel {
         check::length("weights", thresholds.len(), weights.len())?;
         check::finite("weights", &weights)?;
         check::finite_scalar("q", q)?;
-        Ok(Self {
-            r: thresholds,
-            p: weights,
-            q,
-        })
+        Ok(Self::from_parts_unchecked(thresholds, weights, q))
     }
 
     /// The paper's parametrisation: r_j = sigma j, p_j = alpha exp(-beta r_j), j = 1..n
@@ -68,7 +67,12 @@ impl PlayModel {
         self.check_state(state)?;
         check::finite("input", v)?;
         check::length("operator output buffer", v.len() * self.n(), out.len())?;
-        kernel::operators::<false>(&self.r, state, v, out);
+        self.sync_state(state);
+        let (z, mem) = state.split_at_mut(self.n());
+        kernel::operators::<false>(&self.r, z, v, out);
+        if self.stack.is_some() {
+            Stack::invalidate(mem);
+        }
         Ok(())
     }
 
@@ -109,27 +113,72 @@ impl PlayModel {
     }
 
     pub(crate) fn from_parts_unchecked(r: Vec<f64>, p: Vec<f64>, q: f64) -> Self {
-        Self { r, p, q }
+        let stack = (r.len() >= stack::MIN_OPERATORS).then(|| Stack::new(&r, &p, q));
+        Self { r, p, q, stack }
+    }
+
+    /// Whether this model runs the memory-stack kernel (cost per sample independent of
+    /// n); its state then carries the stack after the n play outputs.
+    pub fn uses_stack(&self) -> bool {
+        self.stack.is_some()
     }
 }
 
 impl Hysteresis for PlayModel {
     fn state_len(&self) -> usize {
         self.n()
+            + self
+                .stack
+                .as_ref()
+                .map_or(0, |_| stack::memory_len(self.n()))
     }
 
     fn check_state(&self, state: &[f64]) -> Result<()> {
-        check::length("play state", self.n(), state.len())?;
-        check::finite("play state", state)
+        check::length("play state", self.state_len(), state.len())?;
+        check::finite("play state", state)?;
+        match &self.stack {
+            Some(s) if !s.memory_ok(&state[self.n()..]) => Err(corrupted_stack()),
+            _ => Ok(()),
+        }
     }
 
     #[inline]
     fn advance(&self, state: &mut [f64], x: f64) -> f64 {
-        self.q * x + kernel::sample::<false>(&self.r, &self.p, state, x)
+        match &self.stack {
+            Some(s) => {
+                let (z, mem) = state.split_at_mut(self.n());
+                s.step(z, mem, x)
+            }
+            None => self.q * x + kernel::sample::<false>(&self.r, &self.p, state, x),
+        }
     }
 
     fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
-        kernel::run::<false>(&self.r, &self.p, self.q, state, v, y);
+        match &self.stack {
+            Some(s) => {
+                let (z, mem) = state.split_at_mut(self.n());
+                for (&x, out) in v.iter().zip(y.iter_mut()) {
+                    *out = s.step(z, mem, x);
+                }
+            }
+            None => kernel::run::<false>(&self.r, &self.p, self.q, state, v, y),
+        }
+    }
+
+    fn sync_state(&self, state: &mut [f64]) {
+        if let Some(s) = &self.stack {
+            let (z, mem) = state.split_at_mut(self.n());
+            s.materialise(z, mem);
+        }
+    }
+}
+
+pub(crate) fn corrupted_stack() -> crate::error::Error {
+    crate::error::Error::InvalidParameter {
+        what: "state",
+        reason: "the memory stack after the operator outputs is corrupted (pass a state \
+                 returned by sopi, or the operator outputs alone)"
+            .into(),
     }
 }
 

@@ -80,6 +80,12 @@ impl Hysteresis for Series {
         u
     }
 
+    fn sync_state(&self, state: &mut [f64]) {
+        for (stage, bounds) in self.stages.iter().zip(self.offsets.windows(2)) {
+            stage.sync_state(&mut state[bounds[0]..bounds[1]]);
+        }
+    }
+
     fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
         // Two tiles, ping-pong: each stage reads one and writes the other.
         let (mut a, mut b) = ([0.0; TILE], [0.0; TILE]);

@@ -16,7 +16,9 @@ use crate::check;
 use crate::error::Result;
 use crate::kernel;
 use crate::model::Hysteresis;
+use crate::play::corrupted_stack;
 use crate::play::{exponential_density, PlayModel};
+use crate::stack::{self, Stack};
 
 /// e_s(v) = min(max(-s, v), s) (2.14; 2.8 drops the minus sign).
 #[inline(always)]
@@ -30,6 +32,9 @@ pub struct StopModel {
     s: Vec<f64>,
     g: Vec<f64>,
     q: f64,
+    // Many operators: the memory-stack kernel on the play form of the same map (2.17),
+    // q v + sum g E_s = (q + sum g) v - sum g F_s; its stack follows v_prev in the state.
+    stack: Option<Stack>,
 }
 
 impl StopModel {
@@ -40,11 +45,7 @@ impl StopModel {
         check::length("weights", thresholds.len(), weights.len())?;
         check::finite("weights", &weights)?;
         check::finite_scalar("q", q)?;
-        Ok(Self {
-            s: thresholds,
-            g: weights,
-            q,
-        })
+        Ok(Self::from_parts_unchecked(thresholds, weights, q))
     }
 
     /// s_j = sigma j, g_j = alpha exp(-beta s_j), j = 1..n (4.5).
@@ -76,9 +77,13 @@ impl StopModel {
         check::finite("input", v)?;
         check::length("operator output buffer", v.len() * self.n(), out.len())?;
         let n = self.n();
+        self.sync_state(state);
         kernel::operators::<true>(&self.s, &mut state[..n], v, out);
         if let Some(&last) = v.last() {
             state[n] = last;
+        }
+        if self.stack.is_some() {
+            Stack::invalidate(&mut state[n + 1..]);
         }
         Ok(())
     }
@@ -115,6 +120,7 @@ impl StopModel {
         check::finite_scalar("stop state v_prev", v_prev)?;
         let mut state: Vec<f64> = w.iter().map(|wj| v_prev - wj).collect();
         state.push(v_prev);
+        state.resize(self.state_len(), 0.0); // no stack yet: rebuilt on the first step
         Ok(state)
     }
 
@@ -126,33 +132,72 @@ impl StopModel {
     }
 
     pub(crate) fn from_parts_unchecked(s: Vec<f64>, g: Vec<f64>, q: f64) -> Self {
-        Self { s, g, q }
+        let stack = (s.len() >= stack::MIN_OPERATORS).then(|| {
+            let neg: Vec<f64> = g.iter().map(|g| -g).collect();
+            Stack::new(&s, &neg, q + g.iter().sum::<f64>())
+        });
+        Self { s, g, q, stack }
+    }
+
+    /// Whether this model runs the memory-stack kernel; its state then carries the
+    /// stack after v_prev.
+    pub fn uses_stack(&self) -> bool {
+        self.stack.is_some()
     }
 }
 
 impl Hysteresis for StopModel {
     fn state_len(&self) -> usize {
-        self.n() + 1
+        self.n()
+            + 1
+            + self
+                .stack
+                .as_ref()
+                .map_or(0, |_| stack::memory_len(self.n()))
     }
 
     fn check_state(&self, state: &[f64]) -> Result<()> {
-        check::length("stop state", self.n() + 1, state.len())?;
-        check::finite("stop state", state)
+        check::length("stop state", self.state_len(), state.len())?;
+        check::finite("stop state", state)?;
+        match &self.stack {
+            Some(s) if !s.memory_ok(&state[self.n() + 1..]) => Err(corrupted_stack()),
+            _ => Ok(()),
+        }
     }
 
     #[inline]
     fn advance(&self, state: &mut [f64], x: f64) -> f64 {
         let n = self.n();
-        let y = self.q * x + kernel::sample::<true>(&self.s, &self.g, &mut state[..n], x);
-        state[n] = x;
+        let (z, rest) = state.split_at_mut(n);
+        let y = match &self.stack {
+            Some(s) => s.step(z, &mut rest[1..], x),
+            None => self.q * x + kernel::sample::<true>(&self.s, &self.g, z, x),
+        };
+        rest[0] = x;
         y
     }
 
     fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
         let n = self.n();
-        kernel::run::<true>(&self.s, &self.g, self.q, &mut state[..n], v, y);
+        let (z, rest) = state.split_at_mut(n);
+        match &self.stack {
+            Some(s) => {
+                for (&x, out) in v.iter().zip(y.iter_mut()) {
+                    *out = s.step(z, &mut rest[1..], x);
+                }
+            }
+            None => kernel::run::<true>(&self.s, &self.g, self.q, z, v, y),
+        }
         if let Some(&last) = v.last() {
-            state[n] = last;
+            rest[0] = last;
+        }
+    }
+
+    fn sync_state(&self, state: &mut [f64]) {
+        if let Some(s) = &self.stack {
+            let n = self.n();
+            let (z, rest) = state.split_at_mut(n);
+            s.materialise(z, &rest[1..]);
         }
     }
 }

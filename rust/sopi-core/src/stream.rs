@@ -31,7 +31,8 @@ impl<M: Hysteresis> Stream<M> {
     }
 
     /// The current state (its layout is the model's).
-    pub fn state(&self) -> &[f64] {
+    pub fn state(&mut self) -> &[f64] {
+        self.model.sync_state(&mut self.state);
         &self.state
     }
 

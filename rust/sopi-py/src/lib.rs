@@ -261,7 +261,7 @@ impl PyStream {
         Ok(y.into_pyarray(py))
     }
 
-    fn get_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+    fn get_state<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_slice(py, self.inner.state())
     }
 

@@ -1,0 +1,339 @@
+//! The memory-stack kernel: a cost per sample that does not grow with the number of
+//! operators.
+//!
+//! With sorted thresholds the play outputs z_j form a profile over j that is
+//! 1-Lipschitz in r (|z_{j+1} - z_j| <= r_{j+1} - r_j; the zero state has it and every
+//! step keeps it). On a rising input x the operators in contact (x - r_j > z_j) are then
+//! a prefix j < m, which becomes z_j = x - r_j; on a falling input, z_j = x + r_j. So the
+//! profile is a stack of segments, each "x - r" or "x + r" for one past input x (the
+//! dominant extrema, wiping-out property) or a constant, the most recent on top over the
+//! smallest thresholds. A step pops the segments the input has wiped out, finds the new
+//! boundary by bisection inside the next one, and pushes one segment: amortised O(1) pops
+//! plus O(log n). Each segment stores the weighted sum of everything below it, computed
+//! once when it was pushed, and its own sum follows from prefix sums of w and w r, so the
+//! output costs O(1) as well. Nothing is ever subtracted from a running total, so
+//! rounding does not accumulate, and the z values are the same numbers as the dense
+//! kernel's (both take x - r_j or x + r_j or keep z_j); only the order of the final sum
+//! differs, by rounding.
+//!
+//! Memory layout (after the n play outputs in a model's state):
+//! `[x_last, depth, (start, c, kind, below) x (n + 1)]`, entry 0 at the bottom. A depth
+//! of 0 means "no stack": the next step runs densely and rebuilds it from z, which is how
+//! the zero state and user-given states start.
+
+use crate::kernel;
+
+/// From this many operators on, models use the stack kernel.
+pub const MIN_OPERATORS: usize = 96;
+
+const DOWN: f64 = 0.0; // z_j = c - r_j: left by a rising input c
+const UP: f64 = 1.0; // z_j = c + r_j: left by a falling input c
+const CONST: f64 = 2.0; // z_j = c
+
+const HEAD: usize = 2;
+const ENTRY: usize = 4;
+
+/// Length of the stack memory for n operators.
+pub fn memory_len(n: usize) -> usize {
+    HEAD + ENTRY * (n + 1)
+}
+
+/// Operators with their prefix sums; the play model y = q x + sum w_j F_{r_j}.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stack {
+    r: Vec<f64>,
+    w: Vec<f64>,
+    q: f64,
+    pw: Vec<f64>,
+    pwr: Vec<f64>,
+}
+
+impl Stack {
+    pub fn new(r: &[f64], w: &[f64], q: f64) -> Self {
+        let (mut pw, mut pwr) = (vec![0.0; r.len() + 1], vec![0.0; r.len() + 1]);
+        for j in 0..r.len() {
+            pw[j + 1] = pw[j] + w[j];
+            pwr[j + 1] = pwr[j] + w[j] * r[j];
+        }
+        Self {
+            r: r.to_vec(),
+            w: w.to_vec(),
+            q,
+            pw,
+            pwr,
+        }
+    }
+
+    fn n(&self) -> usize {
+        self.r.len()
+    }
+
+    /// The memory is consistent: depth in range, segments non-empty and ordered.
+    pub fn memory_ok(&self, mem: &[f64]) -> bool {
+        let n = self.n();
+        if mem.len() != memory_len(n) {
+            return false;
+        }
+        let depth = mem[1];
+        if !(depth >= 0.0 && depth <= (n + 1) as f64 && depth.fract() == 0.0) {
+            return false;
+        }
+        let mut end = n as f64;
+        for i in 0..depth as usize {
+            let e = &mem[HEAD + ENTRY * i..HEAD + ENTRY * (i + 1)];
+            let ok_kind = e[2] == DOWN || e[2] == UP || e[2] == CONST;
+            if !(ok_kind && e[0].fract() == 0.0 && e[0] >= 0.0 && e[0] < end) {
+                return false;
+            }
+            end = e[0];
+        }
+        depth == 0.0 || end == 0.0
+    }
+
+    #[inline(always)]
+    fn value(&self, j: usize, c: f64, kind: f64) -> f64 {
+        if kind == DOWN {
+            c - self.r[j]
+        } else if kind == UP {
+            c + self.r[j]
+        } else {
+            c
+        }
+    }
+
+    /// sum_{a <= j < b} w_j z_j for a segment.
+    #[inline(always)]
+    fn sum(&self, a: usize, b: usize, c: f64, kind: f64) -> f64 {
+        let p = self.pw[b] - self.pw[a];
+        if kind == DOWN {
+            c * p - (self.pwr[b] - self.pwr[a])
+        } else if kind == UP {
+            c * p + (self.pwr[b] - self.pwr[a])
+        } else {
+            c * p
+        }
+    }
+
+    #[inline(always)]
+    fn entry(mem: &[f64], i: usize) -> (usize, f64, f64, f64) {
+        let e = &mem[HEAD + ENTRY * i..HEAD + ENTRY * (i + 1)];
+        (e[0] as usize, e[1], e[2], e[3])
+    }
+
+    #[inline(always)]
+    fn set_entry(mem: &mut [f64], i: usize, start: usize, c: f64, kind: f64, below: f64) {
+        let e = &mut mem[HEAD + ENTRY * i..HEAD + ENTRY * (i + 1)];
+        e[0] = start as f64;
+        e[1] = c;
+        e[2] = kind;
+        e[3] = below;
+    }
+
+    #[inline(always)]
+    fn end(&self, mem: &[f64], i: usize) -> usize {
+        if i == 0 {
+            self.n()
+        } else {
+            mem[HEAD + ENTRY * (i - 1)] as usize
+        }
+    }
+
+    /// Weighted sum of the whole profile: the top segment's own sum plus what is below.
+    #[inline(always)]
+    fn total(&self, mem: &[f64], depth: usize) -> f64 {
+        if depth == 0 {
+            return 0.0;
+        }
+        let (a, c, kind, below) = Self::entry(mem, depth - 1);
+        below + self.sum(a, self.end(mem, depth - 1), c, kind)
+    }
+
+    /// Rebuild the stack from a materialised z (after a dense step to x): runs of equal
+    /// values become constant segments. False when z is not a 1-Lipschitz profile (a
+    /// state given by hand), for which only the dense kernel is right.
+    fn rebuild(&self, z: &[f64], mem: &mut [f64], x: f64) -> bool {
+        let n = self.n();
+        for j in 1..n {
+            let gap = self.r[j] - self.r[j - 1];
+            // a margin of rounding: the profile is built from rounded x -+ r values
+            if (z[j] - z[j - 1]).abs() > gap + 1e-12 * (gap + z[j].abs() + z[j - 1].abs()) {
+                mem[1] = 0.0;
+                return false;
+            }
+        }
+        let (mut depth, mut end, mut below) = (0, n, 0.0);
+        while end > 0 {
+            let c = z[end - 1];
+            let mut start = end - 1;
+            while start > 0 && z[start - 1] == c {
+                start -= 1;
+            }
+            Self::set_entry(mem, depth, start, c, CONST, below);
+            below += self.sum(start, end, c, CONST);
+            depth += 1;
+            end = start;
+        }
+        mem[0] = x;
+        mem[1] = depth as f64;
+        true
+    }
+
+    /// One sample: y = q x + sum_j w_j F_{r_j}; `z` is only read or written when the
+    /// stack is rebuilt (depth 0); otherwise the stack in `mem` is the state.
+    pub fn step(&self, z: &mut [f64], mem: &mut [f64], x: f64) -> f64 {
+        let mut depth = mem[1] as usize;
+        if depth == 0 {
+            let y = self.q * x + kernel::sample::<false>(&self.r, &self.w, z, x);
+            self.rebuild(z, mem, x);
+            return y;
+        }
+        let last = mem[0];
+        if x != last {
+            let rising = x > last;
+            let mut m = self.n();
+            while depth > 0 {
+                let i = depth - 1;
+                let (a, c, kind, _) = Self::entry(mem, i);
+                let b = self.end(mem, i);
+                let k = if rising {
+                    if kind == DOWN {
+                        if x > c {
+                            b
+                        } else {
+                            a
+                        }
+                    } else {
+                        a + partition(b - a, |t| x - self.r[a + t] > self.value(a + t, c, kind))
+                    }
+                } else if kind == UP {
+                    if x < c {
+                        b
+                    } else {
+                        a
+                    }
+                } else {
+                    a + partition(b - a, |t| x + self.r[a + t] < self.value(a + t, c, kind))
+                };
+                if k == b {
+                    depth -= 1; // wiped out
+                    continue;
+                }
+                if k > a {
+                    let below = mem[HEAD + ENTRY * i + 3];
+                    Self::set_entry(mem, i, k, c, kind, below);
+                }
+                m = k;
+                break;
+            }
+            if m > 0 {
+                let below = self.total(mem, depth);
+                let kind = if rising { DOWN } else { UP };
+                Self::set_entry(mem, depth, 0, x, kind, below);
+                depth += 1;
+            }
+            mem[0] = x;
+            mem[1] = depth as f64;
+        }
+        self.q * x + self.total(mem, depth)
+    }
+
+    /// Write the profile held by the stack into z (no-op without a stack).
+    pub fn materialise(&self, z: &mut [f64], mem: &[f64]) {
+        let depth = mem[1] as usize;
+        for i in 0..depth {
+            let (a, c, kind, _) = Self::entry(mem, i);
+            for (j, zj) in z.iter_mut().enumerate().take(self.end(mem, i)).skip(a) {
+                *zj = self.value(j, c, kind);
+            }
+        }
+    }
+
+    /// Forget the stack (after z was changed by another kernel).
+    pub fn invalidate(mem: &mut [f64]) {
+        mem[1] = 0.0;
+    }
+}
+
+/// First t in 0..len where `pred` is false, for a predicate true on a prefix.
+#[inline(always)]
+fn partition(len: usize, pred: impl Fn(usize) -> bool) -> usize {
+    let (mut lo, mut hi) = (0, len);
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if pred(mid) {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::{random_input, random_model, Lcg};
+
+    fn dense(r: &[f64], w: &[f64], q: f64, z: &mut [f64], v: &[f64]) -> Vec<f64> {
+        v.iter()
+            .map(|&x| q * x + kernel::sample::<false>(r, w, z, x))
+            .collect()
+    }
+
+    fn lazy(s: &Stack, z: &mut [f64], mem: &mut [f64], v: &[f64]) -> Vec<f64> {
+        let y = v.iter().map(|&x| s.step(z, mem, x)).collect();
+        s.materialise(z, mem);
+        y
+    }
+
+    #[test]
+    fn equals_the_dense_kernel() {
+        for (seed, n) in [(1, 1), (2, 2), (3, 7), (4, 50), (5, 300), (6, 3000)] {
+            let (r, mut w) = random_model(seed, n);
+            let mut rng = Lcg::new(seed);
+            for wj in w.iter_mut() {
+                if rng.uniform() < 0.3 {
+                    *wj = -*wj * 0.2;
+                }
+            }
+            let scale = 1.0 + w.iter().map(|x| x.abs()).sum::<f64>() * 40.0;
+            let s = Stack::new(&r, &w, 0.4);
+            let v = random_input(seed + 10, 20_000, 0.6 * r[n - 1] + 1.0);
+            let (mut zd, mut zl) = (vec![0.0; n], vec![0.0; n]);
+            let mut mem = vec![0.0; memory_len(n)];
+            let yd = dense(&r, &w, 0.4, &mut zd, &v);
+            let yl = lazy(&s, &mut zl, &mut mem, &v);
+            for (a, b) in yd.iter().zip(&yl) {
+                assert!((a - b).abs() <= 1e-12 * scale, "n = {n}: {a} vs {b}");
+            }
+            assert_eq!(zd, zl, "n = {n}: the play outputs must be the same numbers");
+            assert!(s.memory_ok(&mem));
+        }
+    }
+
+    #[test]
+    fn chunked_runs_are_bit_identical() {
+        let (r, w) = random_model(9, 200);
+        let s = Stack::new(&r, &w, 0.1);
+        let v = random_input(19, 5000, 120.0);
+        let (mut z, mut mem) = (vec![0.0; 200], vec![0.0; memory_len(200)]);
+        let whole = lazy(&s, &mut z, &mut mem, &v);
+        let (mut z2, mut mem2) = (vec![0.0; 200], vec![0.0; memory_len(200)]);
+        let mut parts = lazy(&s, &mut z2, &mut mem2, &v[..1234]);
+        parts.extend(lazy(&s, &mut z2, &mut mem2, &v[1234..]));
+        assert_eq!(whole, parts);
+        assert_eq!(z, z2);
+    }
+
+    #[test]
+    fn non_lipschitz_states_are_refused() {
+        let s = Stack::new(&[1.0, 1.5], &[1.0, 1.0], 0.0);
+        let mut mem = vec![0.0; memory_len(2)];
+        assert!(!s.rebuild(&[5.0, -5.0], &mut mem, 0.0));
+        assert!(s.rebuild(&[0.25, 0.5], &mut mem, 0.0));
+        assert!(s.memory_ok(&mem));
+        let mut bad = mem.clone();
+        bad[1] = 7.0;
+        assert!(!s.memory_ok(&bad));
+    }
+}
