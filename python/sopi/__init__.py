@@ -18,6 +18,7 @@ from ._state import PlayState, SeriesState, StopState
 from .actuator import ActuatorOptions, ActuatorStream, SimulatedActuator, Stage
 from .identify import Fit, LoadedFit, Relations, fit_compensator, fit_play, relations
 from .models import (
+    Bank,
     Model,
     PlayModel,
     Series,
@@ -31,6 +32,7 @@ from .models import (
 __all__ = [
     "ActuatorOptions",
     "ActuatorStream",
+    "Bank",
     "SimulatedActuator",
     "Stage",
     "io",

@@ -30,6 +30,22 @@ def as_vector(x: Any, name: str) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
+def as_signals(x: Any, name: str) -> np.ndarray:
+    """`x` as a 1-D signal or a 2-D block of signals (channels x samples, channels first),
+    C-contiguous float64 (no copy when it already is)."""
+    if isinstance(x, np.ndarray) and x.ndim == 2:
+        if x.dtype.kind not in _REAL_KINDS:
+            raise TypeError(f"{name} must hold real numbers, got dtype {x.dtype}")
+        return np.ascontiguousarray(x, dtype=np.float64)
+    try:
+        a = np.asarray(x)
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"{name} must be an array of real numbers: {e}") from None
+    if a.ndim == 2:
+        return as_signals(a, name)
+    return as_vector(a, name)
+
+
 def as_real(x: Any, name: str) -> float:
     """`x` as a float; TypeError for anything that is not a real number."""
     if isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in _REAL_KINDS:

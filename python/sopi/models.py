@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._arrays import as_count, as_real, as_vector, frozen
+from ._arrays import as_count, as_real, as_signals, as_vector, frozen
 from ._state import PlayState, SeriesState, StopState
 
 SCHEMA = "sopi-model"
@@ -40,17 +40,39 @@ class Model:
     # -- evaluation -------------------------------------------------------------------
     def __call__(self, v: Any) -> np.ndarray:
         """The output for the input samples `v` from the zero state (every operator
-        output 0 and the previous input 0 before the first sample, as in 2.1 and 2.7)."""
-        y, _ = self._core.simulate(as_vector(v, "v"))
+        output 0 and the previous input 0 before the first sample, as in 2.1 and 2.7).
+
+        A 2-D `v` is a block of channels (channels x samples, channels first, e.g. the
+        axes of a multi-axis stage): each channel runs from its own zero state, the
+        channels in parallel threads without the GIL."""
+        a = as_signals(v, "v")
+        if a.ndim == 2:
+            return self._core.simulate_channels(a)[0]
+        y, _ = self._core.simulate(a)
         return y
 
-    def simulate(self, v: Any, state: State | None = None) -> tuple[np.ndarray, State]:
+    def simulate(self, v: Any, state: Any = None) -> tuple[np.ndarray, Any]:
         """(y, final state) for the input `v` from `state` (default: the zero state).
 
         `simulate(v[:k])` followed by `simulate(v[k:], state)` gives exactly `m(v)`.
+        For a 2-D `v` (channels x samples) `state` is one state per channel (or None)
+        and a tuple of final states comes back.
         """
-        y, flat = self._core.simulate(as_vector(v, "v"), self._flat_state(state))
+        a = as_signals(v, "v")
+        if a.ndim == 2:
+            return self._simulate_channels(a, state)
+        y, flat = self._core.simulate(a, self._flat_state(state))
         return y, self._state_from_flat(flat)
+
+    def _simulate_channels(self, a: np.ndarray, states: Any) -> tuple[np.ndarray, tuple]:
+        flat = None
+        if states is not None:
+            states = tuple(states)
+            if len(states) != a.shape[0]:
+                raise ValueError(f"length mismatch: {a.shape[0]} channels but {len(states)} states")
+            flat = np.stack([self._flat_state(s) for s in states]) if states else None
+        y, out = self._core.simulate_channels(a, flat)
+        return y, tuple(self._state_from_flat(row.copy()) for row in out)
 
     def stream(self, state: State | None = None) -> Stream:
         """A per-sample stream starting from `state` (default: the zero state)."""
@@ -337,6 +359,54 @@ class Series(Model):
 
     def __repr__(self) -> str:
         return f"series({', '.join(repr(m) for m in self._models)})"
+
+
+class Bank:
+    """Models, one per channel: `bank(v)` runs `models[c]` on row c of `v` (channels x
+    samples, channels first), in parallel threads without the GIL. For the same model on
+    every channel, call the model itself with a 2-D input."""
+
+    __slots__ = ("_models", "_core")
+
+    def __init__(self, models: Any) -> None:
+        models = tuple(models)
+        if not models:
+            raise ValueError("a bank needs at least one model")
+        for m in models:
+            if not isinstance(m, Model):
+                raise TypeError(f"a bank takes sopi models, got {type(m).__name__}")
+        self._models = models
+        self._core = _core.Bank([m._core for m in models])
+
+    @property
+    def models(self) -> tuple[Model, ...]:
+        return self._models
+
+    def __len__(self) -> int:
+        return len(self._models)
+
+    def __call__(self, v: Any) -> np.ndarray:
+        """Outputs (channels x samples) from the zero states."""
+        return self.simulate(v)[0]
+
+    def simulate(self, v: Any, states: Any = None) -> tuple[np.ndarray, tuple]:
+        """(outputs, final states) from `states` (one per model; default: zero)."""
+        a = as_signals(v, "v")
+        if a.ndim != 2 or a.shape[0] != len(self._models):
+            raise ValueError(
+                f"v must be {len(self._models)} x samples (one row per model), got shape {a.shape}"
+            )
+        if states is None:
+            flat = self._core.zero_states()
+        else:
+            states = tuple(states)
+            if len(states) != len(self._models):
+                raise ValueError(
+                    f"length mismatch: {len(self._models)} models but {len(states)} states"
+                )
+            flat = [m._flat_state(s) for m, s in zip(self._models, states, strict=True)]
+        y, out = self._core.simulate(a, flat)
+        return y, tuple(m._state_from_flat(f) for m, f in zip(self._models, out, strict=True))
 
 
 def _wrap_core(core: _core.Model) -> PlayModel | StopModel:

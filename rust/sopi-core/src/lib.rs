@@ -18,6 +18,7 @@
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 pub mod bouc_wen;
+pub mod channels;
 pub mod check;
 pub mod error;
 pub mod inverse;

@@ -4,13 +4,21 @@
 //! into `ValueError`. Every formula lives in sopi-core; the public API is in `python/sopi`.
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream};
 
 /// An output array and the final state.
 type WithState<'py, T> = (Bound<'py, T>, Bound<'py, PyArray1<f64>>);
+
+/// Outputs and final states of many channels, both channels first.
+type WithState2<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
+/// A bank's outputs and final states.
+type WithStates<'py> = (Bound<'py, PyArray2<f64>>, Vec<Bound<'py, PyArray1<f64>>>);
 
 fn value_error(e: sopi_core::Error) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -168,6 +176,45 @@ impl PyModel {
         Ok((y.into_pyarray(py), state.into_pyarray(py)))
     }
 
+    /// Every channel of `v` (channels x samples, C-contiguous) from its own state
+    /// (channels x state_len; `None`: zero states), in parallel threads without the GIL.
+    #[pyo3(signature = (v, states=None))]
+    fn simulate_channels<'py>(
+        &self,
+        py: Python<'py>,
+        v: PyReadonlyArray2<'py, f64>,
+        states: Option<PyReadonlyArray2<'py, f64>>,
+    ) -> PyResult<WithState2<'py>> {
+        let (channels, samples) = (v.shape()[0], v.shape()[1]);
+        let v = v
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("input must be a C-contiguous array"))?;
+        let len = self.inner.state_len();
+        let mut st = match states {
+            Some(s) => s
+                .as_slice()
+                .map_err(|_| PyValueError::new_err("states must be a C-contiguous array"))?
+                .to_vec(),
+            None => self.inner.zero_state().repeat(channels),
+        };
+        let mut y = vec![0.0; v.len()];
+        py.detach(|| {
+            sopi_core::channels::simulate_channels(
+                &self.inner,
+                v,
+                (channels, samples),
+                &mut st,
+                &mut y,
+            )
+        })
+        .map_err(value_error)?;
+        let y = Array2::from_shape_vec((channels, samples), y)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let st = Array2::from_shape_vec((channels, len), st)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok((y.into_pyarray(py), st.into_pyarray(py)))
+    }
+
     /// (operator outputs of shape (len(v), n), final state).
     #[pyo3(signature = (v, state=None))]
     fn operators<'py>(
@@ -236,6 +283,55 @@ impl PyModel {
     }
 }
 
+/// Models, one per channel, run in parallel threads without the GIL.
+#[pyclass(frozen, module = "sopi._core", name = "Bank")]
+struct PyBank {
+    models: Vec<Model>,
+}
+
+#[pymethods]
+impl PyBank {
+    #[new]
+    fn new(models: Vec<Bound<'_, PyModel>>) -> Self {
+        Self {
+            models: models.iter().map(|m| m.get().inner.clone()).collect(),
+        }
+    }
+
+    fn zero_states<'py>(&self, py: Python<'py>) -> Vec<Bound<'py, PyArray1<f64>>> {
+        self.models
+            .iter()
+            .map(|m| m.zero_state().into_pyarray(py))
+            .collect()
+    }
+
+    /// (y of shape channels x samples, final states) for `v` (channels x samples).
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        v: PyReadonlyArray2<'py, f64>,
+        states: Vec<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<WithStates<'py>> {
+        let (channels, samples) = (v.shape()[0], v.shape()[1]);
+        let v = v
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("input must be a C-contiguous array"))?;
+        let mut st = states
+            .iter()
+            .map(|s| slice(s, "state").map(<[f64]>::to_vec))
+            .collect::<PyResult<Vec<_>>>()?;
+        let mut y = vec![0.0; v.len()];
+        py.detach(|| sopi_core::channels::simulate_bank(&self.models, v, samples, &mut st, &mut y))
+            .map_err(value_error)?;
+        let y = Array2::from_shape_vec((channels, samples), y)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok((
+            y.into_pyarray(py),
+            st.into_iter().map(|s| s.into_pyarray(py)).collect(),
+        ))
+    }
+}
+
 /// A model with its state, for per-sample loops.
 #[pyclass(module = "sopi._core", name = "Stream")]
 struct PyStream {
@@ -276,6 +372,7 @@ impl PyStream {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
+    m.add_class::<PyBank>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
