@@ -56,12 +56,15 @@ def test_non_finite_samples_rejected(kind, bad, where):
 @pytest.mark.parametrize("kind", MODEL_KINDS)
 @pytest.mark.parametrize("shape", [(3, 4), (1, 5), (5, 1), (2, 2, 2)])
 def test_non_1d_input_rejected(kind, shape):
+    # 2-D input to a model is a block of channels (tests/test_channels.py); a stream,
+    # operators and 3-D input take signals only
     m = all_models()[kind]
     v = np.ones(shape)
-    with pytest.raises(ValueError, match=DIMENSION):
-        m(v)
-    with pytest.raises(ValueError, match=DIMENSION):
-        m.simulate(v)
+    if len(shape) == 3:
+        with pytest.raises(ValueError, match=DIMENSION):
+            m(v)
+        with pytest.raises(ValueError, match=DIMENSION):
+            m.simulate(v)
     with pytest.raises(ValueError, match=DIMENSION):
         m.stream().process(v)
     if kind != "series":
