@@ -1,17 +1,31 @@
 //! Criterion benchmarks of the core kernels: `cargo bench -p sopi-core`.
-//! Throughput is reported in input samples per second.
+//!
+//! Every group reports input samples per second; `popi_operator_samples` reports
+//! operator-samples per second (samples x n), the figure that shows the memory-stack
+//! kernel's cost not growing with n.
 
+use criterion::measurement::WallTime;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use sopi_core::{Hysteresis, Model, PlayModel, Series, StopModel, Stream};
 use std::hint::black_box;
+use std::time::Duration;
 
 const SAMPLES: usize = 100_000;
+const SIZES: [usize; 4] = [10, 100, 1000, 10_000];
 
-fn input() -> Vec<f64> {
-    (0..SAMPLES)
+/// The complex harmonic of Chapter 3 at 10 kHz, with a little sensor noise.
+fn input(len: usize) -> Vec<f64> {
+    let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+    (0..len)
         .map(|k| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            let noise = (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
             let t = k as f64 * 1e-4;
-            5.0 * (std::f64::consts::PI * t).sin() + 35.0 * (std::f64::consts::TAU * t).sin()
+            5.0 * (std::f64::consts::PI * t).sin()
+                + 35.0 * (std::f64::consts::TAU * t).sin()
+                + 0.1 * noise
         })
         .collect()
 }
@@ -20,31 +34,63 @@ fn plant(n: usize) -> PlayModel {
     PlayModel::exponential(40.0 / n as f64, 0.97 / n as f64, 0.034, 0.65, n).unwrap()
 }
 
-fn models(c: &mut Criterion) {
-    let v = input();
+fn configure<'a>(c: &'a mut Criterion, name: &str) -> criterion::BenchmarkGroup<'a, WallTime> {
+    let mut group = c.benchmark_group(name);
+    group
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1));
+    group
+}
+
+fn run_model(b: &mut criterion::Bencher<'_>, m: &Model, v: &[f64]) {
     let mut y = vec![0.0; v.len()];
-    let mut group = c.benchmark_group("model");
-    group.throughput(Throughput::Elements(SAMPLES as u64));
-    for n in [10, 100, 1000] {
-        let popi = plant(n);
-        let sopi = popi.compensator().unwrap();
-        let chain =
-            Series::new(vec![Model::Stop(sopi.clone()), Model::Play(popi.clone())]).unwrap();
-        let cases: [(&str, Model); 3] = [
-            ("popi", Model::Play(popi)),
-            ("sopi", Model::Stop(sopi)),
-            ("series", Model::Series(chain)),
-        ];
-        for (name, m) in cases {
-            group.bench_with_input(BenchmarkId::new(name, n), &m, |b, m| {
-                b.iter(|| {
-                    let mut state = m.zero_state();
-                    m.simulate_into(black_box(&v), &mut state, &mut y).unwrap();
-                })
+    b.iter(|| {
+        let mut state = m.zero_state();
+        m.simulate_into(black_box(v), &mut state, &mut y).unwrap();
+    })
+}
+
+fn models(c: &mut Criterion) {
+    let v = input(SAMPLES);
+    for (name, per_operator) in [("popi", false), ("popi_operator_samples", true)] {
+        let mut group = configure(c, name);
+        for n in SIZES {
+            let elements = if per_operator { SAMPLES * n } else { SAMPLES };
+            group.throughput(Throughput::Elements(elements as u64));
+            let m = Model::Play(plant(n));
+            group.bench_with_input(BenchmarkId::from_parameter(n), &m, |b, m| {
+                run_model(b, m, &v)
             });
         }
-        let m = plant(n);
-        group.bench_with_input(BenchmarkId::new("stream_step", n), &m, |b, m| {
+        group.finish();
+    }
+    let mut group = configure(c, "sopi");
+    group.throughput(Throughput::Elements(SAMPLES as u64));
+    for n in SIZES {
+        let m = Model::Stop(plant(n).compensator().unwrap());
+        group.bench_with_input(BenchmarkId::from_parameter(n), &m, |b, m| {
+            run_model(b, m, &v)
+        });
+    }
+    group.finish();
+    let mut group = configure(c, "series_compensator_plant");
+    group.throughput(Throughput::Elements(SAMPLES as u64));
+    for n in SIZES {
+        let p = plant(n);
+        let chain =
+            Series::new(vec![Model::Stop(p.compensator().unwrap()), Model::Play(p)]).unwrap();
+        let m = Model::Series(chain);
+        group.bench_with_input(BenchmarkId::from_parameter(n), &m, |b, m| {
+            run_model(b, m, &v)
+        });
+    }
+    group.finish();
+    let mut group = configure(c, "stream_step");
+    group.throughput(Throughput::Elements(SAMPLES as u64));
+    for n in SIZES {
+        let m = Model::Play(plant(n));
+        group.bench_with_input(BenchmarkId::from_parameter(n), &m, |b, m| {
             b.iter(|| {
                 let mut s = Stream::new(m.clone(), None).unwrap();
                 for &x in &v {
@@ -52,18 +98,42 @@ fn models(c: &mut Criterion) {
                 }
             })
         });
-        let stop = StopModel::new(m.thresholds().to_vec(), m.weights().to_vec(), 0.0).unwrap();
-        let mut out = vec![0.0; v.len() * n];
-        group.bench_with_input(BenchmarkId::new("operators", n), &stop, |b, m| {
-            b.iter(|| {
-                let mut state = m.zero_state();
-                m.operators_into(black_box(&v), &mut state, &mut out)
-                    .unwrap();
-            })
-        });
     }
     group.finish();
 }
 
-criterion_group!(benches, models);
+fn operator_matrices(c: &mut Criterion) {
+    for (name, stop) in [("play_operators", false), ("stop_operators", true)] {
+        let mut group = configure(c, name);
+        for n in SIZES {
+            // keep the output matrix near 10^6 entries
+            let len = (1_000_000 / n).max(1_000);
+            let v = input(len);
+            group.throughput(Throughput::Elements(len as u64));
+            let p = plant(n);
+            let mut out = vec![0.0; len * n];
+            if stop {
+                let m = StopModel::new(p.thresholds().to_vec(), p.weights().to_vec(), 0.0).unwrap();
+                group.bench_with_input(BenchmarkId::from_parameter(n), &m, |b, m| {
+                    b.iter(|| {
+                        let mut state = m.zero_state();
+                        m.operators_into(black_box(&v), &mut state, &mut out)
+                            .unwrap();
+                    })
+                });
+            } else {
+                group.bench_with_input(BenchmarkId::from_parameter(n), &p, |b, m| {
+                    b.iter(|| {
+                        let mut state = m.zero_state();
+                        m.operators_into(black_box(&v), &mut state, &mut out)
+                            .unwrap();
+                    })
+                });
+            }
+        }
+        group.finish();
+    }
+}
+
+criterion_group!(benches, models, operator_matrices);
 criterion_main!(benches);

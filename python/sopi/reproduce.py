@@ -23,22 +23,28 @@ def _objective(comp: StopModel, plant: PlayModel, v: np.ndarray) -> float:
     return float(np.sum((series(comp, plant)(v) - v) ** 2))
 
 
-def table_3_3() -> str:
-    m = paper.popi()
+def _printed_table(m: PlayModel | StopModel, printed: tuple, symbols: tuple[str, str]) -> str:
+    """A model's thresholds and densities beside the printed columns."""
+    t, w = symbols
     rows = [
         [
             str(j + 1),
             f"{m.thresholds[j]:.4f}",
-            f"{paper.TABLE_3_3_R[j]:.4f}",
+            f"{printed[0][j]:.4f}",
             f"{m.weights[j]:.4f}",
-            f"{paper.TABLE_3_3_P[j]:.4f}",
+            f"{printed[1][j]:.4f}",
         ]
         for j in range(m.n)
     ]
+    return _table(["j", f"{t} sopi", f"{t} paper", f"{w} sopi", f"{w} paper"], rows)
+
+
+def table_3_3() -> str:
+    m = paper.popi()
     worst = np.max(np.abs(m.weights - paper.TABLE_3_3_P))
     return (
         "### Table 3.3: thresholds and densities of the POPI (from Table 3.2)\n\n"
-        + _table(["j", "r_j sopi", "r_j paper", "p(r_j) sopi", "p(r_j) paper"], rows)
+        + _printed_table(m, (paper.TABLE_3_3_R, paper.TABLE_3_3_P), ("r_j", "p(r_j)"))
         + f"\n\nLargest density difference {worst:.1e}. The paper printed its thresholds with "
         "sigma = 3.5475 and its densities from unrounded alpha and beta; Table 3.2 rounds "
         "them to 3.548, 0.097 and 0.034, which moves p(r_j) by up to ~3e-4.\n"
@@ -82,20 +88,10 @@ def table_4_1(progress: Callable[[str], None] = lambda s: None) -> str:
 
 def table_4_2() -> str:
     m = paper.sopi_table_4_1()
-    rows = [
-        [
-            str(j + 1),
-            f"{m.thresholds[j]:.4f}",
-            f"{paper.TABLE_4_2_S[j]:.4f}",
-            f"{m.weights[j]:.4f}",
-            f"{paper.TABLE_4_2_G[j]:.4f}",
-        ]
-        for j in range(m.n)
-    ]
     worst = np.max(np.abs(m.weights - paper.TABLE_4_2_G))
     return (
         "### Table 4.2: thresholds and densities of the SOPI (from Table 4.1)\n\n"
-        + _table(["j", "s_j sopi", "s_j paper", "g(s_j) sopi", "g(s_j) paper"], rows)
+        + _printed_table(m, (paper.TABLE_4_2_S, paper.TABLE_4_2_G), ("s_j", "g(s_j)"))
         + f"\n\nLargest density difference {worst:.1e} (rounding of beta_2 = 0.0058).\n"
     )
 
@@ -103,16 +99,6 @@ def table_4_2() -> str:
 def table_4_4() -> str:
     rel = relations(paper.popi(), paper.sopi_table_4_1())
     bar = rel.apply(paper.popi())
-    rows = [
-        [
-            str(j + 1),
-            f"{bar.thresholds[j]:.4f}",
-            f"{paper.TABLE_4_4_S[j]:.4f}",
-            f"{bar.weights[j]:.4f}",
-            f"{paper.TABLE_4_4_G[j]:.4f}",
-        ]
-        for j in range(bar.n)
-    ]
     c = rel.coefficients
     p = paper.QUADRATIC_4_8
     return (
@@ -128,7 +114,7 @@ def table_4_4() -> str:
             ],
         )
         + "\n\n"
-        + _table(["j", "s-bar sopi", "s-bar paper", "g-bar sopi", "g-bar paper"], rows)
+        + _printed_table(bar, (paper.TABLE_4_4_S, paper.TABLE_4_4_G), ("s-bar", "g-bar"))
         + "\n\nThe paper's s-bar column uses a ratio of 2.78300 (9.8727 / 3.5475), a "
         "different rounding of sigma_s / sigma_r; the coefficients agree to the printed "
         "digits' rounding.\n"

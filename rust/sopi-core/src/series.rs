@@ -9,8 +9,8 @@
 use crate::error::{Error, Result};
 use crate::model::{Hysteresis, Model};
 
-/// Samples per tile of a batch run: small enough to stay in L1 cache.
-pub const TILE: usize = 256;
+/// Samples per tile of a batch run: two tiles stay in L1 cache.
+pub const TILE: usize = 1024;
 
 /// Models in series; nested series are flattened (composition is associative).
 #[derive(Debug, Clone, PartialEq)]

@@ -255,9 +255,20 @@ impl Stack {
 }
 
 /// First t in 0..len where `pred` is false, for a predicate true on a prefix.
+///
+/// Gallops from 0 first: on a finely sampled input the contact boundary moves by a few
+/// operators per sample, so the answer is usually near the segment's start.
 #[inline(always)]
 fn partition(len: usize, pred: impl Fn(usize) -> bool) -> usize {
-    let (mut lo, mut hi) = (0, len);
+    let mut lo = 0;
+    let mut step = 1;
+    while lo < len && pred(lo) {
+        lo += step;
+        step *= 2;
+    }
+    // pred holds below the last successful probe; the answer is in (probe, lo]
+    let mut hi = lo.min(len);
+    lo = if step > 1 { lo - step / 2 + 1 } else { 0 };
     while lo < hi {
         let mid = lo + (hi - lo) / 2;
         if pred(mid) {

@@ -5,7 +5,8 @@
 
 use numpy::ndarray::Array2;
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+    IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
+    PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -29,6 +30,14 @@ fn value_error(e: sopi_core::Error) -> PyErr {
 fn slice<'a>(a: &'a PyReadonlyArray1<'_, f64>, what: &str) -> PyResult<&'a [f64]> {
     a.as_slice()
         .map_err(|_| PyValueError::new_err(format!("{what} must be a contiguous array")))
+}
+
+/// A new 1-D float64 array from numpy's allocator, left uninitialised: the kernels write
+/// every element before it is returned (on error it is dropped unseen). numpy's
+/// allocator reuses freed blocks, which spares a large output its page faults.
+fn output(py: Python<'_>, len: usize) -> Bound<'_, PyArray1<f64>> {
+    // SAFETY: callers fill all `len` elements before the array reaches Python.
+    unsafe { PyArray1::<f64>::new(py, [len], false) }
 }
 
 /// Any core model.
@@ -170,10 +179,16 @@ impl PyModel {
     ) -> PyResult<WithState<'py, PyArray1<f64>>> {
         let v = slice(&v, "input")?;
         let mut state = self.start_state(state)?;
-        let mut y = vec![0.0; v.len()];
-        py.detach(|| self.inner.simulate_into(v, &mut state, &mut y))
-            .map_err(value_error)?;
-        Ok((y.into_pyarray(py), state.into_pyarray(py)))
+        let out = output(py, v.len());
+        {
+            let mut rw = out.readwrite();
+            let y = rw
+                .as_slice_mut()
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            py.detach(|| self.inner.simulate_into(v, &mut state, y))
+                .map_err(value_error)?;
+        }
+        Ok((out, state.into_pyarray(py)))
     }
 
     /// Every channel of `v` (channels x samples, C-contiguous) from its own state
@@ -368,8 +383,35 @@ impl PyStream {
     }
 }
 
+/// The portable dense kernel alone (no AVX2, no memory stack), from the zero state: the
+/// scalar baseline of `benches/compare.py`.
+#[pyfunction]
+fn simulate_portable<'py>(
+    py: Python<'py>,
+    thresholds: PyReadonlyArray1<'py, f64>,
+    weights: PyReadonlyArray1<'py, f64>,
+    q: f64,
+    v: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let m = PlayModel::new(
+        slice(&thresholds, "thresholds")?.to_vec(),
+        slice(&weights, "weights")?.to_vec(),
+        q,
+    )
+    .map_err(value_error)?;
+    let v = slice(&v, "input")?;
+    sopi_core::check::finite("input", v).map_err(value_error)?;
+    let mut z = vec![0.0; m.n()];
+    let mut y = vec![0.0; v.len()];
+    py.detach(|| {
+        sopi_core::kernel::run_portable::<false>(m.thresholds(), m.weights(), q, &mut z, v, &mut y)
+    });
+    Ok(y.into_pyarray(py))
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(simulate_portable, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
     m.add_class::<PyBank>()?;
