@@ -49,8 +49,52 @@ def _measurement(v: Any, y: Any, warmup: Any, unknowns: int) -> tuple[np.ndarray
 
 
 # -- the result ---------------------------------------------------------------------------
+class _OffsetModel:
+    """What a fitted model with offsets offers, whether fresh (`Fit`) or read back
+    (`LoadedFit`): both carry `model`, `input_offset`, `output_offset`, `kind` and the
+    error figures."""
+
+    model: PlayModel | StopModel
+    input_offset: float
+    output_offset: float
+    kind: str
+    peak_percent_error: float
+    norm_percent_error: float
+
+    def predict(self, v: Any) -> np.ndarray:
+        """output_offset + model(v - input_offset), from the zero state."""
+        return self.output_offset + self.model(as_vector(v, "v") - self.input_offset)
+
+    def compensate(self, y_desired: Any) -> np.ndarray:
+        """The input that makes the fitted plant follow `y_desired`:
+        input_offset + model.compensator()(y_desired - output_offset) (exact inverse)."""
+        if self.kind != "plant" or not isinstance(self.model, PlayModel):
+            raise TypeError("compensate() needs a fitted plant (a PlayModel from fit_play)")
+        comp = self.model.compensator()
+        return self.input_offset + comp(as_vector(y_desired, "y_desired") - self.output_offset)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict: the model, the offsets and the error figures."""
+        return {
+            "schema": FIT_SCHEMA,
+            "version": SCHEMA_VERSION,
+            "kind": self.kind,
+            "model": self.model.to_dict(),
+            "input_offset": float(self.input_offset),
+            "output_offset": float(self.output_offset),
+            "peak_percent_error": _json_number(self.peak_percent_error),
+            "norm_percent_error": _json_number(self.norm_percent_error),
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the fit as JSON (model and offsets; read back with `sopi.load`)."""
+        with open(path, "w", encoding="utf-8") as f:
+            json.dump(self.to_dict(), f, indent=1)
+            f.write("\n")
+
+
 @dataclass(frozen=True, eq=False)
-class Fit:
+class Fit(_OffsetModel):
     """An identified model and how well it fits.
 
     `model` acts on deviations from `input_offset`, and its output is shifted by
@@ -85,37 +129,6 @@ class Fit:
         w = self.warmup
         return metrics.peak_error(self.prediction[w:], self.target[w:])
 
-    def predict(self, v: Any) -> np.ndarray:
-        """output_offset + model(v - input_offset), from the zero state."""
-        return self.output_offset + self.model(as_vector(v, "v") - self.input_offset)
-
-    def compensate(self, y_desired: Any) -> np.ndarray:
-        """The input that makes the fitted plant follow `y_desired`:
-        input_offset + model.compensator()(y_desired - output_offset) (exact inverse)."""
-        if self.kind != "plant" or not isinstance(self.model, PlayModel):
-            raise TypeError("compensate() needs a fitted plant (a PlayModel from fit_play)")
-        comp = self.model.compensator()
-        return self.input_offset + comp(as_vector(y_desired, "y_desired") - self.output_offset)
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict: the model, the offsets and the error figures."""
-        return {
-            "schema": FIT_SCHEMA,
-            "version": SCHEMA_VERSION,
-            "kind": self.kind,
-            "model": self.model.to_dict(),
-            "input_offset": float(self.input_offset),
-            "output_offset": float(self.output_offset),
-            "peak_percent_error": _json_number(self.peak_percent_error),
-            "norm_percent_error": _json_number(self.norm_percent_error),
-        }
-
-    def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the fit as JSON (model and offsets; read back with `sopi.load`)."""
-        with open(path, "w", encoding="utf-8") as f:
-            json.dump(self.to_dict(), f, indent=1)
-            f.write("\n")
-
     def __repr__(self) -> str:
         return (
             f"Fit({self.kind}: {type(self.model).__name__} n={self.model.n}, "
@@ -132,7 +145,7 @@ def _number_or_nan(x: Any) -> float:
     return float("nan") if x is None else float(x)
 
 
-class LoadedFit:
+class LoadedFit(_OffsetModel):
     """A fit read back from JSON (or assembled by hand): the model and its offsets,
     without the fitting data. `kind` is "plant" (predict = output_offset +
     model(v - input_offset)) or "compensator" (the same formula maps a desired output to
@@ -183,11 +196,6 @@ class LoadedFit:
             f"LoadedFit({self.kind}: {type(self.model).__name__} n={self.model.n}, "
             f"input_offset={self.input_offset:g}, output_offset={self.output_offset:g})"
         )
-
-    predict = Fit.predict
-    compensate = Fit.compensate
-    to_dict = Fit.to_dict
-    save = Fit.save
 
 
 # -- linear least squares with slope bounds ------------------------------------------------
