@@ -4,12 +4,12 @@ use crate::error::{Error, Result};
 
 /// Every element of `values` is finite.
 pub fn finite(what: &'static str, values: &[f64]) -> Result<()> {
-    // Fast path, branch-free and vectorisable: x - x is 0 for finite x and NaN for
+    // Fast path, branch-free and vectorisable: x * 0 is 0 for finite x and NaN for
     // NaN or +-inf, so a block's sum is 0 exactly when all its samples are finite.
     let clean = values.chunks(256).all(|block| {
         let mut acc = [0.0f64; 4];
         for (k, x) in block.iter().enumerate() {
-            acc[k % 4] += x - x;
+            acc[k % 4] += x * 0.0;
         }
         (acc[0] + acc[1]) + (acc[2] + acc[3]) == 0.0
     });
