@@ -16,6 +16,7 @@ from . import io, metrics
 from ._core import __version__
 from ._state import PlayState, SeriesState, StopState
 from .actuator import ActuatorOptions, ActuatorStream, SimulatedActuator, Stage
+from .bouc_wen import BoucWenCompensator, BoucWenModel, BoucWenState
 from .identify import Fit, LoadedFit, Relations, fit_compensator, fit_play, relations
 from .models import (
     Bank,
@@ -28,11 +29,18 @@ from .models import (
     load,
     series,
 )
+from .select import Comparison, compare, fit
 
 __all__ = [
     "ActuatorOptions",
     "ActuatorStream",
     "Bank",
+    "BoucWenCompensator",
+    "BoucWenModel",
+    "BoucWenState",
+    "Comparison",
+    "compare",
+    "fit",
     "SimulatedActuator",
     "Stage",
     "io",

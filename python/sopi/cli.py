@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from . import io
 from .identify import LoadedFit, fit_play
@@ -91,6 +92,39 @@ def cmd_apply(args: argparse.Namespace) -> None:
     print(f"{what}: {len(x)} samples, wrote {args.output}")
 
 
+def cmd_compare(args: argparse.Namespace) -> None:
+    from .select import CANDIDATES, compare
+
+    train = _read(args.data, "v", "y")
+    holdout = _read(args.holdout, "v", "y") if args.holdout else None
+    _say(f"fitting {', '.join(label for label, _, _ in CANDIDATES)}")
+    result = compare(
+        train.v, train.y, None if holdout is None else (holdout.v, holdout.y), warmup=args.warmup
+    )
+    print(result.table())
+    print(f"\nbest: {result.best} (lowest {'holdout' if holdout else 'training'} RMS error)")
+    if args.output:
+        from . import plot
+
+        panels = [
+            (
+                "training: " + Path(args.data).name,
+                train.time,
+                [(label, f.prediction - f.target) for label, f, _, _ in result.rows],
+            )
+        ]
+        if holdout is not None:
+            panels.append(
+                (
+                    "holdout: " + Path(args.holdout).name,
+                    holdout.time,
+                    [(label, f.predict(holdout.v) - holdout.y) for label, f, _, _ in result.rows],
+                )
+            )
+        plot.errors(panels, args.output, ylabel="model error (output units)")
+        print(f"wrote {args.output}")
+
+
 def cmd_plot(args: argparse.Namespace) -> None:
     from . import plot
 
@@ -144,6 +178,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="input column (default: y for a compensator, v for a plant)",
     )
     a.set_defaults(func=cmd_apply)
+
+    cp = sub.add_parser("compare", help="fit every model family and compare their errors")
+    cp.add_argument("data", help="training measurement (v, y)")
+    cp.add_argument("--holdout", help="validation measurement of the same device")
+    cp.add_argument("--warmup", type=int, default=0, help="start-up samples left out")
+    cp.add_argument("-o", "--output", help="PNG figure of each fit's error")
+    cp.set_defaults(func=cmd_compare)
 
     pl = sub.add_parser("plot", help="plot a measurement, with a model's prediction")
     pl.add_argument("data")

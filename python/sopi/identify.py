@@ -18,7 +18,7 @@ from scipy.optimize import least_squares, lsq_linear
 
 from . import metrics
 from ._arrays import as_count, as_real, as_vector
-from .models import SCHEMA_VERSION, PlayModel, StopModel, from_dict, series
+from .models import SCHEMA_VERSION, PlayModel, Series, StopModel, from_dict, series
 
 FIT_SCHEMA = "sopi-fit"
 
@@ -68,8 +68,8 @@ class _OffsetModel:
     def compensate(self, y_desired: Any) -> np.ndarray:
         """The input that makes the fitted plant follow `y_desired`:
         input_offset + model.compensator()(y_desired - output_offset) (exact inverse)."""
-        if self.kind != "plant" or not isinstance(self.model, PlayModel):
-            raise TypeError("compensate() needs a fitted plant (a PlayModel from fit_play)")
+        if self.kind != "plant" or not hasattr(self.model, "compensator"):
+            raise TypeError("compensate() needs a fitted plant (from fit_play or sopi.fit)")
         comp = self.model.compensator()
         return self.input_offset + comp(as_vector(y_desired, "y_desired") - self.output_offset)
 
@@ -178,8 +178,8 @@ class LoadedFit(_OffsetModel):
             raise ValueError(f"unsupported sopi fit version {d.get('version')!r}")
         try:
             model = from_dict(d["model"])
-            if not isinstance(model, (PlayModel, StopModel)):
-                raise ValueError("a fit holds a PlayModel or a StopModel")
+            if isinstance(model, Series):
+                raise ValueError("a fit holds a single model, not a series")
             return cls(
                 model,
                 d["input_offset"],

@@ -329,7 +329,7 @@ class Series(Model):
         object.__setattr__(self, "_models", stages)
 
     @property
-    def models(self) -> tuple[PlayModel | StopModel, ...]:
+    def models(self) -> tuple[Model, ...]:
         """The models of the series, first-acting first (nested series flattened)."""
         return self._models
 
@@ -409,10 +409,14 @@ class Bank:
         return y, tuple(m._state_from_flat(f) for m, f in zip(self._models, out, strict=True))
 
 
-def _wrap_core(core: _core.Model) -> PlayModel | StopModel:
-    if core.kind == "play":
-        return PlayModel._wrap(core)
-    return StopModel._wrap(core)
+# Python classes of the core's model kinds, and readers of `to_dict` output by type
+# name; model families in their own modules register here.
+CORE_KINDS: dict[str, Any] = {}
+READERS: dict[str, Any] = {}
+
+
+def _wrap_core(core: _core.Model) -> Any:
+    return CORE_KINDS[core.kind](core)
 
 
 def series(*models: Model) -> Series:
@@ -471,16 +475,21 @@ def from_dict(d: dict[str, Any]) -> Model:
 
 def _from_params(d: dict[str, Any]) -> Model:
     kind = d.get("type")
+    reader = READERS.get(kind) if isinstance(kind, str) else None
+    if reader is None:
+        raise ValueError(f"unknown model type {kind!r}")
     try:
-        if kind == "PlayModel":
-            return PlayModel(d["thresholds"], d["weights"], d["q"])
-        if kind == "StopModel":
-            return StopModel(d["thresholds"], d["weights"], d["q"])
-        if kind == "Series":
-            return Series([_from_params(m) for m in d["models"]])
+        return reader(d)
     except KeyError as e:
         raise ValueError(f"model dict of type {kind!r} lacks the field {e.args[0]!r}") from None
-    raise ValueError(f"unknown model type {kind!r}")
+
+
+CORE_KINDS.update(play=PlayModel._wrap, stop=StopModel._wrap)
+READERS.update(
+    PlayModel=lambda d: PlayModel(d["thresholds"], d["weights"], d["q"]),
+    StopModel=lambda d: StopModel(d["thresholds"], d["weights"], d["q"]),
+    Series=lambda d: Series([_from_params(m) for m in d["models"]]),
+)
 
 
 def load(path: str | os.PathLike[str]) -> Any:

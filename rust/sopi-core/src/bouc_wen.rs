@@ -45,6 +45,13 @@ impl BoucWen {
                 "need beta + gamma > 0 and beta >= gamma for a bounded hysteresis",
             ));
         }
+        if alpha * 2.0 * beta >= beta + gamma {
+            return Err(invalid(
+                "alpha",
+                "outside the monotone range: need alpha < (beta + gamma) / (2 beta), or the \
+                 output falls while the input rises and no inverse exists",
+            ));
+        }
         Ok(Self {
             d,
             alpha,
@@ -67,6 +74,49 @@ impl BoucWen {
 
     pub fn gamma(&self) -> f64 {
         self.gamma
+    }
+
+    /// The least slope dy/du over every reachable state: d (1 - 2 alpha beta / (beta +
+    /// gamma)), positive in the monotone range (h stays within alpha d / (beta + gamma)).
+    pub fn min_slope(&self) -> f64 {
+        self.d * (1.0 - 2.0 * self.alpha * self.beta / (self.beta + self.gamma))
+    }
+
+    /// The input u that brings the output to `y` from `state` = [h, u_prev]: the exact
+    /// discrete inverse. y(u) = d u - h(u) is increasing with slope in [min_slope, d], so
+    /// the root is bracketed from the step in y and found by bisection to the last bit.
+    pub fn inverse_step(&self, state: &[f64], y: f64) -> f64 {
+        let (h, u_prev) = (state[0], state[1]);
+        let output = |u: f64| self.d * u - self.advance_h(h, u - u_prev);
+        let dy = y - (self.d * u_prev - h);
+        if dy == 0.0 {
+            return u_prev;
+        }
+        let (near, far) = (u_prev + dy / self.d, u_prev + dy / self.min_slope());
+        let (mut lo, mut hi) = if dy > 0.0 { (near, far) } else { (far, near) };
+        // widen by rounding: the bracket must hold the root
+        while output(lo) > y {
+            lo -= (hi - lo).abs().max(f64::EPSILON * lo.abs().max(1.0));
+        }
+        while output(hi) < y {
+            hi += (hi - lo).abs().max(f64::EPSILON * hi.abs().max(1.0));
+        }
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            if output(mid) < y {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        if (output(lo) - y).abs() <= (output(hi) - y).abs() {
+            lo
+        } else {
+            hi
+        }
     }
 
     /// h after the input moves by `du` from a state with hysteretic part `h`.
@@ -134,6 +184,39 @@ impl Hysteresis for BoucWen {
     }
 }
 
+/// The exact inverse of a Bouc-Wen plant as a model: desired output in, input out. Its
+/// state is the plant's, `[h, u_prev]`, tracked as the plant would see the commands.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoucWenInverse {
+    plant: BoucWen,
+}
+
+impl BoucWenInverse {
+    pub fn new(plant: BoucWen) -> Self {
+        Self { plant }
+    }
+
+    pub fn plant(&self) -> &BoucWen {
+        &self.plant
+    }
+}
+
+impl Hysteresis for BoucWenInverse {
+    fn state_len(&self) -> usize {
+        2
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        self.plant.check_state(state)
+    }
+
+    fn advance(&self, state: &mut [f64], y: f64) -> f64 {
+        let u = self.plant.inverse_step(state, y);
+        self.plant.advance(state, u);
+        u
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -198,5 +281,27 @@ mod tests {
         assert!(BoucWen::new(0.0, 0.3, 0.02, 0.0).is_err());
         assert!(BoucWen::new(1.0, 0.3, 0.01, 0.02).is_err());
         assert!(BoucWen::new(1.0, f64::NAN, 0.01, 0.0).is_err());
+        // alpha at (beta + gamma) / (2 beta) = 0.75 is outside the monotone range
+        assert!(BoucWen::new(1.0, 0.75, 0.04, 0.02).is_err());
+    }
+
+    #[test]
+    fn inverse_cancels_the_plant() {
+        for (d, a, b, g) in [
+            (1.06, 0.2, 0.04, 0.02),
+            (2.0, 0.6, 0.05, 0.01),
+            (0.5, 0.3, 0.1, 0.0),
+        ] {
+            let plant = BoucWen::new(d, a, b, g).unwrap();
+            let inv = BoucWenInverse::new(plant.clone());
+            let y_d = random_input(70, 20_000, 40.0);
+            let mut s_inv = inv.zero_state();
+            let mut s_plant = plant.zero_state();
+            for &y in &y_d {
+                let u = inv.advance(&mut s_inv, y);
+                let out = plant.advance(&mut s_plant, u);
+                assert!((out - y).abs() <= 1e-9 * (1.0 + y.abs()), "{out} vs {y}");
+            }
+        }
     }
 }

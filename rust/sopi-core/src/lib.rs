@@ -32,7 +32,7 @@ pub mod stream;
 #[cfg(test)]
 mod testing;
 
-pub use bouc_wen::BoucWen;
+pub use bouc_wen::{BoucWen, BoucWenInverse};
 pub use error::{Error, Result};
 pub use model::{Hysteresis, Model};
 pub use play::{play, PlayModel};

@@ -1,7 +1,7 @@
 //! What every hysteresis model offers: a flat state, a per-sample step, and batch
 //! evaluation into a caller's buffer (no allocation per sample).
 
-use crate::bouc_wen::BoucWen;
+use crate::bouc_wen::{BoucWen, BoucWenInverse};
 use crate::check;
 use crate::error::Result;
 use crate::play::PlayModel;
@@ -73,6 +73,7 @@ pub enum Model {
     Stop(StopModel),
     Series(Series),
     BoucWen(BoucWen),
+    BoucWenInverse(BoucWenInverse),
 }
 
 impl Hysteresis for Model {
@@ -82,6 +83,7 @@ impl Hysteresis for Model {
             Model::Stop(m) => m.state_len(),
             Model::Series(m) => m.state_len(),
             Model::BoucWen(m) => m.state_len(),
+            Model::BoucWenInverse(m) => m.state_len(),
         }
     }
 
@@ -91,6 +93,7 @@ impl Hysteresis for Model {
             Model::Stop(m) => m.check_state(state),
             Model::Series(m) => m.check_state(state),
             Model::BoucWen(m) => m.check_state(state),
+            Model::BoucWenInverse(m) => m.check_state(state),
         }
     }
 
@@ -101,6 +104,7 @@ impl Hysteresis for Model {
             Model::Stop(m) => m.advance(state, x),
             Model::Series(m) => m.advance(state, x),
             Model::BoucWen(m) => m.advance(state, x),
+            Model::BoucWenInverse(m) => m.advance(state, x),
         }
     }
 
@@ -110,6 +114,7 @@ impl Hysteresis for Model {
             Model::Stop(m) => m.sync_state(state),
             Model::Series(m) => m.sync_state(state),
             Model::BoucWen(m) => m.sync_state(state),
+            Model::BoucWenInverse(m) => m.sync_state(state),
         }
     }
 
@@ -120,6 +125,7 @@ impl Hysteresis for Model {
             Model::Stop(m) => m.run(state, v, y),
             Model::Series(m) => m.run(state, v, y),
             Model::BoucWen(m) => m.run(state, v, y),
+            Model::BoucWenInverse(m) => m.run(state, v, y),
         }
     }
 }

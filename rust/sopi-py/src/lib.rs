@@ -10,7 +10,7 @@ use numpy::{
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream};
+use sopi_core::{BoucWen, BoucWenInverse, Hysteresis, Model, PlayModel, Series, StopModel, Stream};
 
 /// An output array and the final state.
 type WithState<'py, T> = (Bound<'py, T>, Bound<'py, PyArray1<f64>>);
@@ -141,6 +141,7 @@ impl PyModel {
             Model::Stop(_) => "stop",
             Model::Series(_) => "series",
             Model::BoucWen(_) => "bouc-wen",
+            Model::BoucWenInverse(_) => "bouc-wen-inverse",
         }
     }
 
@@ -275,8 +276,25 @@ impl PyModel {
     }
 
     fn compensator(&self) -> PyResult<Self> {
-        let m = self.play()?.compensator().map_err(value_error)?;
-        Ok(Self::wrap(Model::Stop(m)))
+        match &self.inner {
+            Model::BoucWen(m) => Ok(Self::wrap(Model::BoucWenInverse(BoucWenInverse::new(
+                m.clone(),
+            )))),
+            _ => {
+                let m = self.play()?.compensator().map_err(value_error)?;
+                Ok(Self::wrap(Model::Stop(m)))
+            }
+        }
+    }
+
+    /// (d, alpha, beta, gamma) of a Bouc-Wen model or of its inverse.
+    fn bouc_wen_parameters(&self) -> PyResult<(f64, f64, f64, f64)> {
+        let m = match &self.inner {
+            Model::BoucWen(m) => m,
+            Model::BoucWenInverse(m) => m.plant(),
+            _ => return Err(PyTypeError::new_err("not a Bouc-Wen model")),
+        };
+        Ok((m.d(), m.alpha(), m.beta(), m.gamma()))
     }
 
     fn as_stop(&self) -> PyResult<Self> {

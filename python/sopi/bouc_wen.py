@@ -1,0 +1,172 @@
+"""The rate-independent Bouc-Wen model of a piezo actuator and its exact inverse.
+
+    y = d u - h,   dh/dt = alpha d du/dt - beta |du/dt| h - gamma du/dt |h|   (n = 1)
+
+Rate independent, so time drops out: the core integrates every input increment in closed
+form (rust/sopi-core/src/bouc_wen.rs). It is monotone, and so invertible, when
+alpha < (beta + gamma) / (2 beta); the compensator inverts each sample exactly, by
+bisection on the closed form, to the last bit.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from ._arrays import as_real, as_vector, frozen
+from ._state import _State
+from .models import CORE_KINDS, READERS, Model
+
+
+class BoucWenState(_State):
+    """State of a Bouc-Wen model or of its inverse: the hysteretic part `h` and the
+    previous input `u_prev` of the plant. Zero initially."""
+
+    __slots__ = ("_flat_values",)
+
+    def __init__(self, h: Any = 0.0, u_prev: Any = 0.0) -> None:
+        values = np.array([as_real(h, "h"), as_real(u_prev, "u_prev")])
+        object.__setattr__(self, "_flat_values", frozen(values))
+
+    @property
+    def h(self) -> float:
+        return float(self._flat_values[0])
+
+    @property
+    def u_prev(self) -> float:
+        return float(self._flat_values[1])
+
+    def _flat(self) -> np.ndarray:
+        return self._flat_values
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (BoucWenState, (self.h, self.u_prev))
+
+    def __repr__(self) -> str:
+        return f"BoucWenState(h={self.h!r}, u_prev={self.u_prev!r})"
+
+
+class _BoucWenBase(Model):
+    __slots__ = ()
+    _state_type = BoucWenState
+
+    def _state_from_flat(self, flat: np.ndarray) -> BoucWenState:
+        return BoucWenState(flat[0], flat[1])
+
+    @property
+    def parameters(self) -> tuple[float, float, float, float]:
+        """(d, alpha, beta, gamma)."""
+        return self._core.bouc_wen_parameters()
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_read, (self._params(),))
+
+    def __repr__(self) -> str:
+        d, a, b, g = self.parameters
+        return f"{type(self).__name__}(d={d!r}, alpha={a!r}, beta={b!r}, gamma={g!r})"
+
+
+class BoucWenModel(_BoucWenBase):
+    """The rate-independent Bouc-Wen model y = d u - h (n = 1), for piezo actuators.
+
+    d > 0 is the piezo coefficient, alpha >= 0 how strongly h follows the input, beta >=
+    |gamma| > -beta the loop width and asymmetry. ValueError outside the monotone range
+    alpha < (beta + gamma) / (2 beta), where the model has no inverse."""
+
+    __slots__ = ()
+
+    def __init__(self, d: Any, alpha: Any, beta: Any, gamma: Any, n: Any = 1.0) -> None:
+        if as_real(n, "n") != 1.0:
+            raise ValueError(
+                f"n = {n}: only the exponent n = 1 is implemented (its closed-form "
+                "integration makes the model exactly rate independent)"
+            )
+        self._set_core(
+            _core.Model.new_bouc_wen(
+                as_real(d, "d"),
+                as_real(alpha, "alpha"),
+                as_real(beta, "beta"),
+                as_real(gamma, "gamma"),
+            )
+        )
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> BoucWenModel:
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        return obj
+
+    def compensator(self) -> BoucWenCompensator:
+        """The exact inverse: desired output in, input out; fed to this model, it
+        reproduces the desired output to rounding."""
+        return BoucWenCompensator._wrap(self._core.compensator())
+
+    def _params(self) -> dict[str, Any]:
+        d, a, b, g = self.parameters
+        return {"type": "BoucWenModel", "d": d, "alpha": a, "beta": b, "gamma": g}
+
+
+class BoucWenCompensator(_BoucWenBase):
+    """The exact inverse of a `BoucWenModel` (build it with `plant.compensator()`)."""
+
+    __slots__ = ()
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> BoucWenCompensator:
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        return obj
+
+    @property
+    def plant(self) -> BoucWenModel:
+        return BoucWenModel(*self.parameters)
+
+    def _params(self) -> dict[str, Any]:
+        d, a, b, g = self.parameters
+        return {"type": "BoucWenCompensator", "d": d, "alpha": a, "beta": b, "gamma": g}
+
+
+def _read(d: dict[str, Any]) -> Model:
+    plant = BoucWenModel(d["d"], d["alpha"], d["beta"], d["gamma"])
+    return plant if d["type"] == "BoucWenModel" else plant.compensator()
+
+
+CORE_KINDS.update({"bouc-wen": BoucWenModel._wrap, "bouc-wen-inverse": BoucWenCompensator._wrap})
+READERS.update(BoucWenModel=_read, BoucWenCompensator=_read)
+
+
+def fit_bouc_wen(u: np.ndarray, y: np.ndarray, offset: bool, warmup: int) -> tuple[Model, float]:
+    """Nonlinear least squares for (d, alpha, beta, gamma) and an output offset, in a
+    parametrisation whose box bounds are exactly the monotone range: gamma = t beta with
+    -1 < t <= 1 and alpha = a (1 + t) / 2 with 0 <= a < 1."""
+    from scipy.optimize import least_squares
+
+    u, y = as_vector(u, "u"), as_vector(y, "y")
+    span = float(np.max(np.abs(u))) or 1.0
+    slope = float(np.polyfit(u[warmup:], y[warmup:], 1)[0])
+
+    def build(x: np.ndarray) -> BoucWenModel:
+        d, a, beta, t = x[:4]
+        return BoucWenModel(d, a * (1 + t) / 2, beta, t * beta)
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        c = x[4] if offset else 0.0
+        return (c + build(x)(u) - y)[warmup:]
+
+    best = None
+    for beta0 in np.array([1.0, 4.0, 16.0]) / span:
+        for t0 in (0.0, 0.5):
+            x0 = [max(abs(slope), 1e-6) * 1.1, 0.4, beta0, t0] + ([float(y[0])] if offset else [])
+            lo = [1e-12, 0.0, 1e-12 / span, -0.999] + ([-np.inf] if offset else [])
+            hi = [np.inf, 0.999, np.inf, 1.0] + ([np.inf] if offset else [])
+            try:
+                res = least_squares(residual, x0, bounds=(lo, hi), x_scale="jac")
+            except ValueError:
+                continue
+            if best is None or res.cost < best.cost:
+                best = res
+    if best is None:
+        raise ValueError("the Bouc-Wen fit found no valid parameters for this data")
+    return build(best.x), float(best.x[4]) if offset else 0.0

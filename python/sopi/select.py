@@ -1,0 +1,137 @@
+"""Model selection on a user's own measurements: `sopi.fit(v, y, model=...)` for every
+available family, and `compare`, which fits them all and tabulates training and
+validation errors (the `sopi compare` command)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._arrays import as_real
+from .bouc_wen import fit_bouc_wen
+from .identify import Fit, _measurement, fit_play
+
+#: Families `fit` knows, and the ones CONTRACT.md names that are still to come.
+AVAILABLE = ("play", "bouc-wen")
+PLANNED = ("generalized", "modified", "rate-dependent", "preisach", "kp")
+
+
+def fit(
+    v: Any,
+    y: Any,
+    model: str = "play",
+    fs: float | None = None,
+    offset: bool = True,
+    warmup: int = 0,
+    input_offset: float | None = None,
+    **options: Any,
+) -> Fit:
+    """Identify a model of the given family from input v and output y, with the offsets
+    and warmup of `fit_play`: the model acts on v - input_offset (default v[0]), an output
+    offset is fitted with offset=True, the first `warmup` samples are left out of the
+    error. "play": `fit_play` (options n, family, thresholds). "bouc-wen": the
+    rate-independent Bouc-Wen model by nonlinear least squares. `fs` (Hz) is for the
+    rate-dependent families."""
+    if model == "play":
+        return fit_play(v, y, offset=offset, warmup=warmup, input_offset=input_offset, **options)
+    if model == "bouc-wen":
+        if options:
+            raise TypeError(f"unknown options for the bouc-wen fit: {sorted(options)}")
+        v, y, warmup = _measurement(v, y, warmup, 4 + bool(offset))
+        x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
+        u = v - x0
+        m, c = fit_bouc_wen(u, y, offset, warmup)
+        prediction = c + m(u)
+        cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
+        return Fit(m, x0, c, prediction, y, warmup, "plant", cost)
+    if model in PLANNED:
+        raise ValueError(
+            f"the {model!r} family is not available in this version of sopi; available: "
+            f"{', '.join(AVAILABLE)}"
+        )
+    raise ValueError(f"unknown model family {model!r}; available: {', '.join(AVAILABLE)}")
+
+
+#: What `compare` fits: label, family, options.
+CANDIDATES: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("PI, free weights, n = 20", "play", {"n": 20}),
+    ("PI, exponential (paper), n = 10", "play", {"n": 10, "family": "exponential"}),
+    ("Bouc-Wen", "bouc-wen", {}),
+)
+
+
+@dataclass(frozen=True)
+class Score:
+    """Errors of a fit on one record, past the warmup: peak and RMS, in the output's
+    units and in % of the output's peak and RMS deviation from the fitted offset."""
+
+    peak: float
+    peak_percent: float
+    rms: float
+    rms_percent: float
+
+    @classmethod
+    def of(cls, prediction: np.ndarray, y: np.ndarray, offset: float, warmup: int) -> Score:
+        e = (prediction - y)[warmup:]
+        dev = (y - offset)[warmup:]
+        peak, rms = float(np.max(np.abs(e))), float(np.sqrt(np.mean(e**2)))
+        peak_ref = float(np.max(np.abs(dev))) or 1.0
+        rms_ref = float(np.sqrt(np.mean(dev**2))) or 1.0
+        return cls(peak, 100 * peak / peak_ref, rms, 100 * rms / rms_ref)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One row per family: its fit, its training score and (with a holdout) its
+    validation score; `best` is the label of the winner (lowest validation RMS, or
+    training RMS without a holdout)."""
+
+    rows: tuple[tuple[str, Fit, Score, Score | None], ...]
+    best: str
+
+    def table(self) -> str:
+        head = ["model", "train peak", "train peak %", "train RMS", "train RMS %"]
+        holdout = self.rows[0][3] is not None
+        if holdout:
+            head += ["holdout peak", "holdout peak %", "holdout RMS", "holdout RMS %"]
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for label, _, train, test in self.rows:
+            cells = [label + (" (best)" if label == self.best else "")]
+            for s in (train, test) if holdout else (train,):
+                assert s is not None
+                cells += [
+                    f"{s.peak:.4g}",
+                    f"{s.peak_percent:.3f}",
+                    f"{s.rms:.4g}",
+                    f"{s.rms_percent:.3f}",
+                ]
+            lines.append("| " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+
+def compare(
+    v: Any,
+    y: Any,
+    holdout: tuple[Any, Any] | None = None,
+    warmup: int = 0,
+    candidates: Sequence[tuple[str, str, dict[str, Any]]] = CANDIDATES,
+) -> Comparison:
+    """Fit every candidate family to (v, y) and score each on the training data and,
+    if given, on a holdout record (v2, y2) measured on the same device."""
+    rows = []
+    for label, family, options in candidates:
+        f = fit(v, y, model=family, warmup=warmup, **options)
+        train = Score.of(f.prediction, f.target, f.output_offset, warmup)
+        test = None
+        if holdout is not None:
+            v2, y2 = np.asarray(holdout[0], dtype=float), np.asarray(holdout[1], dtype=float)
+            if len(v2) != len(y2):
+                raise ValueError(f"length mismatch in the holdout: {len(v2)} and {len(y2)}")
+            test = Score.of(f.predict(v2), y2, f.output_offset, min(warmup, len(v2) // 2))
+        rows.append((label, f, train, test))
+    key = (lambda r: r[3].rms) if holdout is not None else (lambda r: r[2].rms)
+    best = min(rows, key=key)[0]
+    return Comparison(tuple(rows), best)

@@ -1,0 +1,93 @@
+"""The rate-independent Bouc-Wen model (n = 1) and its exact inverse."""
+
+import pickle
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from reference import piecewise_monotone
+
+import sopi
+
+
+def euler(v, d, alpha, beta, gamma, substeps=400):
+    """Fine explicit integration of dh = alpha d du - beta |du| h - gamma du |h|."""
+    h, prev, out = 0.0, 0.0, []
+    for x in v:
+        du = (x - prev) / substeps
+        for _ in range(substeps):
+            h += alpha * d * du - beta * abs(du) * h - gamma * du * abs(h)
+        prev = x
+        out.append(d * x - h)
+    return np.array(out)
+
+
+def test_matches_the_differential_equation():
+    params = (1.06, 0.2, 0.04, 0.02)
+    v = piecewise_monotone(np.random.default_rng(0), n_samples=300, scale=40.0)
+    y = sopi.BoucWenModel(*params)(v)
+    assert np.max(np.abs(y - euler(v, *params))) < 2e-3 * np.max(np.abs(y))
+
+
+def test_counterclockwise_and_rate_independent():
+    m = sopi.BoucWenModel(1.06, 0.2, 0.04, 0.02)
+    t = np.linspace(0, 2, 2001)
+    v = 40 * np.sin(2 * np.pi * t)
+    assert sopi.metrics.loop_orientation(v[500:], m(v)[500:]) == "counterclockwise"
+    # the same path sampled ten times finer gives the same outputs at the common samples
+    fine = np.interp(np.linspace(0, 2000, 20001), np.arange(2001), v)
+    assert np.allclose(m(fine)[::10], m(v), rtol=0, atol=1e-9)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    d=st.floats(0.2, 3.0),
+    a=st.floats(0.0, 0.99),
+    beta=st.floats(0.005, 0.5),
+    t=st.floats(-0.95, 1.0),
+)
+def test_compensator_is_exact(seed, d, a, beta, t):
+    gamma = t * beta
+    alpha = a * (beta + gamma) / (2 * beta)  # inside the monotone range
+    plant = sopi.BoucWenModel(d, alpha, beta, gamma)
+    y_d = piecewise_monotone(np.random.default_rng(seed), n_samples=2000, scale=30.0)
+    out = sopi.series(plant.compensator(), plant)(y_d)
+    assert np.max(np.abs(out - y_d)) <= 1e-9 * (1 + np.max(np.abs(y_d)))
+
+
+def test_states_chunks_streams_and_files(tmp_path):
+    m = sopi.BoucWenModel(1.2, 0.3, 0.05, 0.01)
+    comp = m.compensator()
+    v = piecewise_monotone(np.random.default_rng(4), n_samples=900, scale=20.0)
+    for model in (m, comp):
+        whole = model(v)
+        y1, s1 = model.simulate(v[:333])
+        y2, _ = model.simulate(v[333:], pickle.loads(pickle.dumps(s1)))
+        assert np.array_equal(np.concatenate([y1, y2]), whole)
+        stream = model.stream()
+        assert np.array_equal([stream.step(x) for x in v], whole)
+        model.save(tmp_path / "m.json")
+        back = sopi.load(tmp_path / "m.json")
+        assert type(back) is type(model) and np.array_equal(back(v), whole)
+    _, s_plant = m.simulate(v[:333])
+    assert isinstance(s_plant, sopi.BoucWenState) and s_plant.u_prev == v[332]
+    # the compensator's state is the plant's as driven by the commands
+    commands, s_comp = comp.simulate(v[:333])
+    assert s_comp.u_prev == commands[-1] and s_comp == m.simulate(commands)[1]
+
+
+def test_bad_parameters():
+    with pytest.raises(ValueError, match="monotone"):
+        sopi.BoucWenModel(1.0, 0.75, 0.04, 0.02)  # alpha = (beta + gamma) / (2 beta)
+    with pytest.raises(ValueError, match="bounded"):
+        sopi.BoucWenModel(1.0, 0.1, 0.01, 0.02)  # gamma > beta
+    with pytest.raises(ValueError, match="d"):
+        sopi.BoucWenModel(0.0, 0.1, 0.04, 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        sopi.BoucWenModel(1.0, float("nan"), 0.04, 0.0)
+    with pytest.raises(ValueError, match="n = 1"):
+        sopi.BoucWenModel(1.0, 0.1, 0.04, 0.0, n=2.0)
+    with pytest.raises(ValueError, match="finite"):
+        sopi.BoucWenModel(1.0, 0.1, 0.04, 0.0)([0.0, np.inf])

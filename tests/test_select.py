@@ -1,0 +1,91 @@
+"""sopi.fit across families, sopi.compare and the `sopi compare` command."""
+
+import numpy as np
+import pytest
+from reference import piecewise_monotone
+
+import sopi
+from sopi.cli import main
+
+
+def record(model, seed, offset_in=50.0, offset_out=7.0, n=3000):
+    rng = np.random.default_rng(seed)
+    u = piecewise_monotone(rng, n_samples=n, scale=35.0, start=0.0)
+    return offset_in + u, offset_out + model(u)
+
+
+def test_each_family_fits_data_of_its_own_kind():
+    bw = sopi.BoucWenModel(1.06, 0.2, 0.04, 0.02)
+    v, y = record(bw, 1)
+    f = sopi.fit(v, y, model="bouc-wen")
+    assert f.peak_percent_error < 1e-4
+    assert np.allclose(f.model.parameters, bw.parameters, rtol=1e-4)
+    assert f.input_offset == 50.0 and abs(f.output_offset - 7.0) < 1e-6
+    pi = sopi.PlayModel.exponential(3.548, 0.097, 0.034, 0.65, 10)
+    v, y = record(pi, 2)
+    f = sopi.fit(v, y, model="play", n=10, family="exponential")
+    assert f.peak_percent_error < 1e-6
+
+
+def test_fitted_bouc_wen_compensates():
+    bw = sopi.BoucWenModel(1.06, 0.2, 0.04, 0.02)
+    v, y = record(bw, 3)
+    f = sopi.fit(v, y, model="bouc-wen")
+    y_d = 7.0 + 30 * np.sin(np.linspace(0, 12, 2000))
+    command = f.compensate(y_d)
+    achieved = 7.0 + bw(command - 50.0)
+    assert np.max(np.abs(achieved - y_d)) < 1e-4
+
+
+def test_unknown_and_planned_families():
+    v, y = record(sopi.PlayModel([1.0], [0.5], 1.0), 4, n=200)
+    with pytest.raises(ValueError, match="not available"):
+        sopi.fit(v, y, model="preisach")
+    with pytest.raises(ValueError, match="unknown model family"):
+        sopi.fit(v, y, model="nonsense")
+    with pytest.raises(TypeError):
+        sopi.fit(v, y, model="bouc-wen", n=3)
+
+
+def test_compare_picks_the_generating_family():
+    bw = sopi.BoucWenModel(1.1, 0.45, 0.05, 0.0)
+    v, y = record(bw, 5)
+    v2, y2 = record(bw, 6)
+    c = sopi.compare(v, y, holdout=(v2, y2))
+    assert c.best == "Bouc-Wen"
+    labels = [row[0] for row in c.rows]
+    assert len(labels) == 3 and "Bouc-Wen (best)" in c.table()
+    for _, f, train, test in c.rows:
+        e = f.predict(v2) - y2
+        assert test.peak == pytest.approx(np.max(np.abs(e)))
+        assert train.rms == pytest.approx(np.sqrt(np.mean((f.prediction - y) ** 2)))
+
+
+def test_compare_command(tmp_path, capsys):
+    act = sopi.SimulatedActuator(seed=1)
+    fs = 2000.0
+    t = np.arange(0, 2, 1 / fs)
+    for name, v in (
+        ("a.csv", 50 + 5 * np.sin(np.pi * t) + 35 * np.sin(2 * np.pi * t)),
+        ("b.csv", 50 + 40 * np.sin(2 * np.pi * t)),
+    ):
+        sopi.io.write(tmp_path / name, sopi.io.Measurement(v=v, y=act.measure(v, fs), fs=fs))
+    code = main(
+        [
+            "compare",
+            str(tmp_path / "a.csv"),
+            "--holdout",
+            str(tmp_path / "b.csv"),
+            "--warmup",
+            "500",
+            "-o",
+            str(tmp_path / "cmp.png"),
+        ]
+    )
+    out = capsys.readouterr()
+    assert code == 0
+    assert "holdout RMS" in out.out and "best:" in out.out
+    assert (tmp_path / "cmp.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    code = main(["compare", str(tmp_path / "missing.csv")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and err[0].startswith("sopi compare")
