@@ -54,7 +54,7 @@ def test_compare_picks_the_generating_family():
     c = sopi.compare(v, y, holdout=(v2, y2))
     assert c.best == "Bouc-Wen"
     labels = [row[0] for row in c.rows]
-    assert len(labels) == 3 and "Bouc-Wen (best)" in c.table()
+    assert len(labels) == len(sopi.select.CANDIDATES) and "Bouc-Wen (best)" in c.table()
     for _, f, train, test in c.rows:
         e = f.predict(v2) - y2
         assert test.peak == pytest.approx(np.max(np.abs(e)))

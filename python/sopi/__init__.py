@@ -12,11 +12,17 @@ recurrences run in a Rust core (`sopi._core`).
     True
 """
 
-from . import io, metrics
+from . import envelopes, io, metrics
 from ._core import __version__
 from ._state import PlayState, SeriesState, StopState
 from .actuator import ActuatorOptions, ActuatorStream, SimulatedActuator, Stage
 from .bouc_wen import BoucWenCompensator, BoucWenModel, BoucWenState
+from .generalized import (
+    GeneralizedCompensator,
+    GeneralizedPlayModel,
+    GeneralizedState,
+    GeneralizedStopModel,
+)
 from .identify import Fit, LoadedFit, Relations, fit_compensator, fit_play, relations
 from .models import (
     Bank,
@@ -39,6 +45,11 @@ __all__ = [
     "BoucWenModel",
     "BoucWenState",
     "Comparison",
+    "GeneralizedCompensator",
+    "GeneralizedPlayModel",
+    "GeneralizedState",
+    "GeneralizedStopModel",
+    "envelopes",
     "compare",
     "fit",
     "SimulatedActuator",

@@ -4,11 +4,12 @@ from typing import final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Bank", "Model", "Stream", "__version__", "simulate_portable"]
+__all__ = ["Bank", "Model", "Stream", "__version__", "band", "simulate_portable"]
 __version__: str
 
 _F64 = npt.NDArray[np.float64]
 
+def band(lo: _F64, hi: _F64, w: float) -> tuple[_F64, float]: ...
 def simulate_portable(thresholds: _F64, weights: _F64, q: float, v: _F64) -> _F64: ...
 
 @final

@@ -12,11 +12,12 @@ import numpy as np
 
 from ._arrays import as_real
 from .bouc_wen import fit_bouc_wen
+from .generalized import fit_generalized
 from .identify import Fit, _measurement, fit_play
 
 #: Families `fit` knows, and the ones CONTRACT.md names that are still to come.
-AVAILABLE = ("play", "bouc-wen")
-PLANNED = ("generalized", "modified", "rate-dependent", "preisach", "kp")
+AVAILABLE = ("play", "generalized", "bouc-wen")
+PLANNED = ("modified", "rate-dependent", "preisach", "kp")
 
 
 def fit(
@@ -37,13 +38,20 @@ def fit(
     rate-dependent families."""
     if model == "play":
         return fit_play(v, y, offset=offset, warmup=warmup, input_offset=input_offset, **options)
-    if model == "bouc-wen":
-        if options:
-            raise TypeError(f"unknown options for the bouc-wen fit: {sorted(options)}")
-        v, y, warmup = _measurement(v, y, warmup, 4 + bool(offset))
+    if model in ("bouc-wen", "generalized"):
+        allowed = {"bouc-wen": set(), "generalized": {"n", "thresholds"}}[model]
+        if set(options) - allowed:
+            raise TypeError(
+                f"unknown options for the {model} fit: {sorted(set(options) - allowed)}"
+            )
+        n = options.get("n", 10)
+        v, y, warmup = _measurement(v, y, warmup, (4 if model == "bouc-wen" else n + 3) + offset)
         x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
         u = v - x0
-        m, c = fit_bouc_wen(u, y, offset, warmup)
+        if model == "bouc-wen":
+            m, c = fit_bouc_wen(u, y, offset, warmup)
+        else:
+            m, c = fit_generalized(u, y, offset=offset, warmup=warmup, **options)
         prediction = c + m(u)
         cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
         return Fit(m, x0, c, prediction, y, warmup, "plant", cost)
@@ -59,6 +67,7 @@ def fit(
 CANDIDATES: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("PI, free weights, n = 20", "play", {"n": 20}),
     ("PI, exponential (paper), n = 10", "play", {"n": 10, "family": "exponential"}),
+    ("generalized PI (tanh envelope), n = 10", "generalized", {"n": 10}),
     ("Bouc-Wen", "bouc-wen", {}),
 )
 

@@ -17,6 +17,7 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+pub mod band;
 pub mod bouc_wen;
 pub mod channels;
 pub mod check;
