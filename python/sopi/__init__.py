@@ -35,6 +35,7 @@ from .models import (
     load,
     series,
 )
+from .modified import ModifiedCompensator, ModifiedPlayModel
 from .select import Comparison, compare, fit
 
 __all__ = [
@@ -50,6 +51,8 @@ __all__ = [
     "GeneralizedState",
     "GeneralizedStopModel",
     "envelopes",
+    "ModifiedCompensator",
+    "ModifiedPlayModel",
     "compare",
     "fit",
     "SimulatedActuator",

@@ -14,10 +14,11 @@ from ._arrays import as_real
 from .bouc_wen import fit_bouc_wen
 from .generalized import fit_generalized
 from .identify import Fit, _measurement, fit_play
+from .modified import fit_modified
 
 #: Families `fit` knows, and the ones CONTRACT.md names that are still to come.
-AVAILABLE = ("play", "generalized", "bouc-wen")
-PLANNED = ("modified", "rate-dependent", "preisach", "kp")
+AVAILABLE = ("play", "generalized", "modified", "bouc-wen")
+PLANNED = ("rate-dependent", "preisach", "kp")
 
 
 def fit(
@@ -38,8 +39,12 @@ def fit(
     rate-dependent families."""
     if model == "play":
         return fit_play(v, y, offset=offset, warmup=warmup, input_offset=input_offset, **options)
-    if model in ("bouc-wen", "generalized"):
-        allowed = {"bouc-wen": set(), "generalized": {"n", "thresholds"}}[model]
+    if model in ("bouc-wen", "generalized", "modified"):
+        allowed = {
+            "bouc-wen": set(),
+            "generalized": {"n", "thresholds"},
+            "modified": {"n", "thresholds", "zones", "dead_zones", "iterations"},
+        }[model]
         if set(options) - allowed:
             raise TypeError(
                 f"unknown options for the {model} fit: {sorted(set(options) - allowed)}"
@@ -50,8 +55,10 @@ def fit(
         u = v - x0
         if model == "bouc-wen":
             m, c = fit_bouc_wen(u, y, offset, warmup)
-        else:
+        elif model == "generalized":
             m, c = fit_generalized(u, y, offset=offset, warmup=warmup, **options)
+        else:
+            m, c = fit_modified(u, y, offset=offset, warmup=warmup, **options)
         prediction = c + m(u)
         cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
         return Fit(m, x0, c, prediction, y, warmup, "plant", cost)
@@ -68,6 +75,7 @@ CANDIDATES: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("PI, free weights, n = 20", "play", {"n": 20}),
     ("PI, exponential (paper), n = 10", "play", {"n": 10, "family": "exponential"}),
     ("generalized PI (tanh envelope), n = 10", "generalized", {"n": 10}),
+    ("modified PI (dead zones), n = 10", "modified", {"n": 10}),
     ("Bouc-Wen", "bouc-wen", {}),
 )
 
