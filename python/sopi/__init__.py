@@ -36,6 +36,7 @@ from .models import (
     series,
 )
 from .modified import ModifiedCompensator, ModifiedPlayModel
+from .rate_dependent import RateDependentCompensator, RateDependentPlayModel, RateState
 from .select import Comparison, compare, fit
 
 __all__ = [
@@ -53,6 +54,9 @@ __all__ = [
     "envelopes",
     "ModifiedCompensator",
     "ModifiedPlayModel",
+    "RateDependentCompensator",
+    "RateDependentPlayModel",
+    "RateState",
     "compare",
     "fit",
     "SimulatedActuator",

@@ -4,12 +4,31 @@ from typing import final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Bank", "Model", "Stream", "__version__", "band", "simulate_portable"]
+__all__ = [
+    "Bank",
+    "Model",
+    "Stream",
+    "__version__",
+    "band",
+    "rate_invert",
+    "rate_operators",
+    "rate_simulate",
+    "simulate_portable",
+]
 __version__: str
 
 _F64 = npt.NDArray[np.float64]
 
 def band(lo: _F64, hi: _F64, w: float) -> tuple[_F64, float]: ...
+def rate_simulate(
+    thresholds: _F64, weights: _F64, q: float, rate_gain: float, fs: float, v: _F64, state: _F64
+) -> tuple[_F64, _F64]: ...
+def rate_operators(
+    thresholds: _F64, rate_gain: float, fs: float, v: _F64, state: _F64
+) -> tuple[_F64, _F64]: ...
+def rate_invert(
+    thresholds: _F64, weights: _F64, q: float, rate_gain: float, fs: float, y: _F64, state: _F64
+) -> tuple[_F64, _F64]: ...
 def simulate_portable(thresholds: _F64, weights: _F64, q: float, v: _F64) -> _F64: ...
 
 @final

@@ -99,7 +99,11 @@ def cmd_compare(args: argparse.Namespace) -> None:
     holdout = _read(args.holdout, "v", "y") if args.holdout else None
     _say(f"fitting {', '.join(label for label, _, _ in CANDIDATES)}")
     result = compare(
-        train.v, train.y, None if holdout is None else (holdout.v, holdout.y), warmup=args.warmup
+        train.v,
+        train.y,
+        None if holdout is None else (holdout.v, holdout.y),
+        warmup=args.warmup,
+        fs=train.sample_rate if (train.fs or train.t is not None) else None,
     )
     print(result.table())
     print(f"\nbest: {result.best} (lowest {'holdout' if holdout else 'training'} RMS error)")

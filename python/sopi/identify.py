@@ -61,9 +61,16 @@ class _OffsetModel:
     peak_percent_error: float
     norm_percent_error: float
 
+    fs: float | None
+
+    def _rate(self) -> dict[str, Any]:
+        # rate-dependent models take the sample rate the fit was made at
+        return {} if self.fs is None else {"fs": self.fs}
+
     def predict(self, v: Any) -> np.ndarray:
         """output_offset + model(v - input_offset), from the zero state."""
-        return self.output_offset + self.model(as_vector(v, "v") - self.input_offset)
+        u = as_vector(v, "v") - self.input_offset
+        return self.output_offset + self.model(u, **self._rate())
 
     def compensate(self, y_desired: Any) -> np.ndarray:
         """The input that makes the fitted plant follow `y_desired`:
@@ -71,7 +78,8 @@ class _OffsetModel:
         if self.kind != "plant" or not hasattr(self.model, "compensator"):
             raise TypeError("compensate() needs a fitted plant (from fit_play or sopi.fit)")
         comp = self.model.compensator()
-        return self.input_offset + comp(as_vector(y_desired, "y_desired") - self.output_offset)
+        target = as_vector(y_desired, "y_desired") - self.output_offset
+        return self.input_offset + comp(target, **self._rate())
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict: the model, the offsets and the error figures."""
@@ -82,6 +90,7 @@ class _OffsetModel:
             "model": self.model.to_dict(),
             "input_offset": float(self.input_offset),
             "output_offset": float(self.output_offset),
+            "fs": self.fs,
             "peak_percent_error": _json_number(self.peak_percent_error),
             "norm_percent_error": _json_number(self.norm_percent_error),
         }
@@ -110,6 +119,7 @@ class Fit(_OffsetModel):
     warmup: int = 0
     kind: Literal["plant", "compensator"] = "plant"
     cost: float = 0.0
+    fs: float | None = None
 
     @property
     def peak_percent_error(self) -> float:
@@ -159,6 +169,7 @@ class LoadedFit(_OffsetModel):
         kind: str = "plant",
         peak_percent_error: float = float("nan"),
         norm_percent_error: float = float("nan"),
+        fs: float | None = None,
     ) -> None:
         if kind not in ("plant", "compensator"):
             raise ValueError(f"kind must be 'plant' or 'compensator', got {kind!r}")
@@ -168,6 +179,7 @@ class LoadedFit(_OffsetModel):
         self.kind = kind
         self.peak_percent_error = float(peak_percent_error)
         self.norm_percent_error = float(norm_percent_error)
+        self.fs = None if fs is None else as_real(fs, "fs")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LoadedFit:
@@ -187,6 +199,7 @@ class LoadedFit(_OffsetModel):
                 d.get("kind", "plant"),
                 _number_or_nan(d.get("peak_percent_error")),
                 _number_or_nan(d.get("norm_percent_error")),
+                d.get("fs"),
             )
         except KeyError as e:
             raise ValueError(f"fit file lacks the field {e.args[0]!r}") from None

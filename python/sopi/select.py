@@ -15,10 +15,11 @@ from .bouc_wen import fit_bouc_wen
 from .generalized import fit_generalized
 from .identify import Fit, _measurement, fit_play
 from .modified import fit_modified
+from .rate_dependent import fit_rate_dependent
 
 #: Families `fit` knows, and the ones CONTRACT.md names that are still to come.
-AVAILABLE = ("play", "generalized", "modified", "bouc-wen")
-PLANNED = ("rate-dependent", "preisach", "kp")
+AVAILABLE = ("play", "generalized", "modified", "rate-dependent", "bouc-wen")
+PLANNED = ("preisach", "kp")
 
 
 def fit(
@@ -39,11 +40,12 @@ def fit(
     rate-dependent families."""
     if model == "play":
         return fit_play(v, y, offset=offset, warmup=warmup, input_offset=input_offset, **options)
-    if model in ("bouc-wen", "generalized", "modified"):
+    if model in ("bouc-wen", "generalized", "modified", "rate-dependent"):
         allowed = {
             "bouc-wen": set(),
             "generalized": {"n", "thresholds"},
             "modified": {"n", "thresholds", "zones", "dead_zones", "iterations"},
+            "rate-dependent": {"n", "thresholds"},
         }[model]
         if set(options) - allowed:
             raise TypeError(
@@ -57,11 +59,16 @@ def fit(
             m, c = fit_bouc_wen(u, y, offset, warmup)
         elif model == "generalized":
             m, c = fit_generalized(u, y, offset=offset, warmup=warmup, **options)
-        else:
+        elif model == "modified":
             m, c = fit_modified(u, y, offset=offset, warmup=warmup, **options)
-        prediction = c + m(u)
+        else:
+            if fs is None:
+                raise TypeError("the rate-dependent fit needs the sample rate: pass fs= (Hz)")
+            m, c = fit_rate_dependent(u, y, fs, offset=offset, warmup=warmup, **options)
+        rate = {} if model != "rate-dependent" else {"fs": as_real(fs, "fs")}
+        prediction = c + m(u, **rate)
         cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
-        return Fit(m, x0, c, prediction, y, warmup, "plant", cost)
+        return Fit(m, x0, c, prediction, y, warmup, "plant", cost, rate.get("fs"))
     if model in PLANNED:
         raise ValueError(
             f"the {model!r} family is not available in this version of sopi; available: "
@@ -135,12 +142,16 @@ def compare(
     holdout: tuple[Any, Any] | None = None,
     warmup: int = 0,
     candidates: Sequence[tuple[str, str, dict[str, Any]]] = CANDIDATES,
+    fs: float | None = None,
 ) -> Comparison:
     """Fit every candidate family to (v, y) and score each on the training data and,
-    if given, on a holdout record (v2, y2) measured on the same device."""
+    if given, on a holdout record (v2, y2) measured on the same device. With the sample
+    rate fs (Hz) the rate-dependent family joins in."""
     rows = []
+    if fs is not None:
+        candidates = (*candidates, ("rate-dependent PI, n = 10", "rate-dependent", {"n": 10}))
     for label, family, options in candidates:
-        f = fit(v, y, model=family, warmup=warmup, **options)
+        f = fit(v, y, model=family, warmup=warmup, fs=fs, **options)
         train = Score.of(f.prediction, f.target, f.output_offset, warmup)
         test = None
         if holdout is not None:

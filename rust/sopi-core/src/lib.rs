@@ -26,6 +26,7 @@ pub mod inverse;
 pub mod kernel;
 pub mod model;
 pub mod play;
+pub mod rate;
 pub mod series;
 pub mod stack;
 pub mod stop;
