@@ -132,7 +132,9 @@ def test_demo_is_deterministic_and_plots_do_not_change_the_numbers(cli_demo, qui
     _, out, _, out_dir = cli_demo
     result, _ = quick_numbers
     report = (out_dir / "report.md").read_text(encoding="utf-8")
-    assert len(result.tables) == 3
+    # Tables 3.1, 3.4, 4.3 and the model comparison of sopi compare
+    assert len(result.tables) == 4
+    assert any(title.startswith("Model comparison") for title in result.tables)
     for table in result.tables.values():
         assert table in report
         assert table in out

@@ -4,7 +4,8 @@ so the whole pipeline (excite, measure, identify, compensate, verify) runs anywh
 Signal path, each stage with its physical meaning:
 
     v (command, V) -> amplifier: first-order bandwidth, gain, saturation at the rails
-      -> piezo hysteresis: rate-independent Bouc-Wen, y_s = d u - h  (not a PI model)
+      -> piezo hysteresis: rate-independent Bouc-Wen, y_s = d u - h  (not a PI model),
+         plus an optional electrostrictive (quadratic, asymmetric) part
       -> creep: slow relaxations of the static displacement
       -> mechanics: second-order resonance (2.9 kHz)
       -> capacitive sensor: offset and white noise -> y (um)
@@ -66,11 +67,14 @@ class ActuatorOptions:
     input's rate (rate dependence). None: an ideal amplifier."""
     creep: float = 0.0
     """Creep as a fraction of the static displacement (0.01-0.05 is typical for piezo)."""
+    quadratic: float = 0.0
+    """Electrostrictive part, um per (100 V)^2: adds quadratic * (u / 100)^2 to the static
+    displacement, as in PMN stages; it makes the loops asymmetric."""
     creep_times: tuple[float, ...] = field(default=(0.1, 1.0, 10.0))
     """Time constants of the creep relaxations, s (equal shares of `creep`)."""
 
     def check(self) -> None:
-        for name in ("d", "alpha", "beta", "gamma", "resonance", "damping", "noise"):
+        for name in ("d", "alpha", "beta", "gamma", "resonance", "damping", "noise", "quadratic"):
             value = as_real(getattr(self, name), name)
             if not np.isfinite(value):
                 raise ValueError(f"{name} must be finite, got {value}")
@@ -92,6 +96,15 @@ def _zoh(num: Sequence[float], den: Sequence[float], fs: float) -> tuple[np.ndar
     return np.atleast_1d(np.squeeze(b)), np.atleast_1d(a)
 
 
+#: Ready-made stages for the demo: the default piezo stage, one with asymmetric loops
+#: (electrostriction, PMN-like), one whose loops widen with the rate (a slow amplifier).
+PRESETS: dict[str, dict[str, Any]] = {
+    "piezo": {},
+    "asymmetric": {"quadratic": 12.0, "d": 0.95},
+    "rate-dependent": {"bandwidth": 30.0},
+}
+
+
 class SimulatedActuator:
     """A voltage-driven piezo stage (see the module docstring for its signal path).
 
@@ -103,6 +116,13 @@ class SimulatedActuator:
     same seed gives the same noise (repeat measurements repeat it; use another seed for
     independent noise).
     """
+
+    @classmethod
+    def preset(cls, name: str, seed: int = 0, **options: Any) -> SimulatedActuator:
+        """One of `PRESETS` ("piezo", "asymmetric", "rate-dependent"), options on top."""
+        if name not in PRESETS:
+            raise ValueError(f"unknown stage preset {name!r}; choose from {sorted(PRESETS)}")
+        return cls(seed, **{**PRESETS[name], **options})
 
     def __init__(self, seed: int = 0, **options: Any) -> None:
         unknown = set(options) - set(ActuatorOptions.__dataclass_fields__)
@@ -147,6 +167,7 @@ class SimulatedActuator:
         if o.saturation is not None:
             u = np.clip(u, *o.saturation)
         xs, _ = self._hysteresis.simulate(np.ascontiguousarray(u))
+        xs = xs + o.quadratic * (u / 100.0) ** 2
         x = xs.copy()
         for b, a in creep:
             x += signal.lfilter(b, a, xs)
@@ -188,7 +209,7 @@ class ActuatorStream:
         u = o.amplifier_gain * self._run(self._amp, v)
         if o.saturation is not None:
             u = np.clip(u, *o.saturation)
-        xs = self._hyst.process(np.ascontiguousarray(u))
+        xs = self._hyst.process(np.ascontiguousarray(u)) + o.quadratic * (u / 100.0) ** 2
         x = xs.copy()
         for i, (b, a, zi) in enumerate(self._creep):
             branch, zf = signal.lfilter(b, a, xs, zi=zi)

@@ -42,7 +42,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
     from .demo import run_demo
 
     kwargs = {"fs": 2_000.0, "duration": 2.0} if args.quick else {}
-    result = run_demo(args.out, seed=args.seed, progress=_say, **kwargs)
+    result = run_demo(args.out, seed=args.seed, progress=_say, stage=args.stage, **kwargs)
     for title, table in result.tables.items():
         print(f"\n{title}\n\n{table}")
     print(f"\nReport and figures are in {result.out.resolve()} (open {result.report.name}).")
@@ -154,6 +154,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="sopi-demo", help="output folder (default: ./sopi-demo)")
     d.add_argument("--seed", type=int, default=0, help="noise seed of the simulated stage")
     d.add_argument("--quick", action="store_true", help="short records (2 s at 2 kHz)")
+    d.add_argument(
+        "--stage",
+        choices=["piezo", "asymmetric", "rate-dependent"],
+        default="piezo",
+        help="the simulated stage: a piezo stage (default), one with asymmetric loops, "
+        "one whose loops widen with the rate",
+    )
     d.set_defaults(func=cmd_demo)
 
     r = sub.add_parser("reproduce", help="the dissertation's simulation tables, beside sopi's")

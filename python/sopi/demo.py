@@ -31,6 +31,7 @@ class DemoResult:
     """The demo's tables (Markdown), figures and report, and the numbers behind them."""
 
     out: Path
+    stage: str = "piezo"
     tables: dict[str, str] = field(default_factory=dict)
     figures: list[Path] = field(default_factory=list)
     report: Path | None = None
@@ -51,14 +52,17 @@ def run_demo(
     seed: int = 0,
     plots: bool = True,
     progress: Callable[[str], None] = print,
+    stage: str = "piezo",
+    compare_models: bool = True,
 ) -> DemoResult:
     """Run the pipeline; `fs` (Hz) and `duration` (s) set the length of every record.
     The first second (a quarter of the record when shorter) is the start-up transient
     and is left out of every error."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    result = DemoResult(out)
-    stage = SimulatedActuator(seed=seed)
+    result = DemoResult(out, stage)
+    stage_name = stage
+    stage = SimulatedActuator.preset(stage_name, seed=seed)
     t = np.arange(0.0, duration, 1.0 / fs)
     warmup = int(min(1.0, duration / 4) * fs)
     desired = {name: f(t) for name, f in paper.SIGNALS.items()}
@@ -160,6 +164,24 @@ def run_demo(
     result.tables["Table 4.3: peak error with compensation, um (%)"] = _table(
         ["compensator"] + names, rows
     )
+    if compare_models:
+        from .select import compare
+
+        progress(
+            "      comparing model families (sopi compare): train on the complex input, "
+            "validate on 40 sin(2 pi t)"
+        )
+        holdout = names[0]
+        comparison = compare(
+            v_train,
+            measured[train],
+            holdout=(OFFSET + desired[holdout], measured[holdout]),
+            warmup=warmup,
+            fs=fs,
+        )
+        result.tables[f"Model comparison (sopi compare), best: {comparison.best}"] = (
+            comparison.table()
+        )
 
     # 5. Figures and report.
     if plots:
@@ -221,8 +243,9 @@ def _report(out: Path, result: DemoResult, fs: float, samples: int, warmup: int)
     lines = [
         "# sopi demo: hysteresis compensation of a simulated piezo stage",
         "",
-        f"Simulated stage (`sopi.SimulatedActuator`, Bouc-Wen hysteresis, 2.9 kHz resonance, "
-        f"3 nm sensor noise), {samples} samples at {fs:g} Hz per signal around a {OFFSET:g} V "
+        f"Simulated stage (`sopi.SimulatedActuator.preset({result.stage!r})`, Bouc-Wen "
+        f"hysteresis, 2.9 kHz resonance, 3 nm sensor noise), {samples} samples at {fs:g} Hz "
+        f"per signal around a {OFFSET:g} V "
         f"offset; the first {warmup} samples (start-up transient) are left out of every "
         "error. Errors are in um and in % of the signal's amplitude, as in the dissertation.",
         "",
