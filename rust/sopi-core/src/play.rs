@@ -157,9 +157,7 @@ impl Hysteresis for PlayModel {
         match &self.stack {
             Some(s) => {
                 let (z, mem) = state.split_at_mut(self.n());
-                for (&x, out) in v.iter().zip(y.iter_mut()) {
-                    *out = s.step(z, mem, x);
-                }
+                s.run(z, mem, v, y);
             }
             None => kernel::run::<false>(&self.r, &self.p, self.q, state, v, y),
         }

@@ -92,10 +92,11 @@ impl Stack {
 
     #[inline(always)]
     fn value(&self, j: usize, c: f64, kind: f64) -> f64 {
+        let r = self.r[j];
         if kind == DOWN {
-            c - self.r[j]
+            c - r
         } else if kind == UP {
-            c + self.r[j]
+            c + r
         } else {
             c
         }
@@ -115,49 +116,34 @@ impl Stack {
     }
 
     #[inline(always)]
-    fn entry(mem: &[f64], i: usize) -> (usize, f64, f64, f64) {
-        let e = &mem[HEAD + ENTRY * i..HEAD + ENTRY * (i + 1)];
-        (e[0] as usize, e[1], e[2], e[3])
-    }
-
-    #[inline(always)]
-    fn set_entry(mem: &mut [f64], i: usize, start: usize, c: f64, kind: f64, below: f64) {
-        let e = &mut mem[HEAD + ENTRY * i..HEAD + ENTRY * (i + 1)];
-        e[0] = start as f64;
-        e[1] = c;
-        e[2] = kind;
-        e[3] = below;
-    }
-
-    #[inline(always)]
-    fn end(&self, mem: &[f64], i: usize) -> usize {
+    fn end<S: Store>(&self, st: &S, i: usize) -> usize {
         if i == 0 {
             self.n()
         } else {
-            mem[HEAD + ENTRY * (i - 1)] as usize
+            st.start(i - 1)
         }
     }
 
     /// Weighted sum of the whole profile: the top segment's own sum plus what is below.
     #[inline(always)]
-    fn total(&self, mem: &[f64], depth: usize) -> f64 {
+    fn total<S: Store>(&self, st: &S, depth: usize) -> f64 {
         if depth == 0 {
             return 0.0;
         }
-        let (a, c, kind, below) = Self::entry(mem, depth - 1);
-        below + self.sum(a, self.end(mem, depth - 1), c, kind)
+        let (a, c, kind, below) = st.get(depth - 1);
+        below + self.sum(a, self.end(st, depth - 1), c, kind)
     }
 
     /// Rebuild the stack from a materialised z (after a dense step to x): runs of equal
     /// values become constant segments. False when z is not a 1-Lipschitz profile (a
     /// state given by hand), for which only the dense kernel is right.
-    fn rebuild(&self, z: &[f64], mem: &mut [f64], x: f64) -> bool {
+    fn rebuild<S: Store>(&self, z: &[f64], st: &mut S, x: f64) -> bool {
         let n = self.n();
         for j in 1..n {
             let gap = self.r[j] - self.r[j - 1];
             // a margin of rounding: the profile is built from rounded x -+ r values
             if (z[j] - z[j - 1]).abs() > gap + 1e-12 * (gap + z[j].abs() + z[j - 1].abs()) {
-                mem[1] = 0.0;
+                st.set_depth(0);
                 return false;
             }
         }
@@ -168,33 +154,48 @@ impl Stack {
             while start > 0 && z[start - 1] == c {
                 start -= 1;
             }
-            Self::set_entry(mem, depth, start, c, CONST, below);
+            st.set(depth, start, c, CONST, below);
             below += self.sum(start, end, c, CONST);
             depth += 1;
             end = start;
         }
-        mem[0] = x;
-        mem[1] = depth as f64;
+        st.set_last(x);
+        st.set_depth(depth);
         true
     }
 
     /// One sample: y = q x + sum_j w_j F_{r_j}; `z` is only read or written when the
     /// stack is rebuilt (depth 0); otherwise the stack in `mem` is the state.
     pub fn step(&self, z: &mut [f64], mem: &mut [f64], x: f64) -> f64 {
-        let mut depth = mem[1] as usize;
+        self.step_in(&mut Flat(mem), z, x)
+    }
+
+    /// A block of samples: the stack is unpacked into typed segments for the loop and
+    /// packed again after it; the arithmetic is `step`'s, so the outputs are the same.
+    pub fn run(&self, z: &mut [f64], mem: &mut [f64], v: &[f64], y: &mut [f64]) {
+        let mut typed = Typed::unpack(mem);
+        for (&x, out) in v.iter().zip(y.iter_mut()) {
+            *out = self.step_in(&mut typed, z, x);
+        }
+        typed.pack(mem);
+    }
+
+    #[inline(always)]
+    fn step_in<S: Store>(&self, st: &mut S, z: &mut [f64], x: f64) -> f64 {
+        let mut depth = st.depth();
         if depth == 0 {
             let y = self.q * x + kernel::sample::<false>(&self.r, &self.w, z, x);
-            self.rebuild(z, mem, x);
+            self.rebuild(z, st, x);
             return y;
         }
-        let last = mem[0];
+        let last = st.last();
         if x != last {
             let rising = x > last;
             let mut m = self.n();
             while depth > 0 {
                 let i = depth - 1;
-                let (a, c, kind, _) = Self::entry(mem, i);
-                let b = self.end(mem, i);
+                let (a, c, kind, below) = st.get(i);
+                let b = self.end(st, i);
                 let k = if rising {
                     if kind == DOWN {
                         if x > c {
@@ -219,30 +220,29 @@ impl Stack {
                     continue;
                 }
                 if k > a {
-                    let below = mem[HEAD + ENTRY * i + 3];
-                    Self::set_entry(mem, i, k, c, kind, below);
+                    st.set(i, k, c, kind, below);
                 }
                 m = k;
                 break;
             }
             if m > 0 {
-                let below = self.total(mem, depth);
+                let below = self.total(st, depth);
                 let kind = if rising { DOWN } else { UP };
-                Self::set_entry(mem, depth, 0, x, kind, below);
+                st.set(depth, 0, x, kind, below);
                 depth += 1;
             }
-            mem[0] = x;
-            mem[1] = depth as f64;
+            st.set_last(x);
+            st.set_depth(depth);
         }
-        self.q * x + self.total(mem, depth)
+        self.q * x + self.total(st, depth)
     }
 
     /// Write the profile held by the stack into z (no-op without a stack).
-    pub fn materialise(&self, z: &mut [f64], mem: &[f64]) {
-        let depth = mem[1] as usize;
-        for i in 0..depth {
-            let (a, c, kind, _) = Self::entry(mem, i);
-            for (j, zj) in z.iter_mut().enumerate().take(self.end(mem, i)).skip(a) {
+    pub fn materialise(&self, z: &mut [f64], mem: &mut [f64]) {
+        let st = Flat(mem);
+        for i in 0..st.depth() {
+            let (a, c, kind, _) = st.get(i);
+            for (j, zj) in z.iter_mut().enumerate().take(self.end(&st, i)).skip(a) {
                 *zj = self.value(j, c, kind);
             }
         }
@@ -251,6 +251,141 @@ impl Stack {
     /// Forget the stack (after z was changed by another kernel).
     pub fn invalidate(mem: &mut [f64]) {
         mem[1] = 0.0;
+    }
+}
+
+/// Where the stack lives: the flat f64 memory of a state, or typed segments during a run.
+trait Store {
+    fn depth(&self) -> usize;
+    fn set_depth(&mut self, depth: usize);
+    fn last(&self) -> f64;
+    fn set_last(&mut self, x: f64);
+    /// (start, c, kind, below) of entry i.
+    fn get(&self, i: usize) -> (usize, f64, f64, f64);
+    fn start(&self, i: usize) -> usize;
+    fn set(&mut self, i: usize, start: usize, c: f64, kind: f64, below: f64);
+}
+
+struct Flat<'a>(&'a mut [f64]);
+
+impl Store for Flat<'_> {
+    #[inline(always)]
+    fn depth(&self) -> usize {
+        self.0[1] as usize
+    }
+    #[inline(always)]
+    fn set_depth(&mut self, depth: usize) {
+        self.0[1] = depth as f64;
+    }
+    #[inline(always)]
+    fn last(&self) -> f64 {
+        self.0[0]
+    }
+    #[inline(always)]
+    fn set_last(&mut self, x: f64) {
+        self.0[0] = x;
+    }
+    #[inline(always)]
+    fn get(&self, i: usize) -> (usize, f64, f64, f64) {
+        let e = &self.0[HEAD + ENTRY * i..HEAD + ENTRY * (i + 1)];
+        (e[0] as usize, e[1], e[2], e[3])
+    }
+    #[inline(always)]
+    fn start(&self, i: usize) -> usize {
+        self.0[HEAD + ENTRY * i] as usize
+    }
+    #[inline(always)]
+    fn set(&mut self, i: usize, start: usize, c: f64, kind: f64, below: f64) {
+        let e = &mut self.0[HEAD + ENTRY * i..HEAD + ENTRY * (i + 1)];
+        e[0] = start as f64;
+        e[1] = c;
+        e[2] = kind;
+        e[3] = below;
+    }
+}
+
+#[derive(Clone, Copy, Default)]
+struct Seg {
+    start: usize,
+    c: f64,
+    kind: f64,
+    below: f64,
+}
+
+struct Typed {
+    segs: Vec<Seg>,
+    depth: usize,
+    last: f64,
+}
+
+impl Typed {
+    fn unpack(mem: &mut [f64]) -> Self {
+        let flat = Flat(mem);
+        // only the live entries: a block of a large model should not cost O(n)
+        let mut segs = Vec::with_capacity(flat.depth() + 32);
+        for i in 0..flat.depth() {
+            let (start, c, kind, below) = flat.get(i);
+            segs.push(Seg {
+                start,
+                c,
+                kind,
+                below,
+            });
+        }
+        Self {
+            segs,
+            depth: flat.depth(),
+            last: flat.last(),
+        }
+    }
+
+    fn pack(&self, mem: &mut [f64]) {
+        let mut flat = Flat(mem);
+        for (i, s) in self.segs.iter().enumerate().take(self.depth) {
+            flat.set(i, s.start, s.c, s.kind, s.below);
+        }
+        flat.set_depth(self.depth);
+        flat.set_last(self.last);
+    }
+}
+
+impl Store for Typed {
+    #[inline(always)]
+    fn depth(&self) -> usize {
+        self.depth
+    }
+    #[inline(always)]
+    fn set_depth(&mut self, depth: usize) {
+        self.depth = depth;
+    }
+    #[inline(always)]
+    fn last(&self) -> f64 {
+        self.last
+    }
+    #[inline(always)]
+    fn set_last(&mut self, x: f64) {
+        self.last = x;
+    }
+    #[inline(always)]
+    fn get(&self, i: usize) -> (usize, f64, f64, f64) {
+        let s = self.segs[i];
+        (s.start, s.c, s.kind, s.below)
+    }
+    #[inline(always)]
+    fn start(&self, i: usize) -> usize {
+        self.segs[i].start
+    }
+    #[inline(always)]
+    fn set(&mut self, i: usize, start: usize, c: f64, kind: f64, below: f64) {
+        if i >= self.segs.len() {
+            self.segs.resize(i + 1, Seg::default());
+        }
+        self.segs[i] = Seg {
+            start,
+            c,
+            kind,
+            below,
+        };
     }
 }
 
@@ -292,7 +427,12 @@ mod tests {
     }
 
     fn lazy(s: &Stack, z: &mut [f64], mem: &mut [f64], v: &[f64]) -> Vec<f64> {
-        let y = v.iter().map(|&x| s.step(z, mem, x)).collect();
+        // half by single steps on the flat memory, half by the typed block run
+        let half = v.len() / 2;
+        let mut y: Vec<f64> = v[..half].iter().map(|&x| s.step(z, mem, x)).collect();
+        let mut rest = vec![0.0; v.len() - half];
+        s.run(z, mem, &v[half..], &mut rest);
+        y.extend(rest);
         s.materialise(z, mem);
         y
     }
@@ -340,8 +480,8 @@ mod tests {
     fn non_lipschitz_states_are_refused() {
         let s = Stack::new(&[1.0, 1.5], &[1.0, 1.0], 0.0);
         let mut mem = vec![0.0; memory_len(2)];
-        assert!(!s.rebuild(&[5.0, -5.0], &mut mem, 0.0));
-        assert!(s.rebuild(&[0.25, 0.5], &mut mem, 0.0));
+        assert!(!s.rebuild(&[5.0, -5.0], &mut Flat(&mut mem), 0.0));
+        assert!(s.rebuild(&[0.25, 0.5], &mut Flat(&mut mem), 0.0));
         assert!(s.memory_ok(&mem));
         let mut bad = mem.clone();
         bad[1] = 7.0;

@@ -181,11 +181,7 @@ impl Hysteresis for StopModel {
         let n = self.n();
         let (z, rest) = state.split_at_mut(n);
         match &self.stack {
-            Some(s) => {
-                for (&x, out) in v.iter().zip(y.iter_mut()) {
-                    *out = s.step(z, &mut rest[1..], x);
-                }
-            }
+            Some(s) => s.run(z, &mut rest[1..], v, y),
             None => kernel::run::<true>(&self.s, &self.g, self.q, z, v, y),
         }
         if let Some(&last) = v.last() {
@@ -197,7 +193,7 @@ impl Hysteresis for StopModel {
         if let Some(s) = &self.stack {
             let n = self.n();
             let (z, rest) = state.split_at_mut(n);
-            s.materialise(z, &rest[1..]);
+            s.materialise(z, &mut rest[1..]);
         }
     }
 }
