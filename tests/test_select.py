@@ -39,8 +39,6 @@ def test_fitted_bouc_wen_compensates():
 
 def test_unknown_and_planned_families():
     v, y = record(sopi.PlayModel([1.0], [0.5], 1.0), 4, n=200)
-    with pytest.raises(ValueError, match="not available"):
-        sopi.fit(v, y, model="preisach")
     with pytest.raises(ValueError, match="unknown model family"):
         sopi.fit(v, y, model="nonsense")
     with pytest.raises(TypeError):
@@ -89,3 +87,36 @@ def test_compare_command(tmp_path, capsys):
     code = main(["compare", str(tmp_path / "missing.csv")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and len(err) == 1 and err[0].startswith("sopi compare")
+
+
+@pytest.mark.parametrize("family", ["preisach", "kp"])
+def test_grid_families_through_fit(family, tmp_path):
+    grid = np.linspace(-35, 35, 8)
+    rng = np.random.default_rng(9)
+    weights = rng.uniform(0.0, 1.0, 36)
+    truth = (
+        sopi.PreisachModel(grid, weights, 0.4)
+        if family == "preisach"
+        else sopi.KPModel(grid, weights, 10.0, 0.4)
+    )
+    u = piecewise_monotone(rng, n_samples=2000, scale=34.0, start=0.0)
+    options = {"grid": grid} if family == "preisach" else {"grid": grid, "a": 10.0}
+    f = sopi.fit(50 + u, 2 + truth(u), model=family, **options)
+    assert f.peak_percent_error < 1e-6
+    f.save(tmp_path / "f.json")
+    back = sopi.load(tmp_path / "f.json")
+    assert np.allclose(back.predict(50 + u), f.predict(50 + u), rtol=0, atol=1e-12)
+    # weights of relays/kernels the record never tells apart are not unique, so compensate
+    # through the fitted model itself: that checks the offsets and the inverse
+    y_d = 2 + truth(0.5 * u[:300])
+    achieved = f.predict(f.compensate(y_d))
+    bound = f.model.compensator().accuracy if family == "preisach" else 1e-9
+    assert np.max(np.abs(achieved - y_d)) <= bound + 1e-9
+
+
+def test_python_models_are_refused_by_series_and_bank():
+    g = sopi.GeneralizedPlayModel([1.0], [0.5], sopi.envelopes.Linear(), sopi.envelopes.Linear(), 1)
+    with pytest.raises(TypeError, match="one after the other"):
+        sopi.series(g, sopi.PlayModel([1.0], [0.5], 1.0))
+    with pytest.raises(TypeError, match="bank"):
+        sopi.Bank([g])

@@ -25,6 +25,7 @@ def test_asymmetric_preset_adds_the_electrostrictive_term():
     diff = quad.measure(v, 10.0) - base.measure(v, 10.0)
     expected = 12.0 * (np.concatenate([[0.0], v[:-1]]) / 100) ** 2  # one-sample ZOH delay
     assert np.allclose(diff, expected, rtol=0, atol=1e-6)
+
     # loops about 50 V: the swing above differs from the swing below, far more than for
     # the default stage
     def asymmetry(stage):

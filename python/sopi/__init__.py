@@ -24,6 +24,7 @@ from .generalized import (
     GeneralizedStopModel,
 )
 from .identify import Fit, LoadedFit, Relations, fit_compensator, fit_play, relations
+from .kp import KPCompensator, KPModel, KPState
 from .models import (
     Bank,
     Model,
@@ -36,6 +37,7 @@ from .models import (
     series,
 )
 from .modified import ModifiedCompensator, ModifiedPlayModel
+from .preisach import PreisachCompensator, PreisachModel, PreisachState
 from .rate_dependent import RateDependentCompensator, RateDependentPlayModel, RateState
 from .select import Comparison, compare, fit
 
@@ -52,7 +54,13 @@ __all__ = [
     "GeneralizedState",
     "GeneralizedStopModel",
     "envelopes",
+    "KPCompensator",
+    "KPModel",
+    "KPState",
     "ModifiedCompensator",
+    "PreisachCompensator",
+    "PreisachModel",
+    "PreisachState",
     "ModifiedPlayModel",
     "RateDependentCompensator",
     "RateDependentPlayModel",

@@ -324,6 +324,11 @@ class Series(Model):
         for m in models:
             if not isinstance(m, Model):
                 raise TypeError(f"series takes sopi models, got {type(m).__name__}")
+            if not hasattr(m, "_core"):
+                raise TypeError(
+                    f"series composes the core's models (play, stop, Bouc-Wen); a "
+                    f"{type(m).__name__} runs in Python: apply the models one after the other"
+                )
         self._set_core(_core.Model.new_series([m._core for m in models]))
         stages = tuple(_wrap_core(c) for c in self._core.stages())
         object.__setattr__(self, "_models", stages)
@@ -375,6 +380,8 @@ class Bank:
         for m in models:
             if not isinstance(m, Model):
                 raise TypeError(f"a bank takes sopi models, got {type(m).__name__}")
+            if not hasattr(m, "_core"):
+                raise TypeError(f"a bank runs the core's models; a {type(m).__name__} is not one")
         self._models = models
         self._core = _core.Bank([m._core for m in models])
 

@@ -14,12 +14,13 @@ from ._arrays import as_real
 from .bouc_wen import fit_bouc_wen
 from .generalized import fit_generalized
 from .identify import Fit, _measurement, fit_play
+from .kp import fit_kp
 from .modified import fit_modified
+from .preisach import fit_preisach
 from .rate_dependent import fit_rate_dependent
 
-#: Families `fit` knows, and the ones CONTRACT.md names that are still to come.
-AVAILABLE = ("play", "generalized", "modified", "rate-dependent", "bouc-wen")
-PLANNED = ("preisach", "kp")
+#: The families `fit` knows.
+AVAILABLE = ("play", "generalized", "modified", "rate-dependent", "preisach", "kp", "bouc-wen")
 
 
 def fit(
@@ -35,24 +36,36 @@ def fit(
     """Identify a model of the given family from input v and output y, with the offsets
     and warmup of `fit_play`: the model acts on v - input_offset (default v[0]), an output
     offset is fitted with offset=True, the first `warmup` samples are left out of the
-    error. "play": `fit_play` (options n, family, thresholds). "bouc-wen": the
-    rate-independent Bouc-Wen model by nonlinear least squares. `fs` (Hz) is for the
-    rate-dependent families."""
+    error. "play": `fit_play` (options n, family, thresholds). "generalized": the
+    generalized PI with one Tanh envelope (options n, thresholds). "modified": Kuhnen's
+    modified PI (options n, thresholds, zones, dead_zones). "rate-dependent": thresholds
+    growing with the input rate (needs fs= in Hz; options n, thresholds); fit it on data
+    at several frequencies. "preisach", "kp": relays or Krasnosel'skii-Pokrovskii kernels
+    on a triangular grid by non-negative least squares (options grid, levels, linear;
+    "kp" also a, the ramp width). "bouc-wen": the rate-independent Bouc-Wen model by
+    nonlinear least squares."""
     if model == "play":
         return fit_play(v, y, offset=offset, warmup=warmup, input_offset=input_offset, **options)
-    if model in ("bouc-wen", "generalized", "modified", "rate-dependent"):
+    if model in AVAILABLE:
         allowed = {
             "bouc-wen": set(),
             "generalized": {"n", "thresholds"},
             "modified": {"n", "thresholds", "zones", "dead_zones", "iterations"},
             "rate-dependent": {"n", "thresholds"},
+            "preisach": {"grid", "levels", "linear"},
+            "kp": {"grid", "levels", "linear", "a"},
         }[model]
         if set(options) - allowed:
             raise TypeError(
                 f"unknown options for the {model} fit: {sorted(set(options) - allowed)}"
             )
-        n = options.get("n", 10)
-        v, y, warmup = _measurement(v, y, warmup, (4 if model == "bouc-wen" else n + 3) + offset)
+        if model in ("preisach", "kp"):
+            grid = options.get("grid")
+            levels = len(grid) if grid is not None else options.get("levels", 10)
+            unknowns = levels * (levels + 1) // 2 + bool(options.get("linear", True))
+        else:
+            unknowns = 4 if model == "bouc-wen" else options.get("n", 10) + 3
+        v, y, warmup = _measurement(v, y, warmup, unknowns + offset)
         x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
         u = v - x0
         if model == "bouc-wen":
@@ -61,6 +74,10 @@ def fit(
             m, c = fit_generalized(u, y, offset=offset, warmup=warmup, **options)
         elif model == "modified":
             m, c = fit_modified(u, y, offset=offset, warmup=warmup, **options)
+        elif model == "preisach":
+            m, c = fit_preisach(u, y, offset=offset, warmup=warmup, **options)
+        elif model == "kp":
+            m, c = fit_kp(u, y, offset=offset, warmup=warmup, **options)
         else:
             if fs is None:
                 raise TypeError("the rate-dependent fit needs the sample rate: pass fs= (Hz)")
@@ -69,11 +86,6 @@ def fit(
         prediction = c + m(u, **rate)
         cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
         return Fit(m, x0, c, prediction, y, warmup, "plant", cost, rate.get("fs"))
-    if model in PLANNED:
-        raise ValueError(
-            f"the {model!r} family is not available in this version of sopi; available: "
-            f"{', '.join(AVAILABLE)}"
-        )
     raise ValueError(f"unknown model family {model!r}; available: {', '.join(AVAILABLE)}")
 
 
@@ -83,6 +95,8 @@ CANDIDATES: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("PI, exponential (paper), n = 10", "play", {"n": 10, "family": "exponential"}),
     ("generalized PI (tanh envelope), n = 10", "generalized", {"n": 10}),
     ("modified PI (dead zones), n = 10", "modified", {"n": 10}),
+    ("Preisach, 20 levels", "preisach", {"levels": 20}),
+    ("KP, 12 levels", "kp", {"levels": 12}),
     ("Bouc-Wen", "bouc-wen", {}),
 )
 

@@ -1,0 +1,255 @@
+"""The Krasnosel'skii-Pokrovskii model (1.4-1.6): the play-operator evaluation against
+(1.4)-(1.5) kernel by kernel, memory properties, the relay limit, identification and the
+numerical inverse."""
+
+import json
+import pickle
+from itertools import pairwise
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from reference import piecewise_monotone
+
+import sopi
+from sopi.kp import KPCompensator, KPModel, KPState, fit_kp
+from sopi.preisach import PreisachModel
+
+
+def kp_literal(grid, weights, a, q, v):
+    """(1.4)-(1.6) as written, kernel by kernel in plain Python. Kernels in
+    numpy.tril_indices order (alpha = grid[i] >= beta = grid[j]); zero state
+    M = delta(-(alpha + beta) / 2), previous input 0."""
+
+    def delta(x):  # (1.4)
+        if x < 0:
+            return -1.0
+        if x > a:
+            return 1.0
+        return -1.0 + 2.0 * x / a
+
+    grid = [float(g) for g in grid]
+    nodes = [(grid[i], grid[j]) for i in range(len(grid)) for j in range(i + 1)]
+    M = [delta(-(al + be) / 2) for al, be in nodes]
+    prev, out = 0.0, []
+    for s in (float(x) for x in v):
+        for k, (al, be) in enumerate(nodes):  # (1.5)
+            if s > prev:
+                M[k] = max(M[k], delta(s - al))
+            elif s < prev:
+                M[k] = min(M[k], delta(s - be))
+        out.append(q * s + sum(w * m for w, m in zip(weights, M, strict=True)))
+        prev = s
+    return np.array(out)
+
+
+def random_model(rng, levels, a=1.5, q=None, positive=True, lo=-5.0, hi=5.0):
+    while True:
+        grid = np.sort(rng.uniform(lo, hi, levels))
+        if levels == 1 or np.min(np.diff(grid)) > 1e-3 * (hi - lo):
+            break
+    n = levels * (levels + 1) // 2
+    w = rng.uniform(0.0, 1.0, n) if positive else rng.uniform(-1.0, 1.0, n)
+    q = rng.uniform(0.0, 1.0) if q is None else q
+    return KPModel(grid, w, a, q)
+
+
+def scale(m, v):
+    return 1.0 + float(np.sum(np.abs(m.weights))) + abs(m.q) * float(np.max(np.abs(v)))
+
+
+@st.composite
+def models_and_inputs(draw, max_len=60):
+    xs = draw(st.lists(st.floats(-10.0, 10.0, allow_nan=False), min_size=1, max_size=6))
+    grid = np.array(sorted({round(x, 2) for x in xs}))
+    n = len(grid) * (len(grid) + 1) // 2
+    w = draw(st.lists(st.floats(-2.0, 2.0, allow_nan=False), min_size=n, max_size=n))
+    a = draw(st.floats(0.01, 8.0))
+    q = draw(st.floats(-1.0, 1.0, allow_nan=False))
+    pool = st.one_of(
+        st.sampled_from([float(g) for g in grid] + [float(g) + a for g in grid] + [0.0]),
+        st.floats(-15.0, 15.0, allow_nan=False),
+    )
+    v = draw(st.lists(pool, min_size=1, max_size=max_len))
+    v = [x for x in v for _ in range(draw(st.integers(1, 2)))]
+    return KPModel(grid, w, a, q), np.array(v)
+
+
+@settings(max_examples=60, deadline=None)
+@given(models_and_inputs())
+def test_play_form_equals_the_kernels_of_1_5(case):
+    m, v = case
+    ref = kp_literal(m.grid, m.weights, m.a, m.q, v)
+    tol = 1e-12 * scale(m, v) * (1 + float(np.ptp(np.append(v, m.grid))) / m.a)
+    assert np.max(np.abs(m(v) - ref)) <= tol
+    assert np.max(np.abs(m._brute_force(v) - ref)) <= tol
+    assert np.max(np.abs(m.operators(v) @ m.weights + m.q * v - ref)) <= tol
+    K = m.operators(v)
+    assert np.all(K >= -1) and np.all(K <= 1)
+
+
+def test_minor_loops():
+    rng = np.random.default_rng(0)
+    m = random_model(rng, 9, a=1.2)
+
+    def path(*turns):
+        return np.concatenate([np.linspace(a, b, 31)[1:] for a, b in pairwise(turns)])
+
+    # nested minor loops against (1.5) kernel by kernel
+    v = path(0.0, 6.0, -5.0, 4.0, -3.0, 2.5, -1.0, 1.5, 0.2, 1.0, -4.0, 5.0, -6.0)
+    ref = kp_literal(m.grid, m.weights, m.a, m.q, v)
+    tol = 1e-12 * scale(m, v) * 10
+    assert np.max(np.abs(m(v) - ref)) < tol
+    # wiping out: rising past 6 erases the loops inside (-4, 6)
+    tail = [6.0, 7.0, -2.0, 1.0]
+    y1 = m(path(0.0, 6.0, -4.0, 3.0, -2.5, 2.0, -1.0, *tail))
+    y2 = m(path(0.0, 6.0, -4.0, *tail))
+    n_tail = 30 * (len(tail) - 1)
+    assert np.max(np.abs(y1[-n_tail:] - y2[-n_tail:])) < tol
+    # congruency: the loop between -1.5 and 2.5 has one shape whatever came before
+    loop = path(-1.5, 2.5, -1.5)
+    shapes = []
+    for history in ([0.0, 6.0, -1.5], [0.0, 4.0, -5.0, 3.5, -1.5]):
+        h = path(*history)
+        y = m(np.concatenate([h, loop]))
+        shapes.append(y[len(h) :] - y[len(h) - 1])
+    assert np.max(np.abs(shapes[0] - shapes[1])) < tol and np.ptp(shapes[0]) > 0
+
+
+def test_counterclockwise_loops_and_the_ramp():
+    # one kernel alpha = 1, beta = -1, ramp width 0.5: rising branch from -1 at v = 1 to +1
+    # at v = 1.5, falling branch from +1 at v = -0.5 to -1 at v = -1 (1.4, 1.5)
+    m = KPModel([-1.0, 1.0], [0.0, 1.0, 0.0], 0.5)
+    v = np.concatenate([np.linspace(0, 3, 61), np.linspace(3, -3, 121), np.linspace(-3, 3, 121)])
+    y = m(v)
+    rising = v[182:]
+    assert np.allclose(y[182:], np.clip(-1 + 2 * (rising - 1) / 0.5, -1, 1))
+    falling = v[61:182]
+    assert np.allclose(y[61:182], np.clip(-1 + 2 * (falling + 1) / 0.5, -1, 1))
+    assert sopi.metrics.loop_orientation(v[61:], y[61:]) == "counterclockwise"
+    # zero state: the kernel at delta(-(alpha + beta) / 2) = delta(0) = -1
+    assert m([0.0])[0] == -1.0
+
+
+def test_small_ramps_approach_the_relays():
+    # levels at half-integers, inputs never inside [x_k, x_k + a]: every kernel is a relay
+    rng = np.random.default_rng(1)
+    grid = np.arange(-4.5, 5.0)
+    n = len(grid) * (len(grid) + 1) // 2
+    w = rng.uniform(0, 1, n)
+    a = 0.25
+    kp, pre = KPModel(grid, w, a, 0.3), PreisachModel(grid, w, 0.3)
+    k = rng.integers(-1, len(grid), 3000)
+    v = np.where(k < 0, -6.0, grid[np.maximum(k, 0)] + rng.uniform(a + 1e-3, 1.0, 3000))
+    assert np.max(np.abs(kp(v) - pre(v))) < 1e-12 * scale(kp, v)
+
+
+def test_chunks_streams_states_and_files(tmp_path):
+    rng = np.random.default_rng(2)
+    m = random_model(rng, 7, a=2.0, positive=False, q=-0.2)
+    v = piecewise_monotone(rng, n_samples=900, scale=8.0)
+    whole = m(v)
+    for k in (0, 1, 450, 900):
+        y1, s1 = m.simulate(v[:k])
+        y2, _ = m.simulate(v[k:], pickle.loads(pickle.dumps(s1)))
+        assert np.array_equal(np.concatenate([y1, y2]), whole)
+    _, s = m.simulate(v[:450])
+    assert isinstance(s, KPState) and s.v_prev == v[449] and len(s.z) == len(m.half_widths)
+    stream = m.stream()
+    assert np.array_equal([stream.step(x) for x in v], whole)
+    assert stream.state == m.simulate(v)[1]
+    before = stream.state
+    with pytest.raises(ValueError, match="finite"):
+        stream.step(float("inf"))
+    assert stream.state == before
+    stream.reset()
+    assert np.array_equal(stream.process(v), whole)
+    assert m.zero_state == KPState(np.zeros(len(m.half_widths)))
+    V = np.stack([v, 0.5 * v])
+    assert np.array_equal(m(V), np.stack([whole, m(0.5 * v)]))
+    for model, x in ((m, v), (random_model(rng, 4).compensator(), v[:100])):
+        model.save(tmp_path / "m.json")
+        back = sopi.load(tmp_path / "m.json")
+        assert type(back) is type(model) and back == model and hash(back) == hash(model)
+        assert np.array_equal(back(x), model(x))
+        assert sopi.from_dict(json.loads(json.dumps(model.to_dict()))) == model
+        again = pickle.loads(pickle.dumps(model))
+        assert again == model and np.array_equal(again(x), model(x))
+    assert m.to_dict()["type"] == "KPModel" and m.to_dict()["a"] == 2.0
+
+
+@pytest.mark.parametrize("q", [0.0, 0.3])
+def test_fit_recovers_its_own_data(q):
+    rng = np.random.default_rng(3)
+    grid = np.linspace(-5, 5, 8)
+    n = len(grid) * (len(grid) + 1) // 2
+    true = KPModel(grid, rng.uniform(0.1, 1, n) * (rng.random(n) < 0.6), 1.7, q)
+    t = np.linspace(0, 1, 1500)
+    u = np.concatenate(
+        [7 * np.sin(2 * np.pi * 8 * t) * (1.1 - t), piecewise_monotone(rng, 1500, scale=7.0)]
+    )
+    y = true(u) - 1.25
+    model, c = fit_kp(u, y, grid=grid, a=1.7)
+    assert isinstance(model, KPModel) and np.all(model.weights >= 0) and model.q >= 0
+    assert np.max(np.abs(c + model(u) - y)) < 1e-6 * np.ptp(y)
+    # defaults: an automatic grid over the input's range and a ramp of two cells; the
+    # error (from the grid mismatch) shrinks as the grid gets finer
+    errors = []
+    for levels in (6, 18):
+        model, c = fit_kp(u, y, levels=levels)
+        assert len(model.grid) == levels and model.a > 0
+        errors.append(np.max(np.abs(c + model(u) - y)) / np.ptp(y))
+    assert errors[1] < errors[0] < 0.15
+
+
+@pytest.mark.parametrize("q", [0.0, 0.4])
+def test_compensator_is_exact_to_rounding(q):
+    rng = np.random.default_rng(4)
+    plant = random_model(rng, 8, a=1.0, q=q)
+    comp = plant.compensator()
+    assert isinstance(comp, KPCompensator) and comp.plant == plant
+    total = float(np.sum(plant.weights))
+    y_d = piecewise_monotone(rng, n_samples=250, scale=0.9 * total)
+    commands = comp(y_d)
+    assert np.max(np.abs(plant(commands) - y_d)) <= 1e-9 * (1 + total)
+    cmd, s = comp.simulate(y_d[:100])
+    assert s == plant.simulate(cmd)[1]
+    assert np.array_equal(comp.simulate(y_d[100:], s)[0], commands[100:])
+    assert np.array_equal(comp.stream().process(y_d[:50]), commands[:50])
+    if q == 0.0:  # beyond the reachable range the command saturates
+        out = comp([2 * total, -2 * total])
+        assert out[0] == plant.grid[-1] + plant.a and out[1] == plant.grid[0]
+        assert np.allclose(plant(out), [total, -total], rtol=0, atol=1e-12 * total)
+    else:
+        far = np.array([3 * total, -4 * total])
+        assert np.max(np.abs(plant(comp(far)) - far)) <= 1e-9 * (1 + total)
+
+
+def test_bad_parameters():
+    w = np.ones(3)
+    with pytest.raises(ValueError, match="a must be > 0"):
+        KPModel([0.0, 1.0], w, 0.0)
+    with pytest.raises(ValueError, match="a must be finite"):
+        KPModel([0.0, 1.0], w, np.inf)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        KPModel([1.0, 0.0], w, 1.0)
+    with pytest.raises(ValueError, match="3 values"):
+        KPModel([0.0, 1.0], np.ones(4), 1.0)
+    with pytest.raises(ValueError, match="weights must be finite"):
+        KPModel([0.0, 1.0], [1.0, np.nan, 1.0], 1.0)
+    with pytest.raises(ValueError, match="q must be finite"):
+        KPModel([0.0, 1.0], w, 1.0, q=np.nan)
+    m = KPModel([0.0, 1.0], w, 1.0)
+    with pytest.raises(ValueError, match="sample 2"):
+        m([0.0, 1.0, np.inf])
+    with pytest.raises(ValueError, match="length mismatch"):
+        m.simulate([0.0], KPState([0.0]))
+    with pytest.raises(TypeError, match="KPState"):
+        m.simulate([0.0], sopi.PlayState([0.0, 0.0]))
+    with pytest.raises(ValueError, match="not monotone"):
+        KPModel([0.0, 1.0], [1.0, -1.0, 1.0], 1.0).compensator()
+    with pytest.raises(ValueError, match="not monotone"):
+        KPModel([0.0, 1.0], w, 1.0, q=-1.0).compensator()
+    with pytest.raises(ValueError, match="length mismatch"):
+        fit_kp(np.arange(5.0), np.arange(4.0))
