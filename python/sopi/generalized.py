@@ -243,17 +243,21 @@ class GeneralizedCompensator(Model):
 
 
 class _BlockStream:
-    """Per-sample use of a model whose batch `simulate` carries its state exactly."""
+    """Per-sample use of a model whose batch `simulate` carries its state exactly;
+    `options` (such as fs) go to every `simulate` call."""
 
-    def __init__(self, model: Any, state: Any = None) -> None:
+    def __init__(self, model: Any, state: Any = None, **options: Any) -> None:
         self._model, self._start, self._state = model, state, state
+        self._options = options
 
     def step(self, x: float) -> float:
-        y, self._state = self._model.simulate(np.array([as_real(x, "x")]), self._state)
+        y, self._state = self._model.simulate(
+            np.array([as_real(x, "x")]), self._state, **self._options
+        )
         return float(y[0])
 
     def process(self, block: Any) -> np.ndarray:
-        y, self._state = self._model.simulate(block, self._state)
+        y, self._state = self._model.simulate(block, self._state, **self._options)
         return y
 
     @property

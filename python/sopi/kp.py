@@ -51,6 +51,7 @@ from .preisach import (
     _finite_vector,
     _fit_arguments,
     _fit_nonneg,
+    _GridModel,
     _invert,
     _PythonModel,
 )
@@ -87,7 +88,7 @@ class KPState(_State):
         return f"KPState(z={self._z.tolist()!r}, v_prev={self._v_prev!r})"
 
 
-class KPModel(_PythonModel):
+class KPModel(_GridModel):
     """The Krasnosel'skii-Pokrovskii model (1.4-1.6) Psi = q v + sum rho_ij M_ij[v].
 
     grid: the levels x_0 < ... < x_K; kernel ij has alpha = x_i >= beta = x_j (i >= j).
@@ -145,37 +146,9 @@ class KPModel(_PythonModel):
         set_(self, "_play", PlayModel(r, np.ones(len(r))))
 
     @property
-    def grid(self) -> np.ndarray:
-        """The levels x_0 < ... < x_K (read-only)."""
-        return self._grid
-
-    @property
-    def weights(self) -> np.ndarray:
-        """The kernel weights rho_ij in `numpy.tril_indices` order (read-only)."""
-        return self._weights
-
-    @property
-    def density(self) -> np.ndarray:
-        """The weights as a lower-triangular (K+1) x (K+1) array, [i, j] for alpha = x_i,
-        beta = x_j."""
-        n = len(self._grid)
-        d = np.zeros((n, n))
-        d[np.tril_indices(n)] = self._weights
-        return frozen(d)
-
-    @property
     def a(self) -> float:
         """The ramp width of (1.4)."""
         return self._a
-
-    @property
-    def q(self) -> float:
-        return self._q
-
-    @property
-    def n(self) -> int:
-        """The number of kernels, (K+1)(K+2)/2."""
-        return len(self._weights)
 
     @property
     def half_widths(self) -> np.ndarray:

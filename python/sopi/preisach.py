@@ -190,6 +190,43 @@ class _PythonModel(Model):
         return (_from_params, (self._params(),))
 
 
+class _GridModel(_PythonModel):
+    """Shared by the Preisach and KP models: weights on the triangular grid alpha = x_i >=
+    beta = x_j of switching levels, and a linear term q."""
+
+    __slots__ = ()
+
+    @property
+    def grid(self) -> np.ndarray:
+        """The switching levels x_0 < ... < x_K (read-only)."""
+        return self._grid  # type: ignore[attr-defined]
+
+    @property
+    def weights(self) -> np.ndarray:
+        """The weights of the cells alpha = x_i >= beta = x_j, in `numpy.tril_indices`
+        order (read-only)."""
+        return self._weights  # type: ignore[attr-defined]
+
+    @property
+    def density(self) -> np.ndarray:
+        """The weights as a (K+1) x (K+1) lower-triangular array: [i, j] is the cell
+        alpha = grid[i], beta = grid[j]."""
+        n = len(self.grid)
+        d = np.zeros((n, n))
+        d[np.tril_indices(n)] = self.weights
+        return frozen(d)
+
+    @property
+    def q(self) -> float:
+        """The linear term."""
+        return self._q  # type: ignore[attr-defined]
+
+    @property
+    def n(self) -> int:
+        """The number of cells (relays or kernels), (K+1)(K+2)/2."""
+        return len(self.weights)
+
+
 class _Stream:
     """A model with its own state, advanced sample by sample or block by block. Agrees
     with `model(v)` sample for sample. Get one from `model.stream()`."""
@@ -440,7 +477,7 @@ class PreisachState(_State):
         return f"PreisachState(extrema={self._extrema.tolist()!r})"
 
 
-class PreisachModel(_PythonModel):
+class PreisachModel(_GridModel):
     """The discrete Preisach model (1.1-1.3) y = q v + sum_{i >= j} mu_ij gamma_ij[v].
 
     grid: the switching levels x_0 < ... < x_K (finite, strictly increasing); the relay
@@ -505,36 +542,7 @@ class PreisachModel(_PythonModel):
         self._run(memory, np.array(_demagnetising_input(x)))
         set_(self, "_zero", memory)
 
-    # -- properties -----------------------------------------------------------------
-    @property
-    def grid(self) -> np.ndarray:
-        """The switching levels x_0 < ... < x_K (read-only)."""
-        return self._grid
-
-    @property
-    def weights(self) -> np.ndarray:
-        """The relay weights mu_ij in `numpy.tril_indices` order (read-only)."""
-        return self._weights
-
-    @property
-    def density(self) -> np.ndarray:
-        """The weights as a (K+1) x (K+1) lower-triangular array: [i, j] is the relay
-        alpha = grid[i], beta = grid[j]."""
-        n = len(self._grid)
-        d = np.zeros((n, n))
-        d[np.tril_indices(n)] = self._weights
-        return frozen(d)
-
-    @property
-    def q(self) -> float:
-        """The linear term."""
-        return self._q
-
-    @property
-    def n(self) -> int:
-        """The number of relays, (K+1)(K+2)/2."""
-        return len(self._weights)
-
+    # -- properties (grid, weights, density, q, n: _GridModel) ----------------------
     @property
     def zero_state(self) -> PreisachState:
         """The demagnetised state at the input 0 that `m(v)` starts from."""

@@ -17,6 +17,7 @@ import numpy as np
 from . import _core
 from ._arrays import as_real, as_vector
 from ._state import _State
+from .generalized import _BlockStream
 from .models import READERS, Model, PlayModel
 
 
@@ -98,8 +99,8 @@ class _RateBase(Model):
     def __call__(self, v: Any, fs: Any = None) -> np.ndarray:
         return self.simulate(v, fs=fs)[0]
 
-    def stream(self, state: Any = None, fs: Any = None) -> _RateStream:
-        return _RateStream(self, state, _fs(fs))
+    def stream(self, state: Any = None, fs: Any = None) -> _BlockStream:
+        return _BlockStream(self, state, fs=_fs(fs))
 
     def _params(self) -> dict[str, Any]:
         return {**self._play._params(), "type": type(self).__name__, "rate_gain": self._gain}
@@ -159,26 +160,6 @@ class RateDependentCompensator(_RateBase):
             p.thresholds, p.weights, p.q, self._gain, _fs(fs), as_vector(y, "y"), self._start(state)
         )
         return v, RateState(st[:-1], st[-1])
-
-
-class _RateStream:
-    def __init__(self, model: _RateBase, state: Any, fs: float) -> None:
-        self._model, self._fs, self._start, self._state = model, fs, state, state
-
-    def step(self, x: float) -> float:
-        y, self._state = self._model.simulate(np.array([as_real(x, "x")]), self._state, self._fs)
-        return float(y[0])
-
-    def process(self, block: Any) -> np.ndarray:
-        y, self._state = self._model.simulate(block, self._state, self._fs)
-        return y
-
-    @property
-    def state(self) -> Any:
-        return self._state
-
-    def reset(self) -> None:
-        self._state = self._start
 
 
 def _read(d: dict[str, Any]) -> Model:
