@@ -113,3 +113,9 @@ def test_bad_envelopes():
         custom.compensator()([0.0, 0.5, 0.2])
     with pytest.raises(ValueError, match="cannot be saved"):
         custom.to_dict()
+
+
+def test_a_non_increasing_custom_envelope_is_refused():
+    m = sopi.GeneralizedPlayModel([1.0], [1.0], Custom(np.cos), Custom(np.cos), 0.5)
+    with pytest.raises(ValueError, match="not increasing"):
+        m(np.linspace(0, 3, 50))

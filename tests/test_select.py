@@ -84,7 +84,7 @@ def test_compare_command(tmp_path, capsys):
     assert code == 0
     assert "holdout RMS" in out.out and "best:" in out.out
     assert (tmp_path / "cmp.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    code = main(["compare", str(tmp_path / "missing.csv")])
+    code = main(["compare", str(tmp_path / "missing.csv"), "-o", str(tmp_path / "x.png")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and len(err) == 1 and err[0].startswith("sopi compare")
 

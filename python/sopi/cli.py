@@ -194,7 +194,12 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("data", help="training measurement (v, y)")
     cp.add_argument("--holdout", help="validation measurement of the same device")
     cp.add_argument("--warmup", type=int, default=0, help="start-up samples left out")
-    cp.add_argument("-o", "--output", help="PNG figure of each fit's error")
+    cp.add_argument(
+        "-o",
+        "--output",
+        default="sopi-compare.png",
+        help="PNG figure of each fit's error (default: ./sopi-compare.png)",
+    )
     cp.set_defaults(func=cmd_compare)
 
     pl = sub.add_parser("plot", help="plot a measurement, with a model's prediction")

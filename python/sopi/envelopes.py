@@ -92,7 +92,15 @@ class Custom(Envelope):
         self._f, self._inv = f, inverse
 
     def __call__(self, v: np.ndarray) -> np.ndarray:
-        return np.asarray(self._f(np.asarray(v, dtype=float)), dtype=float)
+        v = np.asarray(v, dtype=float)
+        out = np.asarray(self._f(v), dtype=float)
+        if out.shape != v.shape:
+            raise ValueError(f"the envelope returned shape {out.shape} for input {v.shape}")
+        # an envelope must be increasing: check it where it is used
+        order = np.argsort(v, kind="stable")
+        if np.any(np.diff(out[order]) < 0):
+            raise ValueError("the custom envelope is not increasing over the input's values")
+        return out
 
     def inverse(self, w: np.ndarray) -> np.ndarray:
         if self._inv is None:
