@@ -29,10 +29,9 @@ unsafe fn quad<const STOP: bool>(
     _mm256_mul_pd(w, out)
 }
 
-/// `kernel::combine` on registers: (a0 + a1) + (a2 + a3), then (t0 + t1) + (t2 + t3).
+/// The last step of `kernel::combine`: (t0 + t1) + (t2 + t3) of one register.
 #[inline(always)]
-unsafe fn reduce(acc: [__m256d; 4]) -> f64 {
-    let t = _mm256_add_pd(_mm256_add_pd(acc[0], acc[1]), _mm256_add_pd(acc[2], acc[3]));
+unsafe fn horizontal(t: __m256d) -> f64 {
     let lo = _mm256_castpd256_pd128(t);
     let hi = _mm256_extractf128_pd(t, 1);
     let s_lo = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
@@ -72,13 +71,31 @@ unsafe fn run_small<const STOP: bool>(
     let nv = rv.map(|r| _mm256_sub_pd(zero, r));
     // Registers past the last live operator hold inert padding and are skipped.
     let live = n.div_ceil(4);
-    for (&x, out) in v.iter().zip(y.iter_mut()) {
-        let xv = _mm256_set1_pd(x);
-        let mut acc = [_mm256_setzero_pd(); 4];
-        for k in 0..live {
-            acc[k] = quad::<STOP>(xv, rv[k], nv[k], wv[k], &mut zv[k]);
-        }
-        *out = q * x + reduce(acc);
+    // Registers beyond `live` are zero, and adding an exact zero changes nothing, so the
+    // reduction skips them: the same numbers as `reduce` on all four.
+    macro_rules! kernel_loop {
+        ($live:expr, $sum:expr) => {
+            for (&x, out) in v.iter().zip(y.iter_mut()) {
+                let xv = _mm256_set1_pd(x);
+                let mut acc = [_mm256_setzero_pd(); 4];
+                for k in 0..$live {
+                    acc[k] = quad::<STOP>(xv, rv[k], nv[k], wv[k], &mut zv[k]);
+                }
+                *out = q * x + horizontal($sum(&acc));
+            }
+        };
+    }
+    match live {
+        1 => kernel_loop!(1, |a: &[__m256d; 4]| a[0]),
+        2 => kernel_loop!(2, |a: &[__m256d; 4]| _mm256_add_pd(a[0], a[1])),
+        3 => kernel_loop!(3, |a: &[__m256d; 4]| _mm256_add_pd(
+            _mm256_add_pd(a[0], a[1]),
+            a[2]
+        )),
+        _ => kernel_loop!(4, |a: &[__m256d; 4]| _mm256_add_pd(
+            _mm256_add_pd(a[0], a[1]),
+            _mm256_add_pd(a[2], a[3])
+        )),
     }
     for (k, zk) in zv.iter().enumerate() {
         _mm256_storeu_pd(zz.as_mut_ptr().add(4 * k), *zk);
