@@ -55,14 +55,14 @@ def run_demo(
     stage: str = "piezo",
     compare_models: bool = True,
 ) -> DemoResult:
-    """Run the pipeline; `fs` (Hz) and `duration` (s) set the length of every record.
+    """Run the pipeline on the simulated stage preset `stage` ("piezo", "asymmetric",
+    "rate-dependent"); `fs` (Hz) and `duration` (s) set the length of every record.
     The first second (a quarter of the record when shorter) is the start-up transient
     and is left out of every error."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     result = DemoResult(out, stage)
-    stage_name = stage
-    stage = SimulatedActuator.preset(stage_name, seed=seed)
+    actuator = SimulatedActuator.preset(stage, seed=seed)
     t = np.arange(0.0, duration, 1.0 / fs)
     warmup = int(min(1.0, duration / 4) * fs)
     desired = {name: f(t) for name, f in paper.SIGNALS.items()}
@@ -74,7 +74,7 @@ def run_demo(
 
     # 1. Excite the stage (commands at 1 um/V, so v = desired displacement).
     progress(f"[1/5] exciting the simulated stage: 3 signals, {len(t)} samples at {fs:g} Hz")
-    measured = {n: stage.measure(OFFSET + s, fs) for n, s in desired.items()}
+    measured = {n: actuator.measure(OFFSET + s, fs) for n, s in desired.items()}
     rows = []
     for n in names:
         um, pct, _ = score(measured[n], desired[n])
@@ -140,7 +140,7 @@ def run_demo(
         for n in names:
             y_d = OFFSET + desired[n]
             command = fit.input_offset + comp(y_d - fit.output_offset)
-            y = stage.measure(command, fs)
+            y = actuator.measure(command, fs)
             runs[label][n] = y
             um, pct, _ = score(y, desired[n])
             result.compensated[label][n] = pct
