@@ -221,3 +221,15 @@ def shoelace_area(x, y):
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def random_grid(rng, levels, positive=True, q=None, lo=-5.0, hi=5.0):
+    """(grid, weights, q) for a model on a triangular grid of `levels` switching levels
+    (Preisach, KP): levels at least 1e-3 of the range apart, one weight per cell."""
+    while True:
+        grid = np.sort(rng.uniform(lo, hi, levels))
+        if levels == 1 or np.min(np.diff(grid)) > 1e-3 * (hi - lo):
+            break
+    n = levels * (levels + 1) // 2
+    w = rng.uniform(0.0, 1.0, n) if positive else rng.uniform(-1.0, 1.0, n)
+    return grid, w, rng.uniform(0.0, 1.0) if q is None else q

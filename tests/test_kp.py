@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from reference import piecewise_monotone
+from reference import piecewise_monotone, random_grid
 
 import sopi
 from sopi.kp import KPCompensator, KPModel, KPState, fit_kp
@@ -45,13 +45,7 @@ def kp_literal(grid, weights, a, q, v):
 
 
 def random_model(rng, levels, a=1.5, q=None, positive=True, lo=-5.0, hi=5.0):
-    while True:
-        grid = np.sort(rng.uniform(lo, hi, levels))
-        if levels == 1 or np.min(np.diff(grid)) > 1e-3 * (hi - lo):
-            break
-    n = levels * (levels + 1) // 2
-    w = rng.uniform(0.0, 1.0, n) if positive else rng.uniform(-1.0, 1.0, n)
-    q = rng.uniform(0.0, 1.0) if q is None else q
+    grid, w, q = random_grid(rng, levels, positive, q, lo, hi)
     return KPModel(grid, w, a, q)
 
 

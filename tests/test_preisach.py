@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from reference import piecewise_monotone
+from reference import piecewise_monotone, random_grid
 
 import sopi
 from sopi.preisach import (
@@ -47,13 +47,7 @@ def relays_literal(grid, weights, q, v):
 
 
 def random_model(rng, levels, positive=True, q=None, lo=-5.0, hi=5.0):
-    while True:
-        grid = np.sort(rng.uniform(lo, hi, levels))
-        if levels == 1 or np.min(np.diff(grid)) > 1e-3 * (hi - lo):
-            break
-    n = levels * (levels + 1) // 2
-    w = rng.uniform(0.0, 1.0, n) if positive else rng.uniform(-1.0, 1.0, n)
-    q = rng.uniform(0.0, 1.0) if q is None else q
+    grid, w, q = random_grid(rng, levels, positive, q, lo, hi)
     return PreisachModel(grid, w, q)
 
 

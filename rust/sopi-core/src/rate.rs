@@ -41,6 +41,11 @@ impl RatePlay {
         Ok(Self { r, p, q, gain })
     }
 
+    /// Number of play operators.
+    pub fn n(&self) -> usize {
+        self.r.len()
+    }
+
     fn check(&self, state: &[f64], fs: f64) -> Result<()> {
         check::length("rate-dependent state", self.r.len() + 1, state.len())?;
         check::finite("rate-dependent state", state)?;

@@ -443,16 +443,18 @@ fn band<'py>(
     Ok((out.into_pyarray(py), w))
 }
 
+/// A rate-dependent model; without weights, zero weights (for its operator matrix).
 fn rate_model(
     r: &PyReadonlyArray1<'_, f64>,
-    p: &PyReadonlyArray1<'_, f64>,
+    p: Option<&PyReadonlyArray1<'_, f64>>,
     q: f64,
     gain: f64,
 ) -> PyResult<sopi_core::rate::RatePlay> {
-    let (r, p) = (
-        slice(r, "thresholds")?.to_vec(),
-        slice(p, "weights")?.to_vec(),
-    );
+    let r = slice(r, "thresholds")?.to_vec();
+    let p = match p {
+        Some(p) => slice(p, "weights")?.to_vec(),
+        None => vec![0.0; r.len()],
+    };
     sopi_core::rate::RatePlay::new(r, p, q, gain).map_err(value_error)
 }
 
@@ -469,7 +471,7 @@ fn rate_simulate<'py>(
     v: PyReadonlyArray1<'py, f64>,
     state: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<WithState<'py, PyArray1<f64>>> {
-    let m = rate_model(&thresholds, &weights, q, rate_gain)?;
+    let m = rate_model(&thresholds, Some(&weights), q, rate_gain)?;
     let v = slice(&v, "input")?;
     let mut st = slice(&state, "state")?.to_vec();
     let mut y = vec![0.0; v.len()];
@@ -488,15 +490,8 @@ fn rate_operators<'py>(
     v: PyReadonlyArray1<'py, f64>,
     state: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<WithState<'py, PyArray2<f64>>> {
-    let n = thresholds.as_slice().map(|s| s.len()).unwrap_or(0);
-    let zeros = vec![0.0; n];
-    let m = sopi_core::rate::RatePlay::new(
-        slice(&thresholds, "thresholds")?.to_vec(),
-        zeros,
-        0.0,
-        rate_gain,
-    )
-    .map_err(value_error)?;
+    let m = rate_model(&thresholds, None, 0.0, rate_gain)?;
+    let n = m.n();
     let v = slice(&v, "input")?;
     let mut st = slice(&state, "state")?.to_vec();
     let mut out = vec![0.0; v.len() * n];
@@ -520,7 +515,7 @@ fn rate_invert<'py>(
     y: PyReadonlyArray1<'py, f64>,
     state: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<WithState<'py, PyArray1<f64>>> {
-    let m = rate_model(&thresholds, &weights, q, rate_gain)?;
+    let m = rate_model(&thresholds, Some(&weights), q, rate_gain)?;
     let y = slice(&y, "desired output")?;
     let mut st = slice(&state, "state")?.to_vec();
     let mut v = vec![0.0; y.len()];
