@@ -39,6 +39,24 @@ unsafe fn horizontal(t: __m256d) -> f64 {
     _mm_cvtsd_f64(_mm_add_sd(s_lo, s_hi))
 }
 
+/// `horizontal` of four registers at once: lane k of the result is (t0 + t1) + (t2 + t3)
+/// of register k, the same additions in the same order.
+#[inline(always)]
+unsafe fn horizontal4(t: [__m256d; 4]) -> __m256d {
+    // [a0+a1, b0+b1, a2+a3, b2+b3] for registers a, b
+    let ab = _mm256_add_pd(
+        _mm256_unpacklo_pd(t[0], t[1]),
+        _mm256_unpackhi_pd(t[0], t[1]),
+    );
+    let cd = _mm256_add_pd(
+        _mm256_unpacklo_pd(t[2], t[3]),
+        _mm256_unpackhi_pd(t[2], t[3]),
+    );
+    let lo = _mm256_permute2f128_pd(ab, cd, 0x20);
+    let hi = _mm256_permute2f128_pd(ab, cd, 0x31);
+    _mm256_add_pd(lo, hi)
+}
+
 #[inline(always)]
 unsafe fn lanes(acc: [__m256d; 4]) -> [f64; LANES] {
     let mut out = [0.0; LANES];
@@ -72,10 +90,28 @@ unsafe fn run_small<const STOP: bool>(
     // Registers past the last live operator hold inert padding and are skipped.
     let live = n.div_ceil(4);
     // Registers beyond `live` are zero, and adding an exact zero changes nothing, so the
-    // reduction skips them: the same numbers as `reduce` on all four.
+    // reduction skips them: the same numbers as `combine` on all four. Four samples at a
+    // time share one transposed horizontal step.
     macro_rules! kernel_loop {
-        ($live:expr, $sum:expr) => {
-            for (&x, out) in v.iter().zip(y.iter_mut()) {
+        ($live:expr, $sum:expr) => {{
+            let qv = _mm256_set1_pd(q);
+            let mut xs = v.chunks_exact(4);
+            let mut ys = y.chunks_exact_mut(4);
+            for (x4, y4) in (&mut xs).zip(&mut ys) {
+                let mut t = [_mm256_setzero_pd(); 4];
+                for (s, &x) in t.iter_mut().zip(x4) {
+                    let xv = _mm256_set1_pd(x);
+                    let mut acc = [_mm256_setzero_pd(); 4];
+                    for k in 0..$live {
+                        acc[k] = quad::<STOP>(xv, rv[k], nv[k], wv[k], &mut zv[k]);
+                    }
+                    *s = $sum(&acc);
+                }
+                let xv = _mm256_loadu_pd(x4.as_ptr());
+                let sums = horizontal4(t);
+                _mm256_storeu_pd(y4.as_mut_ptr(), _mm256_add_pd(_mm256_mul_pd(qv, xv), sums));
+            }
+            for (&x, out) in xs.remainder().iter().zip(ys.into_remainder()) {
                 let xv = _mm256_set1_pd(x);
                 let mut acc = [_mm256_setzero_pd(); 4];
                 for k in 0..$live {
@@ -83,7 +119,7 @@ unsafe fn run_small<const STOP: bool>(
                 }
                 *out = q * x + horizontal($sum(&acc));
             }
-        };
+        }};
     }
     match live {
         1 => kernel_loop!(1, |a: &[__m256d; 4]| a[0]),

@@ -4,14 +4,22 @@ use crate::error::{Error, Result};
 
 /// Every element of `values` is finite.
 pub fn finite(what: &'static str, values: &[f64]) -> Result<()> {
-    // Fast path, branch-free and vectorisable: x * 0 is 0 for finite x and NaN for
-    // NaN or +-inf, so a block's sum is 0 exactly when all its samples are finite.
-    let clean = values.chunks(256).all(|block| {
-        let mut acc = [0.0f64; 4];
-        for (k, x) in block.iter().enumerate() {
-            acc[k % 4] += x * 0.0;
+    // Fast path, branch-free and vectorised: x * 0 is 0 for finite x and NaN for NaN or
+    // +-inf, so a block's sum is 0 exactly when all its samples are finite. Sixteen
+    // independent lanes keep the additions from waiting on each other.
+    const LANES: usize = 16;
+    let clean = values.chunks(4096).all(|block| {
+        let mut acc = [0.0f64; LANES];
+        let mut chunks = block.chunks_exact(LANES);
+        for c in &mut chunks {
+            for l in 0..LANES {
+                acc[l] += c[l] * 0.0;
+            }
         }
-        (acc[0] + acc[1]) + (acc[2] + acc[3]) == 0.0
+        for (l, x) in chunks.remainder().iter().enumerate() {
+            acc[l] += x * 0.0;
+        }
+        acc.iter().sum::<f64>() == 0.0
     });
     if clean {
         return Ok(());

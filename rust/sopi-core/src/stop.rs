@@ -6,8 +6,11 @@
 //! complementary property (2.15-2.17) instead: w_k = v_k - z_k with z_k the output of the
 //! play operator of the same threshold. z_k is always either z_{k-1} or a fresh v_k -+ s,
 //! so nothing accumulates, and the result equals the recurrence in exact arithmetic.
-//! The difference x - z is clamped to [-s, s] once more, since rounding can put it one
-//! ulp outside the band that (2.14) guarantees.
+//! The operators' own outputs (`operators_into`) clamp x - z to [-s, s] once more, since
+//! rounding can put it one ulp outside the band that (2.14) guarantees. The model's
+//! weighted sum needs no per-operator clamp: it runs as the play model
+//! (q + sum g) v - sum g F (2.17), at the play kernels' cost, and meets |E| <= s to within
+//! the rounding of v.
 //!
 //! State layout: `[z_1, ..., z_n, v_prev]`, the companion play outputs and the previous
 //! input, so w_j = v_prev - z_j. All zero initially (w = 0, v_prev = 0, as in 2.7).
@@ -32,8 +35,13 @@ pub struct StopModel {
     s: Vec<f64>,
     g: Vec<f64>,
     q: f64,
-    // Many operators: the memory-stack kernel on the play form of the same map (2.17),
-    // q v + sum g E_s = (q + sum g) v - sum g F_s; its stack follows v_prev in the state.
+    // The model runs in the play form of the same map (2.17),
+    // q v + sum g E_s = (q + sum g) v - sum g F_s: the kernels then cost what the play
+    // model's cost (the clamp of each E is needed only for the operators' own outputs).
+    neg: Vec<f64>,
+    q_play: f64,
+    // Many operators: the memory-stack kernel on that play form; its stack follows v_prev
+    // in the state.
     stack: Option<Stack>,
 }
 
@@ -109,8 +117,7 @@ impl StopModel {
     /// The same map as a play model, through E_s = v - F_s (2.17):
     /// q v + sum g_j E_{s_j} = (q + sum g_j) v - sum g_j F_{s_j}.
     pub fn as_play(&self) -> PlayModel {
-        let q = self.q + self.g.iter().sum::<f64>();
-        PlayModel::from_parts_unchecked(self.s.clone(), self.g.iter().map(|g| -g).collect(), q)
+        PlayModel::from_parts_unchecked(self.s.clone(), self.neg.clone(), self.q_play)
     }
 
     /// The state after the stop outputs `w` with previous input `v_prev`.
@@ -132,11 +139,17 @@ impl StopModel {
     }
 
     pub(crate) fn from_parts_unchecked(s: Vec<f64>, g: Vec<f64>, q: f64) -> Self {
-        let stack = (s.len() >= stack::MIN_OPERATORS).then(|| {
-            let neg: Vec<f64> = g.iter().map(|g| -g).collect();
-            Stack::new(&s, &neg, q + g.iter().sum::<f64>())
-        });
-        Self { s, g, q, stack }
+        let neg: Vec<f64> = g.iter().map(|g| -g).collect();
+        let q_play = q + g.iter().sum::<f64>();
+        let stack = (s.len() >= stack::MIN_OPERATORS).then(|| Stack::new(&s, &neg, q_play));
+        Self {
+            s,
+            g,
+            q,
+            neg,
+            q_play,
+            stack,
+        }
     }
 
     /// Whether this model runs the memory-stack kernel; its state then carries the
@@ -171,7 +184,7 @@ impl Hysteresis for StopModel {
         let (z, rest) = state.split_at_mut(n);
         let y = match &self.stack {
             Some(s) => s.step(z, &mut rest[1..], x),
-            None => self.q * x + kernel::sample::<true>(&self.s, &self.g, z, x),
+            None => self.q_play * x + kernel::sample::<false>(&self.s, &self.neg, z, x),
         };
         rest[0] = x;
         y
@@ -182,7 +195,7 @@ impl Hysteresis for StopModel {
         let (z, rest) = state.split_at_mut(n);
         match &self.stack {
             Some(s) => s.run(z, &mut rest[1..], v, y),
-            None => kernel::run::<true>(&self.s, &self.g, self.q, z, v, y),
+            None => kernel::run::<false>(&self.s, &self.neg, self.q_play, z, v, y),
         }
         if let Some(&last) = v.last() {
             rest[0] = last;
