@@ -12,7 +12,7 @@ from reference import piecewise_monotone
 
 import sopi
 
-MIN_STACK = 96  # rust/sopi-core/src/stack.rs MIN_OPERATORS
+MIN_STACK = 64  # rust/sopi-core/src/stack.rs MIN_OPERATORS
 
 
 def dense_popi(v, r, p, q, z=None):
@@ -54,6 +54,30 @@ def test_play_model_equals_dense_reference(seed, n, reach):
     scale = 1.0 + np.abs(p).sum() * np.max(np.abs(v)) + abs(q) * np.max(np.abs(v))
     assert_close(y, y_ref, scale)
     assert np.array_equal(state.z, z_ref), "play outputs are the same numbers as the dense ones"
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.sampled_from([MIN_STACK, 200, 2000, 10_000]),
+    noise=st.sampled_from([1e-3, 0.1, 3.0, 20.0]),
+)
+def test_noisy_slow_input_equals_dense_reference(seed, n, noise):
+    # a slow wave under noise: reversals on most samples, most of them inside the dense
+    # head's band, some of them reaching into the stack
+    rng = np.random.default_rng(seed)
+    r, p = random_model(rng, n)
+    q = float(rng.uniform(-0.5, 1.0))
+    t = np.arange(1500)
+    v = 0.6 * r[-1] * np.sin(2 * np.pi * t / 700) + rng.normal(0, noise * r[-1] / n, t.size)
+    y_ref, z_ref = dense_popi(v, r, p, q)
+    model = sopi.PlayModel(r, p, q)
+    y, state = model.simulate(v)
+    scale = 1.0 + np.abs(p).sum() * np.max(np.abs(v)) + abs(q) * np.max(np.abs(v))
+    assert_close(y, y_ref, scale)
+    assert np.array_equal(state.z, z_ref)
+    stream = model.stream()
+    assert np.array_equal([stream.step(x) for x in v[:300]], y[:300])
 
 
 @settings(max_examples=15, deadline=None)

@@ -6,7 +6,8 @@
 
 use std::arch::x86_64::*;
 
-use crate::kernel::{combine, op, LANES};
+use crate::kernel::LANES;
+use crate::stack::{Head, Stack, HEAD};
 
 /// One block of four operators: advance z, return the weighted contribution.
 /// `neg` is -r, hoisted by the callers (used by stop operators only).
@@ -55,15 +56,6 @@ unsafe fn horizontal4(t: [__m256d; 4]) -> __m256d {
     let lo = _mm256_permute2f128_pd(ab, cd, 0x20);
     let hi = _mm256_permute2f128_pd(ab, cd, 0x31);
     _mm256_add_pd(lo, hi)
-}
-
-#[inline(always)]
-unsafe fn lanes(acc: [__m256d; 4]) -> [f64; LANES] {
-    let mut out = [0.0; LANES];
-    for (k, a) in acc.iter().enumerate() {
-        _mm256_storeu_pd(out.as_mut_ptr().add(4 * k), *a);
-    }
-    out
 }
 
 /// n <= 16: thresholds, weights and state live in four registers each.
@@ -139,7 +131,9 @@ unsafe fn run_small<const STOP: bool>(
     z.copy_from_slice(&zz[..n]);
 }
 
-/// n > 16: state in memory, four accumulators to hide the addition latency.
+/// n > 16: state in memory, four accumulators to hide the addition latency. The last
+/// n % 16 operators live in registers for the whole block, padded with inert ones
+/// (threshold f64::MAX, weight 0), and add into the same lanes as in `kernel::sample`.
 #[target_feature(enable = "avx2")]
 unsafe fn run_large<const STOP: bool>(
     r: &[f64],
@@ -151,6 +145,18 @@ unsafe fn run_large<const STOP: bool>(
 ) {
     let n = r.len();
     let full = n / LANES * LANES;
+    let rest = n - full;
+    let (mut rr, mut ww, mut zz) = ([f64::MAX; LANES], [0.0; LANES], [0.0; LANES]);
+    rr[..rest].copy_from_slice(&r[full..]);
+    ww[..rest].copy_from_slice(&w[full..]);
+    zz[..rest].copy_from_slice(&z[full..]);
+    let load = |a: &[f64; LANES], k: usize| _mm256_loadu_pd(a.as_ptr().add(4 * k));
+    let tr = [load(&rr, 0), load(&rr, 1), load(&rr, 2), load(&rr, 3)];
+    let tw = [load(&ww, 0), load(&ww, 1), load(&ww, 2), load(&ww, 3)];
+    let mut tz = [load(&zz, 0), load(&zz, 1), load(&zz, 2), load(&zz, 3)];
+    let zero = _mm256_setzero_pd();
+    let tn = tr.map(|r| _mm256_sub_pd(zero, r));
+    let live = rest.div_ceil(4);
     let (rp, wp, zp) = (r.as_ptr(), w.as_ptr(), z.as_mut_ptr());
     for (&x, out) in v.iter().zip(y.iter_mut()) {
         let xv = _mm256_set1_pd(x);
@@ -168,12 +174,16 @@ unsafe fn run_large<const STOP: bool>(
             }
             c += LANES;
         }
-        let mut sums = lanes(acc);
-        for (l, j) in (full..n).enumerate() {
-            sums[l] += w[j] * op::<STOP>(x, r[j], &mut z[j]);
+        for k in 0..live {
+            acc[k] = _mm256_add_pd(acc[k], quad::<STOP>(xv, tr[k], tn[k], tw[k], &mut tz[k]));
         }
-        *out = q * x + combine(sums);
+        let t = _mm256_add_pd(_mm256_add_pd(acc[0], acc[1]), _mm256_add_pd(acc[2], acc[3]));
+        *out = q * x + horizontal(t);
     }
+    for (k, zk) in tz.iter().enumerate() {
+        _mm256_storeu_pd(zz.as_mut_ptr().add(4 * k), *zk);
+    }
+    z[full..].copy_from_slice(&zz[..rest]);
 }
 
 /// The AVX2 block kernel.
@@ -194,4 +204,48 @@ pub unsafe fn run<const STOP: bool>(
     } else {
         run_large::<STOP>(r, w, q, z, v, y)
     }
+}
+
+/// The memory-stack kernel's dense head in one register.
+struct Head4 {
+    r: __m256d,
+    neg: __m256d,
+    w: __m256d,
+    z: __m256d,
+}
+
+impl Head for Head4 {
+    #[inline(always)]
+    fn sample(&mut self, x: f64) -> f64 {
+        // SAFETY: a Head4 exists only inside `stack_run`, which requires AVX2.
+        unsafe {
+            let t = quad::<false>(_mm256_set1_pd(x), self.r, self.neg, self.w, &mut self.z);
+            horizontal(t)
+        }
+    }
+
+    fn store(&self, z: &mut [f64]) {
+        assert!(z.len() >= HEAD);
+        // SAFETY: as above; z holds at least four values.
+        unsafe { _mm256_storeu_pd(z.as_mut_ptr(), self.z) }
+    }
+}
+
+/// `Stack::run` with the head in a register.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[target_feature(enable = "avx2")]
+pub unsafe fn stack_run(s: &Stack, z: &mut [f64], mem: &mut [f64], v: &[f64], y: &mut [f64]) {
+    let make = |z: &[f64]| {
+        let (r, w, zh) = s.head_parts(z);
+        let r = _mm256_loadu_pd(r.as_ptr());
+        Head4 {
+            r,
+            neg: _mm256_sub_pd(_mm256_setzero_pd(), r),
+            w: _mm256_loadu_pd(w.as_ptr()),
+            z: _mm256_loadu_pd(zh.as_ptr()),
+        }
+    };
+    s.run_head(make, z, mem, v, y)
 }

@@ -8,48 +8,288 @@
 //! profile is a stack of segments, each "x - r" or "x + r" for one past input x (the
 //! dominant extrema, wiping-out property) or a constant, the most recent on top over the
 //! smallest thresholds. A step pops the segments the input has wiped out, finds the new
-//! boundary by bisection inside the next one, and pushes one segment: amortised O(1) pops
-//! plus O(log n). Each segment stores the weighted sum of everything below it, computed
-//! once when it was pushed, and its own sum follows from prefix sums of w and w r, so the
-//! output costs O(1) as well. Nothing is ever subtracted from a running total, so
-//! rounding does not accumulate, and the z values are the same numbers as the dense
-//! kernel's (both take x - r_j or x + r_j or keep z_j); only the order of the final sum
+//! boundary by galloping inside the next one, and pushes one segment: amortised O(1)
+//! pops plus O(log n). Each segment stores the weighted sum of everything below it,
+//! computed once when it was pushed, and its own sum follows from prefix sums of w and
+//! w r, so the output costs O(1) as well.
+//!
+//! Most samples need none of that. The first `HEAD` operators run densely (one AVX2
+//! register), so reversals smaller than twice the next threshold never reach the stack;
+//! and while the rest (the tail) only follows the input in the direction of its last
+//! move, its sum is affine in the running extremum, a c + b (`Cache`). A sample then
+//! costs two comparisons, a max and a multiply-add; the stack is touched only when the
+//! input reverses past the head or reaches the next operator.
+//!
+//! Nothing is ever subtracted from a running total, so rounding does not accumulate, and
+//! the z values are the same numbers as the dense kernel's (both take x - r_j or x + r_j
+//! or keep z_j, decided by the same comparisons); only the order of the final sum
 //! differs, by rounding.
 //!
 //! Memory layout (after the n play outputs in a model's state):
-//! `[x_last, depth, (start, c, kind, below) x (n + 1)]`, entry 0 at the bottom. A depth
-//! of 0 means "no stack": the next step runs densely and rebuilds it from z, which is how
-//! the zero state and user-given states start.
+//! `[x_last, depth, (start, c, kind, below) x (n - HEAD + 1)]` for the tail, entry 0 at
+//! the bottom; the head's outputs are z_1..z_HEAD themselves. A depth of 0 means "no
+//! stack": the next step runs densely and rebuilds it from z, which is how the zero
+//! state and user-given states start.
 
 use crate::kernel;
 
 /// From this many operators on, models use the stack kernel.
-pub const MIN_OPERATORS: usize = 96;
+pub const MIN_OPERATORS: usize = 64;
+
+/// Operators kept out of the stack and advanced densely on every sample (one AVX2
+/// register). Input reversals smaller than twice the next threshold, such as sensor
+/// noise on a slow command, stay in them and leave the stack untouched.
+pub const HEAD: usize = 4;
 
 const DOWN: f64 = 0.0; // z_j = c - r_j: left by a rising input c
 const UP: f64 = 1.0; // z_j = c + r_j: left by a falling input c
 const CONST: f64 = 2.0; // z_j = c
 
-const HEAD: usize = 2;
+const MEM_HEAD: usize = 2;
 const ENTRY: usize = 4;
 
-/// Length of the stack memory for n operators.
+/// Length of the stack memory for n operators (the stack holds all but the dense head).
 pub fn memory_len(n: usize) -> usize {
-    HEAD + ENTRY * (n + 1)
+    MEM_HEAD + ENTRY * (n.saturating_sub(HEAD) + 1)
 }
 
-/// Operators with their prefix sums; the play model y = q x + sum w_j F_{r_j}.
+/// The model y = q x + sum w_j F_{r_j}: a dense head of `HEAD` operators and the stack
+/// over the others (the tail).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stack {
     r: Vec<f64>,
     w: Vec<f64>,
     q: f64,
+    tail: Tail,
+}
+
+/// The dense head's operators and play outputs, advanced on every sample.
+pub(crate) trait Head {
+    /// Advance the head to x; its weighted sum as (h0 + h1) + (h2 + h3), the canonical
+    /// order of `kernel::combine`.
+    fn sample(&mut self, x: f64) -> f64;
+    fn store(&self, z: &mut [f64]);
+}
+
+struct ScalarHead {
+    r: [f64; HEAD],
+    w: [f64; HEAD],
+    z: [f64; HEAD],
+}
+
+impl Head for ScalarHead {
+    #[inline(always)]
+    fn sample(&mut self, x: f64) -> f64 {
+        let mut h = [0.0; HEAD];
+        for (((hj, zj), &rj), &wj) in h.iter_mut().zip(&mut self.z).zip(&self.r).zip(&self.w) {
+            *hj = wj * kernel::op::<false>(x, rj, zj);
+        }
+        (h[0] + h[1]) + (h[2] + h[3])
+    }
+
+    fn store(&self, z: &mut [f64]) {
+        z[..HEAD].copy_from_slice(&self.z);
+    }
+}
+
+impl Stack {
+    /// More than `HEAD` operators (models use it from `MIN_OPERATORS` on).
+    pub fn new(r: &[f64], w: &[f64], q: f64) -> Self {
+        assert!(r.len() > HEAD && r.len() == w.len());
+        Self {
+            r: r.to_vec(),
+            w: w.to_vec(),
+            q,
+            tail: Tail::new(&r[HEAD..], &w[HEAD..]),
+        }
+    }
+
+    /// The memory is consistent: depth in range, segments non-empty and ordered.
+    pub fn memory_ok(&self, mem: &[f64]) -> bool {
+        mem.len() == memory_len(self.r.len()) && self.tail.memory_ok(mem)
+    }
+
+    /// Thresholds, weights and play outputs of the head.
+    pub(crate) fn head_parts(&self, z: &[f64]) -> ([f64; HEAD], [f64; HEAD], [f64; HEAD]) {
+        let (mut r, mut w, mut zh) = ([0.0; HEAD], [0.0; HEAD], [0.0; HEAD]);
+        r.copy_from_slice(&self.r[..HEAD]);
+        w.copy_from_slice(&self.w[..HEAD]);
+        zh.copy_from_slice(&z[..HEAD]);
+        (r, w, zh)
+    }
+
+    fn scalar_head(&self, z: &[f64]) -> ScalarHead {
+        let (r, w, z) = self.head_parts(z);
+        ScalarHead { r, w, z }
+    }
+
+    /// A sample with no stack yet (depth 0): every operator densely, then the stack is
+    /// rebuilt from z (it stays at depth 0 for a state that is not a play profile).
+    #[cold]
+    fn dense_step<S: Store>(&self, st: &mut S, z: &mut [f64], x: f64) -> f64 {
+        let y = self.q * x + kernel::sample::<false>(&self.r, &self.w, z, x);
+        self.tail.rebuild(&z[HEAD..], st, x);
+        y
+    }
+
+    /// The tail's sum after a sample that moves it (the rare case): the general stack
+    /// step, then a fresh cache.
+    #[inline(never)]
+    fn tail_step<S: Store>(&self, st: &mut S, cache: &mut Cache, x: f64) -> f64 {
+        cache.write_back(st);
+        self.tail.step_in(st, x);
+        *cache = self.tail.cache(st);
+        cache.total()
+    }
+
+    /// One sample: y = q x + sum_j w_j F_{r_j}; `z` holds the head's play outputs, and
+    /// the tail's only while there is no stack (depth 0).
+    pub fn step(&self, z: &mut [f64], mem: &mut [f64], x: f64) -> f64 {
+        let mut st = Flat(mem);
+        if st.depth() == 0 {
+            return self.dense_step(&mut st, z, x);
+        }
+        let mut head = self.scalar_head(z);
+        let h = head.sample(x);
+        head.store(z);
+        let mut cache = self.tail.cache(&st);
+        let t = if cache.moves(x) {
+            self.tail_step(&mut st, &mut cache, x)
+        } else {
+            cache.advance(x);
+            cache.write_back(&mut st);
+            cache.total()
+        };
+        self.q * x + (h + t)
+    }
+
+    /// A block of samples: the stack is unpacked into typed segments, the head and the
+    /// tail's cache live in registers; the arithmetic is `step`'s, so the outputs are
+    /// the same numbers.
+    pub fn run(&self, z: &mut [f64], mem: &mut [f64], v: &[f64], y: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { crate::avx2::stack_run(self, z, mem, v, y) };
+            return;
+        }
+        self.run_head(|z| self.scalar_head(z), z, mem, v, y)
+    }
+
+    /// The block loop for a given head (portable or AVX2), built from z once the stack
+    /// exists.
+    #[inline(always)]
+    pub(crate) fn run_head<H: Head>(
+        &self,
+        make_head: impl FnOnce(&[f64]) -> H,
+        z: &mut [f64],
+        mem: &mut [f64],
+        v: &[f64],
+        y: &mut [f64],
+    ) {
+        let mut st = Typed::unpack(mem);
+        let mut start = 0;
+        while start < v.len() && st.depth() == 0 {
+            y[start] = self.dense_step(&mut st, z, v[start]);
+            start += 1;
+        }
+        if start < v.len() {
+            let mut head = make_head(z);
+            let mut cache = self.tail.cache(&st);
+            let q = self.q;
+            for (&x, out) in v[start..].iter().zip(&mut y[start..]) {
+                let h = head.sample(x);
+                let t = if cache.moves(x) {
+                    self.tail_step(&mut st, &mut cache, x)
+                } else {
+                    cache.advance(x);
+                    cache.total()
+                };
+                *out = q * x + (h + t);
+            }
+            cache.write_back(&mut st);
+            head.store(z);
+        }
+        st.pack(mem);
+    }
+
+    /// Write the profile held by the stack into z (no-op without a stack).
+    pub fn materialise(&self, z: &mut [f64], mem: &mut [f64]) {
+        self.tail.materialise(&mut z[HEAD..], mem);
+    }
+
+    /// Forget the stack (after z was changed by another kernel).
+    pub fn invalidate(mem: &mut [f64]) {
+        mem[1] = 0.0;
+    }
+}
+
+/// What the next sample does to the tail while it does not move the tail's first
+/// operator out of its band nor reach a new operator, in mirrored coordinates u = d x
+/// (d = +1 after a rising tail input, -1 after a falling one, so both directions are
+/// "rising"; rounding is symmetric, so mirroring is exact).
+///
+/// The top segment [0, k) of the tail follows the running extremum c (z_j = c - r_j in
+/// mirrored coordinates); everything from k on is frozen. The tail's sum is then
+/// a c + b. The tail moves when operator 0 is pushed back, fl(u + r_0) < z_0 = fl(c - r_0),
+/// or operator k is reached, fl(u - r_k) > z_k: the same comparisons the dense kernel
+/// makes. Without a following segment (the top is a constant one, after a rebuild),
+/// a = 0 and the same two tests watch operator 0 from both sides.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Cache {
+    d: f64,
+    active: bool,
+    c: f64,
+    r0: f64,
+    z0: f64,
+    rk: f64,
+    zk: f64,
+    a: f64,
+    b: f64,
+}
+
+impl Cache {
+    #[inline(always)]
+    fn moves(&self, x: f64) -> bool {
+        let u = self.d * x;
+        (u + self.r0 < self.z0) | (u - self.rk > self.zk)
+    }
+
+    /// The top segment follows u (a no-op for the sum when nothing follows: a = 0).
+    #[inline(always)]
+    fn advance(&mut self, x: f64) {
+        let u = self.d * x;
+        self.c = kernel::max(self.c, u);
+        self.z0 = kernel::max(self.z0, u - self.r0);
+    }
+
+    #[inline(always)]
+    fn total(&self) -> f64 {
+        self.a * self.c + self.b
+    }
+
+    /// Store the running extremum in the top segment, which is where the stack keeps it.
+    #[inline(always)]
+    fn write_back<S: Store>(&self, st: &mut S) {
+        if self.active {
+            let top = st.depth() - 1;
+            st.set_c(top, self.d * self.c);
+            st.set_last(self.d * self.c);
+        }
+    }
+}
+
+/// The stack over the tail's operators, with prefix sums of w and w r.
+#[derive(Debug, Clone, PartialEq)]
+struct Tail {
+    r: Vec<f64>,
+    w: Vec<f64>,
     pw: Vec<f64>,
     pwr: Vec<f64>,
 }
 
-impl Stack {
-    pub fn new(r: &[f64], w: &[f64], q: f64) -> Self {
+impl Tail {
+    fn new(r: &[f64], w: &[f64]) -> Self {
         let (mut pw, mut pwr) = (vec![0.0; r.len() + 1], vec![0.0; r.len() + 1]);
         for j in 0..r.len() {
             pw[j + 1] = pw[j] + w[j];
@@ -58,20 +298,75 @@ impl Stack {
         Self {
             r: r.to_vec(),
             w: w.to_vec(),
-            q,
             pw,
             pwr,
         }
     }
 
+    /// The fast-path cache of the current stack (depth > 0).
+    #[inline(always)]
+    fn cache<S: Store>(&self, st: &S) -> Cache {
+        let n = self.n();
+        let top = st.depth() - 1;
+        let (_, c, kind, below) = st.get(top);
+        let k = self.end(st, top);
+        let r0 = self.r[0];
+        if kind == CONST {
+            let z0 = c;
+            return Cache {
+                d: 1.0,
+                active: false,
+                c: 0.0,
+                r0,
+                z0,
+                rk: r0,
+                zk: z0,
+                a: 0.0,
+                b: below + self.sum(0, k, c, CONST),
+            };
+        }
+        // the first frozen operator, from the segment below the top
+        let (rk, zk) = if k < n {
+            let (_, c2, kind2, _) = st.get(top - 1);
+            (self.r[k], self.value(k, c2, kind2))
+        } else {
+            (0.0, f64::INFINITY)
+        };
+        let (pw, pwr) = (self.pw[k], self.pwr[k]);
+        if kind == DOWN {
+            Cache {
+                d: 1.0,
+                active: true,
+                c,
+                r0,
+                z0: c - r0,
+                rk,
+                zk,
+                a: pw,
+                b: below - pwr,
+            }
+        } else {
+            Cache {
+                d: -1.0,
+                active: true,
+                c: -c,
+                r0,
+                z0: -(c + r0),
+                rk,
+                zk: -zk,
+                a: -pw,
+                b: below + pwr,
+            }
+        }
+    }
     fn n(&self) -> usize {
         self.r.len()
     }
 
     /// The memory is consistent: depth in range, segments non-empty and ordered.
-    pub fn memory_ok(&self, mem: &[f64]) -> bool {
+    fn memory_ok(&self, mem: &[f64]) -> bool {
         let n = self.n();
-        if mem.len() != memory_len(n) {
+        if mem.len() != MEM_HEAD + ENTRY * (n + 1) {
             return false;
         }
         let depth = mem[1];
@@ -80,7 +375,7 @@ impl Stack {
         }
         let mut end = n as f64;
         for i in 0..depth as usize {
-            let e = &mem[HEAD + ENTRY * i..HEAD + ENTRY * (i + 1)];
+            let e = &mem[MEM_HEAD + ENTRY * i..MEM_HEAD + ENTRY * (i + 1)];
             let ok_kind = e[2] == DOWN || e[2] == UP || e[2] == CONST;
             if !(ok_kind && e[0].fract() == 0.0 && e[0] >= 0.0 && e[0] < end) {
                 return false;
@@ -164,30 +459,11 @@ impl Stack {
         true
     }
 
-    /// One sample: y = q x + sum_j w_j F_{r_j}; `z` is only read or written when the
-    /// stack is rebuilt (depth 0); otherwise the stack in `mem` is the state.
-    pub fn step(&self, z: &mut [f64], mem: &mut [f64], x: f64) -> f64 {
-        self.step_in(&mut Flat(mem), z, x)
-    }
-
-    /// A block of samples: the stack is unpacked into typed segments for the loop and
-    /// packed again after it; the arithmetic is `step`'s, so the outputs are the same.
-    pub fn run(&self, z: &mut [f64], mem: &mut [f64], v: &[f64], y: &mut [f64]) {
-        let mut typed = Typed::unpack(mem);
-        for (&x, out) in v.iter().zip(y.iter_mut()) {
-            *out = self.step_in(&mut typed, z, x);
-        }
-        typed.pack(mem);
-    }
-
+    /// The general step of a stack (depth > 0) to x: pop the segments x wipes out,
+    /// find the new boundary inside the next one, push one segment.
     #[inline(always)]
-    fn step_in<S: Store>(&self, st: &mut S, z: &mut [f64], x: f64) -> f64 {
+    fn step_in<S: Store>(&self, st: &mut S, x: f64) {
         let mut depth = st.depth();
-        if depth == 0 {
-            let y = self.q * x + kernel::sample::<false>(&self.r, &self.w, z, x);
-            self.rebuild(z, st, x);
-            return y;
-        }
         let last = st.last();
         if x != last {
             let rising = x > last;
@@ -234,11 +510,10 @@ impl Stack {
             st.set_last(x);
             st.set_depth(depth);
         }
-        self.q * x + self.total(st, depth)
     }
 
     /// Write the profile held by the stack into z (no-op without a stack).
-    pub fn materialise(&self, z: &mut [f64], mem: &mut [f64]) {
+    fn materialise(&self, z: &mut [f64], mem: &mut [f64]) {
         let st = Flat(mem);
         for i in 0..st.depth() {
             let (a, c, kind, _) = st.get(i);
@@ -246,11 +521,6 @@ impl Stack {
                 *zj = self.value(j, c, kind);
             }
         }
-    }
-
-    /// Forget the stack (after z was changed by another kernel).
-    pub fn invalidate(mem: &mut [f64]) {
-        mem[1] = 0.0;
     }
 }
 
@@ -264,11 +534,16 @@ trait Store {
     fn get(&self, i: usize) -> (usize, f64, f64, f64);
     fn start(&self, i: usize) -> usize;
     fn set(&mut self, i: usize, start: usize, c: f64, kind: f64, below: f64);
+    fn set_c(&mut self, i: usize, c: f64);
 }
 
 struct Flat<'a>(&'a mut [f64]);
 
 impl Store for Flat<'_> {
+    #[inline(always)]
+    fn set_c(&mut self, i: usize, c: f64) {
+        self.0[MEM_HEAD + ENTRY * i + 1] = c;
+    }
     #[inline(always)]
     fn depth(&self) -> usize {
         self.0[1] as usize
@@ -287,16 +562,16 @@ impl Store for Flat<'_> {
     }
     #[inline(always)]
     fn get(&self, i: usize) -> (usize, f64, f64, f64) {
-        let e = &self.0[HEAD + ENTRY * i..HEAD + ENTRY * (i + 1)];
+        let e = &self.0[MEM_HEAD + ENTRY * i..MEM_HEAD + ENTRY * (i + 1)];
         (e[0] as usize, e[1], e[2], e[3])
     }
     #[inline(always)]
     fn start(&self, i: usize) -> usize {
-        self.0[HEAD + ENTRY * i] as usize
+        self.0[MEM_HEAD + ENTRY * i] as usize
     }
     #[inline(always)]
     fn set(&mut self, i: usize, start: usize, c: f64, kind: f64, below: f64) {
-        let e = &mut self.0[HEAD + ENTRY * i..HEAD + ENTRY * (i + 1)];
+        let e = &mut self.0[MEM_HEAD + ENTRY * i..MEM_HEAD + ENTRY * (i + 1)];
         e[0] = start as f64;
         e[1] = c;
         e[2] = kind;
@@ -350,6 +625,10 @@ impl Typed {
 }
 
 impl Store for Typed {
+    #[inline(always)]
+    fn set_c(&mut self, i: usize, c: f64) {
+        self.segs[i].c = c;
+    }
     #[inline(always)]
     fn depth(&self) -> usize {
         self.depth
@@ -439,7 +718,7 @@ mod tests {
 
     #[test]
     fn equals_the_dense_kernel() {
-        for (seed, n) in [(1, 1), (2, 2), (3, 7), (4, 50), (5, 300), (6, 3000)] {
+        for (seed, n) in [(1, 5), (2, 6), (3, 7), (4, 50), (5, 300), (6, 3000)] {
             let (r, mut w) = random_model(seed, n);
             let mut rng = Lcg::new(seed);
             for wj in w.iter_mut() {
@@ -449,11 +728,20 @@ mod tests {
             }
             let scale = 1.0 + w.iter().map(|x| x.abs()).sum::<f64>() * 40.0;
             let s = Stack::new(&r, &w, 0.4);
-            let v = random_input(seed + 10, 20_000, 0.6 * r[n - 1] + 1.0);
+            let mut v = random_input(seed + 10, 20_000, 0.6 * r[n - 1] + 1.0);
+            // then a slow wave under noise that reverses the input most samples, in and
+            // beyond the dense head's band
+            let mut noise = Lcg::new(seed + 20);
+            let amp = 0.5 * r[n - 1];
+            v.extend((0..20_000).map(|k| {
+                let level = [0.01, 0.3, 3.0][(k / 2000) % 3];
+                amp * (k as f64 * 3e-4).sin() + level * (noise.uniform() - 0.5)
+            }));
             let (mut zd, mut zl) = (vec![0.0; n], vec![0.0; n]);
             let mut mem = vec![0.0; memory_len(n)];
             let yd = dense(&r, &w, 0.4, &mut zd, &v);
             let yl = lazy(&s, &mut zl, &mut mem, &v);
+            assert_eq!(yd.len(), yl.len());
             for (a, b) in yd.iter().zip(&yl) {
                 assert!((a - b).abs() <= 1e-12 * scale, "n = {n}: {a} vs {b}");
             }
@@ -478,8 +766,8 @@ mod tests {
 
     #[test]
     fn non_lipschitz_states_are_refused() {
-        let s = Stack::new(&[1.0, 1.5], &[1.0, 1.0], 0.0);
-        let mut mem = vec![0.0; memory_len(2)];
+        let s = Tail::new(&[1.0, 1.5], &[1.0, 1.0]);
+        let mut mem = vec![0.0; MEM_HEAD + ENTRY * 3];
         assert!(!s.rebuild(&[5.0, -5.0], &mut Flat(&mut mem), 0.0));
         assert!(s.rebuild(&[0.25, 0.5], &mut Flat(&mut mem), 0.0));
         assert!(s.memory_ok(&mem));
