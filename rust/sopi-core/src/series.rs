@@ -89,14 +89,24 @@ impl Hysteresis for Series {
     fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
         // Two tiles, ping-pong: each stage reads one and writes the other.
         let (mut a, mut b) = ([0.0; TILE], [0.0; TILE]);
+        let last = self.stages.len() - 1;
         for (vin, yout) in v.chunks(TILE).zip(y.chunks_mut(TILE)) {
             let len = vin.len();
-            a[..len].copy_from_slice(vin);
-            for (stage, bounds) in self.stages.iter().zip(self.offsets.windows(2)) {
-                stage.run(&mut state[bounds[0]..bounds[1]], &a[..len], &mut b[..len]);
-                std::mem::swap(&mut a, &mut b);
+            // the first stage reads the input, the last writes the output, and the ones
+            // between pass the tile back and forth between two buffers (swapping the
+            // references, not the arrays)
+            let (mut src, mut dst) = (&mut a, &mut b);
+            for (i, (stage, bounds)) in self.stages.iter().zip(self.offsets.windows(2)).enumerate()
+            {
+                let st = &mut state[bounds[0]..bounds[1]];
+                match (i == 0, i == last) {
+                    (true, true) => stage.run(st, vin, yout),
+                    (true, false) => stage.run(st, vin, &mut dst[..len]),
+                    (false, true) => stage.run(st, &src[..len], yout),
+                    (false, false) => stage.run(st, &src[..len], &mut dst[..len]),
+                }
+                std::mem::swap(&mut src, &mut dst);
             }
-            yout.copy_from_slice(&a[..len]);
         }
     }
 }
