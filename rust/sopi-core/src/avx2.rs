@@ -206,32 +206,40 @@ pub unsafe fn run<const STOP: bool>(
     }
 }
 
-/// The memory-stack kernel's dense head in one register.
-struct Head4 {
-    r: __m256d,
-    neg: __m256d,
-    w: __m256d,
-    z: __m256d,
+/// The memory-stack kernel's dense head in registers.
+struct HeadRegs {
+    r: [__m256d; HEAD / 4],
+    neg: [__m256d; HEAD / 4],
+    w: [__m256d; HEAD / 4],
+    z: [__m256d; HEAD / 4],
 }
 
-impl Head for Head4 {
+impl Head for HeadRegs {
     #[inline(always)]
     fn sample(&mut self, x: f64) -> f64 {
-        // SAFETY: a Head4 exists only inside `stack_run`, which requires AVX2.
+        // SAFETY: a HeadRegs exists only inside `stack_run`, which requires AVX2.
         unsafe {
-            let t = quad::<false>(_mm256_set1_pd(x), self.r, self.neg, self.w, &mut self.z);
+            let xv = _mm256_set1_pd(x);
+            // registers folded from the left, then one horizontal sum (`Head::sample`)
+            let mut t = quad::<false>(xv, self.r[0], self.neg[0], self.w[0], &mut self.z[0]);
+            for k in 1..HEAD / 4 {
+                let c = quad::<false>(xv, self.r[k], self.neg[k], self.w[k], &mut self.z[k]);
+                t = _mm256_add_pd(t, c);
+            }
             horizontal(t)
         }
     }
 
     fn store(&self, z: &mut [f64]) {
         assert!(z.len() >= HEAD);
-        // SAFETY: as above; z holds at least four values.
-        unsafe { _mm256_storeu_pd(z.as_mut_ptr(), self.z) }
+        for (k, zk) in self.z.iter().enumerate() {
+            // SAFETY: as above; z holds at least HEAD values.
+            unsafe { _mm256_storeu_pd(z.as_mut_ptr().add(4 * k), *zk) }
+        }
     }
 }
 
-/// `Stack::run` with the head in a register.
+/// `Stack::run` with the head in registers.
 ///
 /// # Safety
 /// The CPU must support AVX2.
@@ -239,12 +247,13 @@ impl Head for Head4 {
 pub unsafe fn stack_run(s: &Stack, z: &mut [f64], mem: &mut [f64], v: &[f64], y: &mut [f64]) {
     let make = |z: &[f64]| {
         let (r, w, zh) = s.head_parts(z);
-        let r = _mm256_loadu_pd(r.as_ptr());
-        Head4 {
+        let load = |a: &[f64; HEAD], k: usize| _mm256_loadu_pd(a.as_ptr().add(4 * k));
+        let r: [__m256d; HEAD / 4] = std::array::from_fn(|k| load(&r, k));
+        HeadRegs {
             r,
-            neg: _mm256_sub_pd(_mm256_setzero_pd(), r),
-            w: _mm256_loadu_pd(w.as_ptr()),
-            z: _mm256_loadu_pd(zh.as_ptr()),
+            neg: r.map(|r| _mm256_sub_pd(_mm256_setzero_pd(), r)),
+            w: std::array::from_fn(|k| load(&w, k)),
+            z: std::array::from_fn(|k| load(&zh, k)),
         }
     };
     s.run_head(make, z, mem, v, y)

@@ -8,13 +8,14 @@
 //! profile is a stack of segments, each "x - r" or "x + r" for one past input x (the
 //! dominant extrema, wiping-out property) or a constant, the most recent on top over the
 //! smallest thresholds. A step pops the segments the input has wiped out, finds the new
-//! boundary by galloping inside the next one, and pushes one segment: amortised O(1)
+//! boundary inside the next one (a few steps from its start, else from where a table of
+//! the thresholds places it), and pushes one segment: amortised O(1)
 //! pops plus O(log n). Each segment stores the weighted sum of everything below it,
 //! computed once when it was pushed, and its own sum follows from prefix sums of w and
 //! w r, so the output costs O(1) as well.
 //!
-//! Most samples need none of that. The first `HEAD` operators run densely (one AVX2
-//! register), so reversals smaller than twice the next threshold never reach the stack;
+//! Most samples need none of that. The first `HEAD` operators run densely (two AVX2
+//! registers), so reversals smaller than twice the next threshold never reach the stack;
 //! and while the rest (the tail) only follows the input in the direction of its last
 //! move, its sum is affine in the running extremum, a c + b (`Cache`). A sample then
 //! costs two comparisons, a max and a multiply-add; the stack is touched only when the
@@ -36,10 +37,10 @@ use crate::kernel;
 /// From this many operators on, models use the stack kernel.
 pub const MIN_OPERATORS: usize = 64;
 
-/// Operators kept out of the stack and advanced densely on every sample (one AVX2
-/// register). Input reversals smaller than twice the next threshold, such as sensor
+/// Operators kept out of the stack and advanced densely on every sample (two AVX2
+/// registers). Input reversals smaller than twice the next threshold, such as sensor
 /// noise on a slow command, stay in them and leave the stack untouched.
-pub const HEAD: usize = 4;
+pub const HEAD: usize = 8;
 
 const DOWN: f64 = 0.0; // z_j = c - r_j: left by a rising input c
 const UP: f64 = 1.0; // z_j = c + r_j: left by a falling input c
@@ -65,8 +66,8 @@ pub struct Stack {
 
 /// The dense head's operators and play outputs, advanced on every sample.
 pub(crate) trait Head {
-    /// Advance the head to x; its weighted sum as (h0 + h1) + (h2 + h3), the canonical
-    /// order of `kernel::combine`.
+    /// Advance the head to x; its weighted sum in the order of four-lane registers
+    /// added from the left, then (t0 + t1) + (t2 + t3).
     fn sample(&mut self, x: f64) -> f64;
     fn store(&self, z: &mut [f64]);
 }
@@ -84,7 +85,16 @@ impl Head for ScalarHead {
         for (((hj, zj), &rj), &wj) in h.iter_mut().zip(&mut self.z).zip(&self.r).zip(&self.w) {
             *hj = wj * kernel::op::<false>(x, rj, zj);
         }
-        (h[0] + h[1]) + (h[2] + h[3])
+        // lane l folds h_l, h_{4+l}, ... from the left (as AVX2 registers add), then
+        // (t0 + t1) + (t2 + t3)
+        let mut t = [h[0], h[1], h[2], h[3]];
+        for (k, hk) in h.chunks_exact(4).enumerate().skip(1) {
+            let _ = k;
+            for l in 0..4 {
+                t[l] += hk[l];
+            }
+        }
+        (t[0] + t[1]) + (t[2] + t[3])
     }
 
     fn store(&self, z: &mut [f64]) {
@@ -286,6 +296,11 @@ struct Tail {
     w: Vec<f64>,
     pw: Vec<f64>,
     pwr: Vec<f64>,
+    // Where a threshold value falls: bucket i of width 1 / inv_h from r_0 holds the
+    // first j with r_j >= r_0 + i / inv_h. A guess for the searches, O(1) for evenly
+    // spread thresholds.
+    bucket: Vec<u32>,
+    inv_h: f64,
 }
 
 impl Tail {
@@ -295,12 +310,34 @@ impl Tail {
             pw[j + 1] = pw[j] + w[j];
             pwr[j + 1] = pwr[j] + w[j] * r[j];
         }
+        let n = r.len();
+        let span = r[n - 1] - r[0];
+        let inv_h = if span > 0.0 { n as f64 / span } else { 0.0 };
+        let mut bucket = Vec::with_capacity(n);
+        let mut j = 0;
+        for i in 0..n {
+            let edge = r[0] + i as f64 / inv_h.max(f64::MIN_POSITIVE);
+            while j < n - 1 && r[j] < edge {
+                j += 1;
+            }
+            bucket.push(j as u32);
+        }
         Self {
             r: r.to_vec(),
             w: w.to_vec(),
             pw,
             pwr,
+            bucket,
+            inv_h,
         }
+    }
+
+    /// About the first j with r_j >= theta (a starting point for `partition`).
+    #[inline(always)]
+    fn locate(&self, theta: f64) -> usize {
+        // the cast saturates: negative and NaN give 0, huge values the last bucket
+        let i = ((theta - self.r[0]) * self.inv_h) as usize;
+        self.bucket[i.min(self.bucket.len() - 1)] as usize
     }
 
     /// The fast-path cache of the current stack (depth > 0).
@@ -480,7 +517,11 @@ impl Tail {
                             a
                         }
                     } else {
-                        a + partition(b - a, |t| x - self.r[a + t] > self.value(a + t, c, kind))
+                        // x - r_t > c + r_t (UP) or > c (CONST)
+                        let theta = if kind == UP { 0.5 * (x - c) } else { x - c };
+                        let g = || self.locate(theta).saturating_sub(a);
+                        let pred = |t| x - self.r[a + t] > self.value(a + t, c, kind);
+                        a + partition(b - a, g, pred)
                     }
                 } else if kind == UP {
                     if x < c {
@@ -489,7 +530,11 @@ impl Tail {
                         a
                     }
                 } else {
-                    a + partition(b - a, |t| x + self.r[a + t] < self.value(a + t, c, kind))
+                    // x + r_t < c - r_t (DOWN) or < c (CONST)
+                    let theta = if kind == DOWN { 0.5 * (c - x) } else { c - x };
+                    let g = || self.locate(theta).saturating_sub(a);
+                    let pred = |t| x + self.r[a + t] < self.value(a + t, c, kind);
+                    a + partition(b - a, g, pred)
                 };
                 if k == b {
                     depth -= 1; // wiped out
@@ -670,19 +715,49 @@ impl Store for Typed {
 
 /// First t in 0..len where `pred` is false, for a predicate true on a prefix.
 ///
-/// Gallops from 0 first: on a finely sampled input the contact boundary moves by a few
-/// operators per sample, so the answer is usually near the segment's start.
+/// The first few t are tried in turn (a smooth input moves the boundary by a few
+/// operators per sample); past them the search starts from `guess()`, gallops away from
+/// it and bisects, so its cost grows with the log of the guess's error only.
 #[inline(always)]
-fn partition(len: usize, pred: impl Fn(usize) -> bool) -> usize {
-    let mut lo = 0;
-    let mut step = 1;
-    while lo < len && pred(lo) {
-        lo += step;
-        step *= 2;
+fn partition(len: usize, guess: impl FnOnce() -> usize, pred: impl Fn(usize) -> bool) -> usize {
+    const NEAR: usize = 3;
+    for t in 0..NEAR.min(len) {
+        if !pred(t) {
+            return t;
+        }
     }
-    // pred holds below the last successful probe; the answer is in (probe, lo]
-    let mut hi = lo.min(len);
-    lo = if step > 1 { lo - step / 2 + 1 } else { 0 };
+    if len <= NEAR {
+        return len;
+    }
+    let g = guess().clamp(NEAR, len - 1);
+    let (mut lo, mut hi);
+    let mut step = 1;
+    if pred(g) {
+        // the answer is in (g, len]
+        lo = g + 1;
+        let mut p = lo;
+        while p < len && pred(p) {
+            lo = p + 1;
+            p += step;
+            step *= 2;
+        }
+        hi = p.min(len);
+    } else {
+        // the answer is in [NEAR, g]
+        hi = g;
+        lo = NEAR;
+        let mut p = g;
+        while p > NEAR {
+            let q = p - 1;
+            if pred(q) {
+                lo = q + 1;
+                break;
+            }
+            hi = q;
+            p = q.saturating_sub(step - 1).max(NEAR);
+            step *= 2;
+        }
+    }
     while lo < hi {
         let mid = lo + (hi - lo) / 2;
         if pred(mid) {
@@ -718,7 +793,14 @@ mod tests {
 
     #[test]
     fn equals_the_dense_kernel() {
-        for (seed, n) in [(1, 5), (2, 6), (3, 7), (4, 50), (5, 300), (6, 3000)] {
+        for (seed, n) in [
+            (1, HEAD + 1),
+            (2, HEAD + 2),
+            (3, 20),
+            (4, 50),
+            (5, 300),
+            (6, 3000),
+        ] {
             let (r, mut w) = random_model(seed, n);
             let mut rng = Lcg::new(seed);
             for wj in w.iter_mut() {
@@ -762,6 +844,38 @@ mod tests {
         parts.extend(lazy(&s, &mut z2, &mut mem2, &v[1234..]));
         assert_eq!(whole, parts);
         assert_eq!(z, z2);
+    }
+
+    #[test]
+    fn partition_finds_the_boundary_from_any_guess() {
+        for len in 1..40 {
+            for answer in 0..=len {
+                for g in 0..len {
+                    let found = partition(len, || g, |t| t < answer);
+                    assert_eq!(found, answer, "{len} {answer} {g}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn locate_guesses_within_the_thresholds() {
+        let t = Tail::new(&[0.5, 0.6, 3.0, 3.1, 9.0], &[1.0; 5]);
+        for (theta, first) in [
+            (-1.0, 0),
+            (0.5, 0),
+            (0.55, 1),
+            (2.0, 2),
+            (3.05, 3),
+            (50.0, 4),
+        ] {
+            let g = t.locate(theta);
+            assert!(
+                g < 5 && (g as i64 - first as i64).abs() <= 2,
+                "{theta}: {g}"
+            );
+        }
+        assert_eq!(Tail::new(&[2.0], &[1.0]).locate(7.0), 0);
     }
 
     #[test]
