@@ -1,6 +1,6 @@
 """sopi against what a user would write instead, side by side in one run.
 
-    python benches/compare.py [--quick] [--yardstick PATH] [--markdown]
+    python benches/compare.py [--quick] [--yardstick PATH] [--markdown] [--input KIND]
 
 Yardsticks (../shared/yardstick.py): a per-sample numpy loop and a numba-jitted scalar
 loop (skipped when numba is not installed); plus sopi's own portable Rust kernel without
@@ -56,10 +56,15 @@ def best_time(f, budget: float, min_repeat: int = 3) -> float:
     return best
 
 
-def signal(samples: int) -> np.ndarray:
+def signal(samples: int, kind: str = "noisy") -> np.ndarray:
+    """The complex harmonic of Chapter 3 at 10 kHz: with sensor noise (reversals on most
+    samples), without, or white noise over the same range (the stack kernel's worst case)."""
     t = np.arange(samples) / 10_000.0
     rng = np.random.default_rng(0)
-    return 5 * np.sin(np.pi * t) + 35 * np.sin(2 * np.pi * t) + rng.normal(0, 0.05, samples)
+    if kind == "white":
+        return rng.uniform(-40.0, 40.0, samples)
+    wave = 5 * np.sin(np.pi * t) + 35 * np.sin(2 * np.pi * t)
+    return wave if kind == "smooth" else wave + rng.normal(0, 0.05, samples)
 
 
 def plant(n: int) -> sopi.PlayModel:
@@ -99,9 +104,12 @@ def measure(n, v, samples, numpy_samples, budget, popi_numpy, popi_numba):
             return None, err
     comp = m.compensator()
     chain = sopi.series(comp, m)
-    t_series = best_time(lambda: chain(vs), budget)
-    t_comp = best_time(lambda: comp(vs), budget)
-    t_model = len(vs) / rate["sopi"]
+    # the three timed in turns, so that a slow spell of a shared machine hits all alike
+    t_model = t_comp = t_series = float("inf")
+    for _ in range(5):
+        t_model = min(t_model, best_time(lambda: m(vs), budget / 5))
+        t_comp = min(t_comp, best_time(lambda: comp(vs), budget / 5))
+        t_series = min(t_series, best_time(lambda: chain(vs), budget / 5))
     return (n, rate, t_series / t_model, t_series / t_comp), worst
 
 
@@ -113,6 +121,12 @@ def main() -> int:
         "--yardstick", type=Path, default=here.parent.parent / "shared" / "yardstick.py"
     )
     ap.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    ap.add_argument(
+        "--input",
+        choices=["noisy", "smooth", "white"],
+        default="noisy",
+        help="the input signal (default: the harmonic with sensor noise)",
+    )
     args = ap.parse_args()
 
     popi_numpy, popi_numba = load_yardstick(args.yardstick)
@@ -120,7 +134,7 @@ def main() -> int:
     samples = 20_000 if args.quick else 1_000_000
     numpy_samples = 500 if args.quick else 20_000
     budget = 0.05 if args.quick else 1.0
-    v = signal(samples)
+    v = signal(samples, args.input)
     rows = []
     worst = 0.0
     for n in sizes:
@@ -173,7 +187,8 @@ def main() -> int:
         print("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
         for line in lines:
             print("  ".join(c.rjust(w) for c, w in zip(line, widths, strict=True)))
-    print(f"\nStream.step from Python: {t_step * 1e6:.2f} us per call (n = 10)")
+    print(f"\ninput: {args.input}")
+    print(f"Stream.step from Python: {t_step * 1e6:.2f} us per call (n = 10)")
     print(
         f"all paths agree to {worst:.1e} (relative); machine: {platform.machine()}, "
         f"{os.cpu_count()} cores, {platform.processor() or platform.platform()}, "
