@@ -509,32 +509,32 @@ impl Tail {
                 let i = depth - 1;
                 let (a, c, kind, below) = st.get(i);
                 let b = self.end(st, i);
-                let k = if rising {
+                // each case with its own predicate, so the searches carry no kind tests
+                let rs = &self.r[a..b];
+                let len = rs.len();
+                let g = |theta: f64| move || self.locate(theta).saturating_sub(a);
+                let k = a + if rising {
                     if kind == DOWN {
                         if x > c {
-                            b
+                            len
                         } else {
-                            a
+                            0
                         }
+                    } else if kind == UP {
+                        partition(len, g(0.5 * (x - c)), |t| x - rs[t] > c + rs[t])
                     } else {
-                        // x - r_t > c + r_t (UP) or > c (CONST)
-                        let theta = if kind == UP { 0.5 * (x - c) } else { x - c };
-                        let g = || self.locate(theta).saturating_sub(a);
-                        let pred = |t| x - self.r[a + t] > self.value(a + t, c, kind);
-                        a + partition(b - a, g, pred)
+                        partition(len, g(x - c), |t| x - rs[t] > c)
                     }
                 } else if kind == UP {
                     if x < c {
-                        b
+                        len
                     } else {
-                        a
+                        0
                     }
+                } else if kind == DOWN {
+                    partition(len, g(0.5 * (c - x)), |t| x + rs[t] < c - rs[t])
                 } else {
-                    // x + r_t < c - r_t (DOWN) or < c (CONST)
-                    let theta = if kind == DOWN { 0.5 * (c - x) } else { c - x };
-                    let g = || self.locate(theta).saturating_sub(a);
-                    let pred = |t| x + self.r[a + t] < self.value(a + t, c, kind);
-                    a + partition(b - a, g, pred)
+                    partition(len, g(c - x), |t| x + rs[t] < c)
                 };
                 if k == b {
                     depth -= 1; // wiped out
