@@ -7,7 +7,7 @@
 use std::arch::x86_64::*;
 
 use crate::kernel::LANES;
-use crate::stack::{Head, Stack, HEAD};
+use crate::stack::{Head, Stack};
 
 /// One block of four operators: advance z, return the weighted contribution.
 /// `neg` is -r, hoisted by the callers (used by stop operators only).
@@ -206,15 +206,15 @@ pub unsafe fn run<const STOP: bool>(
     }
 }
 
-/// The memory-stack kernel's dense head in registers.
-struct HeadRegs {
-    r: [__m256d; HEAD / 4],
-    neg: [__m256d; HEAD / 4],
-    w: [__m256d; HEAD / 4],
-    z: [__m256d; HEAD / 4],
+/// The memory-stack kernel's dense head in R registers.
+struct HeadRegs<const R: usize> {
+    r: [__m256d; R],
+    neg: [__m256d; R],
+    w: [__m256d; R],
+    z: [__m256d; R],
 }
 
-impl Head for HeadRegs {
+impl<const R: usize> Head for HeadRegs<R> {
     #[inline(always)]
     fn sample(&mut self, x: f64) -> f64 {
         // SAFETY: a HeadRegs exists only inside `stack_run`, which requires AVX2.
@@ -222,7 +222,7 @@ impl Head for HeadRegs {
             let xv = _mm256_set1_pd(x);
             // registers folded from the left, then one horizontal sum (`Head::sample`)
             let mut t = quad::<false>(xv, self.r[0], self.neg[0], self.w[0], &mut self.z[0]);
-            for k in 1..HEAD / 4 {
+            for k in 1..R {
                 let c = quad::<false>(xv, self.r[k], self.neg[k], self.w[k], &mut self.z[k]);
                 t = _mm256_add_pd(t, c);
             }
@@ -231,29 +231,36 @@ impl Head for HeadRegs {
     }
 
     fn store(&self, z: &mut [f64]) {
-        assert!(z.len() >= HEAD);
+        assert!(z.len() >= 4 * R);
         for (k, zk) in self.z.iter().enumerate() {
-            // SAFETY: as above; z holds at least HEAD values.
+            // SAFETY: as above; z holds at least 4 R values.
             unsafe { _mm256_storeu_pd(z.as_mut_ptr().add(4 * k), *zk) }
         }
     }
 }
 
-/// `Stack::run` with the head in registers.
+/// `Stack::run` with the head in R registers (`Stack::head` = 4 R).
 ///
 /// # Safety
 /// The CPU must support AVX2.
 #[target_feature(enable = "avx2")]
-pub unsafe fn stack_run(s: &Stack, z: &mut [f64], mem: &mut [f64], v: &[f64], y: &mut [f64]) {
+pub unsafe fn stack_run<const R: usize>(
+    s: &Stack,
+    z: &mut [f64],
+    mem: &mut [f64],
+    v: &[f64],
+    y: &mut [f64],
+) {
+    assert_eq!(s.head(), 4 * R);
     let make = |z: &[f64]| {
-        let (r, w, zh) = s.head_parts(z);
-        let load = |a: &[f64; HEAD], k: usize| _mm256_loadu_pd(a.as_ptr().add(4 * k));
-        let r: [__m256d; HEAD / 4] = std::array::from_fn(|k| load(&r, k));
+        let (r, w) = s.head_parts();
+        let load = |a: &[f64], k: usize| _mm256_loadu_pd(a[4 * k..4 * k + 4].as_ptr());
+        let r: [__m256d; R] = std::array::from_fn(|k| load(r, k));
         HeadRegs {
             r,
             neg: r.map(|r| _mm256_sub_pd(_mm256_setzero_pd(), r)),
-            w: std::array::from_fn(|k| load(&w, k)),
-            z: std::array::from_fn(|k| load(&zh, k)),
+            w: std::array::from_fn(|k| load(w, k)),
+            z: std::array::from_fn(|k| load(z, k)),
         }
     };
     s.run_head(make, z, mem, v, y)

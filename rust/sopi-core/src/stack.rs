@@ -14,8 +14,8 @@
 //! computed once when it was pushed, and its own sum follows from prefix sums of w and
 //! w r, so the output costs O(1) as well.
 //!
-//! Most samples need none of that. The first `HEAD` operators run densely (two AVX2
-//! registers), so reversals smaller than twice the next threshold never reach the stack;
+//! Most samples need none of that. The first `head_len(n)` operators (8, or 16 for many
+//! operators) run densely in AVX2 registers, so reversals smaller than twice the next threshold never reach the stack;
 //! and while the rest (the tail) only follows the input in the direction of its last
 //! move, its sum is affine in the running extremum, a c + b (`Cache`). A sample then
 //! costs two comparisons, a max and a multiply-add; the stack is touched only when the
@@ -27,8 +27,8 @@
 //! differs, by rounding.
 //!
 //! Memory layout (after the n play outputs in a model's state):
-//! `[x_last, depth, (start, c, kind, below) x (n - HEAD + 1)]` for the tail, entry 0 at
-//! the bottom; the head's outputs are z_1..z_HEAD themselves. A depth of 0 means "no
+//! `[x_last, depth, (start, c, kind, below) x (n - h + 1)]` for the tail, entry 0 at the
+//! bottom, with h = `head_len(n)`; the head's outputs are z_1..z_h themselves. A depth of 0 means "no
 //! stack": the next step runs densely and rebuilds it from z, which is how the zero
 //! state and user-given states start.
 
@@ -38,9 +38,22 @@ use crate::kernel;
 pub const MIN_OPERATORS: usize = 64;
 
 /// Operators kept out of the stack and advanced densely on every sample (two AVX2
-/// registers). Input reversals smaller than twice the next threshold, such as sensor
-/// noise on a slow command, stay in them and leave the stack untouched.
+/// registers; four from `WIDE_FROM` operators on). Input reversals smaller than twice the
+/// next threshold, such as sensor noise on a slow command, stay in them and leave the
+/// stack untouched.
 pub const HEAD: usize = 8;
+const WIDE_HEAD: usize = 16;
+const WIDE_FROM: usize = 4096;
+
+/// The dense head's length for n operators: with many operators the thresholds lie
+/// close together, and a wider head keeps more of the small reversals out of the stack.
+pub fn head_len(n: usize) -> usize {
+    if n >= WIDE_FROM {
+        WIDE_HEAD
+    } else {
+        HEAD
+    }
+}
 
 const DOWN: f64 = 0.0; // z_j = c - r_j: left by a rising input c
 const UP: f64 = 1.0; // z_j = c + r_j: left by a falling input c
@@ -51,16 +64,17 @@ const ENTRY: usize = 4;
 
 /// Length of the stack memory for n operators (the stack holds all but the dense head).
 pub fn memory_len(n: usize) -> usize {
-    MEM_HEAD + ENTRY * (n.saturating_sub(HEAD) + 1)
+    MEM_HEAD + ENTRY * (n.saturating_sub(head_len(n)) + 1)
 }
 
-/// The model y = q x + sum w_j F_{r_j}: a dense head of `HEAD` operators and the stack
-/// over the others (the tail).
+/// The model y = q x + sum w_j F_{r_j}: a dense head of `head_len(n)` operators and the
+/// stack over the others (the tail).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stack {
     r: Vec<f64>,
     w: Vec<f64>,
     q: f64,
+    head: usize,
     tail: Tail,
 }
 
@@ -72,45 +86,46 @@ pub(crate) trait Head {
     fn store(&self, z: &mut [f64]);
 }
 
-struct ScalarHead {
-    r: [f64; HEAD],
-    w: [f64; HEAD],
-    z: [f64; HEAD],
+struct ScalarHead<const H: usize> {
+    r: [f64; H],
+    w: [f64; H],
+    z: [f64; H],
 }
 
-impl Head for ScalarHead {
+impl<const H: usize> Head for ScalarHead<H> {
     #[inline(always)]
     fn sample(&mut self, x: f64) -> f64 {
-        let mut h = [0.0; HEAD];
+        let mut h = [0.0; H];
         for (((hj, zj), &rj), &wj) in h.iter_mut().zip(&mut self.z).zip(&self.r).zip(&self.w) {
             *hj = wj * kernel::op::<false>(x, rj, zj);
         }
         // lane l folds h_l, h_{4+l}, ... from the left (as AVX2 registers add), then
         // (t0 + t1) + (t2 + t3)
         let mut t = [h[0], h[1], h[2], h[3]];
-        for (k, hk) in h.chunks_exact(4).enumerate().skip(1) {
-            let _ = k;
-            for l in 0..4 {
-                t[l] += hk[l];
+        for hk in h.chunks_exact(4).skip(1) {
+            for (tl, &hl) in t.iter_mut().zip(hk) {
+                *tl += hl;
             }
         }
         (t[0] + t[1]) + (t[2] + t[3])
     }
 
     fn store(&self, z: &mut [f64]) {
-        z[..HEAD].copy_from_slice(&self.z);
+        z[..H].copy_from_slice(&self.z);
     }
 }
 
 impl Stack {
-    /// More than `HEAD` operators (models use it from `MIN_OPERATORS` on).
+    /// More than `head_len(n)` operators (models use it from `MIN_OPERATORS` on).
     pub fn new(r: &[f64], w: &[f64], q: f64) -> Self {
-        assert!(r.len() > HEAD && r.len() == w.len());
+        let head = head_len(r.len());
+        assert!(r.len() > head && r.len() == w.len());
         Self {
             r: r.to_vec(),
             w: w.to_vec(),
             q,
-            tail: Tail::new(&r[HEAD..], &w[HEAD..]),
+            head,
+            tail: Tail::new(&r[head..], &w[head..]),
         }
     }
 
@@ -119,18 +134,21 @@ impl Stack {
         mem.len() == memory_len(self.r.len()) && self.tail.memory_ok(mem)
     }
 
-    /// Thresholds, weights and play outputs of the head.
-    pub(crate) fn head_parts(&self, z: &[f64]) -> ([f64; HEAD], [f64; HEAD], [f64; HEAD]) {
-        let (mut r, mut w, mut zh) = ([0.0; HEAD], [0.0; HEAD], [0.0; HEAD]);
-        r.copy_from_slice(&self.r[..HEAD]);
-        w.copy_from_slice(&self.w[..HEAD]);
-        zh.copy_from_slice(&z[..HEAD]);
-        (r, w, zh)
+    /// Thresholds and weights of the head.
+    pub(crate) fn head_parts(&self) -> (&[f64], &[f64]) {
+        (&self.r[..self.head], &self.w[..self.head])
     }
 
-    fn scalar_head(&self, z: &[f64]) -> ScalarHead {
-        let (r, w, z) = self.head_parts(z);
-        ScalarHead { r, w, z }
+    pub(crate) fn head(&self) -> usize {
+        self.head
+    }
+
+    fn scalar_head<const H: usize>(&self, z: &[f64]) -> ScalarHead<H> {
+        let (mut r, mut w, mut zh) = ([0.0; H], [0.0; H], [0.0; H]);
+        r.copy_from_slice(&self.r[..H]);
+        w.copy_from_slice(&self.w[..H]);
+        zh.copy_from_slice(&z[..H]);
+        ScalarHead { r, w, z: zh }
     }
 
     /// A sample with no stack yet (depth 0): every operator densely, then the stack is
@@ -138,7 +156,7 @@ impl Stack {
     #[cold]
     fn dense_step<S: Store>(&self, st: &mut S, z: &mut [f64], x: f64) -> f64 {
         let y = self.q * x + kernel::sample::<false>(&self.r, &self.w, z, x);
-        self.tail.rebuild(&z[HEAD..], st, x);
+        self.tail.rebuild(&z[self.head..], st, x);
         y
     }
 
@@ -159,9 +177,17 @@ impl Stack {
         if st.depth() == 0 {
             return self.dense_step(&mut st, z, x);
         }
-        let mut head = self.scalar_head(z);
-        let h = head.sample(x);
-        head.store(z);
+        let h = if self.head == HEAD {
+            let mut head = self.scalar_head::<HEAD>(z);
+            let h = head.sample(x);
+            head.store(z);
+            h
+        } else {
+            let mut head = self.scalar_head::<WIDE_HEAD>(z);
+            let h = head.sample(x);
+            head.store(z);
+            h
+        };
         let mut cache = self.tail.cache(&st);
         let t = if cache.moves(x) {
             self.tail_step(&mut st, &mut cache, x)
@@ -180,10 +206,20 @@ impl Stack {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            unsafe { crate::avx2::stack_run(self, z, mem, v, y) };
+            unsafe {
+                if self.head == HEAD {
+                    crate::avx2::stack_run::<{ HEAD / 4 }>(self, z, mem, v, y)
+                } else {
+                    crate::avx2::stack_run::<{ WIDE_HEAD / 4 }>(self, z, mem, v, y)
+                }
+            };
             return;
         }
-        self.run_head(|z| self.scalar_head(z), z, mem, v, y)
+        if self.head == HEAD {
+            self.run_head(|z| self.scalar_head::<HEAD>(z), z, mem, v, y)
+        } else {
+            self.run_head(|z| self.scalar_head::<WIDE_HEAD>(z), z, mem, v, y)
+        }
     }
 
     /// The block loop for a given head (portable or AVX2), built from z once the stack
@@ -225,7 +261,7 @@ impl Stack {
 
     /// Write the profile held by the stack into z (no-op without a stack).
     pub fn materialise(&self, z: &mut [f64], mem: &mut [f64]) {
-        self.tail.materialise(&mut z[HEAD..], mem);
+        self.tail.materialise(&mut z[self.head..], mem);
     }
 
     /// Forget the stack (after z was changed by another kernel).
@@ -800,6 +836,7 @@ mod tests {
             (4, 50),
             (5, 300),
             (6, 3000),
+            (7, WIDE_FROM + 1), // the wide head
         ] {
             let (r, mut w) = random_model(seed, n);
             let mut rng = Lcg::new(seed);
