@@ -164,6 +164,9 @@ impl Stack {
     /// step, then a fresh cache.
     #[inline(never)]
     fn tail_step<S: Store>(&self, st: &mut S, cache: &mut Cache, x: f64) -> f64 {
+        if self.tail.extend(cache, x) {
+            return cache.total();
+        }
         cache.write_back(st);
         self.tail.step_in(st, x);
         *cache = self.tail.cache(st);
@@ -193,9 +196,9 @@ impl Stack {
             self.tail_step(&mut st, &mut cache, x)
         } else {
             cache.advance(x);
-            cache.write_back(&mut st);
             cache.total()
         };
+        cache.write_back(&mut st);
         self.q * x + (h + t)
     }
 
@@ -292,6 +295,18 @@ pub(crate) struct Cache {
     zk: f64,
     a: f64,
     b: f64,
+    // The segment S = [k, e) just below the top, (s_c, s_kind, s_below) as stored; `ext`
+    // when a forward move can extend the top into it in place (`Tail::extend`), and
+    // `dirty` once it has: S's start and the top's `below` (t_below) then wait for
+    // `write_back`.
+    ext: bool,
+    dirty: bool,
+    k: usize,
+    e: usize,
+    s_c: f64,
+    s_kind: f64,
+    s_below: f64,
+    t_below: f64,
 }
 
 impl Cache {
@@ -314,12 +329,19 @@ impl Cache {
         self.a * self.c + self.b
     }
 
-    /// Store the running extremum in the top segment, which is where the stack keeps it.
+    /// Store the running extremum in the top segment, which is where the stack keeps it
+    /// (and after an extension, the new boundary).
     #[inline(always)]
     fn write_back<S: Store>(&self, st: &mut S) {
         if self.active {
             let top = st.depth() - 1;
-            st.set_c(top, self.d * self.c);
+            if self.dirty {
+                let kind = if self.d > 0.0 { DOWN } else { UP };
+                st.set(top - 1, self.k, self.s_c, self.s_kind, self.s_below);
+                st.set(top, 0, self.d * self.c, kind, self.t_below);
+            } else {
+                st.set_c(top, self.d * self.c);
+            }
             st.set_last(self.d * self.c);
         }
     }
@@ -384,54 +406,96 @@ impl Tail {
         let (_, c, kind, below) = st.get(top);
         let k = self.end(st, top);
         let r0 = self.r[0];
-        if kind == CONST {
-            let z0 = c;
-            return Cache {
-                d: 1.0,
-                active: false,
-                c: 0.0,
-                r0,
-                z0,
-                rk: r0,
-                zk: z0,
-                a: 0.0,
-                b: below + self.sum(0, k, c, CONST),
-            };
-        }
-        // the first frozen operator, from the segment below the top
-        let (rk, zk) = if k < n {
-            let (_, c2, kind2, _) = st.get(top - 1);
-            (self.r[k], self.value(k, c2, kind2))
-        } else {
-            (0.0, f64::INFINITY)
+        let mut cache = Cache {
+            d: 1.0,
+            active: false,
+            c: 0.0,
+            r0,
+            z0: c,
+            rk: r0,
+            zk: c,
+            a: 0.0,
+            b: 0.0,
+            ext: false,
+            dirty: false,
+            k,
+            e: n,
+            s_c: 0.0,
+            s_kind: CONST,
+            s_below: 0.0,
+            t_below: below,
         };
-        let (pw, pwr) = (self.pw[k], self.pwr[k]);
-        if kind == DOWN {
-            Cache {
-                d: 1.0,
-                active: true,
-                c,
-                r0,
-                z0: c - r0,
-                rk,
-                zk,
-                a: pw,
-                b: below - pwr,
-            }
-        } else {
-            Cache {
-                d: -1.0,
-                active: true,
-                c: -c,
-                r0,
-                z0: -(c + r0),
-                rk,
-                zk: -zk,
-                a: -pw,
-                b: below + pwr,
-            }
+        if kind == CONST {
+            cache.b = below + self.sum(0, k, c, CONST);
+            return cache;
         }
+        let d = if kind == DOWN { 1.0 } else { -1.0 };
+        cache.d = d;
+        cache.active = true;
+        cache.c = d * c;
+        // fl(c - r0) mirrored: -(c + r0) for a falling top
+        cache.z0 = if kind == DOWN { c - r0 } else { -(c + r0) };
+        // the first frozen operator, from the segment below the top
+        if k < n {
+            let (_, c2, kind2, below2) = st.get(top - 1);
+            cache.rk = self.r[k];
+            cache.zk = d * self.value(k, c2, kind2);
+            cache.e = self.end(st, top - 1);
+            (cache.s_c, cache.s_kind, cache.s_below) = (c2, kind2, below2);
+            let opposite = if kind == DOWN { UP } else { DOWN };
+            cache.ext = kind2 == CONST || kind2 == opposite;
+        } else {
+            cache.rk = 0.0;
+            cache.zk = f64::INFINITY;
+        }
+        cache.a = d * self.pw[k];
+        cache.b = below - d * self.pwr[k];
+        cache
     }
+
+    /// A forward move that reaches operator k but not the end of the segment below: the
+    /// top extends into it, and the cache becomes what `step_in` followed by `cache`
+    /// would give (the same predicates and sums), without touching the stack. False
+    /// when the move is a reversal or wipes the segment out (the general step then runs).
+    #[inline(always)]
+    fn extend(&self, cache: &mut Cache, x: f64) -> bool {
+        let u = cache.d * x;
+        if !cache.ext || u - cache.rk <= cache.zk {
+            return false;
+        }
+        let (k, e, c2, kind2) = (cache.k, cache.e, cache.s_c, cache.s_kind);
+        let rs = &self.r[k..e];
+        let len = rs.len();
+        let g = |theta: f64| move || self.locate(theta).saturating_sub(k);
+        // the general step's predicates for this segment, in original coordinates
+        let t = if cache.d > 0.0 {
+            if kind2 == UP {
+                partition(len, g(0.5 * (x - c2)), |t| x - rs[t] > c2 + rs[t])
+            } else {
+                partition(len, g(x - c2), |t| x - rs[t] > c2)
+            }
+        } else if kind2 == DOWN {
+            partition(len, g(0.5 * (c2 - x)), |t| x + rs[t] < c2 - rs[t])
+        } else {
+            partition(len, g(c2 - x), |t| x + rs[t] < c2)
+        };
+        let k2 = k + t;
+        if k2 == e {
+            return false;
+        }
+        let d = cache.d;
+        cache.c = u;
+        cache.z0 = u - cache.r0;
+        cache.k = k2;
+        cache.t_below = cache.s_below + self.sum(k2, e, c2, kind2);
+        cache.a = d * self.pw[k2];
+        cache.b = cache.t_below - d * self.pwr[k2];
+        cache.rk = self.r[k2];
+        cache.zk = d * self.value(k2, c2, kind2);
+        cache.dirty = true;
+        true
+    }
+
     fn n(&self) -> usize {
         self.r.len()
     }
@@ -866,6 +930,36 @@ mod tests {
             }
             assert_eq!(zd, zl, "n = {n}: the play outputs must be the same numbers");
             assert!(s.memory_ok(&mem));
+        }
+    }
+
+    #[test]
+    fn steps_and_runs_are_bit_identical() {
+        // a noisy wave: extensions, reversals inside and past the head, plateaus
+        for (seed, n) in [(21, 70), (22, 700), (23, WIDE_FROM + 10)] {
+            let (r, w) = random_model(seed, n);
+            let s = Stack::new(&r, &w, 0.2);
+            let mut noise = Lcg::new(seed);
+            let v: Vec<f64> = (0..6000)
+                .map(|k| {
+                    let level = [0.0, 0.2, 2.0][(k / 500) % 3];
+                    0.4 * r[n - 1] * (k as f64 * 2e-3).sin() + level * (noise.uniform() - 0.5)
+                })
+                .collect();
+            let (mut z1, mut m1) = (vec![0.0; n], vec![0.0; memory_len(n)]);
+            let stepped: Vec<f64> = v.iter().map(|&x| s.step(&mut z1, &mut m1, x)).collect();
+            let (mut z2, mut m2) = (vec![0.0; n], vec![0.0; memory_len(n)]);
+            let mut ran = vec![0.0; v.len()];
+            for (vc, yc) in v.chunks(777).zip(ran.chunks_mut(777)) {
+                s.run(&mut z2, &mut m2, vc, yc);
+            }
+            assert_eq!(stepped, ran, "n = {n}");
+            // the same live stack (entries above the depth are left-overs)
+            let live = MEM_HEAD + ENTRY * m1[1] as usize;
+            assert_eq!(m1[..live], m2[..live], "n = {n}: the same stack memory");
+            s.materialise(&mut z1, &mut m1);
+            s.materialise(&mut z2, &mut m2);
+            assert_eq!(z1, z2);
         }
     }
 
