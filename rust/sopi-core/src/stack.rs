@@ -14,7 +14,7 @@
 //! computed once when it was pushed, and its own sum follows from prefix sums of w and
 //! w r, so the output costs O(1) as well.
 //!
-//! Most samples need none of that. The first `head_len(n)` operators (8, or 16 for many
+//! Most samples need none of that. The first `head_len(n)` operators (8, or 24 for many
 //! operators) run densely in AVX2 registers, so reversals smaller than twice the next threshold never reach the stack;
 //! and while the rest (the tail) only follows the input in the direction of its last
 //! move, its sum is affine in the running extremum, a c + b (`Cache`). A sample then
@@ -38,11 +38,11 @@ use crate::kernel;
 pub const MIN_OPERATORS: usize = 64;
 
 /// Operators kept out of the stack and advanced densely on every sample (two AVX2
-/// registers; four from `WIDE_FROM` operators on). Input reversals smaller than twice the
+/// registers; six from `WIDE_FROM` operators on). Input reversals smaller than twice the
 /// next threshold, such as sensor noise on a slow command, stay in them and leave the
 /// stack untouched.
 pub const HEAD: usize = 8;
-const WIDE_HEAD: usize = 16;
+const WIDE_HEAD: usize = 24;
 const WIDE_FROM: usize = 4096;
 
 /// The dense head's length for n operators: with many operators the thresholds lie
