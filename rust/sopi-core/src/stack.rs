@@ -14,12 +14,13 @@
 //! computed once when it was pushed, and its own sum follows from prefix sums of w and
 //! w r, so the output costs O(1) as well.
 //!
-//! Most samples need none of that. The first `head_len(n)` operators (8, or 24 for many
-//! operators) run densely in AVX2 registers, so reversals smaller than twice the next threshold never reach the stack;
-//! and while the rest (the tail) only follows the input in the direction of its last
-//! move, its sum is affine in the running extremum, a c + b (`Cache`). A sample then
-//! costs two comparisons, a max and a multiply-add; the stack is touched only when the
-//! input reverses past the head or reaches the next operator.
+//! Most samples need none of that. The first `head_len(n)` operators (8, or 24 for
+//! many operators) run densely in AVX2 registers, so reversals smaller than twice the
+//! next threshold never reach the stack. While the rest (the tail) only follows the input
+//! in the direction of its last move, its sum is affine in the running extremum, a c + b
+//! (`Cache`): a sample then costs two comparisons, a max and a multiply-add. A move that
+//! reaches the next operator extends the top segment inside the cache; the stack itself
+//! is touched only when the input reverses past the head or wipes out a segment.
 //!
 //! Nothing is ever subtracted from a running total, so rounding does not accumulate, and
 //! the z values are the same numbers as the dense kernel's (both take x - r_j or x + r_j
