@@ -29,9 +29,9 @@
 //!
 //! Memory layout (after the n play outputs in a model's state):
 //! `[x_last, depth, (start, c, kind, below) x (n - h + 1)]` for the tail, entry 0 at the
-//! bottom, with h = `head_len(n)`; the head's outputs are z_1..z_h themselves. A depth of 0 means "no
-//! stack": the next step runs densely and rebuilds it from z, which is how the zero
-//! state and user-given states start.
+//! bottom, with h = `head_len(n)`; the head's outputs are z_1..z_h themselves. A depth
+//! of 0 means "no stack": the next step runs densely and rebuilds it from z, which is how
+//! the zero state and user-given states start.
 
 use crate::kernel;
 
