@@ -81,7 +81,7 @@ def test_noisy_slow_input_equals_dense_reference(seed, n, noise):
 
 
 @settings(max_examples=15, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), n=st.sampled_from([MIN_STACK, 500, 3000]))
+@given(seed=st.integers(0, 2**32 - 1), n=st.sampled_from([MIN_STACK, 500, 3000, 5000]))
 def test_stop_model_equals_dense_reference(seed, n):
     rng = np.random.default_rng(seed)
     s, g = random_model(rng, n)

@@ -219,6 +219,11 @@ impl Stack {
             };
             return;
         }
+        self.run_portable(z, mem, v, y)
+    }
+
+    /// `run` without the AVX2 head (what other CPUs run; tests compare the two).
+    pub fn run_portable(&self, z: &mut [f64], mem: &mut [f64], v: &[f64], y: &mut [f64]) {
         if self.head == HEAD {
             self.run_head(|z| self.scalar_head::<HEAD>(z), z, mem, v, y)
         } else {
@@ -955,6 +960,10 @@ mod tests {
                 s.run(&mut z2, &mut m2, vc, yc);
             }
             assert_eq!(stepped, ran, "n = {n}");
+            let (mut z3, mut m3) = (vec![0.0; n], vec![0.0; memory_len(n)]);
+            let mut portable = vec![0.0; v.len()];
+            s.run_portable(&mut z3, &mut m3, &v, &mut portable);
+            assert_eq!(portable, ran, "n = {n}: the portable head differs");
             // the same live stack (entries above the depth are left-overs)
             let live = MEM_HEAD + ENTRY * m1[1] as usize;
             assert_eq!(m1[..live], m2[..live], "n = {n}: the same stack memory");
