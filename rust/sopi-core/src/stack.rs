@@ -182,25 +182,32 @@ impl Stack {
             return self.dense_step(&mut st, z, x);
         }
         let h = if self.head == HEAD {
-            let mut head = self.scalar_head::<HEAD>(z);
-            let h = head.sample(x);
-            head.store(z);
-            h
+            self.head_step::<HEAD>(z, x)
         } else {
-            let mut head = self.scalar_head::<WIDE_HEAD>(z);
-            let h = head.sample(x);
-            head.store(z);
-            h
+            self.head_step::<WIDE_HEAD>(z, x)
         };
         let mut cache = self.tail.cache(&st);
-        let t = if cache.moves(x) {
-            self.tail_step(&mut st, &mut cache, x)
+        let t = self.tail_sample(&mut st, &mut cache, x);
+        cache.write_back(&mut st);
+        self.q * x + (h + t)
+    }
+
+    fn head_step<const H: usize>(&self, z: &mut [f64], x: f64) -> f64 {
+        let mut head = self.scalar_head::<H>(z);
+        let h = head.sample(x);
+        head.store(z);
+        h
+    }
+
+    /// The tail's sum after x: the cache's fast path, or the rare step.
+    #[inline(always)]
+    fn tail_sample<S: Store>(&self, st: &mut S, cache: &mut Cache, x: f64) -> f64 {
+        if cache.moves(x) {
+            self.tail_step(st, cache, x)
         } else {
             cache.advance(x);
             cache.total()
-        };
-        cache.write_back(&mut st);
-        self.q * x + (h + t)
+        }
     }
 
     /// A block of samples: the stack is unpacked into typed segments, the head and the
@@ -254,12 +261,7 @@ impl Stack {
             let q = self.q;
             for (&x, out) in v[start..].iter().zip(&mut y[start..]) {
                 let h = head.sample(x);
-                let t = if cache.moves(x) {
-                    self.tail_step(&mut st, &mut cache, x)
-                } else {
-                    cache.advance(x);
-                    cache.total()
-                };
+                let t = self.tail_sample(&mut st, &mut cache, x);
                 *out = q * x + (h + t);
             }
             cache.write_back(&mut st);
