@@ -80,6 +80,26 @@ def test_noisy_slow_input_equals_dense_reference(seed, n, noise):
     assert np.array_equal([stream.step(x) for x in v[:300]], y[:300])
 
 
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_rounding_ties_at_a_repeated_peak_match_the_dense_recurrence(sign):
+    # rising to within an ulp of an earlier peak: whether fl(x - r_j) > fl(peak - r_j)
+    # depends on j, and the play outputs must still be the dense recurrence's numbers
+    r = 0.1 * np.arange(1, MIN_STACK + 1)
+    p = np.ones(MIN_STACK)
+    eps = np.finfo(float).eps
+    v = sign * np.array([-12.0, 0.75, -6.0, 0.0, 0.75, 0.75 + eps, 0.75 + 2 * eps])
+    y_ref, z_ref = dense_popi(v, r, p, 0.0)
+    model = sopi.PlayModel(r, p, 0.0)
+    y, state = model.simulate(v)
+    assert np.array_equal(state.z, z_ref)
+    assert_close(y, y_ref, 1.0 + p.sum() * 12.0)
+    # and from those operator outputs given back as a state
+    _, z_mid = dense_popi(v[:2], r, p, 0.0)
+    _, state = model.simulate(v[4:], sopi.PlayState(z_mid))
+    _, z_ref = dense_popi(v[4:], r, p, 0.0, z_mid)
+    assert np.array_equal(state.z, z_ref)
+
+
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.sampled_from([MIN_STACK, 500, 3000, 5000]))
 def test_stop_model_equals_dense_reference(seed, n):

@@ -113,7 +113,9 @@ impl PlayModel {
     }
 
     pub(crate) fn from_parts_unchecked(r: Vec<f64>, p: Vec<f64>, q: f64) -> Self {
-        let stack = (r.len() >= stack::MIN_OPERATORS).then(|| Stack::new(&r, &p, q));
+        let stack = (r.len() >= stack::MIN_OPERATORS)
+            .then(|| Stack::new(&r, &p, q))
+            .flatten();
         Self { r, p, q, stack }
     }
 

@@ -24,8 +24,12 @@
 //!
 //! Nothing is ever subtracted from a running total, so rounding does not accumulate, and
 //! the z values are the same numbers as the dense kernel's (both take x - r_j or x + r_j
-//! or keep z_j, decided by the same comparisons); only the order of the final sum
-//! differs, by rounding.
+//! or keep z_j, decided by the same comparisons, rounding ties included: a segment
+//! parallel to the input moves as a whole once the input passes its c, and a rebuilt
+//! stack keeps lines as lines). The sum differs from the dense one by rounding of the
+//! prefix sums, a few ulps of sum |w| (|x| + max r): small against the output's scale,
+//! though not against an output that cancels to near zero. Models whose prefix sums
+//! could overflow (sum |w| max r > 1e300) stay dense.
 //!
 //! Memory layout (after the n play outputs in a model's state):
 //! `[x_last, depth, (start, c, kind, below) x (n - h + 1)]` for the tail, entry 0 at the
@@ -118,16 +122,23 @@ impl<const H: usize> Head for ScalarHead<H> {
 
 impl Stack {
     /// More than `head_len(n)` operators (models use it from `MIN_OPERATORS` on).
-    pub fn new(r: &[f64], w: &[f64], q: f64) -> Self {
+    ///
+    /// None when sum |w_j| max r_j exceeds 1e300: the prefix sums of w r could then
+    /// overflow where the dense sum does not, so such a model stays dense.
+    pub fn new(r: &[f64], w: &[f64], q: f64) -> Option<Self> {
         let head = head_len(r.len());
         assert!(r.len() > head && r.len() == w.len());
-        Self {
+        let reach = w.iter().map(|w| w.abs()).sum::<f64>() * r[r.len() - 1];
+        if reach > 1e300 {
+            return None;
+        }
+        Some(Self {
             r: r.to_vec(),
             w: w.to_vec(),
             q,
             head,
             tail: Tail::new(&r[head..], &w[head..]),
-        }
+        })
     }
 
     /// The memory is consistent: depth in range, segments non-empty and ordered.
@@ -446,12 +457,21 @@ impl Tail {
         // the first frozen operator, from the segment below the top
         if k < n {
             let (_, c2, kind2, below2) = st.get(top - 1);
-            cache.rk = self.r[k];
-            cache.zk = d * self.value(k, c2, kind2);
             cache.e = self.end(st, top - 1);
             (cache.s_c, cache.s_kind, cache.s_below) = (c2, kind2, below2);
             let opposite = if kind == DOWN { UP } else { DOWN };
             cache.ext = kind2 == CONST || kind2 == opposite;
+            if kind2 == kind {
+                // A segment parallel to the top (x - r below x - r): the input moves its
+                // operators once it passes c2, all of them (`step_in`). Operator k alone
+                // would not do: fl(x - r_j) > fl(c2 - r_j) is not monotone in j when
+                // x is within rounding of c2. So the test is u - 0 > d c2.
+                cache.rk = 0.0;
+                cache.zk = d * c2;
+            } else {
+                cache.rk = self.r[k];
+                cache.zk = d * self.value(k, c2, kind2);
+            }
         } else {
             cache.rk = 0.0;
             cache.zk = f64::INFINITY;
@@ -519,13 +539,26 @@ impl Tail {
             return false;
         }
         let mut end = n as f64;
+        let mut below = 0.0;
         for i in 0..depth as usize {
             let e = &mem[MEM_HEAD + ENTRY * i..MEM_HEAD + ENTRY * (i + 1)];
             let ok_kind = e[2] == DOWN || e[2] == UP || e[2] == CONST;
             if !(ok_kind && e[0].fract() == 0.0 && e[0] >= 0.0 && e[0] < end) {
                 return false;
             }
+            // each entry's sum of what lies below it, as the kernel computes it
+            if e[3] != below {
+                return false;
+            }
+            below = e[3] + self.sum(e[0] as usize, end as usize, e[1], e[2]);
             end = e[0];
+        }
+        if depth > 0.0 {
+            // a top that follows the input holds the tail's last input
+            let top = MEM_HEAD + ENTRY * (depth as usize - 1);
+            if mem[top + 2] != CONST && mem[top + 1] != mem[0] {
+                return false;
+            }
         }
         depth == 0.0 || end == 0.0
     }
@@ -574,34 +607,71 @@ impl Tail {
         below + self.sum(a, self.end(st, depth - 1), c, kind)
     }
 
-    /// Rebuild the stack from a materialised z (after a dense step to x): runs of equal
-    /// values become constant segments. False when z is not a 1-Lipschitz profile (a
+    /// Rebuild the stack from a materialised z (after a dense step to x). Runs that are
+    /// lines z_j = c -+ r_j become DOWN/UP segments (c = x for the operators the step
+    /// just moved, else c recovered from the run and verified on every value), runs of
+    /// equal values constant ones. Lines matter for exactness: a constant segment per
+    /// operator would make the search stop at a rounding tie that the dense kernel
+    /// resolves operator by operator. False when z is not a 1-Lipschitz profile (a
     /// state given by hand), for which only the dense kernel is right.
     fn rebuild<S: Store>(&self, z: &[f64], st: &mut S, x: f64) -> bool {
         let n = self.n();
         for j in 1..n {
             let gap = self.r[j] - self.r[j - 1];
-            // a margin of rounding: the profile is built from rounded x -+ r values
-            if (z[j] - z[j - 1]).abs() > gap + 1e-12 * (gap + z[j].abs() + z[j - 1].abs()) {
+            // a margin of rounding (the profile is built from rounded x -+ r values),
+            // summed so that it cannot overflow
+            let margin = 1e-12 * gap + 1e-12 * z[j].abs() + 1e-12 * z[j - 1].abs();
+            if (z[j] - z[j - 1]).abs() > gap + margin {
                 st.set_depth(0);
                 return false;
             }
         }
         let (mut depth, mut end, mut below) = (0, n, 0.0);
+        let mut last = x;
         while end > 0 {
-            let c = z[end - 1];
-            let mut start = end - 1;
-            while start > 0 && z[start - 1] == c {
-                start -= 1;
-            }
-            st.set(depth, start, c, CONST, below);
-            below += self.sum(start, end, c, CONST);
+            let (start, c, kind) = self.run_at(z, end, x);
+            st.set(depth, start, c, kind, below);
+            below += self.sum(start, end, c, kind);
             depth += 1;
             end = start;
+            // A line on top stands for the input it follows: `step_in` tells the
+            // direction of a move from it (any move of operator 0 is past c).
+            last = if kind == CONST { x } else { c };
         }
-        st.set_last(x);
+        st.set_last(last);
         st.set_depth(depth);
         true
+    }
+
+    /// The longest segment that ends at `end` and reproduces z exactly.
+    fn run_at(&self, z: &[f64], end: usize, x: f64) -> (usize, f64, f64) {
+        let last = end - 1;
+        let extent = |c: f64, kind: f64| {
+            if self.value(last, c, kind) != z[last] {
+                return end;
+            }
+            let mut start = last;
+            while start > 0 && self.value(start - 1, c, kind) == z[start - 1] {
+                start -= 1;
+            }
+            start
+        };
+        let (r, zl) = (self.r[last], z[last]);
+        let candidates = [
+            (zl, CONST),
+            (x, DOWN),
+            (x, UP),
+            (zl + r, DOWN),
+            (zl - r, UP),
+        ];
+        let mut best = (last, zl, CONST);
+        for (c, kind) in candidates {
+            let start = extent(c, kind);
+            if start < best.0 {
+                best = (start, c, kind);
+            }
+        }
+        best
     }
 
     /// The general step of a stack (depth > 0) to x: pop the segments x wipes out,
@@ -918,7 +988,7 @@ mod tests {
                 }
             }
             let scale = 1.0 + w.iter().map(|x| x.abs()).sum::<f64>() * 40.0;
-            let s = Stack::new(&r, &w, 0.4);
+            let s = Stack::new(&r, &w, 0.4).unwrap();
             let mut v = random_input(seed + 10, 20_000, 0.6 * r[n - 1] + 1.0);
             // then a slow wave under noise that reverses the input most samples, in and
             // beyond the dense head's band
@@ -941,12 +1011,101 @@ mod tests {
         }
     }
 
+    /// z after `v` from z0 by the dense recurrence and by the stack (step and run, from
+    /// a fresh memory, so the stack is rebuilt from z0): all bit-equal.
+    fn assert_same_z(r: &[f64], w: &[f64], z0: &[f64], v: &[f64]) {
+        let n = r.len();
+        let s = Stack::new(r, w, 0.0).unwrap();
+        let mut zd = z0.to_vec();
+        dense(r, w, 0.0, &mut zd, v);
+        let (mut z1, mut m1) = (z0.to_vec(), vec![0.0; memory_len(n)]);
+        for &x in v {
+            s.step(&mut z1, &mut m1, x);
+        }
+        s.materialise(&mut z1, &mut m1);
+        let (mut z2, mut m2) = (z0.to_vec(), vec![0.0; memory_len(n)]);
+        s.run(&mut z2, &mut m2, v, &mut vec![0.0; v.len()]);
+        s.materialise(&mut z2, &mut m2);
+        assert_eq!(z1, zd, "step: {v:?}");
+        assert_eq!(z2, zd, "run: {v:?}");
+        assert!(s.memory_ok(&m1) && s.memory_ok(&m2));
+    }
+
+    #[test]
+    fn parallel_segments_resolve_rounding_ties_like_the_dense_kernel() {
+        // Rising to within an ulp of an earlier peak puts a segment x - r over another;
+        // whether fl(x - r_j) > fl(c - r_j) then depends on j.
+        let r: Vec<f64> = (1..=64).map(|j| 0.1 * j as f64).collect();
+        let w = vec![1.0; 64];
+        let zero = vec![0.0; 64];
+        let v = [-12.0, 0.75, -6.0, 0.0, 0.75, 0.75 + f64::EPSILON];
+        assert_same_z(&r, &w, &zero, &v);
+        assert_same_z(&r, &w, &zero, &v.map(|x| -x));
+        let mut rng = Lcg::new(3);
+        for _ in 0..300 {
+            let peak = 0.1 + 0.9 * rng.uniform();
+            let low = -4.0 - 2.0 * rng.uniform();
+            let mut v = vec![-12.0, peak, low, peak - 0.1 * (peak - low), peak];
+            for _ in 0..3 {
+                v.push(v[v.len() - 1].next_up());
+            }
+            assert_same_z(&r, &w, &zero, &v);
+        }
+    }
+
+    #[test]
+    fn rebuilt_states_resolve_rounding_ties_like_the_dense_kernel() {
+        // a state given as operator outputs: the stack is rebuilt from them
+        let r: Vec<f64> = (1..=64).map(|j| 0.1 * j as f64).collect();
+        let w = vec![1.0; 64];
+        let mut z0 = vec![0.0; 64];
+        dense(&r, &w, 0.0, &mut z0, &[-12.0, 0.75]);
+        assert_same_z(&r, &w, &z0, &[0.75, 0.75 + f64::EPSILON]);
+        assert_same_z(&r, &w, &z0, &[0.7, 0.75 + f64::EPSILON, 0.75]);
+        // a threshold below the input's ulp
+        let mut r: Vec<f64> = (1..=8).map(|j| j as f64 * 1e-20).collect();
+        r.push(f64::EPSILON);
+        r.extend((0..60).map(|j| 2.0 + 0.25 * j as f64));
+        let w = vec![1.0; r.len()];
+        assert_same_z(
+            &r,
+            &w,
+            &vec![0.0; r.len()],
+            &[3.0, 3.0 + 2.0 * f64::EPSILON],
+        );
+    }
+
+    #[test]
+    fn edited_stack_memory_is_refused() {
+        let (r, w) = random_model(4, 100);
+        let s = Stack::new(&r, &w, 0.0).unwrap();
+        let (mut z, mut mem) = (vec![0.0; 100], vec![0.0; memory_len(100)]);
+        let v = random_input(4, 500, 40.0);
+        s.run(&mut z, &mut mem, &v, &mut vec![0.0; v.len()]);
+        assert!(s.memory_ok(&mem) && mem[1] >= 2.0);
+        let mut bad = mem.clone();
+        bad[MEM_HEAD + ENTRY + 3] += 1.0; // a sum below
+        assert!(!s.memory_ok(&bad));
+        let mut bad = mem.clone();
+        let top = MEM_HEAD + ENTRY * (mem[1] as usize - 1);
+        assert_ne!(mem[top + 2], CONST);
+        bad[top + 1] += 1.0; // the top's input, no longer the last one
+        assert!(!s.memory_ok(&bad));
+    }
+
+    #[test]
+    fn thresholds_too_large_for_prefix_sums_stay_dense() {
+        let r: Vec<f64> = (0..100).map(|j| 1e306 * (1.0 + j as f64)).collect();
+        assert!(Stack::new(&r, &[1.0; 100], 0.0).is_none());
+        assert!(Stack::new(&r[..99], &[1e-12; 99], 0.0).is_some());
+    }
+
     #[test]
     fn steps_and_runs_are_bit_identical() {
         // a noisy wave: extensions, reversals inside and past the head, plateaus
         for (seed, n) in [(21, 70), (22, 700), (23, WIDE_FROM + 10)] {
             let (r, w) = random_model(seed, n);
-            let s = Stack::new(&r, &w, 0.2);
+            let s = Stack::new(&r, &w, 0.2).unwrap();
             let mut noise = Lcg::new(seed);
             let v: Vec<f64> = (0..6000)
                 .map(|k| {
@@ -978,7 +1137,7 @@ mod tests {
     #[test]
     fn chunked_runs_are_bit_identical() {
         let (r, w) = random_model(9, 200);
-        let s = Stack::new(&r, &w, 0.1);
+        let s = Stack::new(&r, &w, 0.1).unwrap();
         let v = random_input(19, 5000, 120.0);
         let (mut z, mut mem) = (vec![0.0; 200], vec![0.0; memory_len(200)]);
         let whole = lazy(&s, &mut z, &mut mem, &v);

@@ -141,7 +141,9 @@ impl StopModel {
     pub(crate) fn from_parts_unchecked(s: Vec<f64>, g: Vec<f64>, q: f64) -> Self {
         let neg: Vec<f64> = g.iter().map(|g| -g).collect();
         let q_play = q + g.iter().sum::<f64>();
-        let stack = (s.len() >= stack::MIN_OPERATORS).then(|| Stack::new(&s, &neg, q_play));
+        let stack = (s.len() >= stack::MIN_OPERATORS)
+            .then(|| Stack::new(&s, &neg, q_play))
+            .flatten();
         Self {
             s,
             g,
