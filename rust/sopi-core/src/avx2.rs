@@ -6,27 +6,17 @@
 
 use std::arch::x86_64::*;
 
-use crate::kernel::LANES;
+use crate::kernel::{output, LANES};
 use crate::stack::{Head, Stack};
 
 /// One block of four operators: advance z, return the weighted contribution.
-/// `neg` is -r, hoisted by the callers (used by stop operators only).
 #[inline(always)]
-unsafe fn quad<const STOP: bool>(
-    x: __m256d,
-    r: __m256d,
-    neg: __m256d,
-    w: __m256d,
-    z: &mut __m256d,
-) -> __m256d {
+unsafe fn quad<const STOP: bool>(x: __m256d, r: __m256d, w: __m256d, z: &mut __m256d) -> __m256d {
     let old = *z;
     let next = _mm256_max_pd(_mm256_sub_pd(x, r), _mm256_min_pd(_mm256_add_pd(x, r), old));
     *z = next;
-    let out = if STOP {
-        _mm256_min_pd(_mm256_max_pd(_mm256_sub_pd(x, old), neg), r)
-    } else {
-        next
-    };
+    // as `kernel::op`: a stop operator contributes v - F from the new F
+    let out = if STOP { _mm256_sub_pd(x, next) } else { next };
     _mm256_mul_pd(w, out)
 }
 
@@ -77,8 +67,6 @@ unsafe fn run_small<const STOP: bool>(
     let rv = [load(&rr, 0), load(&rr, 1), load(&rr, 2), load(&rr, 3)];
     let wv = [load(&ww, 0), load(&ww, 1), load(&ww, 2), load(&ww, 3)];
     let mut zv = [load(&zz, 0), load(&zz, 1), load(&zz, 2), load(&zz, 3)];
-    let zero = _mm256_setzero_pd();
-    let nv = rv.map(|r| _mm256_sub_pd(zero, r));
     // Registers past the last live operator hold inert padding and are skipped.
     let live = n.div_ceil(4);
     // Registers beyond `live` are zero, and adding an exact zero changes nothing, so the
@@ -95,21 +83,23 @@ unsafe fn run_small<const STOP: bool>(
                     let xv = _mm256_set1_pd(x);
                     let mut acc = [_mm256_setzero_pd(); 4];
                     for k in 0..$live {
-                        acc[k] = quad::<STOP>(xv, rv[k], nv[k], wv[k], &mut zv[k]);
+                        acc[k] = quad::<STOP>(xv, rv[k], wv[k], &mut zv[k]);
                     }
                     *s = $sum(&acc);
                 }
                 let xv = _mm256_loadu_pd(x4.as_ptr());
                 let sums = horizontal4(t);
-                _mm256_storeu_pd(y4.as_mut_ptr(), _mm256_add_pd(_mm256_mul_pd(qv, xv), sums));
+                // `kernel::output` for four samples
+                let y = _mm256_add_pd(_mm256_mul_pd(qv, xv), sums);
+                _mm256_storeu_pd(y4.as_mut_ptr(), _mm256_add_pd(y, _mm256_setzero_pd()));
             }
             for (&x, out) in xs.remainder().iter().zip(ys.into_remainder()) {
                 let xv = _mm256_set1_pd(x);
                 let mut acc = [_mm256_setzero_pd(); 4];
                 for k in 0..$live {
-                    acc[k] = quad::<STOP>(xv, rv[k], nv[k], wv[k], &mut zv[k]);
+                    acc[k] = quad::<STOP>(xv, rv[k], wv[k], &mut zv[k]);
                 }
-                *out = q * x + horizontal($sum(&acc));
+                *out = output(q, x, horizontal($sum(&acc)));
             }
         }};
     }
@@ -154,8 +144,6 @@ unsafe fn run_large<const STOP: bool>(
     let tr = [load(&rr, 0), load(&rr, 1), load(&rr, 2), load(&rr, 3)];
     let tw = [load(&ww, 0), load(&ww, 1), load(&ww, 2), load(&ww, 3)];
     let mut tz = [load(&zz, 0), load(&zz, 1), load(&zz, 2), load(&zz, 3)];
-    let zero = _mm256_setzero_pd();
-    let tn = tr.map(|r| _mm256_sub_pd(zero, r));
     let live = rest.div_ceil(4);
     let (rp, wp, zp) = (r.as_ptr(), w.as_ptr(), z.as_mut_ptr());
     for (&x, out) in v.iter().zip(y.iter_mut()) {
@@ -167,18 +155,17 @@ unsafe fn run_large<const STOP: bool>(
                 let j = c + 4 * k;
                 let mut zk = _mm256_loadu_pd(zp.add(j));
                 let rk = _mm256_loadu_pd(rp.add(j));
-                let nk = _mm256_sub_pd(_mm256_setzero_pd(), rk);
-                let contrib = quad::<STOP>(xv, rk, nk, _mm256_loadu_pd(wp.add(j)), &mut zk);
+                let contrib = quad::<STOP>(xv, rk, _mm256_loadu_pd(wp.add(j)), &mut zk);
                 _mm256_storeu_pd(zp.add(j), zk);
                 *a = _mm256_add_pd(*a, contrib);
             }
             c += LANES;
         }
         for k in 0..live {
-            acc[k] = _mm256_add_pd(acc[k], quad::<STOP>(xv, tr[k], tn[k], tw[k], &mut tz[k]));
+            acc[k] = _mm256_add_pd(acc[k], quad::<STOP>(xv, tr[k], tw[k], &mut tz[k]));
         }
         let t = _mm256_add_pd(_mm256_add_pd(acc[0], acc[1]), _mm256_add_pd(acc[2], acc[3]));
-        *out = q * x + horizontal(t);
+        *out = output(q, x, horizontal(t));
     }
     for (k, zk) in tz.iter().enumerate() {
         _mm256_storeu_pd(zz.as_mut_ptr().add(4 * k), *zk);
@@ -209,7 +196,6 @@ pub unsafe fn run<const STOP: bool>(
 /// The memory-stack kernel's dense head in R registers.
 struct HeadRegs<const R: usize> {
     r: [__m256d; R],
-    neg: [__m256d; R],
     w: [__m256d; R],
     z: [__m256d; R],
 }
@@ -221,9 +207,9 @@ impl<const R: usize> Head for HeadRegs<R> {
         unsafe {
             let xv = _mm256_set1_pd(x);
             // registers folded from the left, then one horizontal sum (`Head::sample`)
-            let mut t = quad::<false>(xv, self.r[0], self.neg[0], self.w[0], &mut self.z[0]);
+            let mut t = quad::<false>(xv, self.r[0], self.w[0], &mut self.z[0]);
             for k in 1..R {
-                let c = quad::<false>(xv, self.r[k], self.neg[k], self.w[k], &mut self.z[k]);
+                let c = quad::<false>(xv, self.r[k], self.w[k], &mut self.z[k]);
                 t = _mm256_add_pd(t, c);
             }
             horizontal(t)
@@ -258,7 +244,6 @@ pub unsafe fn stack_run<const R: usize>(
         let r: [__m256d; R] = std::array::from_fn(|k| load(r, k));
         HeadRegs {
             r,
-            neg: r.map(|r| _mm256_sub_pd(_mm256_setzero_pd(), r)),
             w: std::array::from_fn(|k| load(w, k)),
             z: std::array::from_fn(|k| load(z, k)),
         }

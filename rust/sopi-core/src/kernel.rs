@@ -32,20 +32,37 @@ pub(crate) fn max(a: f64, b: f64) -> f64 {
     }
 }
 
-/// Advance one play operator (2.2) and return what it contributes: the play output, or
-/// for a stop operator E = e_s(v - z) from the previous play output z (2.15). E equals
-/// v - F in exact arithmetic, is bounded by s exactly (|E| <= s, 2.14), and does not
-/// wait for the new z, which shortens the dependency chain.
+/// Advance one play operator (2.2) and return what it contributes to a model: the play
+/// output, or for a stop operator E = v - F (2.17) from the new play output. v - F is
+/// exact when F lies within a factor two of v (Sterbenz), so E carries only the rounding
+/// of F itself, whatever the size of v; it can exceed s by that rounding (the
+/// operators' own outputs, `stop_output`, are clamped exactly).
 #[inline(always)]
 pub(crate) fn op<const STOP: bool>(x: f64, r: f64, z: &mut f64) -> f64 {
     let old = *z;
     let next = max(x - r, min(x + r, old));
     *z = next;
     if STOP {
-        min(max(x - old, -r), r)
+        x - next
     } else {
         next
     }
+}
+
+/// One stop operator's own output E = e_s(v - z) (2.14, 2.15) from the previous play
+/// output z, advancing z: bounded by s exactly, and equal to v - F in exact arithmetic.
+#[inline(always)]
+pub(crate) fn stop_output(x: f64, r: f64, z: &mut f64) -> f64 {
+    let old = *z;
+    *z = max(x - r, min(x + r, old));
+    min(max(x - old, -r), r)
+}
+
+/// y = q x + s, a zero as +0.0 on every path: the paths add exact zeros in different
+/// places (padding lanes, skipped registers), which only the sign of a zero could show.
+#[inline(always)]
+pub(crate) fn output(q: f64, x: f64, s: f64) -> f64 {
+    (q * x + s) + 0.0
 }
 
 /// The canonical reduction: registers first, (a0 + a1) + (a2 + a3) lane-wise, then the
@@ -106,7 +123,7 @@ fn run_small<const STOP: bool>(
         for j in 0..LANES {
             acc[j] = ww[j] * op::<STOP>(x, rr[j], &mut zz[j]);
         }
-        *out = q * x + combine(acc);
+        *out = output(q, x, combine(acc));
     }
     z.copy_from_slice(&zz[..n]);
 }
@@ -123,13 +140,13 @@ fn run_generic<const STOP: bool>(
     match r.len() {
         0 => {
             for (&x, out) in v.iter().zip(y.iter_mut()) {
-                *out = q * x + combine([0.0; LANES]);
+                *out = output(q, x, combine([0.0; LANES]));
             }
         }
         1..=LANES => run_small::<STOP>(r, w, q, z, v, y),
         _ => {
             for (&x, out) in v.iter().zip(y.iter_mut()) {
-                *out = q * x + sample::<STOP>(r, w, z, x);
+                *out = output(q, x, sample::<STOP>(r, w, z, x));
             }
         }
     }
@@ -174,7 +191,11 @@ pub fn operators<const STOP: bool>(r: &[f64], z: &mut [f64], v: &[f64], out: &mu
     }
     for (&x, row) in v.iter().zip(out.chunks_exact_mut(n)) {
         for ((zj, &rj), o) in z.iter_mut().zip(r).zip(row) {
-            *o = op::<STOP>(x, rj, zj);
+            *o = if STOP {
+                stop_output(x, rj, zj)
+            } else {
+                op::<false>(x, rj, zj)
+            };
         }
     }
 }
@@ -197,8 +218,7 @@ mod tests {
                     } else {
                         z[j]
                     };
-                    // (the definition clamps v - F with the new F; the kernels clamp v - z
-                    // with the previous z, equal in exact arithmetic)
+                    // (the definition, e_s(v - F) with the new F; the kernels take v - F)
                     acc += w[j] * out;
                 }
                 acc
@@ -222,13 +242,37 @@ mod tests {
             run::<STOP>(&r, &w, 0.3, &mut z1, &v, &mut y1);
             run_portable::<STOP>(&r, &w, 0.3, &mut z2, &v, &mut y2);
             for &x in &v {
-                y3.push(0.3 * x + sample::<STOP>(&r, &w, &mut z3, x));
+                y3.push(output(0.3, x, sample::<STOP>(&r, &w, &mut z3, x)));
             }
             assert_eq!(y1, y2, "n = {n}: dispatched and portable builds differ");
             assert_eq!(y1, y3, "n = {n}: block and per-sample paths differ");
             assert_eq!(z1, z3);
             for (a, b) in y1.iter().zip(&expected) {
                 assert!((a - b).abs() <= 1e-13 * scale, "n = {n}: {a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn zero_outputs_have_one_sign_on_every_path() {
+        // -0.0 inputs and negative weights make signed zeros; the paths add exact zeros
+        // in different places, and the outputs must still be the same bits
+        let bits = |y: &[f64]| y.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for n in [0, 1, 4, 5, 16, 17, 40] {
+            let r: Vec<f64> = (1..=n).map(|j| j as f64).collect();
+            let w = vec![-1.0; n];
+            let v = [-0.0, 0.0, -0.0, -0.0, 0.0];
+            for q in [1.0, -1.0, 0.0] {
+                let (mut y1, mut y2) = (vec![0.0; v.len()], vec![0.0; v.len()]);
+                let (mut z1, mut z2, mut z3) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+                run::<false>(&r, &w, q, &mut z1, &v, &mut y1);
+                run_portable::<false>(&r, &w, q, &mut z2, &v, &mut y2);
+                let y3: Vec<f64> = v
+                    .iter()
+                    .map(|&x| output(q, x, sample::<false>(&r, &w, &mut z3, x)))
+                    .collect();
+                assert_eq!(bits(&y1), bits(&y2), "n = {n}, q = {q}");
+                assert_eq!(bits(&y1), bits(&y3), "n = {n}, q = {q}");
             }
         }
     }

@@ -151,7 +151,11 @@ impl Hysteresis for PlayModel {
                 let (z, mem) = state.split_at_mut(self.n());
                 s.step(z, mem, x)
             }
-            None => self.q * x + kernel::sample::<false>(&self.r, &self.p, state, x),
+            None => kernel::output(
+                self.q,
+                x,
+                kernel::sample::<false>(&self.r, &self.p, state, x),
+            ),
         }
     }
 

@@ -167,7 +167,7 @@ impl Stack {
     /// rebuilt from z (it stays at depth 0 for a state that is not a play profile).
     #[cold]
     fn dense_step<S: Store>(&self, st: &mut S, z: &mut [f64], x: f64) -> f64 {
-        let y = self.q * x + kernel::sample::<false>(&self.r, &self.w, z, x);
+        let y = kernel::output(self.q, x, kernel::sample::<false>(&self.r, &self.w, z, x));
         self.tail.rebuild(&z[self.head..], st, x);
         y
     }
@@ -200,7 +200,7 @@ impl Stack {
         let mut cache = self.tail.cache(&st);
         let t = self.tail_sample(&mut st, &mut cache, x);
         cache.write_back(&mut st);
-        self.q * x + (h + t)
+        kernel::output(self.q, x, h + t)
     }
 
     fn head_step<const H: usize>(&self, z: &mut [f64], x: f64) -> f64 {
@@ -273,7 +273,7 @@ impl Stack {
             for (&x, out) in v[start..].iter().zip(&mut y[start..]) {
                 let h = head.sample(x);
                 let t = self.tail_sample(&mut st, &mut cache, x);
-                *out = q * x + (h + t);
+                *out = kernel::output(q, x, h + t);
             }
             cache.write_back(&mut st);
             head.store(z);

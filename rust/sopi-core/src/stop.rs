@@ -8,9 +8,9 @@
 //! so nothing accumulates, and the result equals the recurrence in exact arithmetic.
 //! The operators' own outputs (`operators_into`) clamp x - z to [-s, s] once more, since
 //! rounding can put it one ulp outside the band that (2.14) guarantees. The model's
-//! weighted sum needs no per-operator clamp: it runs as the play model
-//! (q + sum g) v - sum g F (2.17), at the play kernels' cost, and meets |E| <= s to within
-//! the rounding of v.
+//! weighted sum takes E = v - F from the new F without the clamp (one subtraction per
+//! operator, exact by Sterbenz when F is near v): its error follows the outputs, not the
+//! size of v, and |E| <= s holds to within the rounding of F.
 //!
 //! State layout: `[z_1, ..., z_n, v_prev]`, the companion play outputs and the previous
 //! input, so w_j = v_prev - z_j. All zero initially (w = 0, v_prev = 0, as in 2.7).
@@ -35,13 +35,12 @@ pub struct StopModel {
     s: Vec<f64>,
     g: Vec<f64>,
     q: f64,
-    // The model runs in the play form of the same map (2.17),
-    // q v + sum g E_s = (q + sum g) v - sum g F_s: the kernels then cost what the play
-    // model's cost (the clamp of each E is needed only for the operators' own outputs).
+    // The play form of the same map (2.17), q v + sum g E_s = (q + sum g) v - sum g F_s,
+    // for the memory-stack kernel and `as_play`.
     neg: Vec<f64>,
     q_play: f64,
-    // Many operators: the memory-stack kernel on that play form; its stack follows v_prev
-    // in the state.
+    // Many operators: the memory-stack kernel on the play form (its error then grows
+    // with |v|, see stack.rs); its stack follows v_prev in the state.
     stack: Option<Stack>,
 }
 
@@ -186,7 +185,7 @@ impl Hysteresis for StopModel {
         let (z, rest) = state.split_at_mut(n);
         let y = match &self.stack {
             Some(s) => s.step(z, &mut rest[1..], x),
-            None => self.q_play * x + kernel::sample::<false>(&self.s, &self.neg, z, x),
+            None => kernel::output(self.q, x, kernel::sample::<true>(&self.s, &self.g, z, x)),
         };
         rest[0] = x;
         y
@@ -197,7 +196,7 @@ impl Hysteresis for StopModel {
         let (z, rest) = state.split_at_mut(n);
         match &self.stack {
             Some(s) => s.run(z, &mut rest[1..], v, y),
-            None => kernel::run::<false>(&self.s, &self.neg, self.q_play, z, v, y),
+            None => kernel::run::<true>(&self.s, &self.g, self.q, z, v, y),
         }
         if let Some(&last) = v.last() {
             rest[0] = last;
@@ -232,6 +231,28 @@ mod tests {
                 w.clone()
             })
             .collect()
+    }
+
+    #[test]
+    fn far_from_zero_the_sum_keeps_the_precision_of_the_outputs() {
+        // Around v = 2^20 with dyadic steps the recurrence (2.7) is exact in f64; the
+        // model's error must scale with its output, not with v.
+        let s: Vec<f64> = (1..=10).map(|j| 0.125 * j as f64).collect();
+        let g: Vec<f64> = (1..=10).map(|j| 1.0 / (j as f64 + 0.3)).collect();
+        let mut rng = crate::testing::Lcg::new(8);
+        let v: Vec<f64> = (0..3000)
+            .map(|_| 1048576.0 + ((rng.uniform() * 64.0) as i64 - 32) as f64 / 16.0)
+            .collect();
+        let w = recurrence(&s, &v);
+        let model = StopModel::new(s.clone(), g.clone(), 0.0).unwrap();
+        let y = model.simulate(&v).unwrap();
+        for (yk, wk) in y.iter().zip(&w) {
+            let exact: f64 = g.iter().zip(wk).map(|(g, w)| g * w).sum();
+            assert!((yk - exact).abs() <= 1e-14, "{yk} vs {exact}");
+        }
+        // and a weight near the top of the range does not overflow through v
+        let big = StopModel::new(vec![1.0], vec![1e300], 0.0).unwrap();
+        assert_eq!(big.simulate(&[1e10]).unwrap(), vec![1e300]);
     }
 
     #[test]
