@@ -119,7 +119,8 @@ impl StopModel {
         PlayModel::from_parts_unchecked(self.s.clone(), self.neg.clone(), self.q_play)
     }
 
-    /// The state after the stop outputs `w` with previous input `v_prev`.
+    /// The state after the stop outputs `w` with previous input `v_prev`: z = v_prev - w,
+    /// so `outputs_of_state` gives w back to within one rounding of that subtraction.
     pub fn state_from_outputs(&self, w: &[f64], v_prev: f64) -> Result<Vec<f64>> {
         check::length("stop state w", self.n(), w.len())?;
         check::finite("stop state w", w)?;
