@@ -131,6 +131,10 @@ def test_chunks_streams_and_pickled_states_are_bit_identical(kind):
     stepped = np.array([stream.step(x) for x in v[:700]])
     rest = stream.process(v[700:])
     assert np.array_equal(np.concatenate([stepped, rest]), whole)
+    # and the states, stack memory included, are the same bits however they were computed
+    _, final = model.simulate(v)
+    assert stream.state._flat().tobytes() == final._flat().tobytes()
+    assert stream.state == final
 
 
 def test_compensated_large_plant_is_the_identity():

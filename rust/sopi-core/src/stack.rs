@@ -288,7 +288,7 @@ impl Stack {
 
     /// Forget the stack (after z was changed by another kernel).
     pub fn invalidate(mem: &mut [f64]) {
-        mem[1] = 0.0;
+        mem.fill(0.0);
     }
 }
 
@@ -640,6 +640,7 @@ impl Tail {
         }
         st.set_last(last);
         st.set_depth(depth);
+        st.clear_from(depth);
         true
     }
 
@@ -716,6 +717,7 @@ impl Tail {
                 };
                 if k == b {
                     depth -= 1; // wiped out
+                    st.clear(depth);
                     continue;
                 }
                 if k > a {
@@ -758,11 +760,23 @@ trait Store {
     fn start(&self, i: usize) -> usize;
     fn set(&mut self, i: usize, start: usize, c: f64, kind: f64, below: f64);
     fn set_c(&mut self, i: usize, c: f64);
+    /// Entry i was popped; in the flat memory it reads as zeros again, so that a state
+    /// is one sequence of bits however it was computed.
+    fn clear(&mut self, i: usize);
+    /// Every entry from i on is dead (after a rebuild).
+    fn clear_from(&mut self, i: usize);
 }
 
 struct Flat<'a>(&'a mut [f64]);
 
 impl Store for Flat<'_> {
+    #[inline(always)]
+    fn clear(&mut self, i: usize) {
+        self.0[MEM_HEAD + ENTRY * i..MEM_HEAD + ENTRY * (i + 1)].fill(0.0);
+    }
+    fn clear_from(&mut self, i: usize) {
+        self.0[MEM_HEAD + ENTRY * i..].fill(0.0);
+    }
     #[inline(always)]
     fn set_c(&mut self, i: usize, c: f64) {
         self.0[MEM_HEAD + ENTRY * i + 1] = c;
@@ -814,6 +828,9 @@ struct Typed {
     segs: Vec<Seg>,
     depth: usize,
     last: f64,
+    // entries of the flat memory below this index may hold popped segments; `pack`
+    // zeroes them
+    dirty_to: usize,
 }
 
 impl Typed {
@@ -834,13 +851,18 @@ impl Typed {
             segs,
             depth: flat.depth(),
             last: flat.last(),
+            dirty_to: flat.depth(),
         }
     }
 
     fn pack(&self, mem: &mut [f64]) {
+        let entries = (mem.len() - MEM_HEAD) / ENTRY;
         let mut flat = Flat(mem);
         for (i, s) in self.segs.iter().enumerate().take(self.depth) {
             flat.set(i, s.start, s.c, s.kind, s.below);
+        }
+        for i in self.depth..self.dirty_to.min(entries) {
+            flat.clear(i);
         }
         flat.set_depth(self.depth);
         flat.set_last(self.last);
@@ -848,6 +870,11 @@ impl Typed {
 }
 
 impl Store for Typed {
+    #[inline(always)]
+    fn clear(&mut self, _i: usize) {}
+    fn clear_from(&mut self, _i: usize) {
+        self.dirty_to = usize::MAX;
+    }
     #[inline(always)]
     fn set_c(&mut self, i: usize, c: f64) {
         self.segs[i].c = c;
@@ -1125,9 +1152,7 @@ mod tests {
             let mut portable = vec![0.0; v.len()];
             s.run_portable(&mut z3, &mut m3, &v, &mut portable);
             assert_eq!(portable, ran, "n = {n}: the portable head differs");
-            // the same live stack (entries above the depth are left-overs)
-            let live = MEM_HEAD + ENTRY * m1[1] as usize;
-            assert_eq!(m1[..live], m2[..live], "n = {n}: the same stack memory");
+            assert_eq!(m1, m2, "n = {n}: the same stack memory, dead entries zero");
             s.materialise(&mut z1, &mut m1);
             s.materialise(&mut z2, &mut m2);
             assert_eq!(z1, z2);
