@@ -370,7 +370,6 @@ impl Cache {
 #[derive(Debug, Clone, PartialEq)]
 struct Tail {
     r: Vec<f64>,
-    w: Vec<f64>,
     pw: Vec<f64>,
     pwr: Vec<f64>,
     // Where a threshold value falls: bucket i of width 1 / inv_h from r_0 holds the
@@ -401,7 +400,6 @@ impl Tail {
         }
         Self {
             r: r.to_vec(),
-            w: w.to_vec(),
             pw,
             pwr,
             bucket,

@@ -29,16 +29,17 @@ pub fn stop(v: f64, s: f64) -> f64 {
     v.max(-s).min(s)
 }
 
+/// The play form of the stop weights (2.17): q v + sum g E_s = (q + sum g) v - sum g F_s.
+fn play_form(g: &[f64], q: f64) -> (Vec<f64>, f64) {
+    (g.iter().map(|g| -g).collect(), q + g.iter().sum::<f64>())
+}
+
 /// The SOPI model (2.10, 2.11) with thresholds s_j > 0 and an optional linear term q.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StopModel {
     s: Vec<f64>,
     g: Vec<f64>,
     q: f64,
-    // The play form of the same map (2.17), q v + sum g E_s = (q + sum g) v - sum g F_s,
-    // for the memory-stack kernel and `as_play`.
-    neg: Vec<f64>,
-    q_play: f64,
     // Many operators: the memory-stack kernel on the play form (its error then grows
     // with |v|, see stack.rs); its stack follows v_prev in the state.
     stack: Option<Stack>,
@@ -116,7 +117,8 @@ impl StopModel {
     /// The same map as a play model, through E_s = v - F_s (2.17):
     /// q v + sum g_j E_{s_j} = (q + sum g_j) v - sum g_j F_{s_j}.
     pub fn as_play(&self) -> PlayModel {
-        PlayModel::from_parts_unchecked(self.s.clone(), self.neg.clone(), self.q_play)
+        let (neg, q_play) = play_form(&self.g, self.q);
+        PlayModel::from_parts_unchecked(self.s.clone(), neg, q_play)
     }
 
     /// The state after the stop outputs `w` with previous input `v_prev`: z = v_prev - w,
@@ -139,19 +141,13 @@ impl StopModel {
     }
 
     pub(crate) fn from_parts_unchecked(s: Vec<f64>, g: Vec<f64>, q: f64) -> Self {
-        let neg: Vec<f64> = g.iter().map(|g| -g).collect();
-        let q_play = q + g.iter().sum::<f64>();
         let stack = (s.len() >= stack::MIN_OPERATORS)
-            .then(|| Stack::new(&s, &neg, q_play))
+            .then(|| {
+                let (neg, q_play) = play_form(&g, q);
+                Stack::new(&s, &neg, q_play)
+            })
             .flatten();
-        Self {
-            s,
-            g,
-            q,
-            neg,
-            q_play,
-            stack,
-        }
+        Self { s, g, q, stack }
     }
 
     /// Whether this model runs the memory-stack kernel; its state then carries the
