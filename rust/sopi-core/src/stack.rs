@@ -490,22 +490,7 @@ impl Tail {
             return false;
         }
         let (k, e, c2, kind2) = (cache.k, cache.e, cache.s_c, cache.s_kind);
-        let rs = &self.r[k..e];
-        let len = rs.len();
-        let g = |theta: f64| move || self.locate(theta).saturating_sub(k);
-        // the general step's predicates for this segment, in original coordinates
-        let t = if cache.d > 0.0 {
-            if kind2 == UP {
-                partition(len, g(0.5 * (x - c2)), |t| x - rs[t] > c2 + rs[t])
-            } else {
-                partition(len, g(x - c2), |t| x - rs[t] > c2)
-            }
-        } else if kind2 == DOWN {
-            partition(len, g(0.5 * (c2 - x)), |t| x + rs[t] < c2 - rs[t])
-        } else {
-            partition(len, g(c2 - x), |t| x + rs[t] < c2)
-        };
-        let k2 = k + t;
+        let k2 = self.contact(k, e, c2, kind2, x, cache.d > 0.0);
         if k2 == e {
             return false;
         }
@@ -673,6 +658,42 @@ impl Tail {
         best
     }
 
+    /// The end of contact of a rising (or falling) input x inside the segment [a, b) with
+    /// (c, kind): the operators a..k move with x, the rest keep their values, decided
+    /// by the dense kernel's comparisons. A segment parallel to the input's own moves
+    /// as a whole once x passes c (its comparisons are not monotone in j at rounding
+    /// ties, and taking x -+ r_j for all of them gives the dense kernel's numbers).
+    /// Each case has its own predicate, so the searches carry no kind tests.
+    #[inline(always)]
+    fn contact(&self, a: usize, b: usize, c: f64, kind: f64, x: f64, rising: bool) -> usize {
+        let rs = &self.r[a..b];
+        let len = rs.len();
+        let g = |theta: f64| move || self.locate(theta).saturating_sub(a);
+        a + if rising {
+            if kind == DOWN {
+                if x > c {
+                    len
+                } else {
+                    0
+                }
+            } else if kind == UP {
+                partition(len, g(0.5 * (x - c)), |t| x - rs[t] > c + rs[t])
+            } else {
+                partition(len, g(x - c), |t| x - rs[t] > c)
+            }
+        } else if kind == UP {
+            if x < c {
+                len
+            } else {
+                0
+            }
+        } else if kind == DOWN {
+            partition(len, g(0.5 * (c - x)), |t| x + rs[t] < c - rs[t])
+        } else {
+            partition(len, g(c - x), |t| x + rs[t] < c)
+        }
+    }
+
     /// The general step of a stack (depth > 0) to x: pop the segments x wipes out,
     /// find the new boundary inside the next one, push one segment.
     #[inline(always)]
@@ -686,33 +707,7 @@ impl Tail {
                 let i = depth - 1;
                 let (a, c, kind, below) = st.get(i);
                 let b = self.end(st, i);
-                // each case with its own predicate, so the searches carry no kind tests
-                let rs = &self.r[a..b];
-                let len = rs.len();
-                let g = |theta: f64| move || self.locate(theta).saturating_sub(a);
-                let k = a + if rising {
-                    if kind == DOWN {
-                        if x > c {
-                            len
-                        } else {
-                            0
-                        }
-                    } else if kind == UP {
-                        partition(len, g(0.5 * (x - c)), |t| x - rs[t] > c + rs[t])
-                    } else {
-                        partition(len, g(x - c), |t| x - rs[t] > c)
-                    }
-                } else if kind == UP {
-                    if x < c {
-                        len
-                    } else {
-                        0
-                    }
-                } else if kind == DOWN {
-                    partition(len, g(0.5 * (c - x)), |t| x + rs[t] < c - rs[t])
-                } else {
-                    partition(len, g(c - x), |t| x + rs[t] < c)
-                };
+                let k = self.contact(a, b, c, kind, x, rising);
                 if k == b {
                     depth -= 1; // wiped out
                     st.clear(depth);
