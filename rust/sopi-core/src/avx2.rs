@@ -6,7 +6,7 @@
 
 use std::arch::x86_64::*;
 
-use crate::kernel::{output, LANES};
+use crate::kernel::{output, padded, LANES};
 use crate::stack::{Head, Stack};
 
 /// One block of four operators: advance z, return the weighted contribution.
@@ -48,6 +48,23 @@ unsafe fn horizontal4(t: [__m256d; 4]) -> __m256d {
     _mm256_add_pd(lo, hi)
 }
 
+/// Up to 16 operators' thresholds, weights and play outputs, padded (`kernel::padded`),
+/// in four registers each.
+#[inline(always)]
+unsafe fn registers(r: &[f64], w: &[f64], z: &[f64]) -> [[__m256d; 4]; 3] {
+    padded(r, w, z).map(|a| std::array::from_fn(|k| _mm256_loadu_pd(a[4 * k..].as_ptr())))
+}
+
+/// The play outputs held in `registers` back into z (its length: the live operators).
+#[inline(always)]
+unsafe fn store(zv: &[__m256d; 4], z: &mut [f64]) {
+    let mut zz = [0.0; LANES];
+    for (k, zk) in zv.iter().enumerate() {
+        _mm256_storeu_pd(zz[4 * k..].as_mut_ptr(), *zk);
+    }
+    z.copy_from_slice(&zz[..z.len()]);
+}
+
 /// n <= 16: thresholds, weights and state live in four registers each.
 #[target_feature(enable = "avx2")]
 unsafe fn run_small<const STOP: bool>(
@@ -59,14 +76,7 @@ unsafe fn run_small<const STOP: bool>(
     y: &mut [f64],
 ) {
     let n = r.len();
-    let (mut rr, mut ww, mut zz) = ([f64::MAX; LANES], [0.0; LANES], [0.0; LANES]);
-    rr[..n].copy_from_slice(r);
-    ww[..n].copy_from_slice(w);
-    zz[..n].copy_from_slice(z);
-    let load = |a: &[f64; LANES], k: usize| _mm256_loadu_pd(a.as_ptr().add(4 * k));
-    let rv = [load(&rr, 0), load(&rr, 1), load(&rr, 2), load(&rr, 3)];
-    let wv = [load(&ww, 0), load(&ww, 1), load(&ww, 2), load(&ww, 3)];
-    let mut zv = [load(&zz, 0), load(&zz, 1), load(&zz, 2), load(&zz, 3)];
+    let [rv, wv, mut zv] = registers(r, w, z);
     // Registers past the last live operator hold inert padding and are skipped.
     let live = n.div_ceil(4);
     // Registers beyond `live` are zero, and adding an exact zero changes nothing, so the
@@ -115,10 +125,7 @@ unsafe fn run_small<const STOP: bool>(
             _mm256_add_pd(a[2], a[3])
         )),
     }
-    for (k, zk) in zv.iter().enumerate() {
-        _mm256_storeu_pd(zz.as_mut_ptr().add(4 * k), *zk);
-    }
-    z.copy_from_slice(&zz[..n]);
+    store(&zv, z);
 }
 
 /// n > 16: state in memory, four accumulators to hide the addition latency. The last
@@ -136,14 +143,7 @@ unsafe fn run_large<const STOP: bool>(
     let n = r.len();
     let full = n / LANES * LANES;
     let rest = n - full;
-    let (mut rr, mut ww, mut zz) = ([f64::MAX; LANES], [0.0; LANES], [0.0; LANES]);
-    rr[..rest].copy_from_slice(&r[full..]);
-    ww[..rest].copy_from_slice(&w[full..]);
-    zz[..rest].copy_from_slice(&z[full..]);
-    let load = |a: &[f64; LANES], k: usize| _mm256_loadu_pd(a.as_ptr().add(4 * k));
-    let tr = [load(&rr, 0), load(&rr, 1), load(&rr, 2), load(&rr, 3)];
-    let tw = [load(&ww, 0), load(&ww, 1), load(&ww, 2), load(&ww, 3)];
-    let mut tz = [load(&zz, 0), load(&zz, 1), load(&zz, 2), load(&zz, 3)];
+    let [tr, tw, mut tz] = registers(&r[full..], &w[full..], &z[full..]);
     let live = rest.div_ceil(4);
     let (rp, wp, zp) = (r.as_ptr(), w.as_ptr(), z.as_mut_ptr());
     for (&x, out) in v.iter().zip(y.iter_mut()) {
@@ -167,10 +167,7 @@ unsafe fn run_large<const STOP: bool>(
         let t = _mm256_add_pd(_mm256_add_pd(acc[0], acc[1]), _mm256_add_pd(acc[2], acc[3]));
         *out = output(q, x, horizontal(t));
     }
-    for (k, zk) in tz.iter().enumerate() {
-        _mm256_storeu_pd(zz.as_mut_ptr().add(4 * k), *zk);
-    }
-    z[full..].copy_from_slice(&zz[..rest]);
+    store(&tz, &mut z[full..]);
 }
 
 /// The AVX2 block kernel.

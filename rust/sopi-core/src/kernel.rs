@@ -102,8 +102,19 @@ pub fn sample<const STOP: bool>(r: &[f64], w: &[f64], z: &mut [f64], x: f64) -> 
     combine(acc)
 }
 
-/// Small n: thresholds, weights and state in fixed-size arrays, padded with inert
-/// operators (threshold f64::MAX never moves, weight 0 adds +0.0), one lane each.
+/// Up to `LANES` operators in fixed-size arrays, padded with inert ones (threshold
+/// f64::MAX never moves, weight 0 adds +0.0).
+#[inline(always)]
+pub(crate) fn padded(r: &[f64], w: &[f64], z: &[f64]) -> [[f64; LANES]; 3] {
+    let n = r.len();
+    let (mut rr, mut ww, mut zz) = ([f64::MAX; LANES], [0.0; LANES], [0.0; LANES]);
+    rr[..n].copy_from_slice(r);
+    ww[..n].copy_from_slice(w);
+    zz[..n].copy_from_slice(z);
+    [rr, ww, zz]
+}
+
+/// Small n: thresholds, weights and state padded to `LANES` (`padded`), one lane each.
 #[inline(always)]
 fn run_small<const STOP: bool>(
     r: &[f64],
@@ -114,10 +125,7 @@ fn run_small<const STOP: bool>(
     y: &mut [f64],
 ) {
     let n = r.len();
-    let (mut rr, mut ww, mut zz) = ([f64::MAX; LANES], [0.0; LANES], [0.0; LANES]);
-    rr[..n].copy_from_slice(r);
-    ww[..n].copy_from_slice(w);
-    zz[..n].copy_from_slice(z);
+    let [rr, ww, mut zz] = padded(r, w, z);
     for (&x, out) in v.iter().zip(y.iter_mut()) {
         let mut acc = [0.0; LANES];
         for j in 0..LANES {
