@@ -12,11 +12,18 @@ recurrences run in a Rust core (`sopi._core`).
     True
 """
 
-from . import envelopes, io, metrics
+from . import envelopes, errors, io, metrics
 from ._core import __version__
 from ._state import PlayState, SeriesState, StopState
 from .actuator import ActuatorOptions, ActuatorStream, SimulatedActuator, Stage
 from .bouc_wen import BoucWenCompensator, BoucWenModel, BoucWenState
+from .errors import (
+    IdentificationError,
+    LengthMismatchError,
+    NonFiniteError,
+    NotInvertibleError,
+    ParameterError,
+)
 from .generalized import (
     GeneralizedCompensator,
     GeneralizedPlayModel,
@@ -42,6 +49,12 @@ from .rate_dependent import RateDependentCompensator, RateDependentPlayModel, Ra
 from .select import Comparison, compare, fit
 
 __all__ = [
+    "IdentificationError",
+    "LengthMismatchError",
+    "NonFiniteError",
+    "NotInvertibleError",
+    "ParameterError",
+    "errors",
     "ActuatorOptions",
     "ActuatorStream",
     "Bank",

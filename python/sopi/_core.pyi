@@ -6,6 +6,11 @@ import numpy.typing as npt
 
 __all__ = [
     "Bank",
+    "IdentificationError",
+    "LengthMismatchError",
+    "NonFiniteError",
+    "NotInvertibleError",
+    "ParameterError",
     "Model",
     "Stream",
     "__version__",
@@ -16,6 +21,12 @@ __all__ = [
     "simulate_portable",
 ]
 __version__: str
+
+class NonFiniteError(ValueError): ...
+class LengthMismatchError(ValueError): ...
+class NotInvertibleError(ValueError): ...
+class ParameterError(ValueError): ...
+class IdentificationError(ValueError): ...
 
 _F64 = npt.NDArray[np.float64]
 

@@ -26,6 +26,7 @@ from scipy import signal
 
 from . import _core
 from ._arrays import as_real, as_vector
+from .errors import NonFiniteError
 
 
 @runtime_checkable
@@ -77,7 +78,7 @@ class ActuatorOptions:
         for name in ("d", "alpha", "beta", "gamma", "resonance", "damping", "noise", "quadratic"):
             value = as_real(getattr(self, name), name)
             if not np.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value}")
+                raise NonFiniteError(f"{name} must be finite, got {value}")
         for name in ("resonance", "damping"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -157,7 +158,7 @@ class SimulatedActuator:
         """Displacement (um) for the voltage samples v (V) at fs Hz, from rest."""
         v = as_vector(v, "v")
         if not np.all(np.isfinite(v)):
-            raise ValueError("v must be finite, but holds NaN or inf")
+            raise NonFiniteError("v must be finite, but holds NaN or inf")
         amp, creep, mech = self._filters(fs)
         o = self.options
         u = v
@@ -204,7 +205,7 @@ class ActuatorStream:
         """The displacement for a block of voltage samples, continuing the stream."""
         v = as_vector(block, "block")
         if not np.all(np.isfinite(v)):
-            raise ValueError("block must be finite, but holds NaN or inf")
+            raise NonFiniteError("block must be finite, but holds NaN or inf")
         o = self._act.options
         u = o.amplifier_gain * self._run(self._amp, v)
         if o.saturation is not None:

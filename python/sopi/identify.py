@@ -18,6 +18,7 @@ from scipy.optimize import least_squares, lsq_linear
 
 from . import metrics
 from ._arrays import as_count, as_real, as_vector
+from .errors import LengthMismatchError, NonFiniteError
 from .models import SCHEMA_VERSION, PlayModel, Series, StopModel, from_dict, series
 
 FIT_SCHEMA = "sopi-fit"
@@ -27,13 +28,13 @@ FIT_SCHEMA = "sopi-fit"
 def _finite(x: np.ndarray, name: str) -> None:
     bad = np.flatnonzero(~np.isfinite(x))
     if bad.size:
-        raise ValueError(f"{name} must be finite, but sample {bad[0]} is {x[bad[0]]}")
+        raise NonFiniteError(f"{name} must be finite, but sample {bad[0]} is {x[bad[0]]}")
 
 
 def _measurement(v: Any, y: Any, warmup: Any, unknowns: int) -> tuple[np.ndarray, np.ndarray, int]:
     v, y = as_vector(v, "v"), as_vector(y, "y")
     if len(v) != len(y):
-        raise ValueError(f"length mismatch: v has {len(v)} samples, y has {len(y)}")
+        raise LengthMismatchError(f"length mismatch: v has {len(v)} samples, y has {len(y)}")
     _finite(v, "v")
     _finite(y, "y")
     warmup = as_count(warmup, "warmup", minimum=0)

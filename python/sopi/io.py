@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ._arrays import as_vector
+from .errors import LengthMismatchError, NonFiniteError
 
 DEFAULT_UNITS = {"v": "V", "y": "um", "t": "s"}
 
@@ -37,13 +38,13 @@ class Measurement:
         if not lengths:
             raise ValueError("a measurement needs at least one of v, y")
         if len(set(lengths.values())) > 1:
-            raise ValueError(f"length mismatch between columns: {lengths}")
+            raise LengthMismatchError(f"length mismatch between columns: {lengths}")
         for name in ("v", "y", "t"):
             a = getattr(self, name)
             if a is not None:
                 bad = np.flatnonzero(~np.isfinite(a))
                 if bad.size:
-                    raise ValueError(
+                    raise NonFiniteError(
                         f"column {name!r} must be finite, but sample {bad[0]} is {a[bad[0]]}"
                     )
         if self.fs is not None and not (np.isfinite(self.fs) and self.fs > 0):

@@ -7,17 +7,20 @@ from typing import Any, Literal
 import numpy as np
 
 from ._arrays import as_vector
+from .errors import LengthMismatchError, NonFiniteError
 
 
 def _pair(y: Any, ref: Any, names: tuple[str, str] = ("y", "ref")) -> tuple[np.ndarray, np.ndarray]:
     a, b = as_vector(y, names[0]), as_vector(ref, names[1])
     if len(a) != len(b):
-        raise ValueError(f"length mismatch: {names[0]} has {len(a)} samples, {names[1]} {len(b)}")
+        raise LengthMismatchError(
+            f"length mismatch: {names[0]} has {len(a)} samples, {names[1]} {len(b)}"
+        )
     if len(a) == 0:
         raise ValueError(f"{names[0]} and {names[1]} are empty")
     for name, x in zip(names, (a, b), strict=True):
         if not np.all(np.isfinite(x)):
-            raise ValueError(f"{name} must be finite, but holds NaN or inf")
+            raise NonFiniteError(f"{name} must be finite, but holds NaN or inf")
     return a, b
 
 

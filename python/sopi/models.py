@@ -15,6 +15,7 @@ import numpy as np
 from . import _core
 from ._arrays import as_count, as_real, as_signals, as_vector, frozen
 from ._state import PlayState, SeriesState, StopState
+from .errors import LengthMismatchError
 
 SCHEMA = "sopi-model"
 SCHEMA_VERSION = 1
@@ -69,7 +70,9 @@ class Model:
         if states is not None:
             states = tuple(states)
             if len(states) != a.shape[0]:
-                raise ValueError(f"length mismatch: {a.shape[0]} channels but {len(states)} states")
+                raise LengthMismatchError(
+                    f"length mismatch: {a.shape[0]} channels but {len(states)} states"
+                )
             flat = np.stack([self._flat_state(s) for s in states]) if states else None
         y, out = self._core.simulate_channels(a, flat)
         return y, tuple(self._state_from_flat(row.copy()) for row in out)
@@ -340,7 +343,7 @@ class Series(Model):
 
     def _encode(self, state: Any) -> np.ndarray:
         if len(state.states) != len(self._models):
-            raise ValueError(
+            raise LengthMismatchError(
                 f"length mismatch: the series has {len(self._models)} models but the state "
                 f"holds {len(state.states)} states"
             )
@@ -408,7 +411,7 @@ class Bank:
         else:
             states = tuple(states)
             if len(states) != len(self._models):
-                raise ValueError(
+                raise LengthMismatchError(
                     f"length mismatch: {len(self._models)} models but {len(states)} states"
                 )
             flat = [m._flat_state(s) for m, s in zip(self._models, states, strict=True)]

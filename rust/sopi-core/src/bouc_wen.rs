@@ -12,6 +12,7 @@
 use crate::check;
 use crate::error::{Error, Result};
 use crate::model::Hysteresis;
+use crate::solve::{Monotone, Solved};
 
 /// Rate-independent Bouc-Wen model with exponent n = 1.
 #[derive(Debug, Clone, PartialEq)]
@@ -82,43 +83,6 @@ impl BoucWen {
         self.d * (1.0 - 2.0 * self.alpha * self.beta / (self.beta + self.gamma))
     }
 
-    /// The input u that brings the output to `y` from `state` = [h, u_prev]: the exact
-    /// discrete inverse. y(u) = d u - h(u) is increasing with slope in [min_slope, d], so
-    /// the root is bracketed from the step in y and found by bisection to the last bit.
-    pub fn inverse_step(&self, state: &[f64], y: f64) -> f64 {
-        let (h, u_prev) = (state[0], state[1]);
-        let output = |u: f64| self.d * u - self.advance_h(h, u - u_prev);
-        let dy = y - (self.d * u_prev - h);
-        if dy == 0.0 {
-            return u_prev;
-        }
-        let (near, far) = (u_prev + dy / self.d, u_prev + dy / self.min_slope());
-        let (mut lo, mut hi) = if dy > 0.0 { (near, far) } else { (far, near) };
-        // widen by rounding: the bracket must hold the root
-        while output(lo) > y {
-            lo -= (hi - lo).abs().max(f64::EPSILON * lo.abs().max(1.0));
-        }
-        while output(hi) < y {
-            hi += (hi - lo).abs().max(f64::EPSILON * hi.abs().max(1.0));
-        }
-        for _ in 0..200 {
-            let mid = 0.5 * (lo + hi);
-            if mid <= lo || mid >= hi {
-                break;
-            }
-            if output(mid) < y {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        if (output(lo) - y).abs() <= (output(hi) - y).abs() {
-            lo
-        } else {
-            hi
-        }
-    }
-
     /// h after the input moves by `du` from a state with hysteretic part `h`.
     pub fn advance_h(&self, mut h: f64, du: f64) -> f64 {
         if du == 0.0 {
@@ -182,40 +146,33 @@ impl Hysteresis for BoucWen {
         state[1] = x;
         self.d * x - h
     }
+
+    #[inline]
+    fn peek(&self, state: &[f64], x: f64) -> f64 {
+        self.d * x - self.advance_h(state[0], x - state[1])
+    }
+}
+
+impl Monotone for BoucWen {
+    fn last_input(&self, state: &[f64]) -> f64 {
+        state[1]
+    }
+
+    /// y(u) = d u - h(u) rises with a slope in [min_slope, d] from every state.
+    fn min_slope(&self) -> f64 {
+        self.min_slope()
+    }
+
+    fn check_monotone(&self) -> Result<()> {
+        // `new` admits only the monotone range
+        Ok(())
+    }
 }
 
 /// The exact inverse of a Bouc-Wen plant as a model: desired output in, input out. Its
-/// state is the plant's, `[h, u_prev]`, tracked as the plant would see the commands.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BoucWenInverse {
-    plant: BoucWen,
-}
-
-impl BoucWenInverse {
-    pub fn new(plant: BoucWen) -> Self {
-        Self { plant }
-    }
-
-    pub fn plant(&self) -> &BoucWen {
-        &self.plant
-    }
-}
-
-impl Hysteresis for BoucWenInverse {
-    fn state_len(&self) -> usize {
-        2
-    }
-
-    fn check_state(&self, state: &[f64]) -> Result<()> {
-        self.plant.check_state(state)
-    }
-
-    fn advance(&self, state: &mut [f64], y: f64) -> f64 {
-        let u = self.plant.inverse_step(state, y);
-        self.plant.advance(state, u);
-        u
-    }
-}
+/// state is the plant's, `[h, u_prev]`, tracked as the plant would see the commands; the
+/// one-step map is continuous and increasing, so the solver meets targets to rounding.
+pub type BoucWenInverse = Solved<BoucWen>;
 
 #[cfg(test)]
 mod tests {
@@ -293,7 +250,7 @@ mod tests {
             (0.5, 0.3, 0.1, 0.0),
         ] {
             let plant = BoucWen::new(d, a, b, g).unwrap();
-            let inv = BoucWenInverse::new(plant.clone());
+            let inv = BoucWenInverse::new(plant.clone(), Default::default()).unwrap();
             let y_d = random_input(70, 20_000, 40.0);
             let mut s_inv = inv.zero_state();
             let mut s_plant = plant.zero_state();

@@ -1,11 +1,12 @@
 //! What every hysteresis model offers: a flat state, a per-sample step, and batch
 //! evaluation into a caller's buffer (no allocation per sample).
 
-use crate::bouc_wen::{BoucWen, BoucWenInverse};
+use crate::bouc_wen::BoucWen;
 use crate::check;
 use crate::error::Result;
 use crate::play::PlayModel;
 use crate::series::Series;
+use crate::solve::Solved;
 use crate::stop::StopModel;
 
 /// A rate-independent hysteresis model driven sample by sample.
@@ -25,6 +26,14 @@ pub trait Hysteresis {
     /// Bring the state's documented part (the operator outputs) up to date after `run`
     /// or `advance`: kernels that keep a lazy representation write it out here.
     fn sync_state(&self, _state: &mut [f64]) {}
+
+    /// The output for the next input `x` from `state`, leaving the state as it is (the
+    /// one-step map that inverse solvers and side-effect-free steps evaluate). Models
+    /// override the default, which advances a copy of the state.
+    fn peek(&self, state: &[f64], x: f64) -> f64 {
+        let mut copy = state.to_vec();
+        self.advance(&mut copy, x)
+    }
 
     /// The state before the first sample.
     fn zero_state(&self) -> Vec<f64> {
@@ -65,67 +74,60 @@ pub trait Hysteresis {
     }
 }
 
-/// Any model of the core, for callers that hold models of several kinds (series, the
-/// Python binding).
-#[derive(Debug, Clone, PartialEq)]
-pub enum Model {
-    Play(PlayModel),
-    Stop(StopModel),
-    Series(Series),
-    BoucWen(BoucWen),
-    BoucWenInverse(BoucWenInverse),
+/// Declares `Model`, the enum of every model of the core, and its `Hysteresis` impl by
+/// dispatch: a family joins the core with one line in the list below.
+macro_rules! models {
+    ($($(#[$doc:meta])* $variant:ident($ty:ty),)*) => {
+        /// Any model of the core, for callers that hold models of several kinds (series,
+        /// banks, the Python binding).
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum Model {
+            $($(#[$doc])* $variant($ty),)*
+        }
+
+        impl Hysteresis for Model {
+            fn state_len(&self) -> usize {
+                match self { $(Model::$variant(m) => m.state_len(),)* }
+            }
+
+            fn check_state(&self, state: &[f64]) -> Result<()> {
+                match self { $(Model::$variant(m) => m.check_state(state),)* }
+            }
+
+            #[inline]
+            fn advance(&self, state: &mut [f64], x: f64) -> f64 {
+                match self { $(Model::$variant(m) => m.advance(state, x),)* }
+            }
+
+            fn peek(&self, state: &[f64], x: f64) -> f64 {
+                match self { $(Model::$variant(m) => m.peek(state, x),)* }
+            }
+
+            fn sync_state(&self, state: &mut [f64]) {
+                match self { $(Model::$variant(m) => m.sync_state(state),)* }
+            }
+
+            fn zero_state(&self) -> Vec<f64> {
+                match self { $(Model::$variant(m) => m.zero_state(),)* }
+            }
+
+            fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+                // Dispatch once per block, not per sample.
+                match self { $(Model::$variant(m) => m.run(state, v, y),)* }
+            }
+        }
+    };
 }
 
-impl Hysteresis for Model {
-    fn state_len(&self) -> usize {
-        match self {
-            Model::Play(m) => m.state_len(),
-            Model::Stop(m) => m.state_len(),
-            Model::Series(m) => m.state_len(),
-            Model::BoucWen(m) => m.state_len(),
-            Model::BoucWenInverse(m) => m.state_len(),
-        }
-    }
-
-    fn check_state(&self, state: &[f64]) -> Result<()> {
-        match self {
-            Model::Play(m) => m.check_state(state),
-            Model::Stop(m) => m.check_state(state),
-            Model::Series(m) => m.check_state(state),
-            Model::BoucWen(m) => m.check_state(state),
-            Model::BoucWenInverse(m) => m.check_state(state),
-        }
-    }
-
-    #[inline]
-    fn advance(&self, state: &mut [f64], x: f64) -> f64 {
-        match self {
-            Model::Play(m) => m.advance(state, x),
-            Model::Stop(m) => m.advance(state, x),
-            Model::Series(m) => m.advance(state, x),
-            Model::BoucWen(m) => m.advance(state, x),
-            Model::BoucWenInverse(m) => m.advance(state, x),
-        }
-    }
-
-    fn sync_state(&self, state: &mut [f64]) {
-        match self {
-            Model::Play(m) => m.sync_state(state),
-            Model::Stop(m) => m.sync_state(state),
-            Model::Series(m) => m.sync_state(state),
-            Model::BoucWen(m) => m.sync_state(state),
-            Model::BoucWenInverse(m) => m.sync_state(state),
-        }
-    }
-
-    fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
-        // Dispatch once per block, not per sample.
-        match self {
-            Model::Play(m) => m.run(state, v, y),
-            Model::Stop(m) => m.run(state, v, y),
-            Model::Series(m) => m.run(state, v, y),
-            Model::BoucWen(m) => m.run(state, v, y),
-            Model::BoucWenInverse(m) => m.run(state, v, y),
-        }
-    }
+models! {
+    /// The POPI model (2.4, 2.5).
+    Play(PlayModel),
+    /// The SOPI model (2.10, 2.11).
+    Stop(StopModel),
+    /// Models in series.
+    Series(Series),
+    /// The rate-independent Bouc-Wen model.
+    BoucWen(BoucWen),
+    /// The Bouc-Wen model's compensator (the generic solver on its one-step map).
+    BoucWenInverse(Solved<BoucWen>),
 }

@@ -21,8 +21,51 @@ type WithState2<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
 /// A bank's outputs and final states.
 type WithStates<'py> = (Bound<'py, PyArray2<f64>>, Vec<Bound<'py, PyArray1<f64>>>);
 
+// The core's error variants as Python exceptions, all subclasses of ValueError (what a
+// user already catches); `sopi` exports them.
+pyo3::create_exception!(
+    sopi._core,
+    NonFiniteError,
+    PyValueError,
+    "A NaN or infinite value where a finite one is needed."
+);
+pyo3::create_exception!(
+    sopi._core,
+    LengthMismatchError,
+    PyValueError,
+    "Arrays whose lengths must agree do not."
+);
+pyo3::create_exception!(
+    sopi._core,
+    NotInvertibleError,
+    PyValueError,
+    "A model without an inverse (no compensator exists)."
+);
+pyo3::create_exception!(
+    sopi._core,
+    ParameterError,
+    PyValueError,
+    "A model parameter outside its admissible set."
+);
+pyo3::create_exception!(
+    sopi._core,
+    IdentificationError,
+    PyValueError,
+    "Measurement data that cannot determine the model."
+);
+
+/// A core error as the Python exception of its kind.
 fn value_error(e: sopi_core::Error) -> PyErr {
-    PyValueError::new_err(e.to_string())
+    use sopi_core::Error as E;
+    let msg = e.to_string();
+    match e {
+        E::NonFinite { .. } => NonFiniteError::new_err(msg),
+        E::LengthMismatch { .. } => LengthMismatchError::new_err(msg),
+        E::NotInvertible { .. } => NotInvertibleError::new_err(msg),
+        E::NotIncreasing { .. } | E::ThresholdOutOfRange { .. } | E::InvalidParameter { .. } => {
+            ParameterError::new_err(msg)
+        }
+    }
 }
 
 /// A borrowed slice of a 1-D float64 array; a non-contiguous array is an error, never a
@@ -277,9 +320,9 @@ impl PyModel {
 
     fn compensator(&self) -> PyResult<Self> {
         match &self.inner {
-            Model::BoucWen(m) => Ok(Self::wrap(Model::BoucWenInverse(BoucWenInverse::new(
-                m.clone(),
-            )))),
+            Model::BoucWen(m) => Ok(Self::wrap(Model::BoucWenInverse(
+                BoucWenInverse::new(m.clone(), Default::default()).map_err(value_error)?,
+            ))),
             _ => {
                 let m = self.play()?.compensator().map_err(value_error)?;
                 Ok(Self::wrap(Model::Stop(m)))
@@ -534,6 +577,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
     m.add_class::<PyBank>()?;
+    let py = m.py();
+    m.add("NonFiniteError", py.get_type::<NonFiniteError>())?;
+    m.add("LengthMismatchError", py.get_type::<LengthMismatchError>())?;
+    m.add("NotInvertibleError", py.get_type::<NotInvertibleError>())?;
+    m.add("ParameterError", py.get_type::<ParameterError>())?;
+    m.add("IdentificationError", py.get_type::<IdentificationError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

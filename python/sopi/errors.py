@@ -1,0 +1,32 @@
+"""The exceptions of sopi: every one a `ValueError`, so code that catches `ValueError` keeps
+working, with a subclass per kind of problem for code that wants to tell them apart.
+
+- `NonFiniteError`: a NaN or infinite sample, parameter or state value.
+- `LengthMismatchError`: arrays whose lengths must agree do not (input and output, thresholds
+  and weights, a state and its model).
+- `NotInvertibleError`: a model without an inverse, so no compensator (4.10-4.14 need every
+  slope q + p_1 + ... + p_j > 0; the numerical inverses need a monotone model).
+- `ParameterError`: a parameter outside its admissible set (thresholds not strictly
+  increasing or negative, a negative rate gain, a sample rate <= 0, ...).
+- `IdentificationError`: measurement data that cannot determine the model.
+
+The core raises them (their home is `sopi._core`); the Python layer raises the same classes.
+"""
+
+from __future__ import annotations
+
+from ._core import (
+    IdentificationError,
+    LengthMismatchError,
+    NonFiniteError,
+    NotInvertibleError,
+    ParameterError,
+)
+
+__all__ = [
+    "IdentificationError",
+    "LengthMismatchError",
+    "NonFiniteError",
+    "NotInvertibleError",
+    "ParameterError",
+]

@@ -1,0 +1,397 @@
+//! One inverse solver for every model without a closed-form inverse (Bouc-Wen, the
+//! rate-dependent PI model, Preisach, KP).
+//!
+//! From a given state, a hysteresis model's next output is a function g of its next input
+//! alone: the one-step map. For the models here g is nondecreasing, so a compensator's
+//! command for a desired output is the root of g(x) = target, found from the current
+//! state before the plant's state is advanced by that command. The solver brackets the
+//! root (at once from a lower bound on the slope, else by a doubling search bounded by
+//! the model's saturation), then refines it by the Illinois variant of regula falsi,
+//! safeguarded by bisection whenever the bracket does not halve in two steps: superlinear
+//! on smooth maps, and still certain on maps that jump (a Preisach model's relays). The
+//! iteration count is bounded, and where g jumps over the target the nearer side wins.
+
+use crate::check;
+use crate::error::{Error, Result};
+use crate::model::Hysteresis;
+
+/// How closely a numerical compensator meets its target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerance {
+    /// Stop once |g(x) - target| <= abs (output units); 0 refines to the last bit of x.
+    pub abs: f64,
+    /// At most this many evaluations of g while refining (the bracket costs more only
+    /// where no slope bound is known).
+    pub max_iter: u32,
+}
+
+impl Default for Tolerance {
+    fn default() -> Self {
+        Self {
+            abs: 0.0,
+            max_iter: 100,
+        }
+    }
+}
+
+impl Tolerance {
+    /// A tolerance, checked: abs finite and >= 0, max_iter >= 1.
+    pub fn new(abs: f64, max_iter: u32) -> Result<Self> {
+        check::finite_scalar("tolerance", abs)?;
+        if abs < 0.0 || max_iter == 0 {
+            return Err(Error::InvalidParameter {
+                what: "tolerance",
+                reason: format!(
+                    "need an absolute tolerance >= 0 and at least one iteration, got {abs} \
+                     and {max_iter}"
+                ),
+            });
+        }
+        Ok(Self { abs, max_iter })
+    }
+}
+
+/// A model whose next output is nondecreasing in its next input, from every state it can
+/// reach: the plants that the generic compensator [`Solved`] inverts.
+pub trait Monotone: Hysteresis {
+    /// The input of the last sample, stored in the state (0 in the zero state).
+    fn last_input(&self, state: &[f64]) -> f64;
+
+    /// A lower bound on the slope (g(x) - g(x0)) / (x - x0) of the one-step map over every
+    /// state and pair of inputs; 0 when none is known (a relay model without linear term).
+    fn min_slope(&self) -> f64 {
+        0.0
+    }
+
+    /// Inputs below `lo` or above `hi` change the output only through its linear part
+    /// (the relays or kernels saturate): where the doubling search may stop when the slope
+    /// bound is 0. `None`: no such levels.
+    fn saturation(&self) -> Option<(f64, f64)> {
+        None
+    }
+
+    /// A typical input scale, for the first step of the doubling search.
+    fn input_scale(&self) -> f64 {
+        1.0
+    }
+
+    /// The bound on |g(command) - target| that the model's own jumps leave for reachable
+    /// targets (0 for a continuous one-step map: the solver then meets targets to rounding).
+    fn jump_accuracy(&self) -> f64 {
+        0.0
+    }
+
+    /// Whether a compensator exists: the one-step map is nondecreasing everywhere. The
+    /// error names the reason.
+    fn check_monotone(&self) -> Result<()>;
+}
+
+/// A root found by [`solve`]: the command, its output, and the evaluations it took.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Root {
+    pub x: f64,
+    pub y: f64,
+    pub evaluations: u32,
+}
+
+/// The input x that brings the nondecreasing map `g` closest to `target`, given g(x0) = y0
+/// (the current input and output). `slope`: a lower bound on g's slope (0 if unknown);
+/// `saturation`: levels beyond which g is flat when `slope` is 0 (an unreachable target
+/// then gets the nearest saturation level, never an unbounded command); `scale`: the
+/// first step of a doubling search.
+pub fn solve<G: Fn(f64) -> f64>(
+    g: G,
+    target: f64,
+    (x0, y0): (f64, f64),
+    slope: f64,
+    saturation: Option<(f64, f64)>,
+    scale: f64,
+    tol: Tolerance,
+) -> Root {
+    let mut evaluations = 0u32;
+    let mut eval = |x: f64| {
+        evaluations += 1;
+        g(x)
+    };
+    if (target - y0).abs() <= tol.abs {
+        return Root {
+            x: x0,
+            y: y0,
+            evaluations: 0,
+        };
+    }
+    let up = target > y0;
+    // Work in mirrored coordinates for a falling target, so the bracket search is one
+    // loop: u = sign (x - x0) >= 0, and G(u) = sign (g - target) rises to >= 0.
+    let sign = if up { 1.0 } else { -1.0 };
+    let residual = |y: f64| sign * (y - target);
+    let scale = if scale.is_finite() && scale > 0.0 {
+        scale
+    } else {
+        1.0
+    };
+    // Bracket: a (x, residual < 0) and b (x, residual >= 0).
+    let (mut a, mut ra) = (x0, residual(y0));
+    let mut b;
+    let mut rb;
+    let mut step = if slope > 0.0 && slope.is_finite() {
+        ((target - y0) / slope).abs()
+    } else {
+        match saturation {
+            Some((lo, hi)) => {
+                let edge = if up { hi } else { lo };
+                let d = sign * (edge - x0);
+                if d > 0.0 {
+                    d
+                } else {
+                    scale
+                }
+            }
+            None => scale,
+        }
+    };
+    if !(step.is_finite() && step > 0.0) {
+        step = scale;
+    }
+    let mut tries = 0;
+    loop {
+        b = x0 + sign * step;
+        if !b.is_finite() {
+            // No finite input reaches the target: the farthest finite one tried.
+            return Root {
+                x: a,
+                y: g(a),
+                evaluations,
+            };
+        }
+        let yb = eval(b);
+        rb = residual(yb);
+        if rb >= 0.0 {
+            break;
+        }
+        let flat_beyond =
+            slope <= 0.0 && saturation.is_some_and(|(lo, hi)| if up { b >= hi } else { b <= lo });
+        tries += 1;
+        if flat_beyond || tries >= 64 {
+            // Out of reach: the plant saturates here (or the search gave up), so the
+            // command stays at the level where the output stops growing.
+            return Root {
+                x: b,
+                y: yb,
+                evaluations,
+            };
+        }
+        a = b;
+        ra = rb;
+        step *= 2.0;
+    }
+    if rb == 0.0 {
+        return Root {
+            x: b,
+            y: target,
+            evaluations,
+        };
+    }
+    // Refine: Illinois regula falsi with a bisection safeguard.
+    let mut side = 0i8; // which end was kept last: -1 a, +1 b
+    let mut width = (b - a).abs();
+    let mut iter = 0;
+    while iter < tol.max_iter {
+        let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+        let mid = lo + 0.5 * (hi - lo);
+        if !(lo < mid && mid < hi) {
+            break; // adjacent floats
+        }
+        if ra.abs().min(rb.abs()) <= tol.abs {
+            break;
+        }
+        // secant point, unless the bracket has not halved in the last two steps
+        let mut x = a - ra * (b - a) / (rb - ra);
+        if iter % 2 == 1 && (b - a).abs() > 0.5 * width {
+            x = mid;
+        }
+        if iter % 2 == 1 {
+            width = (b - a).abs();
+        }
+        // A secant point at (or next to) an end, as when one residual is already tiny:
+        // probe a few ulps inside from the better end instead, which either brackets the
+        // root that tightly or moves that end.
+        let delta = 4.0 * f64::EPSILON * lo.abs().max(hi.abs()).max(f64::MIN_POSITIVE);
+        if !(x > lo + delta && x < hi - delta) {
+            let (near, far) = if ra.abs() < rb.abs() { (a, b) } else { (b, a) };
+            x = near + (far - near).signum() * delta;
+            if !(x > lo && x < hi) {
+                x = mid;
+            }
+        }
+        let r = residual(eval(x));
+        iter += 1;
+        if r == 0.0 {
+            return Root {
+                x,
+                y: target,
+                evaluations,
+            };
+        }
+        if r < 0.0 {
+            a = x;
+            ra = r;
+            if side == -1 {
+                rb *= 0.5; // Illinois: the stale end's weight halves
+            }
+            side = -1;
+        } else {
+            b = x;
+            rb = r;
+            if side == 1 {
+                ra *= 0.5;
+            }
+            side = 1;
+        }
+    }
+    // The scaled residuals of Illinois are not the outputs: evaluate the two ends again.
+    let (ya, yb) = (eval(a), eval(b));
+    if (ya - target).abs() <= (yb - target).abs() {
+        Root {
+            x: a,
+            y: ya,
+            evaluations,
+        }
+    } else {
+        Root {
+            x: b,
+            y: yb,
+            evaluations,
+        }
+    }
+}
+
+/// The numerical compensator of a monotone plant: desired output in, plant input out.
+/// Its state is the plant's, as the commands drive it, so a compensator and its plant
+/// in series stay in step exactly.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solved<M> {
+    plant: M,
+    tol: Tolerance,
+}
+
+impl<M: Monotone> Solved<M> {
+    /// The compensator of `plant`; `NotInvertible` when the plant is not monotone.
+    pub fn new(plant: M, tol: Tolerance) -> Result<Self> {
+        plant.check_monotone()?;
+        Ok(Self { plant, tol })
+    }
+
+    pub fn plant(&self) -> &M {
+        &self.plant
+    }
+
+    pub fn tolerance(&self) -> Tolerance {
+        self.tol
+    }
+
+    /// The stated accuracy: |plant(command) - target| for reachable targets is at most
+    /// this, plus rounding (the tolerance, or the plant's jumps if larger).
+    pub fn accuracy(&self) -> f64 {
+        self.tol.abs.max(self.plant.jump_accuracy())
+    }
+
+    /// The command for `target` from `state` (the plant's), without changing the state.
+    #[inline]
+    pub fn command(&self, state: &[f64], target: f64) -> Root {
+        let x0 = self.plant.last_input(state);
+        let y0 = self.plant.peek(state, x0);
+        solve(
+            |x| self.plant.peek(state, x),
+            target,
+            (x0, y0),
+            self.plant.min_slope(),
+            self.plant.saturation(),
+            self.plant.input_scale(),
+            self.tol,
+        )
+    }
+}
+
+impl<M: Monotone> Hysteresis for Solved<M> {
+    fn state_len(&self) -> usize {
+        self.plant.state_len()
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        self.plant.check_state(state)
+    }
+
+    fn zero_state(&self) -> Vec<f64> {
+        self.plant.zero_state()
+    }
+
+    #[inline]
+    fn advance(&self, state: &mut [f64], y: f64) -> f64 {
+        let x = self.command(state, y).x;
+        self.plant.advance(state, x);
+        x
+    }
+
+    fn peek(&self, state: &[f64], y: f64) -> f64 {
+        self.command(state, y).x
+    }
+
+    fn sync_state(&self, state: &mut [f64]) {
+        self.plant.sync_state(state)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tol() -> Tolerance {
+        Tolerance::default()
+    }
+
+    #[test]
+    fn smooth_map_to_the_last_bit() {
+        let g = |x: f64| x * x * x + x;
+        for target in [-50.0, -1.0, 0.3, 2.0, 1e3] {
+            let r = solve(g, target, (0.0, 0.0), 1.0, None, 1.0, tol());
+            assert!((g(r.x) - target).abs() <= 4.0 * f64::EPSILON * target.abs().max(1.0));
+            assert!(r.evaluations < 60, "{} evaluations", r.evaluations);
+        }
+    }
+
+    #[test]
+    fn doubling_search_without_slope_bound() {
+        let g = |x: f64| (x - 3.0).max(0.0).powi(2);
+        let r = solve(g, 400.0, (0.0, 0.0), 0.0, None, 1e-3, tol());
+        assert!((r.x - 23.0).abs() < 1e-12, "{}", r.x);
+    }
+
+    #[test]
+    fn jumps_give_the_nearer_side_and_saturation_stops_the_command() {
+        // a staircase of unit steps at the integers, flat beyond +-5
+        let g = |x: f64| x.floor().clamp(-5.0, 5.0);
+        let r = solve(g, 2.4, (0.5, 0.0), 0.0, Some((-5.0, 5.0)), 1.0, tol());
+        assert_eq!(g(r.x), 2.0);
+        let r = solve(g, 2.6, (0.5, 0.0), 0.0, Some((-5.0, 5.0)), 1.0, tol());
+        assert_eq!(g(r.x), 3.0);
+        let r = solve(g, 100.0, (0.5, 0.0), 0.0, Some((-5.0, 5.0)), 1.0, tol());
+        assert_eq!(r.x, 5.0);
+        let r = solve(g, -100.0, (0.5, 0.0), 0.0, Some((-5.0, 5.0)), 1.0, tol());
+        assert_eq!(r.x, -5.0);
+    }
+
+    #[test]
+    fn tolerance_and_iteration_bound() {
+        let g = |x: f64| x.exp();
+        let loose = Tolerance::new(1e-3, 100).unwrap();
+        let r = solve(g, 5.0, (0.0, 1.0), 1.0, None, 1.0, loose);
+        assert!((g(r.x) - 5.0).abs() <= 1e-3);
+        let short = Tolerance::new(0.0, 3).unwrap();
+        let r = solve(g, 5.0, (0.0, 1.0), 1.0, None, 1.0, short);
+        assert!(r.evaluations <= 3 + 1 + 2);
+        assert!(Tolerance::new(-1.0, 10).is_err());
+        assert!(Tolerance::new(f64::NAN, 10).is_err());
+        assert!(Tolerance::new(0.0, 0).is_err());
+    }
+}
