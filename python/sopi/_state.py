@@ -26,6 +26,11 @@ class _State:
     def _flat(self) -> np.ndarray:  # the core's layout
         raise NotImplementedError
 
+    def to_array(self) -> np.ndarray:
+        """The state as a flat float64 vector in the core's layout (a new, writable copy);
+        `model.state_from_array(a)` gives the state back bit for bit."""
+        return np.array(self._flat(), dtype=np.float64)
+
     def __eq__(self, other: object) -> bool:
         return type(other) is type(self) and np.array_equal(
             self._flat(),

@@ -81,6 +81,34 @@ class Model:
         """A per-sample stream starting from `state` (default: the zero state)."""
         return Stream(self, self._flat_state(state))
 
+    # -- states as values and as vectors ---------------------------------------------
+    def zero_state(self) -> Any:
+        """The state before the first sample (as in 2.1 and 2.7), the one `m(v)` starts from."""
+        return self._state_from_flat(self._core.zero_state())
+
+    def state_from_array(self, a: Any) -> Any:
+        """The state whose `to_array()` is `a` (a flat float64 vector in the core's layout,
+        memory stack included), checked in full: `m.state_from_array(s.to_array())` equals
+        `s` bit for bit. For tools that keep state as vectors (python-control, scipy, a
+        Kalman filter)."""
+        flat = as_vector(a, "state array").copy()
+        if len(flat) != self._core.state_len:
+            raise LengthMismatchError(
+                f"length mismatch: a {type(self).__name__} state has {self._core.state_len} "
+                f"values, got {len(flat)}"
+            )
+        self._core.check_state(flat)
+        return self._state_from_flat(flat)
+
+    def step(self, state: Any, x: Any) -> tuple[float, Any]:
+        """(y, next state) for one input sample `x` from `state` (None: the zero state),
+        without side effects: `state` is left as it is."""
+        flat = self._flat_state(state)
+        if flat is None:
+            flat = self._core.zero_state()
+        y, nxt = self._core.step(flat, as_real(x, "x"))
+        return y, self._state_from_flat(nxt)
+
     # -- state conversion -------------------------------------------------------------
     def _flat_state(self, state: State | None) -> np.ndarray | None:
         if state is None:
@@ -457,8 +485,15 @@ class Stream:
 
     @property
     def state(self) -> State:
-        """The current state (immutable), usable with `model.simulate(v, state)`."""
+        """The current state (immutable), usable with `model.simulate(v, state)`; assign a
+        state of the stream's model to continue from it."""
         return self._model._state_from_flat(self._core.get_state())
+
+    @state.setter
+    def state(self, state: State) -> None:
+        if state is None:
+            raise TypeError("a stream's state must be a state of its model, not None")
+        self._core.set_state(self._model._flat_state(state))
 
     @property
     def model(self) -> Model:

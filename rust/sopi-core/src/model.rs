@@ -3,10 +3,10 @@
 
 use crate::bouc_wen::BoucWen;
 use crate::check;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::play::PlayModel;
 use crate::series::Series;
-use crate::solve::Solved;
+use crate::solve::{Solved, Tolerance};
 use crate::stop::StopModel;
 
 /// A rate-independent hysteresis model driven sample by sample.
@@ -77,12 +77,19 @@ pub trait Hysteresis {
 /// Declares `Model`, the enum of every model of the core, and its `Hysteresis` impl by
 /// dispatch: a family joins the core with one line in the list below.
 macro_rules! models {
-    ($($(#[$doc:meta])* $variant:ident($ty:ty),)*) => {
+    ($($(#[$doc:meta])* $variant:ident($ty:ty) = $kind:literal,)*) => {
         /// Any model of the core, for callers that hold models of several kinds (series,
         /// banks, the Python binding).
         #[derive(Debug, Clone, PartialEq)]
         pub enum Model {
             $($(#[$doc])* $variant($ty),)*
+        }
+
+        impl Model {
+            /// The model's kind, as the binding and the saved files name it.
+            pub fn kind(&self) -> &'static str {
+                match self { $(Model::$variant(_) => $kind,)* }
+            }
         }
 
         impl Hysteresis for Model {
@@ -121,13 +128,50 @@ macro_rules! models {
 
 models! {
     /// The POPI model (2.4, 2.5).
-    Play(PlayModel),
+    Play(PlayModel) = "play",
     /// The SOPI model (2.10, 2.11).
-    Stop(StopModel),
+    Stop(StopModel) = "stop",
     /// Models in series.
-    Series(Series),
+    Series(Series) = "series",
     /// The rate-independent Bouc-Wen model.
-    BoucWen(BoucWen),
+    BoucWen(BoucWen) = "bouc-wen",
     /// The Bouc-Wen model's compensator (the generic solver on its one-step map).
-    BoucWenInverse(Solved<BoucWen>),
+    BoucWenInverse(Solved<BoucWen>) = "bouc-wen-inverse",
+}
+
+impl Model {
+    /// The model's compensator: a model whose output, fed to this one, reproduces the
+    /// desired output. Closed-form where the family has one (the play model's exact
+    /// inverse in stop form, 4.10-4.14), else the generic solver with tolerance `tol`. A
+    /// series is inverted stage by stage in reverse order. `NotInvertible` when the model
+    /// has no compensator.
+    pub fn compensator(&self, tol: Tolerance) -> Result<Model> {
+        match self {
+            Model::Play(m) => Ok(Model::Stop(m.compensator()?)),
+            Model::Stop(m) => Ok(Model::Stop(m.as_play().compensator()?)),
+            Model::BoucWen(m) => Ok(Model::BoucWenInverse(Solved::new(m.clone(), tol)?)),
+            Model::Series(s) => {
+                let stages = s
+                    .stages()
+                    .iter()
+                    .rev()
+                    .map(|m| m.compensator(tol))
+                    .collect::<Result<Vec<_>>>()?;
+                Ok(Model::Series(Series::new(stages)?))
+            }
+            other => Err(Error::NotInvertible {
+                reason: format!("a {} model has no compensator in the core", other.kind()),
+            }),
+        }
+    }
+
+    /// The stated accuracy of this model as a compensator: for reachable targets,
+    /// |plant(command) - target| is at most this plus rounding (0: exact to rounding).
+    pub fn accuracy(&self) -> f64 {
+        match self {
+            Model::BoucWenInverse(m) => m.accuracy(),
+            Model::Series(s) => s.stages().iter().map(Model::accuracy).fold(0.0, f64::max),
+            _ => 0.0,
+        }
+    }
 }

@@ -10,7 +10,7 @@ use numpy::{
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use sopi_core::{BoucWen, BoucWenInverse, Hysteresis, Model, PlayModel, Series, StopModel, Stream};
+use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream, Tolerance};
 
 /// An output array and the final state.
 type WithState<'py, T> = (Bound<'py, T>, Bound<'py, PyArray1<f64>>);
@@ -55,7 +55,7 @@ pyo3::create_exception!(
 );
 
 /// A core error as the Python exception of its kind.
-fn value_error(e: sopi_core::Error) -> PyErr {
+pub(crate) fn value_error(e: sopi_core::Error) -> PyErr {
     use sopi_core::Error as E;
     let msg = e.to_string();
     match e {
@@ -70,7 +70,7 @@ fn value_error(e: sopi_core::Error) -> PyErr {
 
 /// A borrowed slice of a 1-D float64 array; a non-contiguous array is an error, never a
 /// panic (the Python layer makes inputs contiguous first).
-fn slice<'a>(a: &'a PyReadonlyArray1<'_, f64>, what: &str) -> PyResult<&'a [f64]> {
+pub(crate) fn slice<'a>(a: &'a PyReadonlyArray1<'_, f64>, what: &str) -> PyResult<&'a [f64]> {
     a.as_slice()
         .map_err(|_| PyValueError::new_err(format!("{what} must be a contiguous array")))
 }
@@ -85,12 +85,12 @@ fn output(py: Python<'_>, len: usize) -> Bound<'_, PyArray1<f64>> {
 
 /// Any core model.
 #[pyclass(frozen, module = "sopi._core", name = "Model")]
-struct PyModel {
-    inner: Model,
+pub(crate) struct PyModel {
+    pub(crate) inner: Model,
 }
 
 impl PyModel {
-    fn wrap(inner: Model) -> Self {
+    pub(crate) fn wrap(inner: Model) -> Self {
         Self { inner }
     }
 
@@ -179,13 +179,7 @@ impl PyModel {
 
     #[getter]
     fn kind(&self) -> &'static str {
-        match self.inner {
-            Model::Play(_) => "play",
-            Model::Stop(_) => "stop",
-            Model::Series(_) => "series",
-            Model::BoucWen(_) => "bouc-wen",
-            Model::BoucWenInverse(_) => "bouc-wen-inverse",
-        }
+        self.inner.kind()
     }
 
     fn thresholds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
@@ -211,6 +205,31 @@ impl PyModel {
     #[getter]
     fn state_len(&self) -> usize {
         self.inner.state_len()
+    }
+
+    /// The state before the first sample, in the core's layout.
+    fn zero_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.zero_state().into_pyarray(py)
+    }
+
+    /// Check a state of this model in full (length, finiteness, internal consistency).
+    fn check_state(&self, state: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        self.inner
+            .check_state(slice(&state, "state")?)
+            .map_err(value_error)
+    }
+
+    /// (y, next state) for one input sample from `state`, which is left as it is.
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        state: PyReadonlyArray1<'py, f64>,
+        x: f64,
+    ) -> PyResult<(f64, Bound<'py, PyArray1<f64>>)> {
+        let mut st = slice(&state, "state")?.to_vec();
+        let y = self.inner.step(&mut st, x).map_err(value_error)?;
+        self.inner.sync_state(&mut st);
+        Ok((y, st.into_pyarray(py)))
     }
 
     /// (y, final state) for the input `v` from `state` (`None`: the zero state).
@@ -318,16 +337,20 @@ impl PyModel {
         Ok(Self::wrap(Model::Play(m)))
     }
 
-    fn compensator(&self) -> PyResult<Self> {
-        match &self.inner {
-            Model::BoucWen(m) => Ok(Self::wrap(Model::BoucWenInverse(
-                BoucWenInverse::new(m.clone(), Default::default()).map_err(value_error)?,
-            ))),
-            _ => {
-                let m = self.play()?.compensator().map_err(value_error)?;
-                Ok(Self::wrap(Model::Stop(m)))
-            }
-        }
+    /// The compensator (closed form, or the core's solver to `tol` within `max_iter`
+    /// refinement steps).
+    #[pyo3(signature = (tol=0.0, max_iter=100))]
+    fn compensator(&self, tol: f64, max_iter: u32) -> PyResult<Self> {
+        let tol = Tolerance::new(tol, max_iter).map_err(value_error)?;
+        Ok(Self::wrap(
+            self.inner.compensator(tol).map_err(value_error)?,
+        ))
+    }
+
+    /// The stated accuracy of this model as a compensator (0: exact to rounding).
+    #[getter]
+    fn accuracy(&self) -> f64 {
+        self.inner.accuracy()
     }
 
     /// (d, alpha, beta, gamma) of a Bouc-Wen model or of its inverse.
