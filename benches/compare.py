@@ -2,7 +2,7 @@
 
     python benches/compare.py [--quick] [--yardstick PATH] [--markdown] [--input KIND]
 
-Yardsticks (../shared/yardstick.py): a per-sample numpy loop and a numba-jitted scalar
+Yardsticks (benches/yardsticks.py): a per-sample numpy loop and a numba-jitted scalar
 loop (skipped when numba is not installed); plus sopi's own portable Rust kernel without
 run-time AVX2 dispatch or the memory stack. Every path runs the same POPI
 y = q v + sum p_j F_{r_j}[v] on the same input from the zero state, the outputs are
@@ -118,7 +118,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
     ap.add_argument(
-        "--yardstick", type=Path, default=here.parent.parent / "shared" / "yardstick.py"
+        "--yardstick", type=Path, default=here / "yardsticks.py"
     )
     ap.add_argument("--markdown", action="store_true", help="print a Markdown table")
     ap.add_argument(

@@ -1,8 +1,8 @@
 """Plain numpy reference for the Prandtl-Ishlinskii models, written from the equations.
 
 Everything here is deliberately naive: per-sample Python loops that follow the
-dissertation's equations literally.  Equation numbers refer to the dissertation in
-``shared/seed``.
+dissertation's equations literally.  Equation numbers refer to Al Janaideh's dissertation
+(see the README).
 
 * play operator (2.1, 2.2):   z_k = max(v_k - r, min(v_k + r, z_{k-1})),  z_{-1} = 0
 * stop operator (2.7, 2.14):  w_k = e_s(v_k - v_{k-1} + w_{k-1}),  w_{-1} = 0, v_{-1} = 0
