@@ -4,7 +4,8 @@
 
 Yardsticks (benches/yardsticks.py): a per-sample numpy loop and a numba-jitted scalar
 loop (skipped when numba is not installed); plus sopi's own portable Rust kernel without
-run-time AVX2 dispatch or the memory stack. Every path runs the same POPI
+run-time AVX2 dispatch or the memory stack, in a build with the binding's `bench` feature
+(`pip install . --config-settings=build-args="--features bench"`; "n/a" otherwise). Every path runs the same POPI
 y = q v + sum p_j F_{r_j}[v] on the same input from the zero state, the outputs are
 checked equal (to 1e-12 relative), and one table of samples/s and ratios is printed.
 Absolute numbers on shared machines are noisy; the ratios are what to read.
@@ -81,15 +82,15 @@ def measure(n, v, samples, numpy_samples, budget, popi_numpy, popi_numba):
     vn = v[: max(numpy_samples // max(n // 100, 1), 200)]
     y = m(vs)
     scale = 1.0 + np.abs(p).sum() * np.max(np.abs(v)) + q * np.max(np.abs(v))
-    checks = {
-        "numpy": popi_numpy(vn, r, p, q) - y[: len(vn)],
-        "portable": _core.simulate_portable(r, p, q, vs) - y,
-    }
+    checks = {"numpy": popi_numpy(vn, r, p, q) - y[: len(vn)]}
     rate = {
         "sopi": len(vs) / best_time(lambda: m(vs), budget),
         "numpy": len(vn) / best_time(lambda: popi_numpy(vn, r, p, q), budget, 1),
-        "portable": len(vs) / best_time(lambda: _core.simulate_portable(r, p, q, vs), budget),
     }
+    portable = getattr(_core, "simulate_portable", None)  # only in a `bench` build
+    if portable is not None:
+        checks["portable"] = portable(r, p, q, vs) - y
+        rate["portable"] = len(vs) / best_time(lambda: portable(r, p, q, vs), budget)
     if popi_numba is not None:
         popi_numba(vn[:10], r, p, q)  # compile outside the timing
         vb = vs if n <= 1000 else vs[: len(vs) // 5]
@@ -168,7 +169,7 @@ def main() -> int:
                 f"{n}",
                 f"{rate['sopi'] / 1e6:.1f}",
                 f"{rate['sopi'] * n / 1e6:.0f}",
-                f"{rate['portable'] / 1e6:.1f}",
+                f"{rate['portable'] / 1e6:.1f}" if "portable" in rate else "n/a",
                 f"{numba / 1e6:.2f}" if numba else "n/a",
                 f"{rate['numpy'] / 1e6:.3f}",
                 f"{rate['sopi'] / numba:.1f}x" if numba else "n/a",

@@ -18,7 +18,6 @@ __all__ = [
     "rate_invert",
     "rate_operators",
     "rate_simulate",
-    "simulate_portable",
 ]
 __version__: str
 
@@ -40,7 +39,6 @@ def rate_operators(
 def rate_invert(
     thresholds: _F64, weights: _F64, q: float, rate_gain: float, fs: float, y: _F64, state: _F64
 ) -> tuple[_F64, _F64]: ...
-def simulate_portable(thresholds: _F64, weights: _F64, q: float, v: _F64) -> _F64: ...
 
 @final
 class Model:

@@ -468,7 +468,9 @@ impl PyStream {
 }
 
 /// The portable dense kernel alone (no AVX2, no memory stack), from the zero state: the
-/// scalar baseline of `benches/compare.py`.
+/// scalar baseline of `benches/compare.py`, built only with the `bench` feature (not part of
+/// the wheel's API).
+#[cfg(feature = "bench")]
 #[pyfunction]
 fn simulate_portable<'py>(
     py: Python<'py>,
@@ -596,6 +598,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rate_operators, m)?)?;
     m.add_function(wrap_pyfunction!(rate_invert, m)?)?;
     m.add_function(wrap_pyfunction!(band, m)?)?;
+    #[cfg(feature = "bench")]
     m.add_function(wrap_pyfunction!(simulate_portable, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
