@@ -46,6 +46,8 @@ class PlayState(_State):
     (2.1). The zero state, before any sample, has z = 0."""
 
     __slots__ = ("_z", "_memory")
+    _z: np.ndarray
+    _memory: np.ndarray | None
 
     def __init__(self, z: Any) -> None:
         object.__setattr__(self, "_z", frozen(as_vector(z, "z").copy()))
@@ -84,6 +86,9 @@ class StopState(_State):
     """
 
     __slots__ = ("_z", "_v_prev", "_memory")
+    _z: np.ndarray
+    _v_prev: float
+    _memory: np.ndarray | None
 
     def __init__(self, w: Any, v_prev: Any = 0.0) -> None:
         w = as_vector(w, "w")
@@ -101,8 +106,8 @@ class StopState(_State):
         return self._v_prev
 
     def _flat(self) -> np.ndarray:
-        parts = [self._z, [self._v_prev]] + ([] if self._memory is None else [self._memory])
-        return np.concatenate(parts)
+        parts = [self._z, np.array([self._v_prev])]
+        return np.concatenate(parts if self._memory is None else [*parts, self._memory])
 
     @classmethod
     def _from_flat(cls, flat: np.ndarray, n: int | None = None) -> StopState:
@@ -125,6 +130,7 @@ class SeriesState(_State):
     """State of a series: `states`, one state per model, first-acting first."""
 
     __slots__ = ("_states",)
+    _states: tuple[PlayState | StopState, ...]
 
     def __init__(self, states: Any) -> None:
         states = tuple(states)

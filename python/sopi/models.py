@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
+from ._core import Model as _CoreModel
 from ._arrays import as_count, as_real, as_signals, as_vector, frozen
 from ._state import PlayState, SeriesState, StopState
 from .errors import LengthMismatchError
@@ -28,6 +29,7 @@ class Model:
 
     __slots__ = ("_core",)
     _state_type: type = object
+    _core: _CoreModel
 
     def __init__(self) -> None:  # pragma: no cover - abstract
         raise TypeError("use PlayModel, StopModel or sopi.series")
@@ -35,7 +37,7 @@ class Model:
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable")
 
-    def _set_core(self, core: _core.Model) -> None:
+    def _set_core(self, core: _CoreModel) -> None:
         object.__setattr__(self, "_core", core)
 
     # -- evaluation -------------------------------------------------------------------
@@ -73,7 +75,7 @@ class Model:
                 raise LengthMismatchError(
                     f"length mismatch: {a.shape[0]} channels but {len(states)} states"
                 )
-            flat = np.stack([self._flat_state(s) for s in states]) if states else None
+            flat = np.stack([self._checked_flat(s) for s in states]) if states else None
         y, out = self._core.simulate_channels(a, flat)
         return y, tuple(self._state_from_flat(row.copy()) for row in out)
 
@@ -103,16 +105,16 @@ class Model:
     def step(self, state: Any, x: Any) -> tuple[float, Any]:
         """(y, next state) for one input sample `x` from `state` (None: the zero state),
         without side effects: `state` is left as it is."""
-        flat = self._flat_state(state)
-        if flat is None:
-            flat = self._core.zero_state()
+        flat = self._core.zero_state() if state is None else self._checked_flat(state)
         y, nxt = self._core.step(flat, as_real(x, "x"))
         return y, self._state_from_flat(nxt)
 
     # -- state conversion -------------------------------------------------------------
     def _flat_state(self, state: State | None) -> np.ndarray | None:
-        if state is None:
-            return None
+        return None if state is None else self._checked_flat(state)
+
+    def _checked_flat(self, state: Any) -> np.ndarray:
+        """The core's flat array of a state of this model (TypeError for anything else)."""
         if not isinstance(state, self._state_type):
             raise TypeError(
                 f"state must be a {self._state_type.__name__} for a {type(self).__name__}, "
@@ -152,15 +154,18 @@ class _OperatorModel(Model):
     """Shared by the play and stop models: thresholds, weights and a linear term q."""
 
     __slots__ = ("_thresholds", "_weights", "_q")
+    _thresholds: np.ndarray
+    _weights: np.ndarray
+    _q: float
 
-    def _set_core(self, core: _core.Model) -> None:
+    def _set_core(self, core: _CoreModel) -> None:
         super()._set_core(core)
         object.__setattr__(self, "_thresholds", frozen(core.thresholds()))
         object.__setattr__(self, "_weights", frozen(core.weights()))
         object.__setattr__(self, "_q", core.q())
 
     @classmethod
-    def _wrap(cls, core: _core.Model) -> Any:
+    def _wrap(cls, core: _CoreModel) -> Any:
         obj = cls.__new__(cls)
         obj._set_core(core)
         return obj
@@ -347,6 +352,7 @@ class Series(Model):
 
     __slots__ = ("_models",)
     _state_type = SeriesState
+    _models: tuple[Model, ...]
 
     def __init__(self, models: Any) -> None:
         models = tuple(models)
@@ -375,7 +381,7 @@ class Series(Model):
                 f"length mismatch: the series has {len(self._models)} models but the state "
                 f"holds {len(state.states)} states"
             )
-        parts = [m._flat_state(s) for m, s in zip(self._models, state.states, strict=True)]
+        parts = [m._checked_flat(s) for m, s in zip(self._models, state.states, strict=True)]
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def _state_from_flat(self, flat: np.ndarray) -> SeriesState:
@@ -442,7 +448,7 @@ class Bank:
                 raise LengthMismatchError(
                     f"length mismatch: {len(self._models)} models but {len(states)} states"
                 )
-            flat = [m._flat_state(s) for m, s in zip(self._models, states, strict=True)]
+            flat = [m._checked_flat(s) for m, s in zip(self._models, states, strict=True)]
         y, out = self._core.simulate(a, flat)
         return y, tuple(m._state_from_flat(f) for m, f in zip(self._models, out, strict=True))
 
@@ -453,7 +459,7 @@ CORE_KINDS: dict[str, Any] = {}
 READERS: dict[str, Any] = {}
 
 
-def _wrap_core(core: _core.Model) -> Any:
+def _wrap_core(core: _CoreModel) -> Any:
     return CORE_KINDS[core.kind](core)
 
 
@@ -491,9 +497,7 @@ class Stream:
 
     @state.setter
     def state(self, state: State) -> None:
-        if state is None:
-            raise TypeError("a stream's state must be a state of its model, not None")
-        self._core.set_state(self._model._flat_state(state))
+        self._core.set_state(self._model._checked_flat(state))
 
     @property
     def model(self) -> Model:
