@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._core import Model as _CoreModel
 from ._arrays import as_count, as_real, as_signals, as_vector, frozen
+from ._core import Model as _CoreModel
 from ._state import PlayState, SeriesState, StopState
 from .errors import LengthMismatchError
 
