@@ -1,4 +1,4 @@
-"""The memory-stack kernel that models with many operators use (rust/sopi-core/src/stack.rs):
+"""The memory-stack kernel that models with many operators use (rust/sopi-core/src/stack/):
 against a vectorised numpy reference of the dense recurrence, for n up to 10^4, plus the
 state round trips that make chunked runs bit-identical."""
 
@@ -12,7 +12,7 @@ from reference import piecewise_monotone
 
 import sopi
 
-MIN_STACK = 64  # rust/sopi-core/src/stack.rs MIN_OPERATORS
+MIN_STACK = 64  # rust/sopi-core/src/stack/ MIN_OPERATORS
 
 
 def dense_popi(v, r, p, q, z=None):

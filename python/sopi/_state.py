@@ -63,7 +63,7 @@ class PlayState(_State):
     @classmethod
     def _from_flat(cls, flat: np.ndarray, n: int | None = None) -> PlayState:
         # Models with many operators append their memory stack after z (see
-        # rust/sopi-core/src/stack.rs); it makes continued runs bit-identical.
+        # rust/sopi-core/src/stack/); it makes continued runs bit-identical.
         n = len(flat) if n is None else n
         obj = cls.__new__(cls)
         object.__setattr__(obj, "_z", frozen(flat[:n].copy()))

@@ -15,8 +15,6 @@
 //! assert!(v.iter().zip(&y).all(|(a, b)| (a - b).abs() < 1e-9));
 //! ```
 
-#[cfg(target_arch = "x86_64")]
-mod avx2;
 pub mod band;
 pub mod bouc_wen;
 pub mod channels;

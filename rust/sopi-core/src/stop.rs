@@ -41,7 +41,7 @@ pub struct StopModel {
     g: Vec<f64>,
     q: f64,
     // Many operators: the memory-stack kernel on the play form (its error then grows
-    // with |v|, see stack.rs); its stack follows v_prev in the state.
+    // with |v|, see stack/); its stack follows v_prev in the state.
     stack: Option<Stack>,
 }
 

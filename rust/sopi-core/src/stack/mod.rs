@@ -39,6 +39,9 @@
 
 use crate::kernel;
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
 /// From this many operators on, models use the stack kernel.
 pub const MIN_OPERATORS: usize = 64;
 
@@ -230,9 +233,9 @@ impl Stack {
             // SAFETY: the CPU supports AVX2, checked just above.
             unsafe {
                 if self.head == HEAD {
-                    crate::avx2::stack_run::<{ HEAD / 4 }>(self, z, mem, v, y)
+                    avx2::stack_run::<{ HEAD / 4 }>(self, z, mem, v, y)
                 } else {
-                    crate::avx2::stack_run::<{ WIDE_HEAD / 4 }>(self, z, mem, v, y)
+                    avx2::stack_run::<{ WIDE_HEAD / 4 }>(self, z, mem, v, y)
                 }
             };
             return;

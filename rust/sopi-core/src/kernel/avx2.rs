@@ -1,17 +1,22 @@
-//! AVX2 builds of the dense kernels (x86_64, chosen at run time by `kernel::run`).
+//! AVX2 builds of the dense kernels (x86_64, chosen at run time by `kernel::run`); the
+//! memory-stack kernel's AVX2 head (`stack::avx2`) reuses `quad` and `horizontal`.
 //!
-//! Same arithmetic and the same lane order as the portable kernels in `kernel.rs`, so
+//! Same arithmetic and the same lane order as the portable kernels in `kernel/mod.rs`, so
 //! the results are bit-identical: `_mm256_min_pd(a, b)` is `a < b ? a : b` and
 //! `_mm256_max_pd(a, b)` is `a > b ? a : b`, exactly `kernel::min`/`kernel::max`.
 
 use std::arch::x86_64::*;
 
-use crate::kernel::{output, padded, LANES};
-use crate::stack::{Head, Stack};
+use super::{output, padded, LANES};
 
 /// One block of four operators: advance z, return the weighted contribution.
 #[inline(always)]
-unsafe fn quad<const STOP: bool>(x: __m256d, r: __m256d, w: __m256d, z: &mut __m256d) -> __m256d {
+pub(crate) unsafe fn quad<const STOP: bool>(
+    x: __m256d,
+    r: __m256d,
+    w: __m256d,
+    z: &mut __m256d,
+) -> __m256d {
     let old = *z;
     let next = _mm256_max_pd(_mm256_sub_pd(x, r), _mm256_min_pd(_mm256_add_pd(x, r), old));
     *z = next;
@@ -22,7 +27,7 @@ unsafe fn quad<const STOP: bool>(x: __m256d, r: __m256d, w: __m256d, z: &mut __m
 
 /// The last step of `kernel::combine`: (t0 + t1) + (t2 + t3) of one register.
 #[inline(always)]
-unsafe fn horizontal(t: __m256d) -> f64 {
+pub(crate) unsafe fn horizontal(t: __m256d) -> f64 {
     let lo = _mm256_castpd256_pd128(t);
     let hi = _mm256_extractf128_pd(t, 1);
     let s_lo = _mm_add_sd(lo, _mm_unpackhi_pd(lo, lo));
@@ -188,62 +193,4 @@ pub unsafe fn run<const STOP: bool>(
     } else {
         run_large::<STOP>(r, w, q, z, v, y)
     }
-}
-
-/// The memory-stack kernel's dense head in R registers.
-struct HeadRegs<const R: usize> {
-    r: [__m256d; R],
-    w: [__m256d; R],
-    z: [__m256d; R],
-}
-
-impl<const R: usize> Head for HeadRegs<R> {
-    #[inline(always)]
-    fn sample(&mut self, x: f64) -> f64 {
-        // SAFETY: a HeadRegs exists only inside `stack_run`, which requires AVX2.
-        unsafe {
-            let xv = _mm256_set1_pd(x);
-            // registers folded from the left, then one horizontal sum (`Head::sample`)
-            let mut t = quad::<false>(xv, self.r[0], self.w[0], &mut self.z[0]);
-            for k in 1..R {
-                let c = quad::<false>(xv, self.r[k], self.w[k], &mut self.z[k]);
-                t = _mm256_add_pd(t, c);
-            }
-            horizontal(t)
-        }
-    }
-
-    fn store(&self, z: &mut [f64]) {
-        assert!(z.len() >= 4 * R);
-        for (k, zk) in self.z.iter().enumerate() {
-            // SAFETY: as above; z holds at least 4 R values.
-            unsafe { _mm256_storeu_pd(z.as_mut_ptr().add(4 * k), *zk) }
-        }
-    }
-}
-
-/// `Stack::run` with the head in R registers (`Stack::head` = 4 R).
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[target_feature(enable = "avx2")]
-pub unsafe fn stack_run<const R: usize>(
-    s: &Stack,
-    z: &mut [f64],
-    mem: &mut [f64],
-    v: &[f64],
-    y: &mut [f64],
-) {
-    assert_eq!(s.head(), 4 * R);
-    let make = |z: &[f64]| {
-        let (r, w) = s.head_parts();
-        let load = |a: &[f64], k: usize| _mm256_loadu_pd(a[4 * k..4 * k + 4].as_ptr());
-        let r: [__m256d; R] = std::array::from_fn(|k| load(r, k));
-        HeadRegs {
-            r,
-            w: std::array::from_fn(|k| load(w, k)),
-            z: std::array::from_fn(|k| load(z, k)),
-        }
-    };
-    s.run_head(make, z, mem, v, y)
 }

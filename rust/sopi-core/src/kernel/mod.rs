@@ -4,9 +4,12 @@
 //!
 //! The summation order is fixed: operator j adds into lane j % 16, and the 16 lanes are
 //! combined as four AVX2 registers of four (see `combine`). So the portable kernels, the
-//! AVX2 kernels (`avx2.rs`, picked at run time) and the per-sample step all give
+//! AVX2 kernels (`kernel/avx2.rs`, picked at run time) and the per-sample step all give
 //! bit-identical results, and no fused multiply-add is used. The wheel stays portable:
 //! no `target-cpu=native` at build time.
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2;
 
 /// Accumulator lanes: four AVX2 registers, enough independent sums to hide the latency
 /// of the additions.
@@ -173,7 +176,7 @@ pub fn run<const STOP: bool>(
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        unsafe { crate::avx2::run::<STOP>(r, w, q, z, v, y) };
+        unsafe { avx2::run::<STOP>(r, w, q, z, v, y) };
         return;
     }
     run_generic::<STOP>(r, w, q, z, v, y)
