@@ -67,6 +67,9 @@ def as_count(n: Any, name: str, minimum: int = 1) -> int:
 
 
 def frozen(a: np.ndarray) -> np.ndarray:
-    """`a`, made read-only. Callers pass arrays that no one else holds."""
-    a.flags.writeable = False
-    return a
+    """A read-only copy of `a` in storage that numpy cannot unlock (an immutable bytes
+    buffer: `flags.writeable = True` raises), so parameters and states cannot be changed
+    behind the core's back."""
+    a = np.ascontiguousarray(a)
+    out = np.frombuffer(a.tobytes(), dtype=a.dtype).reshape(a.shape)
+    return out

@@ -1,0 +1,42 @@
+"""One instance of every model family and of its compensator, for the tests that every
+model must pass (state protocol, series, banks, streams, files)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import sopi
+
+
+def noisy_input(samples: int, seed: int = 0, amplitude: float = 30.0) -> np.ndarray:
+    """A slow random wave with small noisy reversals, starting away from 0."""
+    rng = np.random.default_rng(seed)
+    knots = amplitude * rng.uniform(-1, 1, samples // 40 + 2)
+    t = np.linspace(0, len(knots) - 1, samples)
+    v = np.interp(t, np.arange(len(knots)), knots)
+    return v + 0.01 * amplitude * rng.standard_normal(samples)
+
+
+def _play() -> sopi.PlayModel:
+    return sopi.PlayModel.exponential(sigma=3.548, alpha=0.097, beta=0.034, q=0.65, n=10)
+
+
+def _play_stack() -> sopi.PlayModel:
+    # 80 operators: the memory-stack kernel, whose stack travels in the state
+    return sopi.PlayModel.exponential(sigma=0.5, alpha=0.01, beta=0.02, q=0.5, n=80)
+
+
+def _bouc_wen() -> sopi.BoucWenModel:
+    return sopi.BoucWenModel(1.0, 0.3, 0.02, 0.005)
+
+
+#: name -> a factory of a model; each family's compensator is its own entry.
+MODELS = {
+    "play": _play,
+    "play-stack": _play_stack,
+    "stop": lambda: _play().compensator(),
+    "stop-stack": lambda: _play_stack().compensator(),
+    "series": lambda: sopi.series(_play().compensator(), _play()),
+    "bouc-wen": _bouc_wen,
+    "bouc-wen-compensator": lambda: _bouc_wen().compensator(),
+}
