@@ -40,3 +40,11 @@ MODELS = {
     "bouc-wen": _bouc_wen,
     "bouc-wen-compensator": lambda: _bouc_wen().compensator(),
 }
+
+#: name -> a factory of a plant with a compensator (`plant.compensator()`).
+PLANTS = {
+    "play": _play,
+    "play-stack": _play_stack,
+    "series": lambda: sopi.series(_play(), _bouc_wen()),
+    "bouc-wen": _bouc_wen,
+}

@@ -130,19 +130,17 @@ class SeriesState(_State):
     """State of a series: `states`, one state per model, first-acting first."""
 
     __slots__ = ("_states",)
-    _states: tuple[PlayState | StopState, ...]
+    _states: tuple[_State, ...]
 
     def __init__(self, states: Any) -> None:
         states = tuple(states)
         for s in states:
-            if not isinstance(s, (PlayState, StopState)):
-                raise TypeError(
-                    f"a SeriesState holds PlayState/StopState objects, got {type(s).__name__}"
-                )
+            if not isinstance(s, _State):
+                raise TypeError(f"a SeriesState holds model states, got {type(s).__name__}")
         object.__setattr__(self, "_states", states)
 
     @property
-    def states(self) -> tuple[PlayState | StopState, ...]:
+    def states(self) -> tuple[_State, ...]:
         return self._states
 
     def _flat(self) -> np.ndarray:

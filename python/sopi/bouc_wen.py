@@ -98,10 +98,13 @@ class BoucWenModel(_BoucWenBase):
         obj._set_core(core)
         return obj
 
-    def compensator(self) -> BoucWenCompensator:
-        """The exact inverse: desired output in, input out; fed to this model, it
-        reproduces the desired output to rounding."""
-        return BoucWenCompensator._wrap(self._core.compensator())
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> BoucWenCompensator:
+        """The exact inverse: desired output in, input out, solved per sample by the core's
+        solver on the closed-form one-step map; fed to this model, it reproduces the
+        desired output to rounding (to `tol` if given)."""
+        comp = super().compensator(tol, max_iter)
+        assert isinstance(comp, BoucWenCompensator)
+        return comp
 
     def _params(self) -> dict[str, Any]:
         d, a, b, g = self.parameters

@@ -79,6 +79,23 @@ class Model:
         y, out = self._core.simulate_channels(a, flat)
         return y, tuple(self._state_from_flat(row.copy()) for row in out)
 
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> Model:
+        """A model whose output, fed to this one, reproduces the desired output: the
+        family's closed-form inverse where it has one, else the core's solver on the
+        one-step map (bracket, then safeguarded regula falsi), refined until the output
+        is within `tol` of the target or after `max_iter` steps (`.accuracy` states the
+        bound). A series is inverted stage by stage in reverse order. NotInvertibleError
+        when the model has none."""
+        return _wrap_core(
+            self._core.compensator(as_real(tol, "tol"), as_count(max_iter, "max_iter"))
+        )
+
+    @property
+    def accuracy(self) -> float:
+        """As a compensator: the bound on |plant(command) - target| for reachable targets,
+        plus rounding (0: exact to rounding)."""
+        return float(self._core.accuracy)
+
     def stream(self, state: State | None = None) -> Stream:
         """A per-sample stream starting from `state` (default: the zero state)."""
         return Stream(self, self._flat_state(state))
@@ -293,10 +310,11 @@ class PlayModel(_OperatorModel):
         q + p_1 + ... + p_j <= 0 (an operator with r = 0 counts as part of q)."""
         return PlayModel._wrap(self._core.inverse())
 
-    def compensator(self) -> StopModel:
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> StopModel:
         """The exact inverse in stop form: a linear term 1/(q + sum_j p_j) plus stop
         operators with thresholds h_j and weights -p'_j (4.10-4.14 with F = v - E, 2.17).
-        `sopi.series(plant.compensator(), plant)(v)` equals v to rounding."""
+        `sopi.series(plant.compensator(), plant)(v)` equals v to rounding (closed form:
+        `tol` and `max_iter` do not apply)."""
         return StopModel._wrap(self._core.compensator())
 
     def as_stop(self) -> StopModel:
@@ -392,6 +410,13 @@ class Series(Model):
             states.append(m._state_from_flat(flat[start:stop].copy()))
             start = stop
         return SeriesState(states)
+
+    @classmethod
+    def _wrap(cls, core: _CoreModel) -> Series:
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        object.__setattr__(obj, "_models", tuple(_wrap_core(c) for c in core.stages()))
+        return obj
 
     def _params(self) -> dict[str, Any]:
         return {"type": "Series", "models": [m._params() for m in self._models]}
@@ -533,7 +558,7 @@ def _from_params(d: dict[str, Any]) -> Model:
         raise ValueError(f"model dict of type {kind!r} lacks the field {e.args[0]!r}") from None
 
 
-CORE_KINDS.update(play=PlayModel._wrap, stop=StopModel._wrap)
+CORE_KINDS.update(play=PlayModel._wrap, stop=StopModel._wrap, series=Series._wrap)
 READERS.update(
     PlayModel=lambda d: PlayModel(d["thresholds"], d["weights"], d["q"]),
     StopModel=lambda d: StopModel(d["thresholds"], d["weights"], d["q"]),
