@@ -15,9 +15,9 @@ __all__ = [
     "Stream",
     "__version__",
     "band",
-    "rate_invert",
+    "rate_model",
     "rate_operators",
-    "rate_simulate",
+    "rate_parameters",
     "simulate_portable",
 ]
 __version__: str
@@ -31,15 +31,11 @@ class IdentificationError(ValueError): ...
 _F64 = npt.NDArray[np.float64]
 
 def band(lo: _F64, hi: _F64, w: float) -> tuple[_F64, float]: ...
-def rate_simulate(
-    thresholds: _F64, weights: _F64, q: float, rate_gain: float, fs: float, v: _F64, state: _F64
-) -> tuple[_F64, _F64]: ...
-def rate_operators(
-    thresholds: _F64, rate_gain: float, fs: float, v: _F64, state: _F64
-) -> tuple[_F64, _F64]: ...
-def rate_invert(
-    thresholds: _F64, weights: _F64, q: float, rate_gain: float, fs: float, y: _F64, state: _F64
-) -> tuple[_F64, _F64]: ...
+def rate_model(
+    thresholds: _F64, weights: _F64, q: float, rate_gain: float, fs: float
+) -> Model: ...
+def rate_parameters(model: Model) -> tuple[_F64, _F64, float, float, float]: ...
+def rate_operators(model: Model, v: _F64, state: _F64 | None = None) -> tuple[_F64, _F64]: ...
 def simulate_portable(thresholds: _F64, weights: _F64, q: float, v: _F64) -> _F64: ...
 
 @final

@@ -3,9 +3,15 @@ widen with the input's rate, for fast inputs,
 
     y = q v + sum_j p_j F_{r_j + c |dv/dt|}[v],   dv/dt ~ (v_k - v_{k-1}) fs,
 
-with the rate gain c in threshold per (unit/s). Since every threshold moves by the same
-amount the gaps never shrink, and the inverse is exact; the compensator solves it per
-sample in the core (rust/sopi-core/src/rate.rs). Calls take the sample rate `fs` (Hz).
+with the rate gain c in threshold per (unit/s) and fs the sample rate (Hz). Every
+threshold moves by the same amount, so the gaps never shrink; for q > 0, weights >= 0
+and c fs < 1 the next output rises with the next input (slope >= q), and the
+compensator is the core's generic solver on that one-step map: exact to rounding
+(rust/sopi-core/src/rate.rs).
+
+The sample rate belongs to the model (`fs=` when building it, or `m.at(fs)`), which is
+what `sopi.series`, `sopi.Bank` and `Stream` need; calls may also pass `fs=` to run the
+same model at another rate.
 """
 
 from __future__ import annotations
@@ -15,29 +21,30 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._arrays import as_real, as_vector
+from ._arrays import as_real, as_vector, frozen
 from ._state import _State
-from .generalized import _BlockStream
-from .models import READERS, Model, PlayModel
+from .errors import LengthMismatchError, ParameterError
+from .models import CORE_KINDS, READERS, Model, Stream
 
 
 class RateState(_State):
     """State of a rate-dependent model (or of its compensator): the play outputs `z` and
-    the previous input `v_prev` of the plant."""
+    the previous input `v_prev` of the plant. Zero initially."""
 
     __slots__ = ("_flat_values",)
 
     def __init__(self, z: Any, v_prev: Any = 0.0) -> None:
         flat = np.append(as_vector(z, "z"), as_real(v_prev, "v_prev"))
-        flat.flags.writeable = False
-        object.__setattr__(self, "_flat_values", flat)
+        object.__setattr__(self, "_flat_values", frozen(flat))
 
     @property
     def z(self) -> np.ndarray:
+        """Each play operator's output after the last sample (read-only)."""
         return self._flat_values[:-1]
 
     @property
     def v_prev(self) -> float:
+        """The plant's previous input."""
         return float(self._flat_values[-1])
 
     def _flat(self) -> np.ndarray:
@@ -50,116 +57,229 @@ class RateState(_State):
         return f"RateState(z={self.z.tolist()!r}, v_prev={self.v_prev!r})"
 
 
+class MissingSampleRateError(ParameterError, TypeError):
+    """A rate-dependent model used without a sample rate: neither the model's own `fs` nor
+    one passed as `fs=`. A `ParameterError`, and a `TypeError` as before."""
+
+
 def _fs(fs: Any) -> float:
-    if fs is None:
-        raise TypeError("a rate-dependent model needs the sample rate: pass fs= (Hz)")
     value = as_real(fs, "fs")
     if not (np.isfinite(value) and value > 0):
-        raise ValueError(f"fs must be a positive sample rate in Hz, got {fs}")
+        raise ParameterError(f"fs must be a positive, finite sample rate in Hz, got {fs}")
     return value
 
 
 class _RateBase(Model):
-    __slots__ = ("_play", "_gain")
+    __slots__ = ("_thresholds", "_weights", "_q", "_gain", "_fs", "_at")
+    _state_type = RateState
 
-    def _setup(self, thresholds: Any, weights: Any, q: Any, rate_gain: Any) -> None:
-        object.__setattr__(self, "_play", PlayModel(thresholds, weights, q))
-        gain = as_real(rate_gain, "rate_gain")
-        if not (np.isfinite(gain) and gain >= 0):
-            raise ValueError(f"rate_gain must be finite and >= 0, got {rate_gain}")
+    def _setup(self, thresholds: Any, weights: Any, q: Any, rate_gain: Any, fs: Any) -> None:
+        rate = None if fs is None else _fs(fs)
+        # built at 1 Hz when the model has no rate yet: that validates the parameters
+        plant = _core.rate_model(
+            as_vector(thresholds, "thresholds"),
+            as_vector(weights, "weights"),
+            as_real(q, "q"),
+            as_real(rate_gain, "rate_gain"),
+            1.0 if rate is None else rate,
+        )
+        self._adopt(plant, rate)
+
+    def _adopt(self, core: _core.Model, rate: float | None) -> None:
+        r, p, q, gain, fs = _core.rate_parameters(core)
+        object.__setattr__(self, "_thresholds", frozen(r))
+        object.__setattr__(self, "_weights", frozen(p))
+        object.__setattr__(self, "_q", q)
         object.__setattr__(self, "_gain", gain)
+        object.__setattr__(self, "_fs", None if rate is None else fs)
+        at = None if rate is None else self._from_plant(core)
+        object.__setattr__(self, "_at", at)
 
+    def _from_plant(self, plant: _core.Model) -> _core.Model:
+        return plant
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> Any:
+        obj = cls.__new__(cls)
+        obj._adopt(core, _core.rate_parameters(core)[4])
+        return obj
+
+    @property  # type: ignore[override]
+    def _core(self) -> _core.Model:
+        core = self._at
+        if core is None:
+            raise MissingSampleRateError(
+                f"this {type(self).__name__} has no sample rate: pass fs= (Hz) to the call, "
+                "or give the model one (fs= when building it, or m.at(fs))"
+            )
+        return core
+
+    # -- parameters -------------------------------------------------------------------
     @property
     def thresholds(self) -> np.ndarray:
-        return self._play.thresholds
+        """The play thresholds r_j at rate 0 (read-only)."""
+        return self._thresholds
 
     @property
     def weights(self) -> np.ndarray:
-        return self._play.weights
+        """The operator weights p_j (read-only)."""
+        return self._weights
 
     @property
     def q(self) -> float:
-        return self._play.q
+        """The linear term."""
+        return self._q
 
     @property
     def n(self) -> int:
-        return self._play.n
+        """The number of play operators."""
+        return len(self._thresholds)
 
     @property
     def rate_gain(self) -> float:
+        """c: threshold added per unit/s of input rate."""
         return self._gain
 
-    def _start(self, state: Any) -> np.ndarray:
-        if state is None:
-            return np.zeros(self.n + 1)
-        if not isinstance(state, RateState):
-            raise TypeError(f"state must be a RateState, got {type(state).__name__}")
-        return np.array(state._flat())
+    @property
+    def fs(self) -> float | None:
+        """The model's sample rate (Hz), or None when every call passes fs=."""
+        return self._fs
 
+    def at(self, fs: Any) -> Any:
+        """The same model at sample rate `fs` (Hz): what `sopi.series`, `sopi.Bank` and
+        `stream()` without fs= need."""
+        return type(self)(self._thresholds, self._weights, self._q, self._gain, fs=fs)
+
+    def _with(self, fs: Any) -> Any:
+        if fs is None:
+            return self
+        rate = _fs(fs)
+        return self if rate == self._fs else self.at(rate)
+
+    # -- evaluation: fs= per call, else the model's -------------------------------------
     def __call__(self, v: Any, fs: Any = None) -> np.ndarray:
-        return self.simulate(v, fs=fs)[0]
+        """The output for `v` (1-D, or channels x samples) sampled at `fs` Hz (default:
+        the model's), from the zero state."""
+        return Model.__call__(self._with(fs), v)
 
-    def stream(self, state: Any = None, fs: Any = None) -> _BlockStream:
-        return _BlockStream(self, state, fs=_fs(fs))
+    def simulate(self, v: Any, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
+        """(output, final state) for `v` sampled at `fs` Hz (default: the model's), from
+        `state` (default: zero); chunked runs equal the whole run bit for bit."""
+        return Model.simulate(self._with(fs), v, state)
 
+    def stream(self, state: Any = None, fs: Any = None) -> Stream:
+        """A per-sample stream at `fs` Hz (default: the model's) from `state`."""
+        return Model.stream(self._with(fs), state)
+
+    def step(self, state: Any, x: Any, fs: Any = None) -> tuple[float, Any]:
+        """(y, next state) for one sample `x` at `fs` Hz (default: the model's), without
+        side effects."""
+        return Model.step(self._with(fs), state, x)
+
+    # -- states ---------------------------------------------------------------------------
+    def zero_state(self) -> RateState:
+        """The state before the first sample: every operator output 0, v_prev = 0."""
+        return RateState(np.zeros(self.n), 0.0)
+
+    def state_from_array(self, a: Any) -> RateState:
+        """The state whose `to_array()` is `a` ([z_1, ..., z_n, v_prev]), checked."""
+        flat = as_vector(a, "state array").copy()
+        if len(flat) != self.n + 1:
+            raise LengthMismatchError(
+                f"length mismatch: a {type(self).__name__} state has {self.n + 1} values, "
+                f"got {len(flat)}"
+            )
+        r, p, q, gain, fs = self._thresholds, self._weights, self._q, self._gain, self._fs
+        _core.rate_model(r, p, q, gain, fs or 1.0).check_state(flat)
+        return self._state_from_flat(flat)
+
+    def _state_from_flat(self, flat: np.ndarray) -> RateState:
+        return RateState(flat[:-1], flat[-1])
+
+    # -- serialisation --------------------------------------------------------------------
     def _params(self) -> dict[str, Any]:
-        return {**self._play._params(), "type": type(self).__name__, "rate_gain": self._gain}
+        d: dict[str, Any] = {
+            "type": type(self).__name__,
+            "thresholds": [float(x) for x in self._thresholds],
+            "weights": [float(x) for x in self._weights],
+            "q": float(self._q),
+            "rate_gain": float(self._gain),
+        }
+        if self._fs is not None:
+            d["fs"] = float(self._fs)
+        return d
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (_read, (self._params(),))
 
     def __repr__(self) -> str:
+        fs = "" if self._fs is None else f", fs={self._fs!r}"
         return (
-            f"{type(self).__name__}(thresholds={self.thresholds.tolist()!r}, "
-            f"weights={self.weights.tolist()!r}, q={self.q!r}, rate_gain={self._gain!r})"
+            f"{type(self).__name__}(thresholds={self._thresholds.tolist()!r}, "
+            f"weights={self._weights.tolist()!r}, q={self._q!r}, rate_gain={self._gain!r}{fs})"
         )
 
 
 class RateDependentPlayModel(_RateBase):
-    """y = q v + sum_j p_j F_{r_j + rate_gain |dv/dt|}[v]; `__call__`, `simulate` and
-    `stream` take fs= (Hz). rate_gain = 0 is the classical PlayModel."""
+    """y = q v + sum_j p_j F_{r_j + rate_gain |dv/dt|}[v] at sample rate fs (Hz).
+
+    Thresholds: finite, strictly increasing, >= 0; weights finite; rate_gain >= 0
+    (threshold per unit/s). `fs` is optional: without it every call passes fs=.
+    rate_gain = 0 is the classical `PlayModel`."""
 
     __slots__ = ()
 
-    def __init__(self, thresholds: Any, weights: Any, q: Any = 0.0, rate_gain: Any = 0.0):
-        self._setup(thresholds, weights, q, rate_gain)
-
-    def simulate(self, v: Any, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
-        """(y, final state) for v sampled at fs Hz; chunked runs equal the whole run."""
-        p = self._play
-        y, st = _core.rate_simulate(
-            p.thresholds, p.weights, p.q, self._gain, _fs(fs), as_vector(v, "v"), self._start(state)
-        )
-        return y, RateState(st[:-1], st[-1])
+    def __init__(
+        self, thresholds: Any, weights: Any, q: Any = 0.0, rate_gain: Any = 0.0, fs: Any = None
+    ) -> None:
+        self._setup(thresholds, weights, q, rate_gain, fs)
 
     def operators(self, v: Any, fs: Any = None, state: Any = None) -> np.ndarray:
-        """Each rate-dependent play operator's output, shape (len(v), n)."""
-        out, _ = _core.rate_operators(
-            self._play.thresholds, self._gain, _fs(fs), as_vector(v, "v"), self._start(state)
-        )
+        """Each rate-dependent play operator's output, shape (len(v), n), at `fs` Hz
+        (default: the model's) from `state` (default: zero)."""
+        m = self._with(fs)
+        out, _ = _core.rate_operators(m._core, as_vector(v, "v"), m._flat_state(state))
         return out
 
     def compensator(self) -> RateDependentCompensator:
-        """The exact inverse, solved per sample from the plant's state (needs q > 0,
-        weights >= 0 and rate_gain * fs < 1)."""
-        return RateDependentCompensator(self.thresholds, self.weights, self.q, self._gain)
+        """The exact inverse, the core's solver on the plant's one-step map (needs q > 0,
+        weights >= 0 and rate_gain * fs < 1, else NotInvertibleError, at once when the
+        model has an fs, else when called at one). Targets are met to rounding; every
+        target is reachable since q > 0, and the command is always finite (never a
+        silent 0): beyond the largest finite input, the farthest finite command tried."""
+        return RateDependentCompensator(
+            self._thresholds, self._weights, self._q, self._gain, fs=self._fs
+        )
 
 
 class RateDependentCompensator(_RateBase):
-    """The exact inverse of a RateDependentPlayModel: desired output in, input out. Its
-    state is the plant's, as driven by the commands."""
+    """The exact inverse of a `RateDependentPlayModel` (build it with
+    `plant.compensator()`): desired output in, input out. Its state is the plant's, as
+    driven by the commands."""
 
     __slots__ = ()
 
-    def __init__(self, thresholds: Any, weights: Any, q: Any = 0.0, rate_gain: Any = 0.0):
-        self._setup(thresholds, weights, q, rate_gain)
+    def __init__(
+        self, thresholds: Any, weights: Any, q: Any = 0.0, rate_gain: Any = 0.0, fs: Any = None
+    ) -> None:
+        self._setup(thresholds, weights, q, rate_gain, fs)
 
-    def simulate(self, y: Any, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
-        p = self._play
-        v, st = _core.rate_invert(
-            p.thresholds, p.weights, p.q, self._gain, _fs(fs), as_vector(y, "y"), self._start(state)
+    def _from_plant(self, plant: _core.Model) -> _core.Model:
+        if plant.kind == "rate-dependent-inverse":
+            return plant
+        return plant.compensator()
+
+    @property
+    def plant(self) -> RateDependentPlayModel:
+        """The plant this compensator inverts."""
+        return RateDependentPlayModel(
+            self._thresholds, self._weights, self._q, self._gain, fs=self._fs
         )
-        return v, RateState(st[:-1], st[-1])
+
+    @property
+    def accuracy(self) -> float:
+        """The stated accuracy: 0 (targets are met to rounding)."""
+        return 0.0
 
 
 def _read(d: dict[str, Any]) -> Model:
@@ -168,9 +288,16 @@ def _read(d: dict[str, Any]) -> Model:
         if d["type"] == "RateDependentPlayModel"
         else RateDependentCompensator
     )
-    return cls(d["thresholds"], d["weights"], d["q"], d["rate_gain"])
+    # files written before the model carried its sample rate have no "fs"
+    return cls(d["thresholds"], d["weights"], d["q"], d["rate_gain"], fs=d.get("fs"))
 
 
+CORE_KINDS.update(
+    {
+        "rate-dependent": RateDependentPlayModel._wrap,
+        "rate-dependent-inverse": RateDependentCompensator._wrap,
+    }
+)
 READERS.update(RateDependentPlayModel=_read, RateDependentCompensator=_read)
 
 
@@ -183,37 +310,50 @@ def fit_rate_dependent(
     warmup: int = 0,
     thresholds: Any = None,
 ) -> tuple[RateDependentPlayModel, float]:
-    """The rate gain outer (a bounded scalar search), the weights inner (the constrained
-    linear fit of the free family on the rate-dependent operator matrix). Use data at
-    several rates (frequencies), or the gain is not identifiable."""
+    """(model at `fs`, output offset): the rate gain outer (a bounded scalar search), the
+    weights inner (linear least squares on the rate-dependent operator matrix).
+
+    Only invertible models with a margin are searched, so the fit always has a
+    compensator: rate_gain * fs <= 0.9, weights >= 0 and q >= 1e-3 times the data's
+    overall slope. Use data at several rates (frequencies), or the gain is not
+    identifiable (data from a rate-independent plant give a small or zero gain)."""
     from scipy.optimize import minimize_scalar
 
     from .identify import _auto_thresholds, _bounded_lstsq
 
     fs = _fs(fs)
+    u, y = as_vector(u, "u"), as_vector(y, "y")
     r = _auto_thresholds(u, n) if thresholds is None else as_vector(thresholds, "thresholds")
-    rate = float(np.max(np.abs(np.diff(u)))) * fs or 1.0
+    zeros = np.zeros(len(r))
+    uw, yw = u[warmup:], y[warmup:]
+    span = float(np.ptp(uw))
+    slope = abs(float(np.ptp(yw))) / span if span > 0 else 0.0
+    q_min = 1e-3 * slope if slope > 0 else 1e-12
+    lower = np.concatenate([[q_min], zeros] + ([[-np.inf]] if offset else []))
+    upper = np.full(len(lower), np.inf)
+    ones = [np.ones(len(uw))] if offset else []
+
+    def solve(gain: float) -> tuple[float, np.ndarray]:
+        F, _ = _core.rate_operators(_core.rate_model(r, zeros, 0.0, gain, fs), u)
+        B = np.column_stack([uw, F[warmup:], *ones])
+        gram, rhs = B.T @ B, B.T @ yw
+        x = _bounded_lstsq(gram, rhs, lower, upper)
+        return float(np.sum((B @ x - yw) ** 2)), x
+
+    rate = float(np.max(np.abs(np.diff(u)))) * fs if len(u) > 1 else 0.0
     reach = float(np.max(np.abs(u))) or 1.0
-
-    def solve(gain: float) -> tuple[float, np.ndarray, float]:
-        F = _core.rate_operators(r, gain, fs, u, np.zeros(len(r) + 1))[0][warmup:]
-        uw, yw = u[warmup:], y[warmup:]
-        cols = [uw - F[:, 0], *(F[:, j] - F[:, j + 1] for j in range(len(r) - 1)), F[:, -1]]
-        B = np.column_stack(cols + ([np.ones(len(uw))] if offset else []))
-        gain_y = np.ptp(y) / np.ptp(u)
-        lower = np.full(B.shape[1], 1e-6 * gain_y if gain_y > 0 else 1e-12)
-        upper = np.full(B.shape[1], np.inf)
-        if offset:
-            lower[-1] = -np.inf
-        x = _bounded_lstsq(B.T @ B, B.T @ yw, lower, upper)
-        return float(np.sum((B @ x - yw) ** 2)), x, (float(x[-1]) if offset else 0.0)
-
-    # the gain at which thresholds grow by the input's reach at its fastest rate
-    top = min(reach / rate, 0.999 / fs)
+    # the gain at which thresholds grow by the input's reach at its fastest rate, within
+    # the invertible range with a margin
+    top = 0.9 / fs if rate == 0 else min(reach / rate, 0.9 / fs)
     res = minimize_scalar(
         lambda g: solve(g)[0], bounds=(0.0, top), method="bounded", options={"xatol": top * 1e-9}
     )
-    gain = float(res.x) if solve(float(res.x))[0] <= solve(0.0)[0] else 0.0
-    _, x, c = solve(gain)
-    slopes = x[: len(r) + 1]
-    return RateDependentPlayModel(r, np.diff(slopes), slopes[0], gain), c
+    gain = min(max(float(res.x), 0.0), top)
+    cost, x = solve(gain)
+    cost0, x0 = solve(0.0)
+    if cost0 <= cost:
+        gain, x = 0.0, x0
+    q = max(float(x[0]), q_min)
+    p = np.maximum(x[1 : len(r) + 1], 0.0)
+    c = float(x[-1]) if offset else 0.0
+    return RateDependentPlayModel(r, p, q, gain, fs=fs), c

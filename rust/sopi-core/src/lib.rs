@@ -39,6 +39,7 @@ pub use bouc_wen::{BoucWen, BoucWenInverse};
 pub use error::{Error, Result};
 pub use model::{Hysteresis, Model};
 pub use play::{play, PlayModel};
+pub use rate::{RatePlay, RatePlayInverse};
 pub use series::Series;
 pub use solve::{Monotone, Solved, Tolerance};
 pub use stop::{stop, StopModel};

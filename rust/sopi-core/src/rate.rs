@@ -1,32 +1,71 @@
 //! The rate-dependent PI model (the dissertation's future work 3): play thresholds that
 //! grow with the input's rate, r_j(k) = r_j + c |v_k - v_{k-1}| fs, with c the rate gain
-//! (threshold per unit/s) and fs the sample rate:
+//! (threshold per unit/s) and fs the sample rate, a parameter of the model:
 //!
 //!   y_k = q v_k + sum_j p_j z_j,  z_j = max(v_k - r_j(k), min(v_k + r_j(k), z_j)).
 //!
-//! The threshold gaps r_j(k) - r_i(k) never shrink (they are constant), so the inverse is
-//! exact; it is solved per sample from the plant's own state, since the threshold depends
-//! on the very input being sought: for q > 0, p_j >= 0 and c fs < 1 the output is
-//! increasing in the current input, and bisection on a bracket from that slope bound
-//! finds it to the last bit.
+//! The threshold gaps r_j(k) - r_i(k) never shrink (they are constant). From a given
+//! state each operator's next output is nondecreasing in the next input when c fs < 1
+//! (its band edges move with slopes 1 +- c fs), so for q > 0 and p_j >= 0 the one-step
+//! map rises with slope >= q and the generic solver ([`Solved`]) inverts it exactly; the
+//! map is continuous, so targets are met to rounding.
 //!
 //! State layout: `[z_1, ..., z_n, v_prev]`, zero initially.
 
 use crate::check;
 use crate::error::{Error, Result};
 use crate::kernel::{max, min};
+use crate::model::Hysteresis;
+use crate::solve::{Monotone, Solved};
 
-/// Operators, weights, linear term and rate gain; `fs` is given per call.
+/// Operators, weights, linear term, rate gain and sample rate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RatePlay {
     r: Vec<f64>,
     p: Vec<f64>,
     q: f64,
     gain: f64,
+    fs: f64,
+    /// gain * fs: the threshold growth per unit of input change in one sample.
+    k: f64,
+}
+
+/// The weighted sum of one sample over every operator, in a fixed order (operator j
+/// into lane j % 4, lanes combined as (0 + 2) + (1 + 3)) so that `run`, `advance` and
+/// `peek` agree bit for bit; `$store` receives each new operator output.
+macro_rules! sweep {
+    ($r:expr, $p:expr, $z:expr, $x:expr, $extra:expr, |$j:ident, $zj:ident| $store:expr) => {{
+        let (r, p, x, extra) = ($r, $p, $x, $extra);
+        let n = r.len();
+        let full = n - n % 4;
+        let mut acc = [0.0f64; 4];
+        let mut base = 0;
+        while base < full {
+            for l in 0..4 {
+                let $j = base + l;
+                let rk = r[$j] + extra;
+                let $zj = max(x - rk, min(x + rk, $z[$j]));
+                $store;
+                acc[l] += p[$j] * $zj;
+            }
+            base += 4;
+        }
+        for l in 0..n - full {
+            let $j = full + l;
+            let rk = r[$j] + extra;
+            let $zj = max(x - rk, min(x + rk, $z[$j]));
+            $store;
+            acc[l] += p[$j] * $zj;
+        }
+        (acc[0] + acc[2]) + (acc[1] + acc[3])
+    }};
 }
 
 impl RatePlay {
-    pub fn new(r: Vec<f64>, p: Vec<f64>, q: f64, gain: f64) -> Result<Self> {
+    /// Thresholds r (finite, strictly increasing, >= 0), weights p (finite, any sign), a
+    /// linear term q, the rate gain (>= 0, threshold per unit/s) and the sample rate fs
+    /// (Hz, finite and > 0).
+    pub fn new(r: Vec<f64>, p: Vec<f64>, q: f64, gain: f64, fs: f64) -> Result<Self> {
         check::thresholds("thresholds", &r, true)?;
         check::length("weights", r.len(), p.len())?;
         check::finite("weights", &p)?;
@@ -38,7 +77,27 @@ impl RatePlay {
                 reason: format!("must be >= 0, got {gain}"),
             });
         }
-        Ok(Self { r, p, q, gain })
+        if !(fs.is_finite() && fs > 0.0) {
+            return Err(Error::InvalidParameter {
+                what: "fs",
+                reason: format!("the sample rate must be finite and > 0 Hz, got {fs}"),
+            });
+        }
+        let k = gain * fs;
+        if !k.is_finite() {
+            return Err(Error::InvalidParameter {
+                what: "rate_gain",
+                reason: format!("rate_gain * fs overflows ({gain} * {fs})"),
+            });
+        }
+        Ok(Self {
+            r,
+            p,
+            q,
+            gain,
+            fs,
+            k,
+        })
     }
 
     /// Number of play operators.
@@ -46,162 +105,268 @@ impl RatePlay {
         self.r.len()
     }
 
-    fn check(&self, state: &[f64], fs: f64) -> Result<()> {
-        check::length("rate-dependent state", self.r.len() + 1, state.len())?;
-        check::finite("rate-dependent state", state)?;
-        if !(fs.is_finite() && fs > 0.0) {
-            return Err(Error::InvalidParameter {
-                what: "fs",
-                reason: format!("the sample rate must be finite and > 0 Hz, got {fs}"),
-            });
-        }
-        Ok(())
+    pub fn thresholds(&self) -> &[f64] {
+        &self.r
     }
 
-    /// The output for input x from `state` without changing it.
-    fn output(&self, state: &[f64], x: f64, fs: f64) -> f64 {
+    pub fn weights(&self) -> &[f64] {
+        &self.p
+    }
+
+    pub fn q(&self) -> f64 {
+        self.q
+    }
+
+    pub fn rate_gain(&self) -> f64 {
+        self.gain
+    }
+
+    pub fn fs(&self) -> f64 {
+        self.fs
+    }
+
+    /// The same model at another sample rate.
+    pub fn at(&self, fs: f64) -> Result<Self> {
+        Self::new(self.r.clone(), self.p.clone(), self.q, self.gain, fs)
+    }
+
+    #[inline(always)]
+    fn extra(&self, state: &[f64], x: f64) -> f64 {
+        self.k * (x - state[self.r.len()]).abs()
+    }
+
+    /// The batch loop; `inline(always)` so the AVX2 copy below compiles the same
+    /// arithmetic (no fused multiply-add) with wider registers.
+    #[inline(always)]
+    fn run_body(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
         let n = self.r.len();
-        let extra = self.gain * (x - state[n]).abs() * fs;
-        let mut acc = self.q * x;
-        for ((&z, &r), &p) in state[..n].iter().zip(&self.r).zip(&self.p) {
-            let rk = r + extra;
-            acc += p * max(x - rk, min(x + rk, z));
-        }
-        acc
-    }
-
-    fn advance(&self, state: &mut [f64], x: f64, fs: f64) -> f64 {
-        let n = self.r.len();
-        let extra = self.gain * (x - state[n]).abs() * fs;
-        let mut acc = self.q * x;
-        for ((z, &r), &p) in state[..n].iter_mut().zip(&self.r).zip(&self.p) {
-            let rk = r + extra;
-            *z = max(x - rk, min(x + rk, *z));
-            acc += p * *z;
-        }
-        state[n] = x;
-        acc
-    }
-
-    /// Outputs for `v` sampled at `fs`, from `state` (updated).
-    pub fn simulate_into(
-        &self,
-        v: &[f64],
-        fs: f64,
-        state: &mut [f64],
-        y: &mut [f64],
-    ) -> Result<()> {
-        self.check(state, fs)?;
-        check::finite("input", v)?;
-        check::length("output buffer", v.len(), y.len())?;
+        let (z, prev) = state.split_at_mut(n);
+        let mut last = prev[0];
         for (&x, out) in v.iter().zip(y.iter_mut()) {
-            *out = self.advance(state, x, fs);
+            let extra = self.k * (x - last).abs();
+            let s = sweep!(&self.r[..], &self.p[..], z, x, extra, |j, zj| z[j] = zj);
+            *out = self.q * x + s + 0.0;
+            last = x;
         }
-        Ok(())
+        prev[0] = last;
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+        self.run_body(state, v, y)
     }
 
     /// Each operator's output, row-major (`v.len()` rows of n), from `state` (updated).
-    pub fn operators_into(
-        &self,
-        v: &[f64],
-        fs: f64,
-        state: &mut [f64],
-        out: &mut [f64],
-    ) -> Result<()> {
-        self.check(state, fs)?;
+    pub fn operators_into(&self, v: &[f64], state: &mut [f64], out: &mut [f64]) -> Result<()> {
+        self.check_state(state)?;
         check::finite("input", v)?;
         let n = self.r.len();
         check::length("operator output buffer", v.len() * n, out.len())?;
         for (k, &x) in v.iter().enumerate() {
-            self.advance(state, x, fs);
+            self.advance(state, x);
             out[k * n..(k + 1) * n].copy_from_slice(&state[..n]);
-        }
-        Ok(())
-    }
-
-    /// The inputs that drive the plant (from `state`, updated as the plant's) to `y`.
-    pub fn invert_into(&self, y: &[f64], fs: f64, state: &mut [f64], v: &mut [f64]) -> Result<()> {
-        self.check(state, fs)?;
-        check::finite("desired output", y)?;
-        check::length("output buffer", y.len(), v.len())?;
-        if !(self.q > 0.0 && self.p.iter().all(|&p| p >= 0.0) && self.gain * fs < 1.0) {
-            return Err(Error::NotInvertible {
-                reason: format!(
-                    "the exact rate-dependent inverse needs q > 0, weights >= 0 and \
-                     rate_gain * fs < 1 (here {})",
-                    self.gain * fs
-                ),
-            });
-        }
-        let n = self.r.len();
-        for (&target, out) in y.iter().zip(v.iter_mut()) {
-            let prev = state[n];
-            let now = self.output(state, prev, fs);
-            // y(x) - y(prev) >= q (x - prev) for x >= prev (and the mirror below): a bracket
-            let far = prev + (target - now) / self.q;
-            let (mut lo, mut hi) = if far >= prev {
-                (prev, far)
-            } else {
-                (far, prev)
-            };
-            for _ in 0..200 {
-                let mid = 0.5 * (lo + hi);
-                if mid <= lo || mid >= hi {
-                    break;
-                }
-                if self.output(state, mid, fs) < target {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            let x = if (self.output(state, lo, fs) - target).abs()
-                <= (self.output(state, hi, fs) - target).abs()
-            {
-                lo
-            } else {
-                hi
-            };
-            self.advance(state, x, fs);
-            *out = x;
         }
         Ok(())
     }
 }
 
+impl Hysteresis for RatePlay {
+    fn state_len(&self) -> usize {
+        self.r.len() + 1
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        check::length("rate-dependent state", self.r.len() + 1, state.len())?;
+        check::finite("rate-dependent state", state)
+    }
+
+    #[inline]
+    fn advance(&self, state: &mut [f64], x: f64) -> f64 {
+        let n = self.r.len();
+        let extra = self.extra(state, x);
+        let z = &mut state[..n];
+        let s = sweep!(&self.r[..], &self.p[..], z, x, extra, |j, zj| z[j] = zj);
+        state[n] = x;
+        self.q * x + s + 0.0
+    }
+
+    #[inline]
+    fn peek(&self, state: &[f64], x: f64) -> f64 {
+        let extra = self.extra(state, x);
+        let s = sweep!(&self.r[..], &self.p[..], state, x, extra, |_j, _zj| ());
+        self.q * x + s + 0.0
+    }
+
+    fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { self.run_avx2(state, v, y) };
+        }
+        self.run_body(state, v, y)
+    }
+}
+
+impl Monotone for RatePlay {
+    fn last_input(&self, state: &[f64]) -> f64 {
+        state[self.r.len()]
+    }
+
+    /// Every operator's next output is nondecreasing in the next input, so the map rises
+    /// at least as fast as its linear part.
+    fn min_slope(&self) -> f64 {
+        self.q
+    }
+
+    fn input_scale(&self) -> f64 {
+        self.r.last().copied().filter(|&r| r > 0.0).unwrap_or(1.0)
+    }
+
+    fn check_monotone(&self) -> Result<()> {
+        let reason = if self.q <= 0.0 {
+            Some(format!("needs q > 0, here q = {}", self.q))
+        } else if let Some((j, p)) = self.p.iter().enumerate().find(|(_, &p)| p < 0.0) {
+            Some(format!("needs weights >= 0, here weight {j} = {p}"))
+        } else if self.k >= 1.0 {
+            Some(format!(
+                "needs rate_gain * fs < 1, here {} * {} = {}",
+                self.gain, self.fs, self.k
+            ))
+        } else {
+            None
+        };
+        match reason {
+            None => Ok(()),
+            Some(reason) => Err(Error::NotInvertible {
+                reason: format!("the rate-dependent model cannot be inverted: it {reason}"),
+            }),
+        }
+    }
+}
+
+/// The compensator of a rate-dependent plant: desired output in, input out, the generic
+/// solver on the plant's one-step map. Its state is the plant's, as the commands drive
+/// it. For q > 0 every target is reachable and met to rounding; the command is always
+/// finite (a target beyond the largest finite input gets the farthest finite command
+/// the bracket search tried), never a silent 0.
+pub type RatePlayInverse = Solved<RatePlay>;
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::testing::{random_input, random_model};
-    use crate::{Hysteresis, PlayModel};
+    use crate::testing::{max_abs_diff, random_input, random_model};
+    use crate::{Model, PlayModel, Tolerance};
+
+    /// From the definition, sample by sample, written independently of the kernel.
+    fn reference(r: &[f64], p: &[f64], q: f64, gain: f64, fs: f64, v: &[f64]) -> Vec<f64> {
+        let mut z = vec![0.0; r.len()];
+        let mut prev = 0.0;
+        v.iter()
+            .map(|&x| {
+                let extra = gain * fs * (x - prev).abs();
+                let mut y = q * x;
+                for j in 0..r.len() {
+                    let rk = r[j] + extra;
+                    z[j] = (x - rk).max((x + rk).min(z[j]));
+                    y += p[j] * z[j];
+                }
+                prev = x;
+                y
+            })
+            .collect()
+    }
 
     #[test]
-    fn zero_gain_is_the_classical_model() {
-        let (r, p) = random_model(80, 8);
-        let m = RatePlay::new(r.clone(), p.clone(), 0.5, 0.0).unwrap();
-        let v = random_input(81, 1000, 10.0);
-        let (mut st, mut y) = (vec![0.0; 9], vec![0.0; 1000]);
-        m.simulate_into(&v, 1000.0, &mut st, &mut y).unwrap();
-        let classic = PlayModel::new(r, p, 0.5).unwrap().simulate(&v).unwrap();
-        for (a, b) in y.iter().zip(&classic) {
-            assert!((a - b).abs() < 1e-12);
+    fn equals_the_definition() {
+        for n in [1, 3, 4, 10, 13] {
+            let (r, p) = random_model(90 + n as u64, n);
+            let m = RatePlay::new(r.clone(), p.clone(), 0.3, 2e-4, 1e3).unwrap();
+            let v = random_input(91, 3000, 10.0);
+            let y = m.simulate(&v).unwrap();
+            let want = reference(&r, &p, 0.3, 2e-4, 1e3, &v);
+            assert!(max_abs_diff(&y, &want) < 1e-11);
         }
     }
 
     #[test]
-    fn inverse_is_exact() {
-        let (r, p) = random_model(82, 6);
-        let m = RatePlay::new(r, p, 0.4, 2e-4).unwrap();
-        let y_d = random_input(83, 5000, 8.0);
-        let (mut s_inv, mut s_plant) = (vec![0.0; 7], vec![0.0; 7]);
-        let (mut v, mut y) = (vec![0.0; 5000], vec![0.0; 5000]);
-        m.invert_into(&y_d, 1000.0, &mut s_inv, &mut v).unwrap();
-        m.simulate_into(&v, 1000.0, &mut s_plant, &mut y).unwrap();
+    fn zero_gain_is_the_classical_model() {
+        let (r, p) = random_model(80, 8);
+        let m = RatePlay::new(r.clone(), p.clone(), 0.5, 0.0, 1e3).unwrap();
+        let v = random_input(81, 1000, 10.0);
+        let y = m.simulate(&v).unwrap();
+        let classic = PlayModel::new(r, p, 0.5).unwrap().simulate(&v).unwrap();
+        assert!(max_abs_diff(&y, &classic) < 1e-12);
+    }
+
+    #[test]
+    fn chunked_equals_whole_equals_per_sample() {
+        let (r, p) = random_model(84, 10);
+        let m = RatePlay::new(r, p, 0.4, 3e-4, 1e3).unwrap();
+        let v = random_input(85, 4000, 8.0);
+        let whole = m.simulate(&v).unwrap();
+        let mut st = m.zero_state();
+        let mut y = vec![0.0; v.len()];
+        let (a, b) = v.split_at(1234);
+        let (ya, yb) = y.split_at_mut(1234);
+        m.simulate_into(a, &mut st, ya).unwrap();
+        m.simulate_into(b, &mut st, yb).unwrap();
+        assert_eq!(whole, y);
+        let mut st2 = m.zero_state();
+        let mut st3 = m.zero_state();
+        for (k, &x) in v.iter().enumerate() {
+            assert_eq!(m.peek(&st2, x).to_bits(), whole[k].to_bits());
+            assert_eq!(m.advance(&mut st2, x).to_bits(), whole[k].to_bits());
+            m.run(&mut st3, &[x], &mut [0.0]);
+        }
+        assert_eq!(st, st2);
+        assert_eq!(st, st3);
+    }
+
+    #[test]
+    fn inverse_cancels_the_plant() {
+        let (r, p) = random_model(82, 10);
+        let m = RatePlay::new(r, p, 0.4, 5e-4, 1e3).unwrap();
+        let model = Model::RateDependent(m.clone());
+        let comp = model.compensator(Tolerance::default()).unwrap();
+        assert_eq!(comp.kind(), "rate-dependent-inverse");
+        assert_eq!(comp.accuracy(), 0.0);
+        let y_d = random_input(83, 20_000, 8.0);
+        let (mut s_inv, mut s_plant) = (comp.zero_state(), m.zero_state());
+        let mut v = vec![0.0; y_d.len()];
+        comp.simulate_into(&y_d, &mut s_inv, &mut v).unwrap();
+        let y = m.simulate(&v).unwrap();
+        m.simulate_into(&v, &mut s_plant, &mut vec![0.0; v.len()])
+            .unwrap();
         for (a, b) in y.iter().zip(&y_d) {
-            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+            assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "{a} vs {b}");
         }
         assert_eq!(s_inv, s_plant);
-        let mut bad = vec![0.0; 7];
-        assert!(m.invert_into(&y_d, 1e4, &mut bad, &mut v).is_err()); // gain * fs = 2
+        // far targets: finite commands that still meet them
+        let inv = RatePlayInverse::new(m.clone(), Tolerance::default()).unwrap();
+        let st = m.zero_state();
+        for target in [1e12, -1e12, 1e300] {
+            let root = inv.command(&st, target);
+            assert!(root.x.is_finite() && root.x != 0.0);
+        }
+    }
+
+    #[test]
+    fn rejects_bad_parameters_and_non_invertible_plants() {
+        let (r, p) = random_model(86, 4);
+        assert!(RatePlay::new(r.clone(), p.clone(), 0.5, -1.0, 1e3).is_err());
+        assert!(RatePlay::new(r.clone(), p.clone(), 0.5, 1e-3, 0.0).is_err());
+        assert!(RatePlay::new(r.clone(), p.clone(), 0.5, 1e-3, f64::NAN).is_err());
+        assert!(RatePlay::new(r.clone(), p.clone(), 0.5, 1e300, 1e300).is_err());
+        let tol = Tolerance::default();
+        let fast = RatePlay::new(r.clone(), p.clone(), 0.5, 2e-4, 1e4).unwrap();
+        let e = Solved::new(fast, tol).unwrap_err().to_string();
+        assert!(e.contains("rate_gain * fs < 1") && e.contains("= 2"), "{e}");
+        let flat = RatePlay::new(r.clone(), p.clone(), 0.0, 0.0, 1e3).unwrap();
+        assert!(Solved::new(flat, tol).unwrap_err().to_string().contains("q = 0"));
+        let mut neg = p.clone();
+        neg[2] = -0.1;
+        let bad = RatePlay::new(r, neg, 0.5, 0.0, 1e3).unwrap();
+        assert!(Solved::new(bad, tol).unwrap_err().to_string().contains("weight 2"));
     }
 }

@@ -12,6 +12,8 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream, Tolerance};
 
+mod rate;
+
 /// An output array and the final state.
 type WithState<'py, T> = (Bound<'py, T>, Bound<'py, PyArray1<f64>>);
 
@@ -509,92 +511,11 @@ fn band<'py>(
     Ok((out.into_pyarray(py), w))
 }
 
-/// A rate-dependent model; without weights, zero weights (for its operator matrix).
-fn rate_model(
-    r: &PyReadonlyArray1<'_, f64>,
-    p: Option<&PyReadonlyArray1<'_, f64>>,
-    q: f64,
-    gain: f64,
-) -> PyResult<sopi_core::rate::RatePlay> {
-    let r = slice(r, "thresholds")?.to_vec();
-    let p = match p {
-        Some(p) => slice(p, "weights")?.to_vec(),
-        None => vec![0.0; r.len()],
-    };
-    sopi_core::rate::RatePlay::new(r, p, q, gain).map_err(value_error)
-}
-
-/// The rate-dependent PI model over `v` at `fs` from `state` ([z..., v_prev]).
-#[pyfunction]
-#[allow(clippy::too_many_arguments)]
-fn rate_simulate<'py>(
-    py: Python<'py>,
-    thresholds: PyReadonlyArray1<'py, f64>,
-    weights: PyReadonlyArray1<'py, f64>,
-    q: f64,
-    rate_gain: f64,
-    fs: f64,
-    v: PyReadonlyArray1<'py, f64>,
-    state: PyReadonlyArray1<'py, f64>,
-) -> PyResult<WithState<'py, PyArray1<f64>>> {
-    let m = rate_model(&thresholds, Some(&weights), q, rate_gain)?;
-    let v = slice(&v, "input")?;
-    let mut st = slice(&state, "state")?.to_vec();
-    let mut y = vec![0.0; v.len()];
-    py.detach(|| m.simulate_into(v, fs, &mut st, &mut y))
-        .map_err(value_error)?;
-    Ok((y.into_pyarray(py), st.into_pyarray(py)))
-}
-
-/// Each rate-dependent play operator's output over `v` (len(v) x n).
-#[pyfunction]
-fn rate_operators<'py>(
-    py: Python<'py>,
-    thresholds: PyReadonlyArray1<'py, f64>,
-    rate_gain: f64,
-    fs: f64,
-    v: PyReadonlyArray1<'py, f64>,
-    state: PyReadonlyArray1<'py, f64>,
-) -> PyResult<WithState<'py, PyArray2<f64>>> {
-    let m = rate_model(&thresholds, None, 0.0, rate_gain)?;
-    let n = m.n();
-    let v = slice(&v, "input")?;
-    let mut st = slice(&state, "state")?.to_vec();
-    let mut out = vec![0.0; v.len() * n];
-    py.detach(|| m.operators_into(v, fs, &mut st, &mut out))
-        .map_err(value_error)?;
-    let out = Array2::from_shape_vec((v.len(), n), out)
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    Ok((out.into_pyarray(py), st.into_pyarray(py)))
-}
-
-/// The exact inverse: inputs driving the plant (state [z..., v_prev]) to `y`.
-#[pyfunction]
-#[allow(clippy::too_many_arguments)]
-fn rate_invert<'py>(
-    py: Python<'py>,
-    thresholds: PyReadonlyArray1<'py, f64>,
-    weights: PyReadonlyArray1<'py, f64>,
-    q: f64,
-    rate_gain: f64,
-    fs: f64,
-    y: PyReadonlyArray1<'py, f64>,
-    state: PyReadonlyArray1<'py, f64>,
-) -> PyResult<WithState<'py, PyArray1<f64>>> {
-    let m = rate_model(&thresholds, Some(&weights), q, rate_gain)?;
-    let y = slice(&y, "desired output")?;
-    let mut st = slice(&state, "state")?.to_vec();
-    let mut v = vec![0.0; y.len()];
-    py.detach(|| m.invert_into(y, fs, &mut st, &mut v))
-        .map_err(value_error)?;
-    Ok((v.into_pyarray(py), st.into_pyarray(py)))
-}
-
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(rate_simulate, m)?)?;
-    m.add_function(wrap_pyfunction!(rate_operators, m)?)?;
-    m.add_function(wrap_pyfunction!(rate_invert, m)?)?;
+    m.add_function(wrap_pyfunction!(rate::rate_model, m)?)?;
+    m.add_function(wrap_pyfunction!(rate::rate_parameters, m)?)?;
+    m.add_function(wrap_pyfunction!(rate::rate_operators, m)?)?;
     m.add_function(wrap_pyfunction!(band, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_portable, m)?)?;
     m.add_class::<PyModel>()?;
