@@ -88,3 +88,195 @@ def test_bad_input():
         m.compensator()([0.0, 1.0], fs=FS)  # rate_gain * fs = 2 >= 1
     with pytest.raises(TypeError, match="fs"):
         sopi.fit([0.0, 1.0, 2.0] * 20, [0.0, 1.0, 2.0] * 20, model="rate-dependent")
+
+
+# -- the model's own sample rate: series, Bank, Stream, states ------------------------------
+def test_fs_on_the_model_equals_fs_per_call():
+    v = piecewise_monotone(np.random.default_rng(1), n_samples=2000, scale=25.0)
+    m = sopi.RateDependentPlayModel(R, P, 0.6, 3e-4)
+    at = m.at(FS)
+    built = sopi.RateDependentPlayModel(R, P, 0.6, 3e-4, fs=FS)
+    assert at == built and at.fs == FS and m.fs is None
+    assert np.array_equal(at(v), m(v, fs=FS))
+    assert np.array_equal(built(v), rate_ref_exact(v, FS))
+    # a call's fs overrides the model's
+    assert np.array_equal(built(v, fs=2 * FS), m(v, fs=2 * FS))
+    assert np.array_equal(built.operators(v), m.operators(v, fs=FS))
+
+
+def rate_ref_exact(v, fs):
+    return sopi.RateDependentPlayModel(R, P, 0.6, 3e-4)(v, fs=fs)
+
+
+def test_without_a_sample_rate_the_error_is_clear():
+    m = sopi.RateDependentPlayModel(R, P, 0.6, 3e-4)
+    for call in (
+        lambda: m([0.0, 1.0]),
+        lambda: m.simulate([0.0, 1.0]),
+        lambda: m.stream(),
+        lambda: m.step(None, 1.0),
+        lambda: sopi.series(m.compensator(), m),
+        lambda: sopi.Bank([m]),
+    ):
+        with pytest.raises(sopi.ParameterError, match="sample rate"):
+            call()
+        with pytest.raises(TypeError):  # what it was before
+            call()
+    with pytest.raises(sopi.ParameterError, match="fs"):
+        m.at(-1.0)
+    with pytest.raises(sopi.ParameterError, match="fs"):
+        sopi.RateDependentPlayModel(R, P, 0.6, 3e-4, fs=float("nan"))
+
+
+def test_whole_chunked_streamed_stepped_and_multichannel_agree():
+    rng = np.random.default_rng(2)
+    m = sopi.RateDependentPlayModel(R, P, 0.6, 3e-4, fs=FS)
+    comp = m.compensator()
+    v = piecewise_monotone(rng, n_samples=1500, scale=25.0)
+    for model, x in ((m, v), (comp, m(v))):
+        whole = model(x)
+        a, s = model.simulate(x[:700])
+        b, s_end = model.simulate(x[700:], s)
+        assert np.array_equal(np.concatenate([a, b]), whole)
+        stream = model.stream()
+        assert np.array_equal([stream.step(q) for q in x], whole)
+        assert stream.state == s_end
+        stream.reset()
+        assert np.array_equal(stream.process(x), whole)
+        state, ys = model.zero_state(), []
+        for q in x[:50]:
+            y_k, state = model.step(state, q)
+            ys.append(y_k)
+        assert np.array_equal(ys, whole[:50])
+        block = np.stack([x, x[::-1], 0.5 * x])
+        out = model(block)
+        for row, xi in zip(out, block, strict=True):
+            assert np.array_equal(row, model(xi))
+        y2, states = model.simulate(block)
+        assert np.array_equal(y2, out) and states[0] == s_end
+
+
+def test_states_as_values_and_arrays():
+    m = sopi.RateDependentPlayModel(R, P, 0.6, 3e-4, fs=FS)
+    z = m.zero_state()
+    assert z == sopi.RateState(np.zeros(len(R)), 0.0)
+    assert z.v_prev == 0.0 and np.array_equal(z.z, np.zeros(len(R)))
+    _, s = m.simulate(multi_frequency()[:777])
+    assert m.state_from_array(s.to_array()) == s
+    assert m.compensator().state_from_array(s.to_array()) == s
+    assert pickle.loads(pickle.dumps(s)) == s
+    with pytest.raises(ValueError, match="read-only"):
+        s.z[0] = 1.0
+    with pytest.raises(AttributeError):
+        s.v_prev = 1.0
+    with pytest.raises(sopi.LengthMismatchError):
+        m.state_from_array(np.zeros(3))
+    with pytest.raises(sopi.NonFiniteError):
+        m.state_from_array(np.append(np.zeros(len(R)), np.nan))
+    # a state without fs on the model works the same
+    assert sopi.RateDependentPlayModel(R, P, 0.6, 3e-4).state_from_array(s.to_array()) == s
+
+
+def test_series_and_bank_take_models_with_a_sample_rate():
+    rng = np.random.default_rng(3)
+    m = sopi.RateDependentPlayModel(R, P, 0.6, 3e-4, fs=FS)
+    comp = m.compensator()
+    y_d = piecewise_monotone(rng, n_samples=3000, scale=20.0)
+    chain = sopi.series(comp, m)
+    assert np.max(np.abs(chain(y_d) - y_d)) <= comp.accuracy + 1e-12 * np.max(np.abs(y_d))
+    assert [type(s) for s in chain.models] == [sopi.RateDependentCompensator, type(m)]
+    assert chain.models[1] == m and chain.models[0] == comp
+    play = sopi.PlayModel(R, P, 0.6)
+    bank = sopi.Bank([m, play, comp])
+    v = np.stack([y_d, y_d, m(y_d)])
+    out = bank(v)
+    assert np.array_equal(out[0], m(y_d))
+    assert np.array_equal(out[1], play(y_d))
+    assert np.array_equal(out[2], comp(m(y_d)))
+    # zero gain: the classical model, also in a series with the play model's inverse
+    m0 = sopi.RateDependentPlayModel(R, P, 0.6, 0.0, fs=FS)
+    assert np.allclose(sopi.series(play.compensator(), m0)(y_d), y_d, rtol=0, atol=1e-9)
+
+
+def test_save_load_and_old_files(tmp_path):
+    m = sopi.RateDependentPlayModel(R, P, 0.6, 3e-4, fs=FS)
+    for model in (m, m.compensator(), sopi.RateDependentPlayModel(R, P, 0.6, 3e-4)):
+        model.save(tmp_path / "m.json")
+        back = sopi.load(tmp_path / "m.json")
+        assert back == model and type(back) is type(model) and back.fs == model.fs
+        assert pickle.loads(pickle.dumps(model)) == model
+    # a file from before the model carried its sample rate
+    old = {
+        "schema": "sopi-model",
+        "version": 1,
+        "type": "RateDependentPlayModel",
+        "thresholds": R.tolist(),
+        "weights": P.tolist(),
+        "q": 0.6,
+        "rate_gain": 3e-4,
+    }
+    back = sopi.from_dict(old)
+    assert back.fs is None and back.rate_gain == 3e-4
+    v = multi_frequency()[:500]
+    assert np.array_equal(back(v, fs=FS), m(v))
+    assert "fs=1000.0" in repr(m) and "fs" not in repr(back)
+
+
+def test_compensator_errors_name_the_value():
+    with pytest.raises(sopi.NotInvertibleError, match=r"rate_gain \* fs < 1.*= 2"):
+        sopi.RateDependentPlayModel(R, P, 0.6, 2e-3, fs=FS).compensator()
+    with pytest.raises(sopi.NotInvertibleError, match="q > 0"):
+        sopi.RateDependentPlayModel(R, P, 0.0, 1e-4, fs=FS).compensator()
+    with pytest.raises(sopi.NotInvertibleError, match="weights >= 0"):
+        sopi.RateDependentPlayModel(R, -P, 0.6, 1e-4, fs=FS).compensator()
+
+
+def test_far_targets_get_finite_commands_never_zero():
+    m = sopi.RateDependentPlayModel(R, P, 0.6, 5e-4, fs=FS)
+    comp = m.compensator()
+    targets = np.array([0.0, 1e6, -1e9, 1e12, 3.0])
+    u = comp(targets)
+    assert np.all(np.isfinite(u)) and np.all(u[1:4] != 0)
+    # met to the rounding of the largest signal (the operators remember 1e12)
+    assert np.max(np.abs(m(u) - targets)) <= 64 * np.finfo(float).eps * np.max(np.abs(u))
+    huge = comp(np.array([1e300, -1e300]))
+    assert np.all(np.isfinite(huge)) and huge[0] > 0 > huge[1]
+
+
+# -- the fit: invertible with a margin, whatever the data --------------------------------------
+def check_invertible_fit(f, v, y_d):
+    m = f.model
+    assert isinstance(m, sopi.RateDependentPlayModel) and m.fs == f.fs
+    assert m.rate_gain * m.fs <= 0.9 and m.q > 0 and np.all(m.weights >= 0)
+    u = f.compensate(y_d)
+    assert np.all(np.isfinite(u))
+    assert np.max(np.abs(f.predict(u) - y_d)) < 1e-8 * (1 + np.max(np.abs(y_d)))
+    assert np.all(np.isfinite(f.predict(v)))
+
+
+def test_fit_on_a_rate_independent_plant_is_invertible():
+    u = multi_frequency()
+    play = sopi.PlayModel(R, P, 0.6)
+    f = sopi.fit(50 + u, 3 + play(u), model="rate-dependent", fs=FS)
+    check_invertible_fit(f, 50 + u, 3 + play(0.6 * u))
+    assert f.peak_percent_error < 5.0
+
+
+def test_fit_on_a_simulated_actuator_and_on_noise_is_invertible():
+    t = np.arange(0, 2.0, 1 / FS)
+    v = 50 + 40 * np.sin(2 * np.pi * 2 * t) * np.exp(-0.3 * t)
+    for stage in (
+        sopi.SimulatedActuator(seed=4),
+        sopi.SimulatedActuator.preset("rate-dependent", seed=5),
+    ):
+        y = stage.measure(v, FS)
+        f = sopi.fit(v, y, model="rate-dependent", fs=FS, warmup=200)
+        check_invertible_fit(f, v, y)
+    rng = np.random.default_rng(6)
+    v = rng.normal(0, 1, 4000)
+    f = sopi.fit(v, rng.normal(0, 1, 4000), model="rate-dependent", fs=FS)
+    check_invertible_fit(f, v, 0.1 * v)
+    # pure noise on an increasing plant, at a high sample rate
+    v = 10 * np.sin(np.linspace(0, 20, 5000)) + rng.normal(0, 0.5, 5000)
+    f = sopi.fit(v, 2 * v + rng.normal(0, 3, 5000), model="rate-dependent", fs=1e5)
+    check_invertible_fit(f, v, 2 * v)

@@ -155,10 +155,9 @@ impl Model {
             Model::Play(m) => Ok(Model::Stop(m.compensator()?)),
             Model::Stop(m) => Ok(Model::Stop(m.as_play().compensator()?)),
             Model::BoucWen(m) => Ok(Model::BoucWenInverse(Solved::new(m.clone(), tol)?)),
-            Model::RateDependent(m) => Ok(Model::RateDependentInverse(Solved::new(
-                m.clone(),
-                tol,
-            )?)),
+            Model::RateDependent(m) => {
+                Ok(Model::RateDependentInverse(Solved::new(m.clone(), tol)?))
+            }
             Model::Series(s) => {
                 let stages = s
                     .stages()

@@ -30,35 +30,57 @@ pub struct RatePlay {
     k: f64,
 }
 
-/// The weighted sum of one sample over every operator, in a fixed order (operator j
-/// into lane j % 4, lanes combined as (0 + 2) + (1 + 3)) so that `run`, `advance` and
-/// `peek` agree bit for bit; `$store` receives each new operator output.
-macro_rules! sweep {
-    ($r:expr, $p:expr, $z:expr, $x:expr, $extra:expr, |$j:ident, $zj:ident| $store:expr) => {{
-        let (r, p, x, extra) = ($r, $p, $x, $extra);
-        let n = r.len();
-        let full = n - n % 4;
-        let mut acc = [0.0f64; 4];
-        let mut base = 0;
-        while base < full {
-            for l in 0..4 {
-                let $j = base + l;
-                let rk = r[$j] + extra;
-                let $zj = max(x - rk, min(x + rk, $z[$j]));
-                $store;
-                acc[l] += p[$j] * $zj;
-            }
-            base += 4;
+// The weighted sum of one sample over every operator, in a fixed order: operator j adds
+// into lane j % 4, the lanes combined as (0 + 2) + (1 + 3), so `run`, `advance` and
+// `peek` agree bit for bit. Blocks of four without bounds checks let the compiler
+// vectorise across operators.
+
+/// One operator's next output: z clamped to the band [x - rk, x + rk].
+#[inline(always)]
+fn clamp(x: f64, rk: f64, z: f64) -> f64 {
+    max(x - rk, min(x + rk, z))
+}
+
+#[inline(always)]
+fn lanes(acc: [f64; 4]) -> f64 {
+    (acc[0] + acc[2]) + (acc[1] + acc[3])
+}
+
+/// The sum for the next input `x` from the operator outputs `z`, which are left as they are.
+#[inline(always)]
+fn sweep(r: &[f64], p: &[f64], z: &[f64], x: f64, extra: f64) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (rc, pc, zc) = (r.chunks_exact(4), p.chunks_exact(4), z.chunks_exact(4));
+    let (rt, pt, zt) = (rc.remainder(), pc.remainder(), zc.remainder());
+    for ((r, p), z) in rc.zip(pc).zip(zc) {
+        for l in 0..4 {
+            acc[l] += p[l] * clamp(x, r[l] + extra, z[l]);
         }
-        for l in 0..n - full {
-            let $j = full + l;
-            let rk = r[$j] + extra;
-            let $zj = max(x - rk, min(x + rk, $z[$j]));
-            $store;
-            acc[l] += p[$j] * $zj;
+    }
+    for (l, ((&r, &p), &z)) in rt.iter().zip(pt).zip(zt).enumerate() {
+        acc[l] += p * clamp(x, r + extra, z);
+    }
+    lanes(acc)
+}
+
+/// The same sum, advancing the operator outputs `z`.
+#[inline(always)]
+fn sweep_mut(r: &[f64], p: &[f64], z: &mut [f64], x: f64, extra: f64) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (rc, pc) = (r.chunks_exact(4), p.chunks_exact(4));
+    let (rt, pt) = (rc.remainder(), pc.remainder());
+    let mut zc = z.chunks_exact_mut(4);
+    for ((r, p), z) in rc.zip(pc).zip(&mut zc) {
+        for l in 0..4 {
+            z[l] = clamp(x, r[l] + extra, z[l]);
+            acc[l] += p[l] * z[l];
         }
-        (acc[0] + acc[2]) + (acc[1] + acc[3])
-    }};
+    }
+    for (l, ((&r, &p), z)) in rt.iter().zip(pt).zip(zc.into_remainder()).enumerate() {
+        *z = clamp(x, r + extra, *z);
+        acc[l] += p * *z;
+    }
+    lanes(acc)
 }
 
 impl RatePlay {
@@ -144,7 +166,7 @@ impl RatePlay {
         let mut last = prev[0];
         for (&x, out) in v.iter().zip(y.iter_mut()) {
             let extra = self.k * (x - last).abs();
-            let s = sweep!(&self.r[..], &self.p[..], z, x, extra, |j, zj| z[j] = zj);
+            let s = sweep_mut(&self.r, &self.p, z, x, extra);
             *out = self.q * x + s + 0.0;
             last = x;
         }
@@ -185,8 +207,7 @@ impl Hysteresis for RatePlay {
     fn advance(&self, state: &mut [f64], x: f64) -> f64 {
         let n = self.r.len();
         let extra = self.extra(state, x);
-        let z = &mut state[..n];
-        let s = sweep!(&self.r[..], &self.p[..], z, x, extra, |j, zj| z[j] = zj);
+        let s = sweep_mut(&self.r, &self.p, &mut state[..n], x, extra);
         state[n] = x;
         self.q * x + s + 0.0
     }
@@ -194,7 +215,7 @@ impl Hysteresis for RatePlay {
     #[inline]
     fn peek(&self, state: &[f64], x: f64) -> f64 {
         let extra = self.extra(state, x);
-        let s = sweep!(&self.r[..], &self.p[..], state, x, extra, |_j, _zj| ());
+        let s = sweep(&self.r, &self.p, &state[..self.r.len()], x, extra);
         self.q * x + s + 0.0
     }
 
@@ -363,10 +384,16 @@ mod tests {
         let e = Solved::new(fast, tol).unwrap_err().to_string();
         assert!(e.contains("rate_gain * fs < 1") && e.contains("= 2"), "{e}");
         let flat = RatePlay::new(r.clone(), p.clone(), 0.0, 0.0, 1e3).unwrap();
-        assert!(Solved::new(flat, tol).unwrap_err().to_string().contains("q = 0"));
+        assert!(Solved::new(flat, tol)
+            .unwrap_err()
+            .to_string()
+            .contains("q = 0"));
         let mut neg = p.clone();
         neg[2] = -0.1;
         let bad = RatePlay::new(r, neg, 0.5, 0.0, 1e3).unwrap();
-        assert!(Solved::new(bad, tol).unwrap_err().to_string().contains("weight 2"));
+        assert!(Solved::new(bad, tol)
+            .unwrap_err()
+            .to_string()
+            .contains("weight 2"));
     }
 }
