@@ -15,7 +15,7 @@ use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream
 mod rate;
 
 /// An output array and the final state.
-type WithState<'py, T> = (Bound<'py, T>, Bound<'py, PyArray1<f64>>);
+pub(crate) type WithState<'py, T> = (Bound<'py, T>, Bound<'py, PyArray1<f64>>);
 
 /// Outputs and final states of many channels, both channels first.
 type WithState2<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);

@@ -6,7 +6,7 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use sopi_core::{Hysteresis, Model, RatePlay};
 
-use crate::{slice, value_error, PyModel};
+use crate::{slice, value_error, PyModel, WithState};
 
 /// Rate-dependent parameters: (thresholds, weights, q, rate_gain, fs).
 type RateParameters<'py> = (
@@ -64,7 +64,7 @@ pub(crate) fn rate_operators<'py>(
     model: &PyModel,
     v: PyReadonlyArray1<'py, f64>,
     state: Option<PyReadonlyArray1<'py, f64>>,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+) -> PyResult<WithState<'py, PyArray2<f64>>> {
     let m = plant(model)?;
     let v = slice(&v, "input")?;
     let mut st = match state {
