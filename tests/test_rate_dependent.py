@@ -4,6 +4,8 @@ import pickle
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from reference import piecewise_monotone
 
 import sopi
@@ -280,3 +282,27 @@ def test_fit_on_a_simulated_actuator_and_on_noise_is_invertible():
     v = 10 * np.sin(np.linspace(0, 20, 5000)) + rng.normal(0, 0.5, 5000)
     f = sopi.fit(v, 2 * v + rng.normal(0, 3, 5000), model="rate-dependent", fs=1e5)
     check_invertible_fit(f, v, 2 * v)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 17),
+    q=st.floats(0.05, 2.0),
+    kfs=st.floats(0.0, 0.95),
+    fs=st.sampled_from([100.0, 1e3, 1e4, 1e5]),
+)
+def test_property_definition_and_inverse(seed, n, q, kfs, fs):
+    rng = np.random.default_rng(seed)
+    r = np.cumsum(rng.uniform(0.05, 3.0, n))
+    p = rng.uniform(0.0, 0.5, n)
+    m = sopi.RateDependentPlayModel(r, p, q, kfs / fs, fs=fs)
+    v = piecewise_monotone(rng, n_samples=400, scale=20.0)
+    y = m(v)
+    scale = 1 + np.max(np.abs(y))
+    assert np.max(np.abs(y - rate_ref(v, r, p, q, kfs / fs, fs))) <= 1e-12 * scale
+    comp = m.compensator()
+    y_d = piecewise_monotone(rng, n_samples=400, scale=20.0)  # unseen by the model
+    assert np.max(np.abs(sopi.series(comp, m)(y_d) - y_d)) <= comp.accuracy + 1e-12 * (
+        1 + np.max(np.abs(y_d))
+    )
