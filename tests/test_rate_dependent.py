@@ -188,6 +188,8 @@ def test_series_and_bank_take_models_with_a_sample_rate():
     assert np.max(np.abs(chain(y_d) - y_d)) <= comp.accuracy + 1e-12 * np.max(np.abs(y_d))
     assert [type(s) for s in chain.models] == [sopi.RateDependentCompensator, type(m)]
     assert chain.models[1] == m and chain.models[0] == comp
+    assert sopi.from_dict(chain.to_dict()) == chain
+    assert pickle.loads(pickle.dumps(chain)) == chain
     play = sopi.PlayModel(R, P, 0.6)
     bank = sopi.Bank([m, play, comp])
     v = np.stack([y_d, y_d, m(y_d)])
