@@ -308,3 +308,13 @@ def test_property_definition_and_inverse(seed, n, q, kfs, fs):
     assert np.max(np.abs(sopi.series(comp, m)(y_d) - y_d)) <= comp.accuracy + 1e-12 * (
         1 + np.max(np.abs(y_d))
     )
+
+
+def test_old_keywords_still_work():
+    m = sopi.RateDependentPlayModel(R, P, q=0.6, rate_gain=2e-4)
+    comp = m.compensator()
+    y = m(multi_frequency()[:300], fs=FS)
+    u, s = comp.simulate(y=y, state=None, fs=FS)
+    assert np.array_equal(u, comp(y, fs=FS)) and isinstance(s, sopi.RateState)
+    v, _ = m.simulate(v=u, fs=FS)
+    assert np.allclose(v, y, rtol=0, atol=1e-12)

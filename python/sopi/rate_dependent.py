@@ -264,6 +264,11 @@ class RateDependentCompensator(_RateBase):
     ) -> None:
         self._setup(thresholds, weights, q, rate_gain, fs)
 
+    def simulate(self, y: Any, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
+        """(commands, final state) for the desired outputs `y` sampled at `fs` Hz (default:
+        the compensator's), from `state` (the plant's; default: zero)."""
+        return Model.simulate(self._with(fs), y, state)
+
     def _from_plant(self, plant: _core.Model) -> _core.Model:
         if plant.kind == "rate-dependent-inverse":
             return plant
