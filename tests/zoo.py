@@ -30,6 +30,11 @@ def _bouc_wen() -> sopi.BoucWenModel:
     return sopi.BoucWenModel(1.0, 0.3, 0.02, 0.005)
 
 
+def _rate() -> sopi.RateDependentPlayModel:
+    p = _play()
+    return sopi.RateDependentPlayModel(p.thresholds, p.weights, q=p.q, rate_gain=2e-5, fs=1e4)
+
+
 #: name -> a factory of a model; each family's compensator is its own entry.
 MODELS = {
     "play": _play,
@@ -39,6 +44,8 @@ MODELS = {
     "series": lambda: sopi.series(_play().compensator(), _play()),
     "bouc-wen": _bouc_wen,
     "bouc-wen-compensator": lambda: _bouc_wen().compensator(),
+    "rate-dependent": _rate,
+    "rate-dependent-compensator": lambda: _rate().compensator(),
 }
 
 #: name -> a factory of a plant with a compensator (`plant.compensator()`).
@@ -47,4 +54,5 @@ PLANTS = {
     "play-stack": _play_stack,
     "series": lambda: sopi.series(_play(), _bouc_wen()),
     "bouc-wen": _bouc_wen,
+    "rate-dependent": _rate,
 }
