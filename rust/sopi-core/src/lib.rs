@@ -24,6 +24,7 @@ pub mod check;
 pub mod error;
 pub mod inverse;
 pub mod kernel;
+pub mod kp;
 pub mod model;
 pub mod play;
 pub mod rate;
@@ -37,6 +38,7 @@ mod testing;
 
 pub use bouc_wen::{BoucWen, BoucWenInverse};
 pub use error::{Error, Result};
+pub use kp::{Kp, KpInverse};
 pub use model::{Hysteresis, Model};
 pub use play::{play, PlayModel};
 pub use series::Series;

@@ -1,0 +1,540 @@
+//! The Krasnosel'skii-Pokrovskii (KP) model (1.4-1.6) on a triangular grid:
+//!
+//!   Psi[v] = q v + sum_{i >= j} rho_ij M_ij[v],
+//!
+//! one kernel per node alpha = x_i >= beta = x_j of the grid x_0 < ... < x_K, in
+//! `numpy.tril_indices` order (row i, then column j <= i), with the ramp of width a > 0
+//!
+//!   delta(s) = -1 for s < 0,  -1 + 2 s / a for 0 <= s <= a,  +1 for s > a   (1.4).
+//!
+//! The memory of (1.5), max(M, delta(v - alpha)) while the input rises and
+//! min(M, delta(v - beta)) while it falls, is a ramp of a play operator (2.1):
+//! M_ij[v] = delta(F_r[v] - c) with r = (alpha - beta) / 2 and c = (alpha + beta) / 2. So
+//! the model keeps one play output per distinct half-width r, and the kernels that share
+//! a play sum to a fixed piecewise-linear function of its output, tabulated once (the
+//! kernel sums at its breakpoints c and c + a, exactly linear in between): a sample costs
+//! one play update and one table look-up per half-width, whatever the number of kernels.
+//!
+//! State layout: `[z_1, ..., z_R, v_prev]`, the play outputs for the increasing distinct
+//! half-widths r_1 < ... < r_R, then the last input. The zero state is all zero: every
+//! kernel at delta(-(alpha + beta) / 2), the demagnetised relays averaged over the ramp.
+
+use crate::check;
+use crate::error::{Error, Result};
+use crate::model::Hysteresis;
+use crate::play::play;
+use crate::solve::{Monotone, Solved};
+
+/// The ramp delta of (1.4), width a.
+#[inline(always)]
+pub fn ramp(s: f64, a: f64) -> f64 {
+    (2.0 * s / a - 1.0).clamp(-1.0, 1.0)
+}
+
+/// The kernels of one half-width as a piecewise-linear function of the play output:
+/// value[s] + slope[s] (z - origin[s]) on segment s = #{breakpoints <= z}, found through
+/// equal buckets over the breakpoints (a bucket holds few of them).
+#[derive(Debug, Clone, PartialEq)]
+struct Table {
+    first: f64,
+    last: f64,
+    inv_width: f64,
+    buckets: usize,
+    /// Offsets of this table's breakpoints (m of them), segments (m + 1) and buckets.
+    points: usize,
+    count: usize,
+    segments: usize,
+    bucket: usize,
+}
+
+/// The KP model (1.4-1.6).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Kp {
+    grid: Vec<f64>,
+    weights: Vec<f64>,
+    a: f64,
+    q: f64,
+    r: Vec<f64>,
+    /// Per kernel (tril order): its play's index and its centre.
+    play_of: Vec<usize>,
+    centre: Vec<f64>,
+    tables: Vec<Table>,
+    points: Vec<f64>,
+    /// Per segment: origin, value, slope.
+    segments: Vec<[f64; 3]>,
+    bucket_start: Vec<u32>,
+}
+
+/// The numerical inverse of a KP model (the generic solver on its one-step map).
+pub type KpInverse = Solved<Kp>;
+
+impl Kp {
+    /// A KP model: grid finite, strictly increasing, non-empty; one finite weight per
+    /// node, (K+1)(K+2)/2 in `numpy.tril_indices` order; ramp width a finite and > 0; q
+    /// finite. Any sign of the weights and q (the compensator needs them >= 0).
+    pub fn new(grid: Vec<f64>, weights: Vec<f64>, a: f64, q: f64) -> Result<Self> {
+        check::finite("grid", &grid)?;
+        if grid.is_empty() {
+            return Err(Error::InvalidParameter {
+                what: "grid",
+                reason: "the grid must hold at least one level".into(),
+            });
+        }
+        for (index, pair) in grid.windows(2).enumerate() {
+            if pair[1] <= pair[0] {
+                return Err(Error::NotIncreasing {
+                    what: "grid",
+                    index: index + 1,
+                    previous: pair[0],
+                    value: pair[1],
+                });
+            }
+        }
+        let levels = grid.len();
+        check::length("weights", levels * (levels + 1) / 2, weights.len())?;
+        check::finite("weights", &weights)?;
+        check::finite_scalar("a", a)?;
+        if a <= 0.0 {
+            return Err(Error::InvalidParameter {
+                what: "ramp width",
+                reason: format!("the ramp width a must be > 0, got {a}"),
+            });
+        }
+        check::finite_scalar("q", q)?;
+        let mut half = Vec::with_capacity(weights.len());
+        let mut centre = Vec::with_capacity(weights.len());
+        for i in 0..levels {
+            for j in 0..=i {
+                half.push((grid[i] - grid[j]) / 2.0);
+                centre.push((grid[i] + grid[j]) / 2.0);
+            }
+        }
+        let mut r = half.clone();
+        r.sort_by(f64::total_cmp);
+        r.dedup();
+        let play_of: Vec<usize> = half.iter().map(|h| r.partition_point(|x| x < h)).collect();
+        let mut m = Self {
+            grid,
+            weights,
+            a,
+            q,
+            r,
+            play_of,
+            centre,
+            tables: Vec::new(),
+            points: Vec::new(),
+            segments: Vec::new(),
+            bucket_start: Vec::new(),
+        };
+        m.tabulate();
+        Ok(m)
+    }
+
+    /// The tables of the kernel sums, one per half-width.
+    fn tabulate(&mut self) {
+        let a = self.a;
+        for p in 0..self.r.len() {
+            let kernels: Vec<usize> = (0..self.weights.len())
+                .filter(|&k| self.play_of[k] == p)
+                .collect();
+            // the sum of this play's kernels at z, kernel by kernel
+            let direct = |z: f64| -> f64 {
+                kernels
+                    .iter()
+                    .map(|&k| self.weights[k] * ramp(z - self.centre[k], a))
+                    .sum()
+            };
+            let mut t: Vec<f64> = kernels
+                .iter()
+                .flat_map(|&k| [self.centre[k], self.centre[k] + a])
+                .collect();
+            t.sort_by(f64::total_cmp);
+            t.dedup();
+            let (first, last) = (t[0], t[t.len() - 1]);
+            let points = self.points.len();
+            let segments = self.segments.len();
+            let low: f64 = kernels.iter().map(|&k| -self.weights[k]).sum();
+            let high: f64 = kernels.iter().map(|&k| self.weights[k]).sum();
+            self.segments.push([first, low, 0.0]);
+            let at: Vec<f64> = t.iter().map(|&x| direct(x)).collect();
+            for s in 1..t.len() {
+                let slope = (at[s] - at[s - 1]) / (t[s] - t[s - 1]);
+                self.segments.push([t[s - 1], at[s - 1], slope]);
+            }
+            self.segments.push([last, high, 0.0]);
+            let buckets = 2 * t.len();
+            let inv_width = if last > first {
+                buckets as f64 / (last - first)
+            } else {
+                0.0
+            };
+            let bucket = self.bucket_start.len();
+            let table = Table {
+                first,
+                last,
+                inv_width,
+                buckets,
+                points,
+                count: t.len(),
+                segments,
+                bucket,
+            };
+            // bucket_start[b]: the breakpoints in buckets below b, all < any z in b
+            let mut start = vec![0u32; buckets];
+            for &x in &t {
+                let b = table.bucket_of(x);
+                for s in start.iter_mut().skip(b + 1) {
+                    *s += 1;
+                }
+            }
+            self.bucket_start.extend(start);
+            self.points.extend(t);
+            self.tables.push(table);
+        }
+    }
+
+    pub fn grid(&self) -> &[f64] {
+        &self.grid
+    }
+
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    pub fn a(&self) -> f64 {
+        self.a
+    }
+
+    pub fn q(&self) -> f64 {
+        self.q
+    }
+
+    /// The distinct half-widths (alpha - beta) / 2, increasing: the plays of the state.
+    pub fn half_widths(&self) -> &[f64] {
+        &self.r
+    }
+
+    /// Number of kernels, (K+1)(K+2)/2.
+    pub fn n(&self) -> usize {
+        self.weights.len()
+    }
+
+    /// The sum of play p's kernels at play output z (its table).
+    #[inline(always)]
+    fn phi(&self, p: usize, z: f64) -> f64 {
+        let t = &self.tables[p];
+        let s = if z < t.first {
+            0
+        } else if z >= t.last {
+            t.count
+        } else {
+            let mut s = self.bucket_start[t.bucket + t.bucket_of(z)] as usize;
+            let pts = &self.points[t.points..t.points + t.count];
+            // ends: pts[count - 1] = last > z
+            while pts[s] <= z {
+                s += 1;
+            }
+            s
+        };
+        let [origin, value, slope] = self.segments[t.segments + s];
+        value + slope * (z - origin)
+    }
+
+    /// The output for input x with the play outputs z already advanced to x.
+    #[inline(always)]
+    fn output(&self, z: &[f64], x: f64) -> f64 {
+        let mut acc = 0.0;
+        for (p, &zp) in z.iter().enumerate() {
+            acc += self.phi(p, zp);
+        }
+        self.q * x + acc
+    }
+
+    /// Each kernel's output M_ij in [-1, 1] over `v` from `state` (updated), row-major
+    /// (samples x kernels, kernels in tril order) into `out`: the design matrix of a fit.
+    pub fn operators_into(&self, v: &[f64], state: &mut [f64], out: &mut [f64]) -> Result<()> {
+        self.check_state(state)?;
+        check::finite("input", v)?;
+        let n = self.n();
+        check::length("kernel output buffer", v.len() * n, out.len())?;
+        let nr = self.r.len();
+        for (&x, row) in v.iter().zip(out.chunks_exact_mut(n.max(1))) {
+            for p in 0..nr {
+                state[p] = play(x, self.r[p], state[p]);
+            }
+            for (k, o) in row.iter_mut().enumerate() {
+                *o = ramp(state[self.play_of[k]] - self.centre[k], self.a);
+            }
+        }
+        if let Some(&x) = v.last() {
+            state[nr] = x;
+        }
+        Ok(())
+    }
+}
+
+impl Table {
+    #[inline(always)]
+    fn bucket_of(&self, z: f64) -> usize {
+        // monotone in z, so a breakpoint in a lower bucket is below z; `as` saturates
+        (((z - self.first) * self.inv_width) as usize).min(self.buckets - 1)
+    }
+}
+
+impl Hysteresis for Kp {
+    fn state_len(&self) -> usize {
+        self.r.len() + 1
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        check::length("KP state", self.state_len(), state.len())?;
+        check::finite("KP state", state)
+    }
+
+    #[inline]
+    fn advance(&self, state: &mut [f64], x: f64) -> f64 {
+        let nr = self.r.len();
+        let (z, last) = state.split_at_mut(nr);
+        for (zp, &r) in z.iter_mut().zip(&self.r) {
+            *zp = play(x, r, *zp);
+        }
+        last[0] = x;
+        self.output(z, x)
+    }
+
+    #[inline]
+    fn peek(&self, state: &[f64], x: f64) -> f64 {
+        let mut acc = 0.0;
+        for (p, (&zp, &r)) in state.iter().zip(&self.r).enumerate() {
+            acc += self.phi(p, play(x, r, zp));
+        }
+        self.q * x + acc
+    }
+
+    fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+        let nr = self.r.len();
+        let (z, last) = state.split_at_mut(nr);
+        // each play's kernel sum, looked up again only when its output moves
+        let mut phi: Vec<f64> = z
+            .iter()
+            .enumerate()
+            .map(|(p, &zp)| self.phi(p, zp))
+            .collect();
+        for (&x, out) in v.iter().zip(y.iter_mut()) {
+            let mut acc = 0.0;
+            for p in 0..nr {
+                let zn = play(x, self.r[p], z[p]);
+                if zn != z[p] {
+                    z[p] = zn;
+                    phi[p] = self.phi(p, zn);
+                }
+                acc += phi[p];
+            }
+            *out = self.q * x + acc;
+        }
+        if let Some(&x) = v.last() {
+            last[0] = x;
+        }
+    }
+}
+
+impl Monotone for Kp {
+    fn last_input(&self, state: &[f64]) -> f64 {
+        state[self.r.len()]
+    }
+
+    /// Each kernel is nondecreasing in the input, so the slope is at least q.
+    fn min_slope(&self) -> f64 {
+        self.q
+    }
+
+    /// Below x_0 every kernel is at -1, above x_K + a at +1.
+    fn saturation(&self) -> Option<(f64, f64)> {
+        Some((self.grid[0], self.grid[self.grid.len() - 1] + self.a))
+    }
+
+    fn input_scale(&self) -> f64 {
+        self.grid[self.grid.len() - 1] - self.grid[0] + self.a
+    }
+
+    fn check_monotone(&self) -> Result<()> {
+        if self.q < 0.0 || self.weights.iter().any(|&w| w < 0.0) {
+            return Err(Error::NotInvertible {
+                reason: "the KP model is not monotone (negative weights or q < 0), so it has \
+                         no inverse"
+                    .into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solve::Tolerance;
+    use crate::testing::{random_input, Lcg};
+
+    /// (1.4)-(1.6) as written, kernel by kernel, from the zero state.
+    fn literal(grid: &[f64], w: &[f64], a: f64, q: f64, v: &[f64]) -> Vec<f64> {
+        let delta = |s: f64| {
+            if s < 0.0 {
+                -1.0
+            } else if s > a {
+                1.0
+            } else {
+                -1.0 + 2.0 * s / a
+            }
+        };
+        let mut nodes = Vec::new();
+        for i in 0..grid.len() {
+            for j in 0..=i {
+                nodes.push((grid[i], grid[j]));
+            }
+        }
+        let mut m: Vec<f64> = nodes
+            .iter()
+            .map(|&(al, be)| delta(-(al + be) / 2.0))
+            .collect();
+        let mut prev = 0.0;
+        v.iter()
+            .map(|&s| {
+                for (mk, &(al, be)) in m.iter_mut().zip(&nodes) {
+                    if s > prev {
+                        *mk = mk.max(delta(s - al));
+                    } else if s < prev {
+                        *mk = mk.min(delta(s - be));
+                    }
+                }
+                prev = s;
+                q * s + w.iter().zip(&m).map(|(a, b)| a * b).sum::<f64>()
+            })
+            .collect()
+    }
+
+    fn random_kp(seed: u64, levels: usize, uniform: bool, positive: bool) -> Kp {
+        let mut rng = Lcg::new(seed);
+        let grid: Vec<f64> = if uniform {
+            (0..levels)
+                .map(|k| -9.5 + 19.0 * k as f64 / levels as f64)
+                .collect()
+        } else {
+            let mut g = Vec::new();
+            let mut x = -10.0;
+            for _ in 0..levels {
+                x += 0.1 + 2.0 * rng.uniform();
+                g.push(x);
+            }
+            g
+        };
+        let n = levels * (levels + 1) / 2;
+        let w = (0..n)
+            .map(|_| {
+                let u = rng.uniform();
+                if positive {
+                    u
+                } else {
+                    2.0 * u - 1.0
+                }
+            })
+            .collect();
+        let a = 0.2 + 3.0 * rng.uniform();
+        Kp::new(grid, w, a, if positive { 0.3 } else { -0.2 }).unwrap()
+    }
+
+    #[test]
+    fn matches_the_kernels_of_1_5() {
+        for (seed, levels, uniform, positive) in [
+            (1, 1, true, true),
+            (2, 5, true, false),
+            (3, 12, true, true),
+            (4, 9, false, false),
+            (5, 20, true, true),
+        ] {
+            let m = random_kp(seed, levels, uniform, positive);
+            let v = random_input(seed + 10, 3000, 14.0);
+            let want = literal(m.grid(), m.weights(), m.a(), m.q(), &v);
+            let got = m.simulate(&v).unwrap();
+            let scale = 1.0 + m.weights().iter().map(|w| w.abs()).sum::<f64>();
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g - w).abs() <= 1e-12 * scale * 30.0, "{g} {w}");
+            }
+            // the kernel matrix gives the same sums
+            let mut st = m.zero_state();
+            let mut ops = vec![0.0; v.len() * m.n()];
+            m.operators_into(&v, &mut st, &mut ops).unwrap();
+            for (k, row) in ops.chunks(m.n()).enumerate() {
+                let y = m.q() * v[k] + row.iter().zip(m.weights()).map(|(a, b)| a * b).sum::<f64>();
+                assert!((y - want[k]).abs() <= 1e-12 * scale * 30.0);
+            }
+            assert_eq!(st, {
+                let mut s = m.zero_state();
+                m.run(&mut s, &v, &mut vec![0.0; v.len()]);
+                s
+            });
+        }
+    }
+
+    #[test]
+    fn run_advance_and_peek_agree_bit_for_bit() {
+        let m = random_kp(7, 15, true, true);
+        let v = random_input(8, 5000, 12.0);
+        let whole = m.simulate(&v).unwrap();
+        let mut s = m.zero_state();
+        for (k, &x) in v.iter().enumerate() {
+            assert_eq!(m.peek(&s, x), whole[k]);
+            assert_eq!(m.advance(&mut s, x), whole[k]);
+        }
+        let mut s = m.zero_state();
+        let mut y = vec![0.0; v.len()];
+        m.run(&mut s, &v[..1234], &mut y[..1234]);
+        m.run(&mut s, &v[1234..], &mut y[1234..]);
+        assert_eq!(y, whole);
+    }
+
+    #[test]
+    fn inverse_cancels_the_plant() {
+        for (seed, q) in [(11, 0.0), (12, 0.5)] {
+            let mut m = random_kp(seed, 10, seed == 11, true);
+            m = Kp::new(m.grid.clone(), m.weights.clone(), m.a, q).unwrap();
+            let inv = KpInverse::new(m.clone(), Tolerance::default()).unwrap();
+            let total: f64 = m.weights().iter().sum();
+            let y_d = random_input(seed + 1, 5000, 0.9 * total);
+            let (mut si, mut sp) = (inv.zero_state(), m.zero_state());
+            for &y in &y_d {
+                let u = inv.advance(&mut si, y);
+                let out = m.advance(&mut sp, u);
+                assert!((out - y).abs() <= 1e-12 * (1.0 + total), "{out} vs {y}");
+            }
+            assert_eq!(si, sp);
+            // out of reach with q = 0: the saturation levels
+            if q == 0.0 {
+                let s = m.zero_state();
+                let hi = m.grid[m.grid.len() - 1] + m.a;
+                assert_eq!(inv.peek(&s, 2.0 * total), hi);
+                assert_eq!(inv.peek(&s, -2.0 * total), m.grid[0]);
+            }
+        }
+        let m = random_kp(13, 4, true, false);
+        assert!(matches!(
+            KpInverse::new(m, Tolerance::default()),
+            Err(Error::NotInvertible { .. })
+        ));
+    }
+
+    #[test]
+    fn rejects_bad_parameters_and_states() {
+        let w = vec![1.0; 3];
+        assert!(Kp::new(vec![0.0, 1.0], w.clone(), 0.0, 0.0).is_err());
+        assert!(Kp::new(vec![0.0, 1.0], w.clone(), f64::INFINITY, 0.0).is_err());
+        assert!(Kp::new(vec![1.0, 0.0], w.clone(), 1.0, 0.0).is_err());
+        assert!(Kp::new(vec![], vec![], 1.0, 0.0).is_err());
+        assert!(Kp::new(vec![0.0, 1.0], vec![1.0; 4], 1.0, 0.0).is_err());
+        assert!(Kp::new(vec![0.0, 1.0], vec![1.0, f64::NAN, 1.0], 1.0, 0.0).is_err());
+        let m = Kp::new(vec![0.0, 1.0], w, 1.0, 0.0).unwrap();
+        assert_eq!(m.half_widths(), &[0.0, 0.5]);
+        assert!(m.check_state(&[0.0, 0.0]).is_err());
+        assert!(m.check_state(&[0.0, f64::NAN, 0.0]).is_err());
+        assert!(m.check_state(&[0.0, 0.0, 0.0]).is_ok());
+    }
+}
