@@ -129,14 +129,12 @@ class SeriesState(_State):
     def __init__(self, states: Any) -> None:
         states = tuple(states)
         for s in states:
-            if not isinstance(s, (PlayState, StopState)):
-                raise TypeError(
-                    f"a SeriesState holds PlayState/StopState objects, got {type(s).__name__}"
-                )
+            if not isinstance(s, _State):
+                raise TypeError(f"a SeriesState holds model states, got {type(s).__name__}")
         object.__setattr__(self, "_states", states)
 
     @property
-    def states(self) -> tuple[PlayState | StopState, ...]:
+    def states(self) -> tuple[_State, ...]:
         return self._states
 
     def _flat(self) -> np.ndarray:

@@ -25,12 +25,13 @@ play operator (2.1):
 
 because M = delta(s*) with s* = max(v - alpha, min(v - beta, s*)) and s* + c is then the
 play recurrence. So the memory is one play output per distinct half-width r (a `KPState`),
-advanced by the core's play operators, and (1.5) itself serves as the independent check
-(`KPModel._brute_force`). The zero state is the play zero state z = 0 (2.1), i.e. every
+and the kernels sharing a half-width sum to one piecewise-linear function of its play
+output, tabulated once in the core (rust/sopi-core/src/kp.rs): a sample costs one play
+update and one table look-up per half-width. The tests check it against (1.5) itself,
+kernel by kernel. The zero state is the play zero state z = 0 (2.1), i.e. every
 kernel at delta(-(alpha + beta) / 2): the average of the demagnetised relays of the
 Preisach model (+1 iff alpha + beta < 0), with the previous input 0.
 """
-
 from __future__ import annotations
 
 from collections.abc import Iterator
@@ -38,57 +39,146 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from ._arrays import as_count, as_vector, frozen
-from ._state import PlayState, _State
-from .models import READERS, Model, PlayModel
-from .preisach import (
-    _CHUNK,
-    _auto_grid,
-    _check_grid,
-    _check_signal,
-    _check_weights,
-    _finite_real,
-    _finite_vector,
-    _fit_arguments,
-    _fit_nonneg,
-    _GridModel,
-    _invert,
-    _PythonModel,
+from ._grid import (
+    auto_grid,
+    check_grid,
+    check_weights,
+    density,
+    finite_real,
+    finite_vector,
+    fit_arguments,
+    fit_nonneg,
 )
+from ._state import _State
+from .errors import NotInvertibleError, ParameterError
+from .models import CORE_KINDS, READERS, Model
+
+_CHUNK = 8192  # samples per block of the kernel matrix in a fit
 
 
 class KPState(_State):
     """State of a KP model (or of its compensator): `z`, the play outputs F_r[v] for the
     model's `half_widths` r after the last sample, and `v_prev`, that sample. The zero
-    state has z = 0 and v_prev = 0."""
+    state has z = 0 and v_prev = 0. The core's layout (`to_array`) is [z..., v_prev]."""
 
-    __slots__ = ("_z", "_v_prev")
-    _z: np.ndarray
-    _v_prev: float
+    __slots__ = ("_flat_values",)
+    _flat_values: np.ndarray
 
     def __init__(self, z: Any, v_prev: Any = 0.0) -> None:
-        object.__setattr__(self, "_z", frozen(_finite_vector(z, "z").copy()))
-        object.__setattr__(self, "_v_prev", _finite_real(v_prev, "v_prev"))
+        z = finite_vector(z, "z")
+        flat = np.append(z, finite_real(v_prev, "v_prev"))
+        object.__setattr__(self, "_flat_values", frozen(flat))
+
+    @classmethod
+    def _from_flat(cls, flat: np.ndarray) -> KPState:
+        obj = cls.__new__(cls)
+        object.__setattr__(obj, "_flat_values", frozen(np.array(flat, dtype=np.float64)))
+        return obj
 
     @property
     def z(self) -> np.ndarray:
-        return self._z
+        """The play outputs (a read-only view)."""
+        return self._flat_values[:-1]
 
     @property
     def v_prev(self) -> float:
-        return self._v_prev
+        """The last input."""
+        return float(self._flat_values[-1])
 
     def _flat(self) -> np.ndarray:
-        return np.concatenate([self._z, [self._v_prev]])
+        return self._flat_values
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (KPState, (self._z.copy(), self._v_prev))
+        return (KPState, (self.z.copy(), self.v_prev))
 
     def __repr__(self) -> str:
-        return f"KPState(z={self._z.tolist()!r}, v_prev={self._v_prev!r})"
+        return f"KPState(z={self.z.tolist()!r}, v_prev={self.v_prev!r})"
 
 
-class KPModel(_GridModel):
+class _KPBase(Model):
+    """Shared by the KP model and its compensator: the plant's parameters."""
+
+    __slots__ = ("_grid", "_weights", "_a", "_q", "_r")
+    _state_type = KPState
+    _grid: np.ndarray
+    _weights: np.ndarray
+    _a: float
+    _q: float
+    _r: np.ndarray
+
+    def _set_core(self, core: _core.Model) -> None:
+        super()._set_core(core)
+        grid, weights, a, q, r = _core.kp_parameters(core)
+        set_ = object.__setattr__
+        set_(self, "_grid", frozen(grid))
+        set_(self, "_weights", frozen(weights))
+        set_(self, "_a", a)
+        set_(self, "_q", q)
+        set_(self, "_r", frozen(r))
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> Any:
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        return obj
+
+    def _state_from_flat(self, flat: np.ndarray) -> KPState:
+        return KPState._from_flat(flat)
+
+    @property
+    def grid(self) -> np.ndarray:
+        """The levels x_0 < ... < x_K (read-only)."""
+        return self._grid
+
+    @property
+    def weights(self) -> np.ndarray:
+        """The density rho of the kernels alpha = x_i >= beta = x_j, in
+        `numpy.tril_indices` order (read-only)."""
+        return self._weights
+
+    @property
+    def density(self) -> np.ndarray:
+        """The weights as a (K+1) x (K+1) lower-triangular array: [i, j] is the kernel
+        alpha = grid[i], beta = grid[j]."""
+        return density(self._grid, self._weights)
+
+    @property
+    def a(self) -> float:
+        """The ramp width of (1.4)."""
+        return self._a
+
+    @property
+    def q(self) -> float:
+        """The linear term."""
+        return self._q
+
+    @property
+    def n(self) -> int:
+        """The number of kernels, (K+1)(K+2)/2."""
+        return len(self._weights)
+
+    @property
+    def half_widths(self) -> np.ndarray:
+        """The distinct half-widths (alpha - beta) / 2 of the kernels, increasing: the play
+        thresholds whose outputs a `KPState` holds."""
+        return self._r
+
+    def _plant_params(self) -> dict[str, Any]:
+        return {
+            "type": "KPModel",
+            "grid": [float(v) for v in self._grid],
+            "weights": [float(v) for v in self._weights],
+            "a": float(self._a),
+            "q": float(self._q),
+        }
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_read, (self._params(),))
+
+
+class KPModel(_KPBase):
     """The Krasnosel'skii-Pokrovskii model (1.4-1.6) Psi = q v + sum rho_ij M_ij[v].
 
     grid: the levels x_0 < ... < x_K; kernel ij has alpha = x_i >= beta = x_j (i >= j).
@@ -99,166 +189,35 @@ class KPModel(_GridModel):
     described in the module docstring.
     """
 
-    __slots__ = (
-        "_grid",
-        "_weights",
-        "_a",
-        "_q",
-        "_alpha",
-        "_beta",
-        "_r",
-        "_index",
-        "_centre",
-        "_play",
-    )
-    _state_type = KPState
-    _grid: np.ndarray
-    _weights: np.ndarray
-    _a: float
-    _q: float
-    _alpha: np.ndarray
-    _beta: np.ndarray
-    _r: np.ndarray
-    _index: np.ndarray
-    _centre: np.ndarray
-    _play: PlayModel
+    __slots__ = ()
 
     def __init__(self, grid: Any, weights: Any, a: Any, q: Any = 0.0) -> None:
-        x = _check_grid(grid)
-        w = _check_weights(weights, len(x))
-        a = _finite_real(a, "a")
+        x = check_grid(grid)
+        w = check_weights(weights, len(x))
+        a = finite_real(a, "a")
         if not a > 0:
-            raise ValueError(f"the ramp width a must be > 0, got {a}")
-        set_ = object.__setattr__
-        set_(self, "_grid", x)
-        set_(self, "_weights", w)
-        set_(self, "_a", a)
-        set_(self, "_q", _finite_real(q, "q"))
-        rows, cols = np.tril_indices(len(x))
-        alpha, beta = x[rows], x[cols]
-        half = (alpha - beta) / 2
-        r = np.unique(half)
-        set_(self, "_alpha", alpha)
-        set_(self, "_beta", beta)
-        set_(self, "_r", frozen(r))
-        set_(self, "_index", np.searchsorted(r, half))
-        set_(self, "_centre", (alpha + beta) / 2)
-        set_(self, "_play", PlayModel(r, np.ones(len(r))))
-
-    @property
-    def a(self) -> float:
-        """The ramp width of (1.4)."""
-        return self._a
-
-    @property
-    def half_widths(self) -> np.ndarray:
-        """The distinct half-widths (alpha - beta) / 2 of the kernels, the play thresholds
-        whose outputs a `KPState` holds."""
-        return self._r
-
-    @property
-    def zero_state(self) -> KPState:
-        return KPState(np.zeros(len(self._r)), 0.0)
-
-    # -- evaluation ---------------------------------------------------------------------
-    def _kernels(self, Z: np.ndarray) -> np.ndarray:
-        """M = delta(F_r - c) (1.4) from play outputs Z (samples x half-widths)."""
-        s = np.ascontiguousarray(Z[:, self._index]) - self._centre
-        return np.clip(2.0 * s / self._a - 1.0, -1.0, 1.0)
-
-    def _output(self, v: np.ndarray, Z: np.ndarray) -> np.ndarray:
-        # row sums of a C-contiguous array: the same order for one sample as for many
-        terms = np.ascontiguousarray(self._kernels(Z) * self._weights)
-        return self._q * v + terms.sum(axis=1)
-
-    def _thaw(self, state: KPState | None) -> list:
-        if state is None:
-            return [np.zeros(len(self._r)), 0.0]
-        if len(state.z) != len(self._r):
-            raise ValueError(
-                f"length mismatch: the model has {len(self._r)} half-widths but the state "
-                f"holds {len(state.z)} play outputs"
-            )
-        return [state.z.copy(), state.v_prev]
-
-    def _freeze(self, memory: list) -> KPState:
-        return KPState(memory[0], memory[1])
-
-    def _play_blocks(self, v: np.ndarray, memory: list) -> Iterator[np.ndarray]:
-        for start in range(0, len(v), _CHUNK):
-            vb = v[start : start + _CHUNK]
-            Z = self._play.operators(vb, PlayState(memory[0]))
-            memory[0] = Z[-1].copy()
-            memory[1] = float(vb[-1])
-            yield Z
-
-    def _run(self, memory: list, v: np.ndarray) -> np.ndarray:
-        out = np.empty(len(v))
-        start = 0
-        for Z in self._play_blocks(v, memory):
-            stop = start + len(Z)
-            out[start:stop] = self._output(v[start:stop], Z)
-            start = stop
-        return out
-
-    def _peek(self, memory: list, s: float) -> float:
-        """The output after moving to s, leaving the memory as it is: the core's play
-        update max(v - r, min(v + r, z)) in numpy (the same bits), then `_output`'s
-        formula for one sample."""
-        z = np.maximum(s - self._r, np.minimum(s + self._r, memory[0]))
-        m = np.clip(2.0 * (z[self._index] - self._centre) / self._a - 1.0, -1.0, 1.0)
-        return self._q * s + float((m * self._weights).sum())
+            raise ParameterError(f"the ramp width a must be > 0, got {a}")
+        self._set_core(_core.kp_new(x.copy(), w.copy(), a, finite_real(q, "q")))
 
     def operators(self, v: Any, state: KPState | None = None) -> np.ndarray:
         """Each kernel's output M_ij in [-1, 1], shape (len(v), n), columns in the order
-        of `weights`, from `state` (default: zero)."""
-        v = _check_signal(as_vector(v, "v"))
-        memory = self._thaw(self._checked(state))
-        blocks = [self._kernels(Z) for Z in self._play_blocks(v, memory)]
-        return np.vstack(blocks) if blocks else np.zeros((0, self.n))
-
-    def _brute_force(self, v: Any) -> np.ndarray:
-        """(1.4)-(1.6) as written, kernel by kernel (vectorised over the kernels), from
-        the zero state M = delta(-(alpha + beta) / 2), previous input 0; for tests."""
-        v = _check_signal(as_vector(v, "v"))
-        a, al, be = self._a, self._alpha, self._beta
-
-        def delta(x: np.ndarray) -> np.ndarray:
-            return np.where(x < 0, -1.0, np.where(x > a, 1.0, -1.0 + 2.0 * x / a))
-
-        M = delta(-(al + be) / 2)
-        prev = 0.0
-        out = np.empty(len(v))
-        for n, s in enumerate(v.tolist()):
-            if s > prev:
-                M = np.maximum(M, delta(s - al))
-            elif s < prev:
-                M = np.minimum(M, delta(s - be))
-            out[n] = self._q * s + float(np.dot(self._weights, M))
-            prev = s
+        of `weights`, from `state` (default: zero): `operators(v) @ weights + q v` is
+        `m(v)` to rounding."""
+        out, _ = _core.kp_operators(self._core, as_vector(v, "v"), self._flat_state(state))
         return out
 
-    def compensator(self) -> KPCompensator:
-        """A numerical inverse (per sample, bisection on the committed state): desired
-        output in, input out. For rho >= 0 and q >= 0 the output is continuous and
-        nondecreasing in the current input, so the bisection meets a reachable target to
-        rounding: |plant(comp(y)) - y| <= (q + 2 sum rho / a) * 4 eps * max(|v|, grid
-        span), about 1e-15 of the output range per unit of ramp steepness. With q = 0 the
-        reachable range is [-sum rho, +sum rho]; beyond it the command saturates (x_0 or
-        x_K + a). ValueError for negative weights or q < 0 (not monotone)."""
-        return KPCompensator(self)
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> KPCompensator:
+        """The numerical inverse: desired output in, input out, by the core's solver on
+        the one-step map from the committed state (continuous and piecewise linear in the
+        input, nondecreasing for rho >= 0 and q >= 0). With tol = 0 it meets a reachable
+        target to rounding (`accuracy` 0), else to within tol, in at most `max_iter`
+        refinement steps a sample. With q = 0 the reachable range is [-sum rho, +sum rho];
+        beyond it the command saturates (x_0 or x_K + a). NotInvertibleError (a
+        ValueError) for negative weights or q < 0 (not monotone)."""
+        return KPCompensator(self, tol, max_iter)
 
     def _params(self) -> dict[str, Any]:
-        return {
-            "type": "KPModel",
-            "grid": [float(v) for v in self._grid],
-            "weights": [float(v) for v in self._weights],
-            "a": float(self._a),
-            "q": float(self._q),
-        }
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (KPModel, (np.array(self._grid), np.array(self._weights), self._a, self._q))
+        return self._plant_params()
 
     def __repr__(self) -> str:
         return (
@@ -267,75 +226,77 @@ class KPModel(_GridModel):
         )
 
 
-class KPCompensator(_PythonModel):
+class KPCompensator(_KPBase):
     """The numerical inverse of a `KPModel` (build it with `plant.compensator()`): desired
     output in, plant input out. Its state is the plant's (a `KPState`) as driven by the
     commands, so `comp.simulate(y)[1] == plant.simulate(comp(y))[1]`."""
 
-    __slots__ = ("_plant",)
-    _state_type = KPState
-    _input_name = "y"
-    _plant: KPModel
+    __slots__ = ()
 
-    def __init__(self, plant: KPModel) -> None:
+    def __init__(self, plant: KPModel, tol: float = 0.0, max_iter: int = 100) -> None:
         if not isinstance(plant, KPModel):
             raise TypeError(f"KPCompensator takes a KPModel, got {type(plant).__name__}")
         if np.any(plant.weights < 0) or plant.q < 0:
-            raise ValueError(
+            raise NotInvertibleError(
                 "the KP model is not monotone (negative weights or q < 0), so it has no inverse"
             )
-        object.__setattr__(self, "_plant", plant)
+        tol = finite_real(tol, "tol")
+        max_iter = as_count(max_iter, "max_iter")
+        self._set_core(plant._core.compensator(tol, max_iter))
 
     @property
     def plant(self) -> KPModel:
-        return self._plant
+        """The KP model this compensator inverts."""
+        return KPModel._wrap(_core.kp_new(self._grid, self._weights, self._a, self._q))
 
-    def _thaw(self, state: KPState | None) -> list:
-        return self._plant._thaw(state)
+    @property
+    def accuracy(self) -> float:
+        """The bound on |plant(comp(y)) - y| for reachable y, to rounding: the solver's
+        tolerance (0: to rounding; the one-step map is continuous)."""
+        return self._core.accuracy
 
-    def _freeze(self, memory: list) -> KPState:
-        return self._plant._freeze(memory)
-
-    def _run(self, memory: list, target: np.ndarray) -> np.ndarray:
-        plant = self._plant
-        grid = plant.grid
-        saturation = (float(grid[0]), float(grid[-1]) + plant.a)
-        span = float(grid[-1] - grid[0]) + plant.a
-        r = plant._r
-        out = np.empty(len(target))
-        for n, yd in enumerate(target.tolist()):
-            u = memory[1]
-            current = plant._peek(memory, u)
-            v = _invert(lambda s: plant._peek(memory, s), yd, u, current, plant.q, saturation, span)
-            memory[0] = np.maximum(v - r, np.minimum(v + r, memory[0]))
-            memory[1] = v
-            out[n] = v
-        return out
+    @property
+    def tolerance(self) -> tuple[float, int]:
+        """(tol, max_iter) of the solver."""
+        return _core.kp_tolerance(self._core)
 
     def _params(self) -> dict[str, Any]:
-        return {"type": "KPCompensator", "plant": self._plant._params()}
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (_read, (self._params(),))
+        tol, max_iter = self.tolerance
+        return {
+            "type": "KPCompensator",
+            "plant": self._plant_params(),
+            "tol": tol,
+            "max_iter": max_iter,
+        }
 
     def __repr__(self) -> str:
-        return f"KPCompensator({self._plant!r})"
+        return f"KPCompensator({self.plant!r})"
 
 
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "KPCompensator":
-        return _read(d["plant"]).compensator()  # type: ignore[attr-defined]
+        plant = _read(d["plant"])
+        return plant.compensator(d.get("tol", 0.0), d.get("max_iter", 100))  # type: ignore[attr-defined]
     return KPModel(d["grid"], d["weights"], d["a"], d["q"])
 
 
+CORE_KINDS.update({"kp": KPModel._wrap, "kp-inverse": KPCompensator._wrap})
 READERS.update(KPModel=_read, KPCompensator=_read)
+
+
+def _design(shape: KPModel, u: np.ndarray) -> Iterator[np.ndarray]:
+    """The kernel matrix of u from the zero state, in blocks of rows."""
+    state = None
+    for start in range(0, len(u), _CHUNK):
+        block, state = _core.kp_operators(shape._core, u[start : start + _CHUNK], state)
+        yield block
 
 
 def fit_kp(
     u: Any,
     y: Any,
     grid: Any = None,
-    levels: int = 10,
+    levels: int | None = None,
     a: Any = None,
     offset: bool = True,
     warmup: int = 0,
@@ -343,24 +304,37 @@ def fit_kp(
 ) -> tuple[KPModel, float]:
     """Identify a KP model (1.6) y = c + q u + sum rho_ij M_ij[u] by non-negative least
     squares (rho >= 0, q >= 0, so the model keeps a compensator) on the matrix of kernel
-    outputs (samples x kernels, `KPModel.operators`). `u` is the input as the model sees
+    outputs (samples x kernels, built in the core). `u` is the input as the model sees
     it (deviations from the demagnetised point, e.g. v - v[0]).
 
-    grid: the levels; default `levels` levels at the centres of equal cells over the
-    range of u. a: the ramp width (default two grid cells: twice the mean level spacing,
-    or the input's range for a single level). offset=True fits the output offset c;
+    grid: the levels; default `levels` equally spaced levels from min(u) to max(u).
+    levels: default from the data, LEVELS_PER_SAMPLES: as many as the record supports
+    (about one kernel per 50 fitted samples), between 4 and 20. a: the ramp width,
+    default one grid spacing, for which the kernels of one half-width sum to a function
+    linear in their play output over the whole grid (so the fit represents play operators
+    on the grid's half-widths exactly). offset=True fits the output offset c;
     linear=False leaves q at 0; the first `warmup` samples are left out of the error.
     Returns (model, c)."""
-    u, y, warmup = _fit_arguments(u, y, warmup)
-    x = _auto_grid(u, as_count(levels, "levels")) if grid is None else _check_grid(grid)
+    u, y, warmup = fit_arguments(u, y, warmup)
+    if grid is None:
+        if levels is None:
+            levels = _auto_levels(len(u) - warmup)
+        levels = as_count(levels, "levels")
+        lo, hi = float(np.min(u)), float(np.max(u))
+        if not hi > lo:
+            raise ParameterError("the input is constant: it moves no kernel")
+        x = np.linspace(lo, hi, levels) if levels > 1 else auto_grid(u, 1)
+    else:
+        x = check_grid(grid)
     if a is None:
-        a = 2 * (x[-1] - x[0]) / (len(x) - 1) if len(x) > 1 else float(np.ptp(u)) or 1.0
+        a = (x[-1] - x[0]) / (len(x) - 1) if len(x) > 1 else float(np.ptp(u)) or 1.0
     shape = KPModel(x, np.zeros(len(x) * (len(x) + 1) // 2), a)
-
-    def design() -> Iterator[np.ndarray]:
-        memory = shape._thaw(None)
-        for Z in shape._play_blocks(u, memory):
-            yield shape._kernels(Z)
-
-    w, q, c = _fit_nonneg(design, shape.n, u, y, warmup, offset, linear)
+    w, q, c = fit_nonneg(lambda: _design(shape, u), shape.n, u, y, warmup, offset, linear)
     return KPModel(x, w, shape.a, q), c
+
+
+def _auto_levels(samples: int) -> int:
+    """The default grid size for `samples` fitted samples: (K+1)(K+2)/2 kernels at about
+    one per 50 samples, 4 to 20 levels."""
+    levels = int((np.sqrt(1 + 8 * samples / 50) - 1) / 2)
+    return min(max(levels, 4), 20)

@@ -40,9 +40,12 @@ struct Table {
     last: f64,
     inv_width: f64,
     buckets: usize,
-    /// Offsets of this table's breakpoints (m of them), segments (m + 1) and buckets.
+    /// Offsets of this table's breakpoints (m of them, then +inf), segments (m + 1) and
+    /// buckets.
     points: usize,
     count: usize,
+    /// The most breakpoints in one bucket: the steps of the walk.
+    walk: usize,
     segments: usize,
     bucket: usize,
 }
@@ -109,10 +112,18 @@ impl Kp {
                 centre.push((grid[i] + grid[j]) / 2.0);
             }
         }
+        // Half-widths equal but for the rounding of the grid (as on an equally spaced grid
+        // of floats) share one play, the smallest of them: the kernels then differ from
+        // (1.5) by that rounding only, and a sample costs one play per true half-width.
+        let span = grid[0].abs().max(grid[levels - 1].abs());
+        let tol = 16.0 * f64::EPSILON * span;
         let mut r = half.clone();
         r.sort_by(f64::total_cmp);
-        r.dedup();
-        let play_of: Vec<usize> = half.iter().map(|h| r.partition_point(|x| x < h)).collect();
+        r.dedup_by(|later, kept| *later - *kept <= tol);
+        let play_of: Vec<usize> = half
+            .iter()
+            .map(|h| r.partition_point(|x| x <= h) - 1)
+            .collect();
         let mut m = Self {
             grid,
             weights,
@@ -178,17 +189,23 @@ impl Kp {
                 count: t.len(),
                 segments,
                 bucket,
+                walk: 0,
             };
             // bucket_start[b]: the breakpoints in buckets below b, all < any z in b
             let mut start = vec![0u32; buckets];
+            let mut held = vec![0usize; buckets];
             for &x in &t {
                 let b = table.bucket_of(x);
+                held[b] += 1;
                 for s in start.iter_mut().skip(b + 1) {
                     *s += 1;
                 }
             }
+            let mut table = table;
+            table.walk = held.iter().copied().max().unwrap_or(0);
             self.bucket_start.extend(start);
             self.points.extend(t);
+            self.points.push(f64::INFINITY);
             self.tables.push(table);
         }
     }
@@ -219,35 +236,34 @@ impl Kp {
         self.weights.len()
     }
 
-    /// The sum of play p's kernels at play output z (its table).
+    /// The sum of play p's kernels at play output z (its table), without branches on z:
+    /// the bucket gives a lower bound on the segment, and a fixed number of steps (the
+    /// most breakpoints a bucket holds) walks to it. Below the first breakpoint the
+    /// bucket is 0 and the walk stays at segment 0; at or above the last, the last bucket
+    /// walks past every breakpoint to segment m.
     #[inline(always)]
     fn phi(&self, p: usize, z: f64) -> f64 {
         let t = &self.tables[p];
-        let s = if z < t.first {
-            0
-        } else if z >= t.last {
-            t.count
-        } else {
-            let mut s = self.bucket_start[t.bucket + t.bucket_of(z)] as usize;
-            let pts = &self.points[t.points..t.points + t.count];
-            // ends: pts[count - 1] = last > z
-            while pts[s] <= z {
-                s += 1;
-            }
-            s
-        };
+        // the breakpoints, then +inf, so the walk stops at segment m
+        let pts = &self.points[t.points..=t.points + t.count];
+        let mut s = self.bucket_start[t.bucket + t.bucket_of(z)] as usize;
+        for _ in 0..t.walk {
+            s += (pts[s] <= z) as usize;
+        }
         let [origin, value, slope] = self.segments[t.segments + s];
         value + slope * (z - origin)
     }
 
-    /// The output for input x with the play outputs z already advanced to x.
+    /// The output for input x with the play outputs z already advanced to x. Four
+    /// partial sums, in one fixed order for `run`, `advance` and `peek` (the same bits),
+    /// keep the additions from waiting on each other.
     #[inline(always)]
-    fn output(&self, z: &[f64], x: f64) -> f64 {
-        let mut acc = 0.0;
-        for (p, &zp) in z.iter().enumerate() {
-            acc += self.phi(p, zp);
+    fn output(&self, z: impl Iterator<Item = f64>, x: f64) -> f64 {
+        let mut acc = [0.0; 4];
+        for (p, zp) in z.enumerate() {
+            acc[p & 3] += self.phi(p, zp);
         }
-        self.q * x + acc
+        self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]))
     }
 
     /// Each kernel's output M_ij in [-1, 1] over `v` from `state` (updated), row-major
@@ -299,38 +315,23 @@ impl Hysteresis for Kp {
             *zp = play(x, r, *zp);
         }
         last[0] = x;
-        self.output(z, x)
+        self.output(z.iter().copied(), x)
     }
 
     #[inline]
     fn peek(&self, state: &[f64], x: f64) -> f64 {
-        let mut acc = 0.0;
-        for (p, (&zp, &r)) in state.iter().zip(&self.r).enumerate() {
-            acc += self.phi(p, play(x, r, zp));
-        }
-        self.q * x + acc
+        let z = state.iter().zip(&self.r).map(|(&zp, &r)| play(x, r, zp));
+        self.output(z, x)
     }
 
     fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
         let nr = self.r.len();
         let (z, last) = state.split_at_mut(nr);
-        // each play's kernel sum, looked up again only when its output moves
-        let mut phi: Vec<f64> = z
-            .iter()
-            .enumerate()
-            .map(|(p, &zp)| self.phi(p, zp))
-            .collect();
         for (&x, out) in v.iter().zip(y.iter_mut()) {
-            let mut acc = 0.0;
-            for p in 0..nr {
-                let zn = play(x, self.r[p], z[p]);
-                if zn != z[p] {
-                    z[p] = zn;
-                    phi[p] = self.phi(p, zn);
-                }
-                acc += phi[p];
+            for (zp, &r) in z.iter_mut().zip(&self.r) {
+                *zp = play(x, r, *zp);
             }
-            *out = self.q * x + acc;
+            *out = self.output(z.iter().copied(), x);
         }
         if let Some(&x) = v.last() {
             last[0] = x;
@@ -536,5 +537,58 @@ mod tests {
         assert!(m.check_state(&[0.0, 0.0]).is_err());
         assert!(m.check_state(&[0.0, f64::NAN, 0.0]).is_err());
         assert!(m.check_state(&[0.0, 0.0, 0.0]).is_ok());
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+    use crate::solve::Tolerance;
+    use crate::testing::Lcg;
+    use std::time::Instant;
+
+    #[test]
+    #[ignore]
+    fn speed() {
+        let levels = 20;
+        let grid: Vec<f64> = (0..levels).map(|k| -5.0 + 10.0 * k as f64 / 19.0).collect();
+        let mut rng = Lcg::new(3);
+        let w: Vec<f64> = (0..210).map(|_| rng.uniform()).collect();
+        let m = Kp::new(grid, w, 0.5, 0.3).unwrap();
+        let v: Vec<f64> = (0..400_000)
+            .map(|k| 5.0 * (k as f64 * 6e-5 * 2.5).sin() + 0.05 * (rng.uniform() - 0.5))
+            .collect();
+        let mut y = vec![0.0; v.len()];
+        assert_eq!(m.half_widths().len(), 20);
+        let t = Instant::now();
+        let mut s = m.zero_state();
+        m.run(&mut s, &v, &mut y);
+        println!(
+            "model {:.1} Ms/s",
+            v.len() as f64 / t.elapsed().as_secs_f64() / 1e6
+        );
+        let play = crate::play::PlayModel::exponential(0.25, 0.1, 0.03, 0.6, 20).unwrap();
+        let t = Instant::now();
+        let mut s = play.zero_state();
+        play.run(&mut s, &v, &mut y);
+        println!(
+            "play(20) {:.1} Ms/s",
+            v.len() as f64 / t.elapsed().as_secs_f64() / 1e6
+        );
+        m.run(&mut m.zero_state(), &v, &mut y);
+        let inv = KpInverse::new(m.clone(), Tolerance::default()).unwrap();
+        let t = Instant::now();
+        let mut s = m.zero_state();
+        let mut evals = 0u64;
+        for &target in &y {
+            let root = inv.command(&s, target);
+            evals += root.evaluations as u64;
+            m.advance(&mut s, root.x);
+        }
+        println!(
+            "comp {:.2} Ms/s, {:.1} evaluations",
+            y.len() as f64 / t.elapsed().as_secs_f64() / 1e6,
+            evals as f64 / y.len() as f64
+        );
     }
 }

@@ -10,6 +10,8 @@ use numpy::{
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+mod kp;
+
 use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream, Tolerance};
 
 /// An output array and the final state.
@@ -597,6 +599,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rate_invert, m)?)?;
     m.add_function(wrap_pyfunction!(band, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_portable, m)?)?;
+    m.add_function(wrap_pyfunction!(kp::kp_new, m)?)?;
+    m.add_function(wrap_pyfunction!(kp::kp_parameters, m)?)?;
+    m.add_function(wrap_pyfunction!(kp::kp_tolerance, m)?)?;
+    m.add_function(wrap_pyfunction!(kp::kp_operators, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
     m.add_class::<PyBank>()?;

@@ -1,0 +1,201 @@
+"""What the families on a triangular grid of levels (Preisach, KP) share: checks of the
+grid, the weights, signals and fit arguments, the automatic grid, and the non-negative
+least squares of their fits. Weights are in `numpy.tril_indices` order: one per node
+alpha = grid[i] >= beta = grid[j]."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+
+from ._arrays import as_count, as_real, as_signals, as_vector, frozen
+from .errors import LengthMismatchError, NonFiniteError, ParameterError
+
+#: Design-matrix entries up to which NNLS runs on the matrix itself (else on its Gram matrix).
+DIRECT_NNLS = 4_000_000
+
+
+def finite_vector(x: Any, name: str) -> np.ndarray:
+    """`x` as a 1-D float64 array, every element finite (NonFiniteError names the first bad one)."""
+    a = as_vector(x, name)
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        raise NonFiniteError(f"{name} must be finite, but {name}[{bad[0]}] is {a[bad[0]]}")
+    return a
+
+
+def finite_real(x: Any, name: str) -> float:
+    """`x` as a finite float."""
+    f = as_real(x, name)
+    if not math.isfinite(f):
+        raise NonFiniteError(f"{name} must be finite, got {f}")
+    return f
+
+
+def check_grid(grid: Any) -> np.ndarray:
+    """The levels x_0 < ... < x_K: finite, strictly increasing, at least one (read-only copy)."""
+    x = finite_vector(grid, "grid")
+    if len(x) == 0:
+        raise ParameterError("grid must hold at least one switching level")
+    bad = np.flatnonzero(np.diff(x) <= 0)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise ParameterError(
+            f"grid must be strictly increasing, but grid[{k}] = {x[k]} <= grid[{k - 1}] = "
+            f"{x[k - 1]}"
+        )
+    return frozen(x.copy())
+
+
+def check_weights(weights: Any, levels: int) -> np.ndarray:
+    """The weights in node order (row by row, numpy.tril_indices): 1-D with
+    (K+1)(K+2)/2 values, or a (K+1) x (K+1) array whose upper triangle is 0."""
+    count = levels * (levels + 1) // 2
+    a = np.asarray(weights)
+    if a.ndim == 2:
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"weights must hold real numbers, got dtype {a.dtype}")
+        if a.shape != (levels, levels):
+            raise LengthMismatchError(
+                f"a 2-D weights array must be {levels} x {levels} (grid levels squared), "
+                f"got shape {a.shape}"
+            )
+        a = np.asarray(a, dtype=np.float64)
+        if np.any(np.triu(a, 1) != 0):
+            raise ParameterError("weights above the diagonal (alpha < beta) must be 0")
+        a = a[np.tril_indices(levels)]
+    w = finite_vector(a, "weights")
+    if len(w) != count:
+        raise LengthMismatchError(
+            f"weights must hold (K+1)(K+2)/2 = {count} values for a grid of {levels} levels "
+            f"(one per node alpha = grid[i] >= beta = grid[j]), got {len(w)}"
+        )
+    return frozen(w.copy())
+
+
+def check_signal(v: Any, name: str = "v") -> np.ndarray:
+    """A 1-D signal or a 2-D block (channels x samples), every sample finite."""
+    a = as_signals(v, name)
+    bad = np.argwhere(~np.isfinite(a))
+    if bad.size:
+        where = tuple(int(i) for i in bad[0])
+        at = where[0] if a.ndim == 1 else where
+        raise NonFiniteError(f"{name} must be finite, but sample {at} is {a[where]}")
+    return a
+
+
+def density(grid: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The weights as a (K+1) x (K+1) lower-triangular array (read-only): [i, j] is the
+    node alpha = grid[i], beta = grid[j]."""
+    n = len(grid)
+    d = np.zeros((n, n))
+    d[np.tril_indices(n)] = weights
+    return frozen(d)
+
+
+def auto_grid(u: np.ndarray, levels: int) -> np.ndarray:
+    """`levels` switching levels at the centres of equal cells spanning the input."""
+    lo, hi = float(np.min(u)), float(np.max(u))
+    if not hi > lo:
+        raise ParameterError("the input is constant: it switches no relay")
+    return lo + (np.arange(levels) + 0.5) * ((hi - lo) / levels)
+
+
+def fit_arguments(u: Any, y: Any, warmup: Any) -> tuple[np.ndarray, np.ndarray, int]:
+    """(u, y, warmup) of a fit, checked: finite, equally long, at least 2 fitted samples."""
+    u, y = finite_vector(u, "u"), finite_vector(y, "y")
+    if len(u) != len(y):
+        raise LengthMismatchError(f"length mismatch: u has {len(u)} samples, y has {len(y)}")
+    warmup = as_count(warmup, "warmup", minimum=0)
+    if len(u) - warmup < 2:
+        raise ParameterError(f"too few samples: {len(u)} with a warmup of {warmup}")
+    return u, y, warmup
+
+
+def fit_nonneg(
+    design: Callable[[], Iterator[np.ndarray]],
+    columns: int,
+    u: np.ndarray,
+    y: np.ndarray,
+    warmup: int,
+    offset: bool,
+    linear: bool,
+) -> tuple[np.ndarray, float, float]:
+    """min sum_{k >= warmup} (c + q u_k + D_k w - y_k)^2 over w >= 0, q >= 0 (if
+    `linear`, else q = 0) and a free c (if `offset`, else c = 0), by non-negative least
+    squares (scipy.optimize.nnls). `design()` yields the rows of D (all samples, in
+    order) in blocks. The offset is eliminated by centring; columns constant over the
+    fitted samples (relays that never switch) are left at 0, the offset takes them. Small
+    problems run on the matrix itself, long records on its Gram matrix. Returns (w, q, c)."""
+    from scipy.optimize import nnls
+
+    n_used = len(u) - warmup
+    total = columns + int(linear)
+    if n_used * total <= DIRECT_NNLS:
+        D = np.vstack(list(design()))[warmup:] if columns else np.zeros((len(u), 0))[warmup:]
+        A = np.column_stack([D, u[warmup:]]) if linear else D
+        b = y[warmup:].copy()
+        if offset:
+            mean_a, mean_b = A.mean(axis=0), float(b.mean())
+            A = A - mean_a
+            b = b - mean_b
+            keep = np.ptp(D, axis=0) > 0 if columns else np.zeros(0, dtype=bool)
+            if linear:
+                keep = np.append(keep, np.ptp(u[warmup:]) > 0)
+        else:
+            keep = np.any(A != 0, axis=0)
+        x = np.zeros(total)
+        if keep.any():
+            Ak = A[:, keep]
+            scale = np.linalg.norm(Ak, axis=0)
+            sol, _ = nnls(Ak / scale, b, maxiter=50 * total + 100)
+            x[keep] = sol / scale
+        c = mean_b - float(mean_a @ x) if offset else 0.0
+    else:
+        S = np.zeros((total, total))
+        s = np.zeros(total)
+        m = np.zeros(total)
+        sb = 0.0
+        col_min = np.full(total, np.inf)
+        col_max = np.full(total, -np.inf)
+        start = 0
+        for block in design():
+            stop = start + len(block)
+            lo = max(warmup - start, 0)
+            if lo < len(block):
+                B = block[lo:]
+                if linear:
+                    B = np.column_stack([B, u[start + lo : stop]])
+                yb = y[start + lo : stop]
+                S += B.T @ B
+                s += B.T @ yb
+                m += B.sum(axis=0)
+                sb += float(yb.sum())
+                col_min = np.minimum(col_min, B.min(axis=0))
+                col_max = np.maximum(col_max, B.max(axis=0))
+            start = stop
+        if offset:
+            G = S - np.outer(m, m) / n_used
+            r = s - m * (sb / n_used)
+            keep = col_max > col_min
+        else:
+            G, r = S, s
+            keep = (col_max != 0) | (col_min != 0)
+        x = np.zeros(total)
+        if keep.any():
+            Gk = G[np.ix_(keep, keep)]
+            d = np.sqrt(np.maximum(np.diag(Gk), 0.0))
+            d[d == 0] = 1.0
+            ev, V = np.linalg.eigh(Gk / np.outer(d, d))
+            big = ev > ev.max() * 1e-13
+            root = np.sqrt(ev[big])
+            A_small = root[:, None] * V[:, big].T
+            b_small = (V[:, big].T @ (r[keep] / d)) / root
+            sol, _ = nnls(A_small, b_small, maxiter=50 * total + 100)
+            x[keep] = sol / d
+        c = (sb - float(m @ x)) / n_used if offset else 0.0
+    q = float(x[columns]) if linear else 0.0
+    return x[:columns], q, float(c)
