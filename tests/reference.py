@@ -233,3 +233,29 @@ def random_grid(rng, levels, positive=True, q=None, lo=-5.0, hi=5.0):
     n = levels * (levels + 1) // 2
     w = rng.uniform(0.0, 1.0, n) if positive else rng.uniform(-1.0, 1.0, n)
     return grid, w, rng.uniform(0.0, 1.0) if q is None else q
+
+
+def kp_reference(grid, weights, a, q, v):
+    """The KP model (1.4)-(1.6) as written, kernel by kernel (vectorised over the
+    kernels, numpy.tril_indices order), from the zero state M = delta(-(alpha + beta) / 2)
+    with previous input 0: the memory follows max(M, delta(v - alpha)) while the input
+    rises and min(M, delta(v - beta)) while it falls."""
+    grid = np.asarray(grid, dtype=float)
+    rows, cols = np.tril_indices(len(grid))
+    al, be = grid[rows], grid[cols]
+    w = np.asarray(weights, dtype=float)
+
+    def delta(x):  # (1.4)
+        return np.where(x < 0, -1.0, np.where(x > a, 1.0, -1.0 + 2.0 * x / a))
+
+    M = delta(-(al + be) / 2)
+    prev = 0.0
+    out = np.empty(len(v))
+    for n, s in enumerate(np.asarray(v, dtype=float).tolist()):
+        if s > prev:
+            M = np.maximum(M, delta(s - al))
+        elif s < prev:
+            M = np.minimum(M, delta(s - be))
+        out[n] = q * s + float(np.dot(w, M))
+        prev = s
+    return out

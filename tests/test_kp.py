@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from reference import piecewise_monotone, random_grid
+from reference import kp_reference, piecewise_monotone, random_grid
 
 import sopi
 from sopi.kp import KPCompensator, KPModel, KPState, fit_kp
@@ -77,7 +77,7 @@ def test_play_form_equals_the_kernels_of_1_5(case):
     ref = kp_literal(m.grid, m.weights, m.a, m.q, v)
     tol = 1e-12 * scale(m, v) * (1 + float(np.ptp(np.append(v, m.grid))) / m.a)
     assert np.max(np.abs(m(v) - ref)) <= tol
-    assert np.max(np.abs(m._brute_force(v) - ref)) <= tol
+    assert np.max(np.abs(kp_reference(m.grid, m.weights, m.a, m.q, v) - ref)) <= tol
     assert np.max(np.abs(m.operators(v) @ m.weights + m.q * v - ref)) <= tol
     K = m.operators(v)
     assert np.all(K >= -1) and np.all(K <= 1)
@@ -159,7 +159,7 @@ def test_chunks_streams_states_and_files(tmp_path):
     assert stream.state == before
     stream.reset()
     assert np.array_equal(stream.process(v), whole)
-    assert m.zero_state == KPState(np.zeros(len(m.half_widths)))
+    assert m.zero_state() == KPState(np.zeros(len(m.half_widths)))
     V = np.stack([v, 0.5 * v])
     assert np.array_equal(m(V), np.stack([whole, m(0.5 * v)]))
     for model, x in ((m, v), (random_model(rng, 4).compensator(), v[:100])):
@@ -235,15 +235,15 @@ def test_bad_parameters():
     with pytest.raises(ValueError, match="q must be finite"):
         KPModel([0.0, 1.0], w, 1.0, q=np.nan)
     m = KPModel([0.0, 1.0], w, 1.0)
-    with pytest.raises(ValueError, match="sample 2"):
+    with pytest.raises(sopi.NonFiniteError, match="element 2"):
         m([0.0, 1.0, np.inf])
     with pytest.raises(ValueError, match="length mismatch"):
         m.simulate([0.0], KPState([0.0]))
     with pytest.raises(TypeError, match="KPState"):
         m.simulate([0.0], sopi.PlayState([0.0, 0.0]))
-    with pytest.raises(ValueError, match="not monotone"):
+    with pytest.raises(sopi.NotInvertibleError, match="not monotone"):
         KPModel([0.0, 1.0], [1.0, -1.0, 1.0], 1.0).compensator()
-    with pytest.raises(ValueError, match="not monotone"):
+    with pytest.raises(sopi.NotInvertibleError, match="not monotone"):
         KPModel([0.0, 1.0], w, 1.0, q=-1.0).compensator()
     with pytest.raises(ValueError, match="length mismatch"):
         fit_kp(np.arange(5.0), np.arange(4.0))

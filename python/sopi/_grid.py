@@ -123,18 +123,22 @@ def fit_nonneg(
     warmup: int,
     offset: bool,
     linear: bool,
+    min_range: float = 0.0,
+    direct: int = DIRECT_NNLS,
 ) -> tuple[np.ndarray, float, float]:
     """min sum_{k >= warmup} (c + q u_k + D_k w - y_k)^2 over w >= 0, q >= 0 (if
     `linear`, else q = 0) and a free c (if `offset`, else c = 0), by non-negative least
     squares (scipy.optimize.nnls). `design()` yields the rows of D (all samples, in
     order) in blocks. The offset is eliminated by centring; columns constant over the
-    fitted samples (relays that never switch) are left at 0, the offset takes them. Small
-    problems run on the matrix itself, long records on its Gram matrix. Returns (w, q, c)."""
+    fitted samples (relays that never switch) are left at 0, the offset takes them, and with
+    an offset so are columns that move by `min_range` or less (kernels the data barely
+    touch, whose weights it cannot tell from the offset's). Problems of up to `direct`
+    matrix entries run on the matrix itself, larger ones on its Gram matrix. Returns (w, q, c)."""
     from scipy.optimize import nnls
 
     n_used = len(u) - warmup
     total = columns + int(linear)
-    if n_used * total <= DIRECT_NNLS:
+    if n_used * total <= direct:
         D = np.vstack(list(design()))[warmup:] if columns else np.zeros((len(u), 0))[warmup:]
         A = np.column_stack([D, u[warmup:]]) if linear else D
         b = y[warmup:].copy()
@@ -142,7 +146,7 @@ def fit_nonneg(
             mean_a, mean_b = A.mean(axis=0), float(b.mean())
             A = A - mean_a
             b = b - mean_b
-            keep = np.ptp(D, axis=0) > 0 if columns else np.zeros(0, dtype=bool)
+            keep = np.ptp(D, axis=0) > min_range if columns else np.zeros(0, dtype=bool)
             if linear:
                 keep = np.append(keep, np.ptp(u[warmup:]) > 0)
         else:
@@ -180,7 +184,7 @@ def fit_nonneg(
         if offset:
             G = S - np.outer(m, m) / n_used
             r = s - m * (sb / n_used)
-            keep = col_max > col_min
+            keep = col_max - col_min > np.append(np.full(columns, min_range), [0.0] * linear)
         else:
             G, r = S, s
             keep = (col_max != 0) | (col_min != 0)

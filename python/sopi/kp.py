@@ -56,6 +56,8 @@ from .errors import NotInvertibleError, ParameterError
 from .models import CORE_KINDS, READERS, Model
 
 _CHUNK = 8192  # samples per block of the kernel matrix in a fit
+_MIN_RANGE = 0.02  # kernels that a fit's data move by less are left out (weight 0)
+_DIRECT = 200_000  # kernel-matrix entries up to which NNLS runs on the matrix (else Gram)
 
 
 class KPState(_State):
@@ -323,13 +325,31 @@ def fit_kp(
         lo, hi = float(np.min(u)), float(np.max(u))
         if not hi > lo:
             raise ParameterError("the input is constant: it moves no kernel")
-        x = np.linspace(lo, hi, levels) if levels > 1 else auto_grid(u, 1)
+        if a is None:
+            # levels at the bottoms of `levels` equal cells, ramps one cell wide: the
+            # ramps of each half-width cover the range of its play output
+            a = (hi - lo) / levels
+            x = lo + a * np.arange(levels)
+        else:
+            a = finite_real(a, "a")
+            x = np.linspace(lo, hi - a, levels) if hi - a > lo else np.linspace(lo, hi, levels)
+            x = auto_grid(u, 1) if levels == 1 else x
     else:
         x = check_grid(grid)
     if a is None:
         a = (x[-1] - x[0]) / (len(x) - 1) if len(x) > 1 else float(np.ptp(u)) or 1.0
     shape = KPModel(x, np.zeros(len(x) * (len(x) + 1) // 2), a)
-    w, q, c = fit_nonneg(lambda: _design(shape, u), shape.n, u, y, warmup, offset, linear)
+    w, q, c = fit_nonneg(
+        lambda: _design(shape, u),
+        shape.n,
+        u,
+        y,
+        warmup,
+        offset,
+        linear,
+        min_range=_MIN_RANGE,
+        direct=_DIRECT,
+    )
     return KPModel(x, w, shape.a, q), c
 
 
