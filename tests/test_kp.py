@@ -247,3 +247,130 @@ def test_bad_parameters():
         KPModel([0.0, 1.0], w, 1.0, q=-1.0).compensator()
     with pytest.raises(ValueError, match="length mismatch"):
         fit_kp(np.arange(5.0), np.arange(4.0))
+
+
+def test_core_protocol_bit_for_bit():
+    """whole == chunked == streamed == 2-D == step(state, x), states as arrays, Bank and
+    series with the core's other models, compensator in series."""
+    rng = np.random.default_rng(10)
+    m = random_model(rng, 9, a=0.8, q=0.2)
+    v = piecewise_monotone(rng, n_samples=3000, scale=7.0)
+    whole, final = m.simulate(v)
+    y1, s1 = m.simulate(v[:1111])
+    y2, s2 = m.simulate(v[1111:], s1)
+    assert np.array_equal(np.concatenate([y1, y2]), whole) and s2 == final
+    stream = m.stream()
+    assert np.array_equal([stream.step(x) for x in v], whole)
+    assert stream.state == final
+    state, ys = None, []
+    for x in v[:200]:
+        y, state = m.step(state, x)
+        ys.append(y)
+    assert np.array_equal(ys, whole[:200]) and state == m.simulate(v[:200])[1]
+    y, nxt = m.step(state, 3.0)
+    assert state == m.simulate(v[:200])[1]  # left as it was
+    assert m.state_from_array(final.to_array()) == final
+    assert isinstance(m.state_from_array(final.to_array()), KPState)
+    with pytest.raises(sopi.LengthMismatchError):
+        m.state_from_array(np.zeros(3))
+    with pytest.raises(sopi.NonFiniteError):
+        m.state_from_array(np.append(np.zeros(len(m.half_widths)), np.nan))
+    V = np.stack([v, -0.5 * v, 0.3 * v])
+    Y, states = m.simulate(V)
+    assert np.array_equal(Y[0], whole) and np.array_equal(Y[1], m(-0.5 * v))
+    assert states[0] == final
+    play = sopi.PlayModel([1.0, 2.0], [0.5, 0.2], 0.7)
+    bank = sopi.Bank([m, play, m.compensator()])
+    B = bank(V)
+    assert np.array_equal(B[0], whole) and np.array_equal(B[1], play(-0.5 * v))
+    assert np.array_equal(B[2], m.compensator()(0.3 * v))
+    chain = sopi.series(play, m)
+    assert np.array_equal(chain(v), m(play(v)))
+    _, chain_state = chain.simulate(v)
+    assert chain_state.states[1] == m.simulate(play(v))[1]
+    # the compensator in series with its plant reproduces the desired output
+    total = float(np.sum(m.weights))
+    y_d = piecewise_monotone(rng, n_samples=2000, scale=0.8 * total)
+    comp = m.compensator()
+    out = sopi.series(comp, m)(y_d)
+    assert np.max(np.abs(out - y_d)) <= comp.accuracy + 1e-12 * (1 + total)
+    cmd, cs = comp.simulate(y_d)
+    assert cs == m.simulate(cmd)[1]
+    assert np.array_equal(comp.stream().process(y_d), cmd)
+    assert np.array_equal(comp(np.stack([y_d, y_d])), np.stack([cmd, cmd]))
+
+
+def test_compensator_tolerance_and_files():
+    rng = np.random.default_rng(11)
+    m = random_model(rng, 6, a=1.0, q=0.1)
+    loose = m.compensator(tol=1e-3, max_iter=30)
+    assert loose.accuracy == 1e-3 and loose.tolerance == (1e-3, 30)
+    assert m.compensator().accuracy == 0.0
+    total = float(np.sum(m.weights))
+    y_d = piecewise_monotone(rng, n_samples=500, scale=0.8 * total)
+    assert np.max(np.abs(m(loose(y_d)) - y_d)) <= 1e-3 + 1e-12 * total
+    back = sopi.from_dict(loose.to_dict())
+    assert back == loose and back.tolerance == (1e-3, 30)
+    assert pickle.loads(pickle.dumps(loose)) == loose
+    with pytest.raises(sopi.ParameterError):
+        m.compensator(tol=-1.0)
+    # files written before the core had the KP model
+    old = {
+        "schema": "sopi-model",
+        "version": 1,
+        "type": "KPCompensator",
+        "plant": {"type": "KPModel", "grid": [-1.0, 0.5, 2.0], "weights": [0.1] * 6, "a": 0.7,
+                  "q": 0.2},
+    }
+    comp = sopi.from_dict(old)
+    assert isinstance(comp, KPCompensator) and comp.accuracy == 0.0
+    assert comp.plant == KPModel([-1.0, 0.5, 2.0], [0.1] * 6, 0.7, 0.2)
+    plant = sopi.from_dict({"schema": "sopi-model", "version": 1, **old["plant"]})
+    assert plant == comp.plant and plant.to_dict()["type"] == "KPModel"
+    assert KPCompensator(plant) == plant.compensator()
+    with pytest.raises(TypeError):
+        KPCompensator(sopi.PlayModel([1.0], [1.0], 1.0))
+
+
+def test_properties_and_density():
+    m = KPModel([0.0, 1.0, 3.0], [[1.0, 0, 0], [2.0, 3.0, 0], [4.0, 5.0, 6.0]], 0.5, 0.25)
+    assert np.array_equal(m.weights, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    assert np.array_equal(m.density, np.tril(m.density)) and m.density[2, 1] == 5.0
+    assert m.n == 6 and m.a == 0.5 and m.q == 0.25
+    assert np.array_equal(m.half_widths, [0.0, 0.5, 1.0, 1.5])
+    assert not m.grid.flags.writeable and not m.weights.flags.writeable
+    s = KPState([1.0, 2.0, 3.0, 4.0], 0.5)
+    assert np.array_equal(s.z, [1.0, 2.0, 3.0, 4.0]) and s.v_prev == 0.5
+    assert not s.z.flags.writeable
+    assert eval(repr(s), {"KPState": KPState}) == s
+    assert eval(repr(m), {"KPModel": KPModel}) == m
+    with pytest.raises(ValueError, match="above the diagonal"):
+        KPModel([0.0, 1.0], [[1.0, 1.0], [1.0, 1.0]], 1.0)
+
+
+def test_fit_represents_a_popi_on_unseen_inputs():
+    """The defaults of `sopi.fit(model="kp")` (grid and ramp from the data) represent the
+    paper's POPI within 3 % peak error on inputs not used for the fit."""
+    truth = sopi.PlayModel.exponential(3.548, 0.097, 0.034, q=0.65, n=10)
+    t = np.linspace(0, 1, 10_000)
+    train = np.concatenate(
+        [
+            40 * np.sin(2 * np.pi * 10 * t) * (1.05 - t),
+            piecewise_monotone(np.random.default_rng(5), 10_000, scale=40.0),
+        ]
+    )
+    f = sopi.fit(train, truth(train), model="kp")
+    assert np.all(f.model.weights >= 0) and f.model.q >= 0
+    for k, v in enumerate(
+        [
+            30 * np.sin(2 * np.pi * 3 * t[:4000]) + 8 * np.sin(2 * np.pi * 17 * t[:4000]),
+            piecewise_monotone(np.random.default_rng(9), 6000, scale=38.0),
+            np.concatenate([np.linspace(0, 39, 500), np.linspace(39, -39, 1000)]),
+        ]
+    ):
+        y = truth(v)
+        peak = np.max(np.abs(f.predict(v) - y)) / np.max(np.abs(y))
+        assert peak < 0.03, (k, peak)
+    # and it has a compensator
+    y_d = truth(train[:2000])
+    assert np.max(np.abs(f.predict(f.compensate(y_d)) - y_d)) < 1e-9 * np.ptp(y_d)
