@@ -15,6 +15,10 @@ __all__ = [
     "Stream",
     "__version__",
     "band",
+    "kp_new",
+    "kp_operators",
+    "kp_parameters",
+    "kp_tolerance",
     "rate_invert",
     "rate_operators",
     "rate_simulate",
@@ -41,6 +45,10 @@ def rate_invert(
     thresholds: _F64, weights: _F64, q: float, rate_gain: float, fs: float, y: _F64, state: _F64
 ) -> tuple[_F64, _F64]: ...
 def simulate_portable(thresholds: _F64, weights: _F64, q: float, v: _F64) -> _F64: ...
+def kp_new(grid: _F64, weights: _F64, a: float, q: float) -> Model: ...
+def kp_parameters(model: Model) -> tuple[_F64, _F64, float, float, _F64]: ...
+def kp_tolerance(model: Model) -> tuple[float, int]: ...
+def kp_operators(model: Model, v: _F64, state: _F64 | None = None) -> tuple[_F64, _F64]: ...
 
 @final
 class Model:

@@ -39,6 +39,8 @@ struct Table {
     first: f64,
     last: f64,
     inv_width: f64,
+    /// The last bucket's index, as a float.
+    top: f64,
     buckets: usize,
     /// Offsets of this table's breakpoints (m of them, then +inf), segments (m + 1) and
     /// buckets.
@@ -173,36 +175,47 @@ impl Kp {
                 self.segments.push([t[s - 1], at[s - 1], slope]);
             }
             self.segments.push([last, high, 0.0]);
-            let buckets = 2 * t.len();
-            let inv_width = if last > first {
-                buckets as f64 / (last - first)
-            } else {
-                0.0
-            };
-            let bucket = self.bucket_start.len();
-            let table = Table {
+            // Equal buckets over the breakpoints, refined until none holds two (or 16
+            // per breakpoint): the walk of a look-up is then one step.
+            let mut table = Table {
                 first,
                 last,
-                inv_width,
-                buckets,
+                inv_width: 0.0,
+                top: 0.0,
+                buckets: 1,
                 points,
                 count: t.len(),
                 segments,
-                bucket,
-                walk: 0,
+                bucket: self.bucket_start.len(),
+                walk: t.len(),
             };
-            // bucket_start[b]: the breakpoints in buckets below b, all < any z in b
-            let mut start = vec![0u32; buckets];
-            let mut held = vec![0usize; buckets];
-            for &x in &t {
-                let b = table.bucket_of(x);
-                held[b] += 1;
-                for s in start.iter_mut().skip(b + 1) {
-                    *s += 1;
+            let mut start = vec![0u32];
+            if last > first {
+                for per_point in [2, 4, 8, 16] {
+                    let buckets = per_point * t.len();
+                    table.buckets = buckets;
+                    table.top = (buckets - 1) as f64;
+                    table.inv_width = buckets as f64 / (last - first);
+                    let mut held = vec![0u32; buckets];
+                    for &x in &t {
+                        held[table.bucket_of(x)] += 1;
+                    }
+                    table.walk = held.iter().copied().max().unwrap_or(0) as usize;
+                    // bucket_start[b]: the breakpoints in the buckets below b, all < any z
+                    // in bucket b (the bucket is monotone in z)
+                    start = held
+                        .iter()
+                        .scan(0u32, |acc, &h| {
+                            let before = *acc;
+                            *acc += h;
+                            Some(before)
+                        })
+                        .collect();
+                    if table.walk <= 1 {
+                        break;
+                    }
                 }
             }
-            let mut table = table;
-            table.walk = held.iter().copied().max().unwrap_or(0);
             self.bucket_start.extend(start);
             self.points.extend(t);
             self.points.push(f64::INFINITY);
@@ -292,8 +305,9 @@ impl Kp {
 impl Table {
     #[inline(always)]
     fn bucket_of(&self, z: f64) -> usize {
-        // monotone in z, so a breakpoint in a lower bucket is below z; `as` saturates
-        (((z - self.first) * self.inv_width) as usize).min(self.buckets - 1)
+        // monotone in z, so a breakpoint in a lower bucket is below z (max/min also map
+        // a NaN product, 0 * inf, to a bucket)
+        ((z - self.first) * self.inv_width).max(0.0).min(self.top) as usize
     }
 }
 
