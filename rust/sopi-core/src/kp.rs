@@ -192,7 +192,8 @@ impl Kp {
             let mut start = vec![0u32];
             if last > first {
                 for per_point in [2, 4, 8, 16] {
-                    let buckets = per_point * t.len();
+                    // (bucket indices fit a u32, which `phi` converts to)
+                    let buckets = (per_point * t.len()).min(u32::MAX as usize);
                     table.buckets = buckets;
                     table.top = (buckets - 1) as f64;
                     table.inv_width = buckets as f64 / (last - first);
@@ -257,14 +258,20 @@ impl Kp {
     #[inline(always)]
     fn phi(&self, p: usize, z: f64) -> f64 {
         let t = &self.tables[p];
-        // the breakpoints, then +inf, so the walk stops at segment m
-        let pts = &self.points[t.points..=t.points + t.count];
-        let mut s = self.bucket_start[t.bucket + t.bucket_of(z)] as usize;
-        for _ in 0..t.walk {
-            s += (pts[s] <= z) as usize;
+        let f = t.bucket_float(z);
+        // SAFETY: f is in [0, top] and not NaN (`bucket_float`), so the cast is exact and
+        // b < buckets; bucket_start[..] <= m; the walk stops at the +inf after the m
+        // breakpoints, so s <= m indexes a breakpoint (or that +inf) and one of the m + 1
+        // segments (`tabulate` lays them out so).
+        unsafe {
+            let b = f.to_int_unchecked::<u32>() as usize;
+            let mut s = *self.bucket_start.get_unchecked(t.bucket + b) as usize;
+            for _ in 0..t.walk {
+                s += (*self.points.get_unchecked(t.points + s) <= z) as usize;
+            }
+            let [origin, value, slope] = *self.segments.get_unchecked(t.segments + s);
+            value + slope * (z - origin)
         }
-        let [origin, value, slope] = self.segments[t.segments + s];
-        value + slope * (z - origin)
     }
 
     /// The output for input x with the play outputs z already advanced to x. Four
@@ -305,9 +312,14 @@ impl Kp {
 impl Table {
     #[inline(always)]
     fn bucket_of(&self, z: f64) -> usize {
-        // monotone in z, so a breakpoint in a lower bucket is below z (max/min also map
-        // a NaN product, 0 * inf, to a bucket)
-        ((z - self.first) * self.inv_width).max(0.0).min(self.top) as usize
+        self.bucket_float(z) as usize
+    }
+
+    /// The bucket of z as a float in [0, top], never NaN: monotone in z, so a breakpoint
+    /// in a lower bucket is below z (max/min also map a NaN product, 0 * inf, to 0).
+    #[inline(always)]
+    fn bucket_float(&self, z: f64) -> f64 {
+        ((z - self.first) * self.inv_width).max(0.0).min(self.top)
     }
 }
 
@@ -341,11 +353,25 @@ impl Hysteresis for Kp {
     fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
         let nr = self.r.len();
         let (z, last) = state.split_at_mut(nr);
+        // Each play's kernel sum, looked up again only when its output moves (most plays
+        // stand still on most samples of a noisy or slowly varying input). The sums are
+        // the look-up's values, added in `output`'s order: the same bits as `advance`.
+        let mut phi: Vec<f64> = z
+            .iter()
+            .enumerate()
+            .map(|(p, &zp)| self.phi(p, zp))
+            .collect();
         for (&x, out) in v.iter().zip(y.iter_mut()) {
-            for (zp, &r) in z.iter_mut().zip(&self.r) {
-                *zp = play(x, r, *zp);
+            let mut acc = [0.0; 4];
+            for (p, ((zp, &r), f)) in z.iter_mut().zip(&self.r).zip(phi.iter_mut()).enumerate() {
+                let zn = play(x, r, *zp);
+                if zn != *zp {
+                    *zp = zn;
+                    *f = self.phi(p, zn);
+                }
+                acc[p & 3] += *f;
             }
-            *out = self.output(z.iter().copied(), x);
+            *out = self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
         }
         if let Some(&x) = v.last() {
             last[0] = x;
@@ -559,7 +585,22 @@ mod timing {
     use super::*;
     use crate::solve::Tolerance;
     use crate::testing::Lcg;
-    use std::time::Instant;
+
+    /// This thread's CPU time in seconds (the machine is shared: wall time says little).
+    fn cpu() -> f64 {
+        let s = std::fs::read_to_string("/proc/thread-self/schedstat").unwrap();
+        s.split_whitespace().next().unwrap().parse::<f64>().unwrap() * 1e-9
+    }
+
+    struct Instant(f64);
+    impl Instant {
+        fn now() -> Self {
+            Self(cpu())
+        }
+        fn elapsed(&self) -> std::time::Duration {
+            std::time::Duration::from_secs_f64(cpu() - self.0)
+        }
+    }
 
     #[test]
     #[ignore]
