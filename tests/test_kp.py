@@ -319,8 +319,13 @@ def test_compensator_tolerance_and_files():
         "schema": "sopi-model",
         "version": 1,
         "type": "KPCompensator",
-        "plant": {"type": "KPModel", "grid": [-1.0, 0.5, 2.0], "weights": [0.1] * 6, "a": 0.7,
-                  "q": 0.2},
+        "plant": {
+            "type": "KPModel",
+            "grid": [-1.0, 0.5, 2.0],
+            "weights": [0.1] * 6,
+            "a": 0.7,
+            "q": 0.2,
+        },
     }
     comp = sopi.from_dict(old)
     assert isinstance(comp, KPCompensator) and comp.accuracy == 0.0

@@ -32,6 +32,7 @@ kernel by kernel. The zero state is the play zero state z = 0 (2.1), i.e. every
 kernel at delta(-(alpha + beta) / 2): the average of the demagnetised relays of the
 Preisach model (+1 iff alpha + beta < 0), with the previous input 0.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterator

@@ -398,6 +398,31 @@ impl Monotone for Kp {
         self.grid[self.grid.len() - 1] - self.grid[0] + self.a
     }
 
+    /// The kernel sums at the current play outputs, looked up once: an evaluation looks
+    /// up again only the plays that its input moves (near the current input, the few of
+    /// small half-width), and adds the sums in `output`'s order, so the values are
+    /// `peek`'s bit for bit.
+    fn with_one_step<R>(&self, state: &[f64], f: impl FnOnce(&dyn Fn(f64) -> f64) -> R) -> R {
+        const MAX: usize = 64;
+        let nr = self.r.len();
+        if nr > MAX {
+            return f(&|x| self.peek(state, x));
+        }
+        let z = &state[..nr];
+        let mut now = [0.0; MAX];
+        for (p, (slot, &zp)) in now.iter_mut().zip(z).enumerate() {
+            *slot = self.phi(p, zp);
+        }
+        f(&|x| {
+            let mut acc = [0.0; 4];
+            for (p, ((&zp, &r), &cached)) in z.iter().zip(&self.r).zip(&now).enumerate() {
+                let zn = play(x, r, zp);
+                acc[p & 3] += if zn != zp { self.phi(p, zn) } else { cached };
+            }
+            self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]))
+        })
+    }
+
     fn check_monotone(&self) -> Result<()> {
         if self.q < 0.0 || self.weights.iter().any(|&w| w < 0.0) {
             return Err(Error::NotInvertible {
@@ -524,6 +549,10 @@ mod tests {
         let mut s = m.zero_state();
         for (k, &x) in v.iter().enumerate() {
             assert_eq!(m.peek(&s, x), whole[k]);
+            for dx in [0.0, 1e-9, -0.3, 2.0] {
+                let fast = m.with_one_step(&s, |g| g(x + dx));
+                assert_eq!(fast, m.peek(&s, x + dx));
+            }
             assert_eq!(m.advance(&mut s, x), whole[k]);
         }
         let mut s = m.zero_state();

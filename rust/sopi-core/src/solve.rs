@@ -84,6 +84,13 @@ pub trait Monotone: Hysteresis {
     /// Whether a compensator exists: the one-step map is nondecreasing everywhere. The
     /// error names the reason.
     fn check_monotone(&self) -> Result<()>;
+
+    /// Calls `f` with the one-step map from `state` (`peek`'s values, bit for bit), for
+    /// the solver's many evaluations from one state: a model whose evaluations share work
+    /// (parts that most inputs leave as they are) prepares it once here.
+    fn with_one_step<R>(&self, state: &[f64], f: impl FnOnce(&dyn Fn(f64) -> f64) -> R) -> R {
+        f(&|x| self.peek(state, x))
+    }
 }
 
 /// A root found by [`solve`]: the command, its output, and the evaluations it took.
@@ -300,16 +307,17 @@ impl<M: Monotone> Solved<M> {
     #[inline]
     pub fn command(&self, state: &[f64], target: f64) -> Root {
         let x0 = self.plant.last_input(state);
-        let y0 = self.plant.peek(state, x0);
-        solve(
-            |x| self.plant.peek(state, x),
-            target,
-            (x0, y0),
-            self.plant.min_slope(),
-            self.plant.saturation(),
-            self.plant.input_scale(),
-            self.tol,
-        )
+        self.plant.with_one_step(state, |g| {
+            solve(
+                g,
+                target,
+                (x0, g(x0)),
+                self.plant.min_slope(),
+                self.plant.saturation(),
+                self.plant.input_scale(),
+                self.tol,
+            )
+        })
     }
 }
 
