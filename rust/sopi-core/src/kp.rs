@@ -295,11 +295,11 @@ impl Kp {
         check::length("kernel output buffer", v.len() * n, out.len())?;
         let nr = self.r.len();
         for (&x, row) in v.iter().zip(out.chunks_exact_mut(n.max(1))) {
-            for p in 0..nr {
-                state[p] = play(x, self.r[p], state[p]);
+            for (zp, &r) in state.iter_mut().zip(&self.r) {
+                *zp = play(x, r, *zp);
             }
-            for (k, o) in row.iter_mut().enumerate() {
-                *o = ramp(state[self.play_of[k]] - self.centre[k], self.a);
+            for ((o, &p), &c) in row.iter_mut().zip(&self.play_of).zip(&self.centre) {
+                *o = ramp(state[p] - c, self.a);
             }
         }
         if let Some(&x) = v.last() {

@@ -8,6 +8,9 @@ use sopi_core::{Hysteresis, Kp, Model};
 
 use crate::{slice, value_error, PyModel};
 
+/// The kernel matrix and the final state.
+type Operators<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// The KP model of a KP model or of its compensator.
 fn kp(model: &PyModel) -> PyResult<&Kp> {
     match &model.inner {
@@ -71,7 +74,7 @@ pub(crate) fn kp_operators<'py>(
     model: &PyModel,
     v: PyReadonlyArray1<'py, f64>,
     state: Option<PyReadonlyArray1<'py, f64>>,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+) -> PyResult<Operators<'py>> {
     let m = kp(model)?;
     let v = slice(&v, "input")?;
     let mut st = match state {
