@@ -379,3 +379,25 @@ def test_fit_represents_a_popi_on_unseen_inputs():
     # and it has a compensator
     y_d = truth(train[:2000])
     assert np.max(np.abs(f.predict(f.compensate(y_d)) - y_d)) < 1e-9 * np.ptp(y_d)
+
+
+def test_bad_input_gets_typed_errors():
+    m = KPModel([0.0, 1.0, 2.0], np.ones(6), 0.5, 0.1)
+    comp = m.compensator()
+    for model in (m, comp):
+        with pytest.raises(sopi.NonFiniteError):
+            model([0.0, np.nan])
+        with pytest.raises(sopi.NonFiniteError):
+            model.stream().step(np.inf)
+        with pytest.raises(sopi.NonFiniteError):
+            model.step(None, np.nan)
+        with pytest.raises(TypeError):
+            model.simulate([0.0], sopi.PlayState([0.0]))
+    with pytest.raises(sopi.NonFiniteError):
+        m.operators([0.0, np.inf])
+    with pytest.raises(sopi.ParameterError, match="too wide"):
+        KPModel([-1e308, 1e308], np.ones(3), 1.0)
+    with pytest.raises(sopi.ParameterError, match="constant"):
+        fit_kp(np.ones(100), np.arange(100.0))
+    with pytest.raises(sopi.NonFiniteError):
+        KPState([0.0, np.nan])

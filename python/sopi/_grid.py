@@ -40,7 +40,8 @@ def check_grid(grid: Any) -> np.ndarray:
     x = finite_vector(grid, "grid")
     if len(x) == 0:
         raise ParameterError("grid must hold at least one switching level")
-    bad = np.flatnonzero(np.diff(x) <= 0)
+    with np.errstate(over="ignore"):  # a step that overflows is still a step up
+        bad = np.flatnonzero(np.diff(x) <= 0)
     if bad.size:
         k = int(bad[0]) + 1
         raise ParameterError(

@@ -310,13 +310,16 @@ def fit_kp(
     outputs (samples x kernels, built in the core). `u` is the input as the model sees
     it (deviations from the demagnetised point, e.g. v - v[0]).
 
-    grid: the levels; default `levels` equally spaced levels from min(u) to max(u).
-    levels: default from the data, LEVELS_PER_SAMPLES: as many as the record supports
-    (about one kernel per 50 fitted samples), between 4 and 20. a: the ramp width,
-    default one grid spacing, for which the kernels of one half-width sum to a function
-    linear in their play output over the whole grid (so the fit represents play operators
-    on the grid's half-widths exactly). offset=True fits the output offset c;
-    linear=False leaves q at 0; the first `warmup` samples are left out of the error.
+    grid: the levels. levels: their number when the grid is not given; default from the
+    data, as many as the record supports (about one kernel per 50 fitted samples), 4 to
+    20. a: the ramp width. By default the levels sit at the bottoms of `levels` equal
+    cells over the range of u and the ramps are one cell wide: the kernels of one
+    half-width then sum to a function linear in their play output over all of its range,
+    so the fit represents play operators of the grid's half-widths exactly and others
+    closely (the paper's POPI to about 0.2 % on unseen inputs). With a given `a` and no
+    grid, the levels span [min u, max u - a]. Kernels that the data move by less than 1 %
+    of their swing get weight 0. offset=True fits the output offset c; linear=False
+    leaves q at 0; the first `warmup` samples are left out of the error.
     Returns (model, c)."""
     u, y, warmup = fit_arguments(u, y, warmup)
     if grid is None:

@@ -106,12 +106,22 @@ impl Kp {
             });
         }
         check::finite_scalar("q", q)?;
+        // the centres, half-widths and ramp ends must stay finite
+        let (lo, hi) = (grid[0], grid[levels - 1]);
+        if !((hi - lo).is_finite() && (hi + a).is_finite() && (lo - a).is_finite()) {
+            return Err(Error::InvalidParameter {
+                what: "grid",
+                reason: format!(
+                    "the grid [{lo}, {hi}] with ramp width {a} is too wide for floating point"
+                ),
+            });
+        }
         let mut half = Vec::with_capacity(weights.len());
         let mut centre = Vec::with_capacity(weights.len());
         for i in 0..levels {
             for j in 0..=i {
                 half.push((grid[i] - grid[j]) / 2.0);
-                centre.push((grid[i] + grid[j]) / 2.0);
+                centre.push(grid[i] / 2.0 + grid[j] / 2.0);
             }
         }
         // Half-widths equal but for the rounding of the grid (as on an equally spaced grid
@@ -146,10 +156,11 @@ impl Kp {
     /// The tables of the kernel sums, one per half-width.
     fn tabulate(&mut self) {
         let a = self.a;
-        for p in 0..self.r.len() {
-            let kernels: Vec<usize> = (0..self.weights.len())
-                .filter(|&k| self.play_of[k] == p)
-                .collect();
+        let mut groups = vec![Vec::new(); self.r.len()];
+        for (k, &p) in self.play_of.iter().enumerate() {
+            groups[p].push(k);
+        }
+        for (p, kernels) in groups.into_iter().enumerate() {
             // the sum of this play's kernels at z, kernel by kernel
             let direct = |z: f64| -> f64 {
                 kernels
@@ -601,78 +612,12 @@ mod tests {
         assert!(Kp::new(vec![], vec![], 1.0, 0.0).is_err());
         assert!(Kp::new(vec![0.0, 1.0], vec![1.0; 4], 1.0, 0.0).is_err());
         assert!(Kp::new(vec![0.0, 1.0], vec![1.0, f64::NAN, 1.0], 1.0, 0.0).is_err());
+        assert!(Kp::new(vec![-1e308, 1e308], w.clone(), 1.0, 0.0).is_err());
+        assert!(Kp::new(vec![0.0, 1e308], w.clone(), 1e308, 0.0).is_err());
         let m = Kp::new(vec![0.0, 1.0], w, 1.0, 0.0).unwrap();
         assert_eq!(m.half_widths(), &[0.0, 0.5]);
         assert!(m.check_state(&[0.0, 0.0]).is_err());
         assert!(m.check_state(&[0.0, f64::NAN, 0.0]).is_err());
         assert!(m.check_state(&[0.0, 0.0, 0.0]).is_ok());
-    }
-}
-
-#[cfg(test)]
-mod timing {
-    use super::*;
-    use crate::solve::Tolerance;
-    use crate::testing::Lcg;
-
-    /// This thread's CPU time in seconds (the machine is shared: wall time says little).
-    fn cpu() -> f64 {
-        let s = std::fs::read_to_string("/proc/thread-self/schedstat").unwrap();
-        s.split_whitespace().next().unwrap().parse::<f64>().unwrap() * 1e-9
-    }
-
-    struct Instant(f64);
-    impl Instant {
-        fn now() -> Self {
-            Self(cpu())
-        }
-        fn elapsed(&self) -> std::time::Duration {
-            std::time::Duration::from_secs_f64(cpu() - self.0)
-        }
-    }
-
-    #[test]
-    #[ignore]
-    fn speed() {
-        let levels = 20;
-        let grid: Vec<f64> = (0..levels).map(|k| -5.0 + 10.0 * k as f64 / 19.0).collect();
-        let mut rng = Lcg::new(3);
-        let w: Vec<f64> = (0..210).map(|_| rng.uniform()).collect();
-        let m = Kp::new(grid, w, 0.5, 0.3).unwrap();
-        let v: Vec<f64> = (0..400_000)
-            .map(|k| 5.0 * (k as f64 * 6e-5 * 2.5).sin() + 0.05 * (rng.uniform() - 0.5))
-            .collect();
-        let mut y = vec![0.0; v.len()];
-        assert_eq!(m.half_widths().len(), 20);
-        let t = Instant::now();
-        let mut s = m.zero_state();
-        m.run(&mut s, &v, &mut y);
-        println!(
-            "model {:.1} Ms/s",
-            v.len() as f64 / t.elapsed().as_secs_f64() / 1e6
-        );
-        let play = crate::play::PlayModel::exponential(0.25, 0.1, 0.03, 0.6, 20).unwrap();
-        let t = Instant::now();
-        let mut s = play.zero_state();
-        play.run(&mut s, &v, &mut y);
-        println!(
-            "play(20) {:.1} Ms/s",
-            v.len() as f64 / t.elapsed().as_secs_f64() / 1e6
-        );
-        m.run(&mut m.zero_state(), &v, &mut y);
-        let inv = KpInverse::new(m.clone(), Tolerance::default()).unwrap();
-        let t = Instant::now();
-        let mut s = m.zero_state();
-        let mut evals = 0u64;
-        for &target in &y {
-            let root = inv.command(&s, target);
-            evals += root.evaluations as u64;
-            m.advance(&mut s, root.x);
-        }
-        println!(
-            "comp {:.2} Ms/s, {:.1} evaluations",
-            y.len() as f64 / t.elapsed().as_secs_f64() / 1e6,
-            evals as f64 / y.len() as f64
-        );
     }
 }
