@@ -414,7 +414,7 @@ impl Monotone for Kp {
     /// small half-width), and adds the sums in `output`'s order, so the values are
     /// `peek`'s bit for bit.
     fn with_one_step<R>(&self, state: &[f64], f: impl FnOnce(&dyn Fn(f64) -> f64) -> R) -> R {
-        const MAX: usize = 64;
+        const MAX: usize = 256;
         let nr = self.r.len();
         if nr > MAX {
             return f(&|x| self.peek(state, x));
