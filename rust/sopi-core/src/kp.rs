@@ -160,7 +160,7 @@ impl Kp {
         for (k, &p) in self.play_of.iter().enumerate() {
             groups[p].push(k);
         }
-        for (p, kernels) in groups.into_iter().enumerate() {
+        for kernels in groups {
             // the sum of this play's kernels at z, kernel by kernel
             let direct = |z: f64| -> f64 {
                 kernels
