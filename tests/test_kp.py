@@ -401,3 +401,17 @@ def test_bad_input_gets_typed_errors():
         fit_kp(np.ones(100), np.arange(100.0))
     with pytest.raises(sopi.NonFiniteError):
         KPState([0.0, np.nan])
+
+
+@settings(max_examples=40, deadline=None)
+@given(models_and_inputs(max_len=40), st.floats(0.0, 1.0))
+def test_compensator_meets_reachable_targets(case, q):
+    m, v = case
+    m = KPModel(m.grid, np.abs(m.weights), m.a, q)
+    y_d = m(v)  # reachable by construction
+    comp = m.compensator()
+    cmd, state = comp.simulate(y_d)
+    total = float(np.sum(m.weights))
+    assert np.max(np.abs(m(cmd) - y_d)) <= 1e-9 * (1 + total + q * float(np.max(np.abs(v))))
+    assert state == m.simulate(cmd)[1]
+    assert np.array_equal([comp.stream().step(y) for y in y_d[:1]], cmd[:1])
