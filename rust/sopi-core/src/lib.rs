@@ -22,6 +22,7 @@ pub mod check;
 pub mod error;
 pub mod inverse;
 pub mod kernel;
+pub mod kp;
 pub mod model;
 pub mod play;
 pub mod rate;
@@ -35,6 +36,7 @@ mod testing;
 
 pub use bouc_wen::{BoucWen, BoucWenInverse};
 pub use error::{Error, Result};
+pub use kp::{Kp, KpInverse};
 pub use model::{Hysteresis, Model};
 pub use play::{play, PlayModel};
 pub use rate::{RatePlay, RatePlayInverse};

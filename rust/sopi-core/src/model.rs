@@ -4,6 +4,7 @@
 use crate::bouc_wen::BoucWen;
 use crate::check;
 use crate::error::{Error, Result};
+use crate::kp::Kp;
 use crate::play::PlayModel;
 use crate::rate::RatePlay;
 use crate::series::Series;
@@ -142,6 +143,10 @@ models! {
     RateDependent(RatePlay) = "rate-dependent",
     /// The rate-dependent model's compensator (the generic solver on its one-step map).
     RateDependentInverse(Solved<RatePlay>) = "rate-dependent-inverse",
+    /// The Krasnosel'skii-Pokrovskii model (1.4-1.6).
+    Kp(Kp) = "kp",
+    /// The KP model's compensator (the generic solver on its one-step map).
+    KpInverse(Solved<Kp>) = "kp-inverse",
 }
 
 impl Model {
@@ -158,6 +163,7 @@ impl Model {
             Model::RateDependent(m) => {
                 Ok(Model::RateDependentInverse(Solved::new(m.clone(), tol)?))
             }
+            Model::Kp(m) => Ok(Model::KpInverse(Solved::new(m.clone(), tol)?)),
             Model::Series(s) => {
                 let stages = s
                     .stages()
@@ -179,6 +185,7 @@ impl Model {
         match self {
             Model::BoucWenInverse(m) => m.accuracy(),
             Model::RateDependentInverse(m) => m.accuracy(),
+            Model::KpInverse(m) => m.accuracy(),
             Model::Series(s) => s.stages().iter().map(Model::accuracy).fold(0.0, f64::max),
             _ => 0.0,
         }
