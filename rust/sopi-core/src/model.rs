@@ -5,6 +5,7 @@ use crate::bouc_wen::BoucWen;
 use crate::check;
 use crate::error::{Error, Result};
 use crate::play::PlayModel;
+use crate::preisach::Preisach;
 use crate::series::Series;
 use crate::solve::{Solved, Tolerance};
 use crate::stop::StopModel;
@@ -137,6 +138,10 @@ models! {
     BoucWen(BoucWen) = "bouc-wen",
     /// The Bouc-Wen model's compensator (the generic solver on its one-step map).
     BoucWenInverse(Solved<BoucWen>) = "bouc-wen-inverse",
+    /// The discrete Preisach model (1.1-1.3).
+    Preisach(Preisach) = "preisach",
+    /// The Preisach model's compensator (the generic solver on its one-step map).
+    PreisachInverse(Solved<Preisach>) = "preisach-inverse",
 }
 
 impl Model {
@@ -150,6 +155,7 @@ impl Model {
             Model::Play(m) => Ok(Model::Stop(m.compensator()?)),
             Model::Stop(m) => Ok(Model::Stop(m.as_play().compensator()?)),
             Model::BoucWen(m) => Ok(Model::BoucWenInverse(Solved::new(m.clone(), tol)?)),
+            Model::Preisach(m) => Ok(Model::PreisachInverse(Solved::new(m.clone(), tol)?)),
             Model::Series(s) => {
                 let stages = s
                     .stages()
@@ -170,6 +176,7 @@ impl Model {
     pub fn accuracy(&self) -> f64 {
         match self {
             Model::BoucWenInverse(m) => m.accuracy(),
+            Model::PreisachInverse(m) => m.accuracy(),
             Model::Series(s) => s.stages().iter().map(Model::accuracy).fold(0.0, f64::max),
             _ => 0.0,
         }

@@ -1,0 +1,778 @@
+//! The discrete Preisach model (1.1-1.3): relays on a triangular grid of switching levels,
+//!
+//!   y = q v + sum_{i >= j} mu_ij gamma_{x_i, x_j}[v],
+//!
+//! evaluated on the memory staircase (the wiping-out property) with tabulated triangle
+//! sums: a sample costs a search on the grid (started from the last extremum's level, so
+//! small moves cost O(1) and large ones O(log K)) plus the extrema it wipes out.
+//!
+//! Conventions (as `sopi.preisach` documents them): a diagonal relay (alpha = beta) at
+//! v = alpha takes the direction of the last move; the zero state is the demagnetised one
+//! (a relay is +1 iff alpha + beta < 0, previous input 0), reached by running a
+//! demagnetising input from all relays at -1.
+//!
+//! The staircase is a stack of dominant input extrema e_1 > e_2 < e_3 > ... (each strictly
+//! between the two before it), the last one the current input, over a sentinel minimum at
+//! -inf (all relays -1). Maxima carry the key "count of levels <= e" (the rows switched
+//! on), minima "count of levels < e" (the first column switched off); extrema with the
+//! same key are merged, so maxima keys fall and minima keys rise strictly along the stack
+//! and it never holds more than C = 2 (K + 1) + 2 extrema for K + 1 levels.
+//!
+//! State layout (length 3 C + 3), canonical (unused entries are +0.0), so equal states
+//! are equal bits:
+//! - `[0]`: the depth d, 1 <= d <= C;
+//! - `[1 ..= C]`: the extrema e_1 .. e_d, then zeros;
+//! - `[C + 1 ..= 2 C + 1]`: the keys, entry 0 the sentinel's (0), then those of e_1 .. e_d;
+//! - `[2 C + 2 ..= 3 C + 2]`: the relay sums at each entry, entry 0 the sentinel's
+//!   (-sum mu), then the sum once the input has reached e_i.
+
+use crate::check;
+use crate::error::{Error, Result};
+use crate::model::Hysteresis;
+use crate::solve::{Monotone, Solved};
+
+/// The discrete Preisach model y = q v + sum mu_ij gamma_ij[v] on a triangular grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Preisach {
+    grid: Vec<f64>,
+    weights: Vec<f64>,
+    q: f64,
+    /// gain[j0 * (n + 1) + i1] = 2 sum of mu_ij over j0 <= j <= i < i1: twice the weight
+    /// of the triangle a move between two keys switches.
+    gain: Vec<f64>,
+    total: f64,
+    zero: Vec<f64>,
+    jump: f64,
+}
+
+/// Where a move to a new input leads: the stack entry it continues from, the new key and
+/// the relay sum after it; `dir` is +1 (rise), -1 (fall) or 0 (no move).
+#[derive(Clone, Copy)]
+struct Move {
+    t: usize,
+    k: usize,
+    r: f64,
+    dir: i8,
+}
+
+/// The index of relay (i, j), i >= j, in `numpy.tril_indices` order.
+#[inline]
+fn tri(i: usize) -> usize {
+    i * (i + 1) / 2
+}
+
+impl Preisach {
+    /// A model on `grid` (finite, strictly increasing, at least one level) with one weight
+    /// per relay alpha = grid[i] >= beta = grid[j] in `numpy.tril_indices` order
+    /// ((K+1)(K+2)/2 values, any sign) and a linear term `q`.
+    pub fn new(grid: &[f64], weights: &[f64], q: f64) -> Result<Self> {
+        check::finite("grid", grid)?;
+        if grid.is_empty() {
+            return Err(Error::InvalidParameter {
+                what: "grid",
+                reason: "the grid must hold at least one switching level".into(),
+            });
+        }
+        for (index, pair) in grid.windows(2).enumerate() {
+            if pair[1] <= pair[0] {
+                return Err(Error::NotIncreasing {
+                    what: "grid",
+                    index: index + 1,
+                    previous: pair[0],
+                    value: pair[1],
+                });
+            }
+        }
+        let n = grid.len();
+        check::length("weights", tri(n), weights.len())?;
+        check::finite("weights", weights)?;
+        check::finite_scalar("q", q)?;
+        // Cumulative sums over the grid cells, in the order of the Python staircase
+        // (sums from the last column down, then over the rows), no differences of sums.
+        let w = n + 1;
+        let mut table = vec![0.0; w * w]; // table[i1 * w + j0] = sum over i < i1, j >= j0
+        let mut from_col = vec![0.0; w];
+        for i in 0..n {
+            let mut acc = 0.0;
+            from_col[n] = 0.0;
+            for j in (0..=i).rev() {
+                acc += weights[tri(i) + j];
+                from_col[j] = acc;
+            }
+            // columns j > i hold no relay: their sums stay 0
+            for c in from_col.iter_mut().take(n).skip(i + 1) {
+                *c = 0.0;
+            }
+            for j0 in 0..w {
+                table[(i + 1) * w + j0] = table[i * w + j0] + from_col[j0];
+            }
+        }
+        let mut gain = vec![0.0; w * w];
+        for j0 in 0..w {
+            for i1 in 0..w {
+                gain[j0 * w + i1] = 2.0 * table[i1 * w + j0];
+            }
+        }
+        if gain.iter().any(|g| !g.is_finite()) {
+            return Err(Error::InvalidParameter {
+                what: "weights",
+                reason: "the weights are too large: their sums overflow".into(),
+            });
+        }
+        let total = table[n * w];
+        // Half the largest jump on a grid line: the largest total weight of a row
+        // alpha = x_k or a column beta = x_k.
+        let mut jump = 0.0f64;
+        for k in 0..n {
+            let row: f64 = weights[tri(k)..tri(k) + k + 1].iter().sum();
+            let col: f64 = (k..n).map(|i| weights[tri(i) + k]).sum();
+            jump = jump.max(row).max(col);
+        }
+        let mut m = Self {
+            grid: grid.to_vec(),
+            weights: weights.to_vec(),
+            q,
+            gain,
+            total,
+            zero: Vec::new(),
+            jump,
+        };
+        let mut state = vec![0.0; m.state_len()];
+        state[m.out_at(0)] = -total;
+        for x in m.demagnetising_input() {
+            m.advance(&mut state, x);
+        }
+        m.zero = state;
+        Ok(m)
+    }
+
+    pub fn grid(&self) -> &[f64] {
+        &self.grid
+    }
+
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    pub fn q(&self) -> f64 {
+        self.q
+    }
+
+    /// The number of relays, (K+1)(K+2)/2.
+    pub fn relays(&self) -> usize {
+        self.weights.len()
+    }
+
+    /// The stack's capacity C (extrema).
+    pub fn capacity(&self) -> usize {
+        2 * self.grid.len() + 2
+    }
+
+    #[inline]
+    fn key_at(&self, i: usize) -> usize {
+        self.capacity() + 1 + i
+    }
+
+    #[inline]
+    fn out_at(&self, i: usize) -> usize {
+        2 * self.capacity() + 2 + i
+    }
+
+    /// Extrema that leave the relays in the zero state (+1 iff alpha + beta < 0) when run
+    /// from all relays at -1: for each negative level x_j a maximum that switches on the
+    /// rows alpha < -x_j, then a minimum just above x_j, finally a fall to 0. Maxima sit
+    /// 2/3 and minima 1/3 into a grid cell, so every move goes the intended way.
+    fn demagnetising_input(&self) -> Vec<f64> {
+        let x = &self.grid;
+        let last = x[x.len() - 1];
+        let top = last.max(0.0) + (last - x[0]).max(1.0);
+        let negative: Vec<f64> = x.iter().copied().filter(|&e| e < 0.0).collect();
+        let mut seq = Vec::new();
+        for (j, &xj) in negative.iter().enumerate() {
+            let c = x.partition_point(|&e| e < -xj);
+            seq.push(if c == x.len() {
+                top
+            } else {
+                x[c - 1] + (x[c] - x[c - 1]) * (2.0 / 3.0)
+            });
+            if j + 1 < negative.len() {
+                seq.push(xj + (negative[j + 1] - xj) / 3.0);
+            }
+        }
+        if negative.is_empty() {
+            seq.push(top);
+        }
+        seq.push(0.0);
+        seq
+    }
+
+    /// The count of levels <= s, at least `from` (which is known to be <= the answer).
+    #[inline]
+    fn key_up(&self, s: f64, from: usize) -> usize {
+        let x = &self.grid;
+        let n = x.len();
+        let mut k = from;
+        // a few steps on: small moves cross few levels
+        for _ in 0..4 {
+            if k < n && x[k] <= s {
+                k += 1;
+            } else {
+                return k;
+            }
+        }
+        k + x[k..].partition_point(|&e| e <= s)
+    }
+
+    /// The count of levels < s, at most `from` (which is known to be >= the answer).
+    #[inline]
+    fn key_down(&self, s: f64, from: usize) -> usize {
+        let x = &self.grid;
+        let mut k = from;
+        for _ in 0..4 {
+            if k > 0 && x[k - 1] >= s {
+                k -= 1;
+            } else {
+                return k;
+            }
+        }
+        x[..k].partition_point(|&e| e < s)
+    }
+
+    /// The move to `s` from `state`, without changing it.
+    #[inline(always)]
+    fn locate(&self, state: &[f64], s: f64) -> Move {
+        let w = self.grid.len() + 1;
+        let ko = self.key_at(0);
+        let oo = self.out_at(0);
+        let key = |i: usize| state[ko + i] as usize;
+        let mut t = state[0] as usize;
+        let top = if t == 0 { f64::NEG_INFINITY } else { state[t] };
+        let hint = key(t);
+        if s > top {
+            t -= t & 1; // rise from the minimum below a growing maximum
+            let k = self.key_up(s, hint);
+            while t >= 2 && k >= key(t - 1) {
+                t -= 2; // wipe out a maximum and its minimum
+            }
+            let r = state[oo + t] + self.gain[key(t) * w + k];
+            Move { t, k, r, dir: 1 }
+        } else if s < top {
+            t -= 1 - (t & 1);
+            let k = self.key_down(s, hint);
+            while t >= 3 && k <= key(t - 1) {
+                t -= 2;
+            }
+            let r = state[oo + t] - self.gain[k * w + key(t)];
+            Move { t, k, r, dir: -1 }
+        } else {
+            Move {
+                t,
+                k: hint,
+                r: state[oo + t],
+                dir: 0,
+            }
+        }
+    }
+
+    /// Push the result of a move onto the stack (popped entries back to zeros).
+    #[inline(always)]
+    fn commit(&self, state: &mut [f64], mv: Move, s: f64) {
+        let ko = self.key_at(0);
+        let oo = self.out_at(0);
+        let depth = state[0] as usize;
+        let new = mv.t + 1;
+        for i in new + 1..=depth {
+            state[i] = 0.0;
+            state[ko + i] = 0.0;
+            state[oo + i] = 0.0;
+        }
+        state[new] = s;
+        state[ko + new] = mv.k as f64;
+        state[oo + new] = mv.r;
+        state[0] = new as f64;
+    }
+
+    /// The extrema of a state (oldest first; the last is the current input).
+    pub fn extrema<'a>(&self, state: &'a [f64]) -> &'a [f64] {
+        &state[1..=state[0] as usize]
+    }
+
+    /// The state whose staircase has the extrema `extrema` (oldest first, a maximum first,
+    /// each strictly between the two before it): they are run from all relays at -1, so
+    /// extrema that no grid level separates are merged.
+    pub fn state_from_extrema(&self, extrema: &[f64]) -> Result<Vec<f64>> {
+        check::finite("extrema", extrema)?;
+        if extrema.is_empty() {
+            return Err(Error::InvalidParameter {
+                what: "extrema",
+                reason: "a staircase holds at least the current input".into(),
+            });
+        }
+        check_alternating(extrema)?;
+        let mut state = vec![0.0; self.state_len()];
+        state[self.out_at(0)] = -self.total;
+        for &e in extrema {
+            self.advance(&mut state, e);
+        }
+        Ok(state)
+    }
+
+    /// Each relay's output (+1/-1) after each sample of `v` from `state` (advanced), as
+    /// rows of `relays()` values in `numpy.tril_indices` order, into `out`
+    /// (len(v) x relays). Unchecked: the caller validates.
+    pub fn relay_outputs(&self, state: &mut [f64], v: &[f64], out: &mut [f64]) {
+        let n = self.relays();
+        let mut g = self.pattern(state);
+        for (&s, row) in v.iter().zip(out.chunks_exact_mut(n)) {
+            self.switch(state, s, &mut g);
+            row.copy_from_slice(&g);
+        }
+    }
+
+    /// Like `relay_outputs`, but one row per run of samples with the same relay outputs:
+    /// `starts` gets the first sample of each run (the first is 0), `rows` its outputs.
+    pub fn relay_runs(
+        &self,
+        state: &mut [f64],
+        v: &[f64],
+        rows: &mut Vec<f64>,
+        starts: &mut Vec<usize>,
+    ) {
+        let mut g = self.pattern(state);
+        for (k, &s) in v.iter().enumerate() {
+            let changed = self.switch(state, s, &mut g);
+            if changed || k == 0 {
+                starts.push(k);
+                rows.extend_from_slice(&g);
+            }
+        }
+    }
+
+    /// The relay outputs of a state: all -1, then each extremum's triangle switched.
+    fn pattern(&self, state: &[f64]) -> Vec<f64> {
+        let mut g = vec![-1.0; self.relays()];
+        let ko = self.key_at(0);
+        let d = state[0] as usize;
+        for i in 1..=d {
+            let (a, b) = (state[ko + i - 1] as usize, state[ko + i] as usize);
+            if i & 1 == 1 {
+                fill(&mut g, a, b, 1.0);
+            } else {
+                fill(&mut g, b, a, -1.0);
+            }
+        }
+        g
+    }
+
+    /// Advance the state by `s` and the relay outputs `g` with it; whether any changed.
+    fn switch(&self, state: &mut [f64], s: f64, g: &mut [f64]) -> bool {
+        let mv = self.locate(state, s);
+        if mv.dir == 0 {
+            return false;
+        }
+        let from = state[self.key_at(mv.t)] as usize;
+        self.commit(state, mv, s);
+        if mv.dir > 0 {
+            fill(g, from, mv.k, 1.0)
+        } else {
+            fill(g, mv.k, from, -1.0)
+        }
+    }
+}
+
+/// Set the relays j0 <= j <= i < i1 to `value`; whether any changed.
+fn fill(g: &mut [f64], j0: usize, i1: usize, value: f64) -> bool {
+    let mut changed = false;
+    for i in j0..i1 {
+        for x in &mut g[tri(i) + j0..=tri(i) + i] {
+            changed |= *x != value;
+            *x = value;
+        }
+    }
+    changed
+}
+
+/// Extrema alternate maximum, minimum, ... and contract.
+fn check_alternating(e: &[f64]) -> Result<()> {
+    for k in 1..e.len() {
+        let (lo, hi) = if k == 1 {
+            (f64::NEG_INFINITY, e[0])
+        } else {
+            let (a, b) = (e[k - 2], e[k - 1]);
+            (a.min(b), a.max(b))
+        };
+        if !(lo < e[k] && e[k] < hi) {
+            return Err(Error::InvalidParameter {
+                what: "state",
+                reason: format!(
+                    "the extrema must alternate maximum, minimum, ... and contract (each \
+                     strictly between the two before it), but extremum {k} = {} is not \
+                     between {lo} and {hi}",
+                    e[k]
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+impl Hysteresis for Preisach {
+    fn state_len(&self) -> usize {
+        3 * self.capacity() + 3
+    }
+
+    /// Validates a state in full: depth, the extrema's order, every key against the grid,
+    /// the merging (keys strictly monotone), every relay sum bit for bit, zeros beyond.
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        check::length("Preisach state", self.state_len(), state.len())?;
+        check::finite("Preisach state", state)?;
+        let cap = self.capacity();
+        let bad = |reason: String| Error::InvalidParameter {
+            what: "Preisach state",
+            reason,
+        };
+        let d = state[0];
+        if !(d >= 1.0 && d <= cap as f64 && d.fract() == 0.0) {
+            return Err(bad(format!("the depth {d} is not an integer in 1..={cap}")));
+        }
+        let d = d as usize;
+        check_alternating(&state[1..=d])?;
+        let (ko, oo) = (self.key_at(0), self.out_at(0));
+        let w = self.grid.len() + 1;
+        if state[ko].to_bits() != 0 || state[oo].to_bits() != (-self.total).to_bits() {
+            return Err(bad("the sentinel entry does not match the model".into()));
+        }
+        for i in 1..=d {
+            let e = state[i];
+            let key = if i & 1 == 1 {
+                self.grid.partition_point(|&x| x <= e)
+            } else {
+                self.grid.partition_point(|&x| x < e)
+            };
+            if state[ko + i].to_bits() != (key as f64).to_bits() {
+                return Err(bad(format!("key {i} does not match extremum {e}")));
+            }
+            if i >= 3 {
+                let older = state[ko + i - 2] as usize;
+                let merged = if i & 1 == 1 {
+                    key >= older
+                } else {
+                    key <= older
+                };
+                if merged {
+                    return Err(bad(format!(
+                        "extrema {} and {i} are not separated by a grid level (they merge)",
+                        i - 2
+                    )));
+                }
+            }
+            let prev = state[ko + i - 1] as usize;
+            let r = if i & 1 == 1 {
+                state[oo + i - 1] + self.gain[prev * w + key]
+            } else {
+                state[oo + i - 1] - self.gain[key * w + prev]
+            };
+            if state[oo + i].to_bits() != r.to_bits() {
+                return Err(bad(format!("the relay sum at extremum {i} is inconsistent")));
+            }
+        }
+        for i in d + 1..=cap {
+            if state[i].to_bits() != 0
+                || state[ko + i].to_bits() != 0
+                || state[oo + i].to_bits() != 0
+            {
+                return Err(bad(format!("entry {i} lies beyond the depth {d} but is not 0")));
+            }
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn advance(&self, state: &mut [f64], x: f64) -> f64 {
+        let mv = self.locate(state, x);
+        if mv.dir != 0 {
+            self.commit(state, mv, x);
+        }
+        self.q * x + mv.r
+    }
+
+    #[inline]
+    fn peek(&self, state: &[f64], x: f64) -> f64 {
+        self.q * x + self.locate(state, x).r
+    }
+
+    fn zero_state(&self) -> Vec<f64> {
+        self.zero.clone()
+    }
+
+    fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+        for (&x, out) in v.iter().zip(y.iter_mut()) {
+            *out = self.advance(state, x);
+        }
+    }
+}
+
+impl Monotone for Preisach {
+    fn last_input(&self, state: &[f64]) -> f64 {
+        state[state[0] as usize]
+    }
+
+    fn min_slope(&self) -> f64 {
+        self.q
+    }
+
+    /// Beyond the outer levels every relay is saturated.
+    fn saturation(&self) -> Option<(f64, f64)> {
+        Some((self.grid[0], self.grid[self.grid.len() - 1]))
+    }
+
+    fn input_scale(&self) -> f64 {
+        let span = self.grid[self.grid.len() - 1] - self.grid[0];
+        if span > 0.0 {
+            span
+        } else {
+            self.grid[0].abs().max(1.0)
+        }
+    }
+
+    /// Half the largest jump: the largest total weight on one grid line.
+    fn jump_accuracy(&self) -> f64 {
+        self.jump
+    }
+
+    fn check_monotone(&self) -> Result<()> {
+        if self.q < 0.0 || self.weights.iter().any(|&w| w < 0.0) {
+            return Err(Error::NotInvertible {
+                reason: "the Preisach model is not monotone (negative weights or q < 0), so \
+                         it has no inverse"
+                    .into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The numerical compensator of a Preisach model (the generic solver on its one-step
+/// map): it meets reachable targets to within half the largest jump on a grid line.
+pub type PreisachInverse = Solved<Preisach>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::{random_input, Lcg};
+
+    /// (1.1)-(1.3) relay by relay: zero state +1 iff alpha + beta < 0, previous input 0,
+    /// a diagonal relay at v = alpha takes the direction of the move.
+    fn brute_force(m: &Preisach, v: &[f64]) -> Vec<f64> {
+        let x = m.grid();
+        let nodes: Vec<(f64, f64)> = (0..x.len())
+            .flat_map(|i| (0..=i).map(move |j| (x[i], x[j])))
+            .collect();
+        let mut g: Vec<f64> = nodes
+            .iter()
+            .map(|&(a, b)| if a + b < 0.0 { 1.0 } else { -1.0 })
+            .collect();
+        let mut prev = 0.0;
+        v.iter()
+            .map(|&s| {
+                for (k, &(a, b)) in nodes.iter().enumerate() {
+                    let (up, down) = (s >= a, s <= b);
+                    if up && down {
+                        if s > prev {
+                            g[k] = 1.0;
+                        } else if s < prev {
+                            g[k] = -1.0;
+                        }
+                    } else if up {
+                        g[k] = 1.0;
+                    } else if down {
+                        g[k] = -1.0;
+                    }
+                }
+                prev = s;
+                m.q() * s + m.weights().iter().zip(&g).map(|(w, g)| w * g).sum::<f64>()
+            })
+            .collect()
+    }
+
+    fn random_model(seed: u64, levels: usize, positive: bool, q: f64) -> Preisach {
+        let mut rng = Lcg::new(seed);
+        let mut grid = vec![-5.0 + 10.0 * rng.uniform() / levels as f64];
+        for _ in 1..levels {
+            let last = grid[grid.len() - 1];
+            grid.push(last + (0.2 + rng.uniform()) * 10.0 / levels as f64);
+        }
+        let w: Vec<f64> = (0..tri(levels))
+            .map(|_| {
+                let u = rng.uniform();
+                if positive {
+                    u
+                } else {
+                    2.0 * u - 1.0
+                }
+            })
+            .collect();
+        Preisach::new(&grid, &w, q).unwrap()
+    }
+
+    /// Inputs that hit the levels exactly, repeat, and wander beyond the grid.
+    fn input(m: &Preisach, seed: u64, len: usize) -> Vec<f64> {
+        let mut rng = Lcg::new(seed);
+        let mut v = random_input(seed, len, 7.0);
+        for x in v.iter_mut() {
+            let u = rng.uniform();
+            if u < 0.2 {
+                *x = m.grid()[(rng.uniform() * m.grid().len() as f64) as usize];
+            } else if u < 0.3 {
+                *x = 0.0;
+            }
+        }
+        for k in (1..v.len()).step_by(7) {
+            v[k] = v[k - 1];
+        }
+        v
+    }
+
+    #[test]
+    fn staircase_equals_relays_one_by_one() {
+        for (seed, levels) in [(1, 1), (2, 2), (3, 5), (4, 9), (5, 16)] {
+            for positive in [true, false] {
+                let m = random_model(seed, levels, positive, 0.3);
+                let v = input(&m, seed + 10, 1500);
+                let y = m.simulate(&v).unwrap();
+                let r = brute_force(&m, &v);
+                let scale = 1.0 + m.weights().iter().map(|w| w.abs()).sum::<f64>();
+                for (a, b) in y.iter().zip(&r) {
+                    assert!((a - b).abs() <= 1e-12 * scale * 8.0, "{a} vs {b}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn states_are_canonical_and_checked() {
+        let m = random_model(7, 8, false, 0.1);
+        let v = input(&m, 17, 3000);
+        let mut state = m.zero_state();
+        m.check_state(&state).unwrap();
+        for &x in &v {
+            m.advance(&mut state, x);
+            m.check_state(&state).unwrap();
+            assert!(state[0] as usize <= m.capacity());
+            // the state rebuilt from its extrema is the same bits
+            let again = m.state_from_extrema(m.extrema(&state)).unwrap();
+            assert_eq!(
+                again.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                state.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+            );
+        }
+        // hand edits are refused
+        let ko = m.key_at(0);
+        let oo = m.out_at(0);
+        let d = state[0] as usize;
+        assert!(d >= 3 && d < m.capacity());
+        for edit in [0, ko + d, oo + d, d + 1, ko + d + 1, oo + d + 1, oo, ko] {
+            let mut s = state.clone();
+            s[edit] += 0.5;
+            assert!(m.check_state(&s).is_err(), "edit at {edit} accepted");
+        }
+        // the last extremum moved outside the two before it
+        let mut s = state.clone();
+        s[d] = s[d - 2] + (s[d - 2] - s[d - 1]);
+        assert!(m.check_state(&s).is_err());
+        let mut s = state.clone();
+        s[0] = f64::NAN;
+        assert!(m.check_state(&s).is_err());
+        assert!(m.check_state(&state[1..]).is_err());
+        // extrema no grid level separates are merged on conversion
+        let g = m.grid();
+        let e = [g[5] + 0.01, g[1], g[5] + 0.001];
+        let s = m.state_from_extrema(&e).unwrap();
+        assert_eq!(m.extrema(&s), &[g[5] + 0.001]);
+        assert!(m.state_from_extrema(&[1.0, 2.0]).is_err());
+        assert!(m.state_from_extrema(&[]).is_err());
+    }
+
+    #[test]
+    fn peek_run_and_relay_outputs_agree() {
+        let m = random_model(8, 7, false, -0.2);
+        let v = input(&m, 18, 2000);
+        let y = m.simulate(&v).unwrap();
+        let mut state = m.zero_state();
+        let mut rel = vec![0.0; v.len() * m.relays()];
+        m.relay_outputs(&mut state, &v, &mut rel);
+        let mut st = m.zero_state();
+        let mut rows = Vec::new();
+        let mut starts = Vec::new();
+        m.relay_runs(&mut st, &v, &mut rows, &mut starts);
+        assert_eq!(st, state);
+        let mut s = m.zero_state();
+        let mut run = 0;
+        for (k, &x) in v.iter().enumerate() {
+            assert_eq!(m.peek(&s, x), y[k]);
+            assert_eq!(m.advance(&mut s, x), y[k]);
+            let row = &rel[k * m.relays()..(k + 1) * m.relays()];
+            let sum: f64 = row.iter().zip(m.weights()).map(|(g, w)| g * w).sum();
+            assert!((sum + m.q() * x - y[k]).abs() < 1e-11);
+            if run + 1 < starts.len() && starts[run + 1] == k {
+                run += 1;
+            }
+            assert_eq!(&rows[run * m.relays()..(run + 1) * m.relays()], row);
+        }
+        assert!(starts.len() < v.len());
+    }
+
+    #[test]
+    fn zero_state_is_demagnetised() {
+        for grid in [
+            vec![-3.0, -1.0, 0.0, 0.5, 2.0],
+            vec![1.0, 2.0],
+            vec![-2.0, -1.0],
+            vec![0.0],
+            vec![-1.0, 2.0],
+        ] {
+            let n = tri(grid.len());
+            let m = Preisach::new(&grid, &vec![1.0; n], 0.0).unwrap();
+            let g = m.pattern(&m.zero_state());
+            let mut k = 0;
+            for i in 0..grid.len() {
+                for j in 0..=i {
+                    let on = grid[i] + grid[j] < 0.0;
+                    assert_eq!(g[k], if on { 1.0 } else { -1.0 });
+                    k += 1;
+                }
+            }
+            assert_eq!(m.last_input(&m.zero_state()), 0.0);
+        }
+    }
+
+    #[test]
+    fn compensator_within_its_accuracy() {
+        for q in [0.0, 0.5] {
+            let plant = random_model(9, 12, true, q);
+            let inv = PreisachInverse::new(plant.clone(), Default::default()).unwrap();
+            let total: f64 = plant.weights().iter().sum();
+            let y_d = random_input(19, 3000, 0.9 * total);
+            let u = inv.simulate(&y_d).unwrap();
+            let y = plant.simulate(&u).unwrap();
+            for (a, b) in y.iter().zip(&y_d) {
+                assert!((a - b).abs() <= inv.accuracy() + 1e-9 * total, "{a} vs {b}");
+            }
+        }
+        let m = random_model(10, 4, false, 0.2);
+        assert!(PreisachInverse::new(m, Default::default()).is_err());
+        let m = random_model(10, 4, true, -0.2);
+        assert!(PreisachInverse::new(m, Default::default()).is_err());
+    }
+
+    #[test]
+    fn bad_parameters() {
+        assert!(Preisach::new(&[], &[], 0.0).is_err());
+        assert!(Preisach::new(&[0.0, 0.0], &[1.0; 3], 0.0).is_err());
+        assert!(Preisach::new(&[0.0, f64::NAN], &[1.0; 3], 0.0).is_err());
+        assert!(Preisach::new(&[0.0, 1.0], &[1.0; 2], 0.0).is_err());
+        assert!(Preisach::new(&[0.0, 1.0], &[1.0, f64::INFINITY, 1.0], 0.0).is_err());
+        assert!(Preisach::new(&[0.0, 1.0], &[1.0; 3], f64::NAN).is_err());
+        assert!(Preisach::new(&[0.0, 1.0], &[f64::MAX; 3], 0.0).is_err());
+    }
+}
