@@ -324,7 +324,9 @@ impl Preisach {
         let n = self.relays();
         let mut g = self.pattern(state);
         for (&s, row) in v.iter().zip(out.chunks_exact_mut(n)) {
-            self.switch(state, s, &mut g);
+            if let Some(region) = self.step_region(state, s) {
+                region.for_each(|a| g[a] = region.value);
+            }
             row.copy_from_slice(&g);
         }
     }
@@ -340,7 +342,13 @@ impl Preisach {
     ) {
         let mut g = self.pattern(state);
         for (k, &s) in v.iter().enumerate() {
-            let changed = self.switch(state, s, &mut g);
+            let mut changed = false;
+            if let Some(region) = self.step_region(state, s) {
+                region.for_each(|a| {
+                    changed |= g[a] != region.value;
+                    g[a] = region.value;
+                });
+            }
             if changed || k == 0 {
                 starts.push(k);
                 rows.extend_from_slice(&g);
@@ -348,48 +356,158 @@ impl Preisach {
         }
     }
 
+    /// The sums a least-squares fit on the relay outputs G (samples x relays) needs, over
+    /// the samples from `warmup` on, accumulated without forming G: a pair's product
+    /// g_a g_b is credited for the stretch since either last switched whenever one of
+    /// them switches, so a sample costs O(relays) per relay it switches, not relays^2.
+    /// `u` drives the relays from `state` (advanced); `y` is the measured output.
+    pub fn relay_gram(&self, state: &mut [f64], u: &[f64], y: &[f64], warmup: usize) -> Gram {
+        let n = self.relays();
+        let used = u.len().saturating_sub(warmup);
+        // prefix sums of y over the used samples, indexed by used time
+        let mut py = Vec::with_capacity(used + 1);
+        py.push(0.0);
+        let mut acc = 0.0;
+        for &x in &y[warmup.min(y.len())..] {
+            acc += x;
+            py.push(acc);
+        }
+        let mut g = self.pattern(state);
+        let mut last = vec![0.0f64; n]; // used time since which g_a holds
+        let mut gram = Gram {
+            gg: vec![0.0; n * n],
+            gy: vec![0.0; n],
+            g1: vec![0.0; n],
+            switched: vec![false; n],
+            used,
+        };
+        let credit = |gram: &mut Gram, g: &[f64], last: &mut [f64], a: usize, tk: usize| {
+            let t = tk as f64;
+            let (ga, ta) = (g[a], last[a]);
+            let row = &mut gram.gg[a * n..(a + 1) * n];
+            for ((r, &gb), &tb) in row.iter_mut().zip(g).zip(last.iter()) {
+                *r += ga * gb * (t - ta.max(tb));
+            }
+            gram.gy[a] += ga * (py[tk] - py[ta as usize]);
+            gram.g1[a] += ga * (t - ta);
+            last[a] = t;
+        };
+        for (k, &s) in u.iter().enumerate() {
+            let Some(region) = self.step_region(state, s) else {
+                continue;
+            };
+            let tk = k.saturating_sub(warmup);
+            region.for_each(|a| {
+                if g[a] != region.value {
+                    if tk > 0 {
+                        credit(&mut gram, &g, &mut last, a, tk);
+                        gram.switched[a] = true;
+                    }
+                    g[a] = region.value;
+                }
+            });
+        }
+        for a in 0..n {
+            credit(&mut gram, &g, &mut last, a, used);
+        }
+        // each pair was credited to one of its two entries
+        for a in 0..n {
+            for b in 0..a {
+                let sum = gram.gg[a * n + b] + gram.gg[b * n + a];
+                gram.gg[a * n + b] = sum;
+                gram.gg[b * n + a] = sum;
+            }
+            gram.gg[a * n + a] = used as f64;
+        }
+        gram
+    }
+
     /// The relay outputs of a state: all -1, then each extremum's triangle switched.
     fn pattern(&self, state: &[f64]) -> Vec<f64> {
         let mut g = vec![-1.0; self.relays()];
         let ko = self.key_at(0);
         let d = state[0] as usize;
+        let n = self.grid.len();
         for i in 1..=d {
             let (a, b) = (state[ko + i - 1] as usize, state[ko + i] as usize);
-            if i & 1 == 1 {
-                fill(&mut g, a, b, 1.0);
+            let region = if i & 1 == 1 {
+                Region::new(a, b, a, n, 1.0)
             } else {
-                fill(&mut g, b, a, -1.0);
-            }
+                Region::new(b, a, b, n, -1.0)
+            };
+            region.for_each(|x| g[x] = region.value);
         }
         g
     }
 
-    /// Advance the state by `s` and the relay outputs `g` with it; whether any changed.
-    fn switch(&self, state: &mut [f64], s: f64, g: &mut [f64]) -> bool {
+    /// Advance the state by `s`; the relays the move may switch (all of them to
+    /// `value`): the triangle from the entry it continues from, or only the part beyond
+    /// the last extremum when it extends that one.
+    #[inline]
+    fn step_region(&self, state: &mut [f64], s: f64) -> Option<Region> {
         let mv = self.locate(state, s);
         if mv.dir == 0 {
-            return false;
+            return None;
         }
-        let from = state[self.key_at(mv.t)] as usize;
+        let ko = self.key_at(0);
+        let depth = state[0] as usize;
+        let from = state[ko + mv.t] as usize;
+        let top = state[ko + depth] as usize;
+        let extends = mv.t + 1 == depth;
+        let n = self.grid.len();
         self.commit(state, mv, s);
-        if mv.dir > 0 {
-            fill(g, from, mv.k, 1.0)
+        Some(if mv.dir > 0 {
+            // rows i < k, columns j >= the minimum's key
+            Region::new(if extends { top } else { from }, mv.k, from, n, 1.0)
         } else {
-            fill(g, mv.k, from, -1.0)
-        }
+            // rows i < the maximum's key, columns j >= k
+            Region::new(mv.k, from, mv.k, if extends { top } else { n }, -1.0)
+        })
     }
 }
 
-/// Set the relays j0 <= j <= i < i1 to `value`; whether any changed.
-fn fill(g: &mut [f64], j0: usize, i1: usize, value: f64) -> bool {
-    let mut changed = false;
-    for i in j0..i1 {
-        for x in &mut g[tri(i) + j0..=tri(i) + i] {
-            changed |= *x != value;
-            *x = value;
+/// Sums over the used samples for a least-squares fit on relay outputs G: `gg` = G^T G
+/// (relays x relays, row-major), `gy` = G^T y, `g1` = column sums, `switched`: whether a
+/// relay changes within the used samples, `used`: their count.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gram {
+    pub gg: Vec<f64>,
+    pub gy: Vec<f64>,
+    pub g1: Vec<f64>,
+    pub switched: Vec<bool>,
+    pub used: usize,
+}
+
+/// The relays with rows r0 <= i < r1 and columns c0 <= j < c1 (and j <= i).
+#[derive(Clone, Copy)]
+struct Region {
+    r0: usize,
+    r1: usize,
+    c0: usize,
+    c1: usize,
+    value: f64,
+}
+
+impl Region {
+    fn new(r0: usize, r1: usize, c0: usize, c1: usize, value: f64) -> Self {
+        Self {
+            r0,
+            r1,
+            c0,
+            c1,
+            value,
         }
     }
-    changed
+
+    #[inline]
+    fn for_each(&self, mut f: impl FnMut(usize)) {
+        for i in self.r0..self.r1 {
+            let hi = self.c1.min(i + 1);
+            for j in self.c0..hi {
+                f(tri(i) + j);
+            }
+        }
+    }
 }
 
 /// Extrema alternate maximum, minimum, ... and contract.
@@ -720,6 +838,35 @@ mod tests {
             assert_eq!(&rows[run * m.relays()..(run + 1) * m.relays()], row);
         }
         assert!(starts.len() < v.len());
+    }
+
+    #[test]
+    fn gram_equals_the_dense_products() {
+        let m = random_model(11, 9, true, 0.0);
+        let u = input(&m, 21, 1200);
+        let y = random_input(22, 1200, 3.0);
+        let n = m.relays();
+        let mut dense = vec![0.0; u.len() * n];
+        m.relay_outputs(&mut m.zero_state(), &u, &mut dense);
+        for warmup in [0, 1, 100, 1199, 1200, 1500] {
+            let gram = m.relay_gram(&mut m.zero_state(), &u, &y, warmup);
+            let rows: Vec<&[f64]> = dense.chunks(n).skip(warmup).collect();
+            assert_eq!(gram.used, rows.len());
+            for a in 0..n {
+                let col = |b: usize| rows.iter().map(move |r| r[b]);
+                let g1: f64 = col(a).sum();
+                let gy: f64 = col(a).zip(&y[warmup.min(u.len())..]).map(|(g, y)| g * y).sum();
+                assert_eq!(gram.g1[a], g1);
+                assert!((gram.gy[a] - gy).abs() < 1e-9, "{} {gy}", gram.gy[a]);
+                let lo = col(a).fold(f64::INFINITY, f64::min);
+                let hi = col(a).fold(f64::NEG_INFINITY, f64::max);
+                assert_eq!(gram.switched[a], lo < hi);
+                for b in 0..n {
+                    let gg: f64 = col(a).zip(col(b)).map(|(x, y)| x * y).sum();
+                    assert_eq!(gram.gg[a * n + b], gg);
+                }
+            }
+        }
     }
 
     #[test]
