@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference import piecewise_monotone, random_grid
+from reference_preisach import brute_force, pattern
 
 import sopi
 from sopi.preisach import (
-    _DIRECT_NNLS,
     PreisachCompensator,
     PreisachModel,
     PreisachState,
@@ -82,13 +82,13 @@ def test_staircase_equals_relays_one_by_one(case):
     ref = relays_literal(m.grid, m.weights, m.q, v)
     tol = 1e-12 * scale(m, v)
     assert np.max(np.abs(m(v) - ref)) <= tol
-    assert np.max(np.abs(m._brute_force(v) - ref)) <= tol
+    assert np.max(np.abs(brute_force(m, v) - ref)) <= tol
     assert np.max(np.abs(m.operators(v) @ m.weights + m.q * v - ref)) <= tol
     # from a state reached elsewhere, the relays (replayed from its extrema) agree too
     k = len(v) // 2
     _, s = m.simulate(v[:k])
     assert np.max(np.abs(m.simulate(v[k:], s)[0] - ref[k:])) <= tol
-    assert np.max(np.abs(m._brute_force(v[k:], s) - ref[k:])) <= tol
+    assert np.max(np.abs(brute_force(m, v[k:], s) - ref[k:])) <= tol
     assert np.max(np.abs(m.operators(v[k:], s) @ m.weights + m.q * v[k:] - ref[k:])) <= tol
 
 
@@ -102,8 +102,8 @@ def test_zero_state_is_demagnetised():
         expected = np.where(np.add(np.array(grid)[rows], np.array(grid)[cols]) < 0, 1.0, -1.0)
         assert np.array_equal(relays, expected)
         # the staircase of the zero state switches the same relays
-        assert np.array_equal(m._pattern(m.zero_state)[0], expected)
-        assert m.zero_state.v_prev == 0.0
+        assert np.array_equal(pattern(m, m.zero_state())[0], expected)
+        assert m.zero_state().v_prev == 0.0
     # a symmetric density starts at about 0, as the play models do
     x = np.arange(-4.5, 5.0)
     m = PreisachModel(x, np.ones(len(x) * (len(x) + 1) // 2))
@@ -268,7 +268,6 @@ def test_fit_on_a_long_record():
     grid = np.linspace(-5, 5, 9)
     true = sparse_model(rng, grid, 0.4)
     u = np.tile(excitation(rng, 1500, 6.0), 30)
-    assert len(u) * (true.n + 1) > _DIRECT_NNLS
     y = true(u) + 2.5
     model, c = fit_preisach(u, y, grid=grid, warmup=10)
     assert np.max(np.abs(c + model(u) - y)) < 1e-6 * np.ptp(y)
@@ -345,7 +344,7 @@ def test_bad_parameters():
     with pytest.raises(TypeError):
         PreisachModel([0.0, 1.0, 2.0], w3, "1")
     m = PreisachModel([0.0, 1.0, 2.0], w3)
-    with pytest.raises(ValueError, match="sample 1"):
+    with pytest.raises(sopi.NonFiniteError, match="element 1"):
         m([0.0, np.nan])
     with pytest.raises(TypeError, match="PreisachState"):
         m.simulate([0.0], sopi.PlayState([0.0]))
@@ -365,3 +364,110 @@ def test_bad_parameters():
         fit_preisach(np.zeros(10), np.zeros(10))  # a constant input switches nothing
     with pytest.raises(ValueError, match="length mismatch"):
         fit_preisach(np.arange(10.0), np.zeros(9))
+
+
+def test_core_model_protocol():
+    """series, Bank, 2-D input, streams, step, state vectors: the common model protocol."""
+    rng = np.random.default_rng(11)
+    plant = random_model(rng, 12, q=0.3)
+    comp = plant.compensator()
+    v = piecewise_monotone(rng, n_samples=1500, scale=6.0)
+    y = plant(v)
+    # whole == chunked == streamed == channels, bit for bit
+    y1, s1 = plant.simulate(v[:700])
+    y2, s2 = plant.simulate(v[700:], s1)
+    assert np.array_equal(np.concatenate([y1, y2]), y)
+    stream = plant.stream()
+    assert isinstance(stream, sopi.Stream)
+    assert np.array_equal([stream.step(x) for x in v], y)
+    assert stream.state == s2 == plant.simulate(v)[1]
+    V = np.stack([v, v[::-1], np.zeros_like(v)])
+    Y, states = plant.simulate(V)
+    assert np.array_equal(Y[0], y) and np.array_equal(Y[1], plant(v[::-1]))
+    assert states[0] == s2
+    bank = sopi.Bank([plant, comp, plant])
+    B = bank(V)
+    assert np.array_equal(B[0], y) and np.array_equal(B[1], comp(v[::-1]))
+    # step from a state leaves it as it is; state vectors round-trip bit for bit
+    out, nxt = plant.step(s1, v[700])
+    assert out == y[700] and nxt == plant.simulate(v[700:701], s1)[1]
+    a = s2.to_array()
+    back = plant.state_from_array(a)
+    assert back == s2 and np.array_equal(back.to_array(), a)
+    assert plant.zero_state() == plant.simulate(np.zeros(0))[1]
+    assert plant.zero_state().v_prev == 0.0
+    bad = a.copy()
+    bad[1 + int(a[0])] = 1.0  # a value beyond the depth
+    with pytest.raises(ValueError):
+        plant.state_from_array(bad)
+    with pytest.raises(sopi.LengthMismatchError):
+        plant.state_from_array(a[:-1])
+    # a hand-built state works on any model; extrema no grid level separates merge
+    g = plant.grid
+    hand = PreisachState([g[8] + 0.01, g[2], g[8] + 0.001])
+    assert plant.simulate([], hand)[1] == PreisachState([g[8] + 0.001])
+    assert np.max(np.abs(plant.simulate(v, hand)[0] - brute_force(plant, v, hand))) < 1e-10
+    s_other = random_model(rng, 12, q=0.3).simulate(v[:300])[1]
+    assert np.allclose(plant.simulate(v[300:], s_other)[0], brute_force(plant, v[300:], s_other))
+    assert pickle.loads(pickle.dumps(s2)) == s2 and pickle.loads(pickle.dumps(hand)) == hand
+    # series: the compensator cancels the plant within its accuracy
+    y_d = piecewise_monotone(rng, n_samples=1500, scale=0.8 * float(np.sum(plant.weights)))
+    chain = sopi.series(comp, plant)
+    assert np.max(np.abs(chain(y_d) - y_d)) <= comp.accuracy + 1e-9
+    assert type(chain.models[0]) is PreisachCompensator and chain.models[1] == plant
+    assert sopi.series(plant).models[0] == plant
+    # the compensator's state is the plant's as driven by the commands
+    cmd, s = comp.simulate(y_d)
+    assert s == plant.simulate(cmd)[1]
+    assert np.array_equal(comp.stream().process(y_d), cmd)
+    # a tolerance: looser, still within it, and saved with the model
+    loose = plant.compensator(tol=0.5, max_iter=20)
+    assert loose.accuracy == max(0.5, comp.accuracy)
+    assert np.max(np.abs(plant(loose(y_d)) - y_d)) <= loose.accuracy + 1e-9
+    again = sopi.from_dict(loose.to_dict())
+    assert again == loose and again.accuracy == loose.accuracy
+    assert loose != comp
+
+
+def test_old_files_load(tmp_path):
+    # written by the pure-Python version
+    model = {
+        "schema": "sopi-model",
+        "version": 1,
+        "type": "PreisachModel",
+        "grid": [-1.0, 0.5, 2.0],
+        "weights": [0.5, 0.25, 1.0, 0.0, 0.75, 0.125],
+        "q": 0.25,
+    }
+    plant = {k: v for k, v in model.items() if k not in ("schema", "version")}
+    comp = {"schema": "sopi-model", "version": 1, "type": "PreisachCompensator", "plant": plant}
+    for d in (model, comp):
+        path = tmp_path / "m.json"
+        path.write_text(json.dumps(d))
+        m = sopi.load(path)
+        assert m.to_dict() == d
+    m = sopi.load(path)
+    assert isinstance(m, PreisachCompensator) and m.plant == sopi.from_dict(model)
+    assert m.plant.compensator() == m
+
+
+def test_fit_represents_a_popi_on_unseen_inputs():
+    """With its defaults the fit represents a known POPI within 3 % peak error on inputs
+    it was not fitted to."""
+    plant = sopi.PlayModel.exponential(3.548, 0.097, 0.034, q=0.65, n=10)
+    t = np.linspace(0.0, 1.0, 4000)
+    envelope = np.concatenate([np.linspace(1.0, 0.1, 2000), np.linspace(0.1, 1.0, 2000)])
+    u = 40.0 * envelope * np.sin(2 * np.pi * 12 * t)  # multi-amplitude training input
+    fit = sopi.fit(u, plant(u), model="preisach")
+    model = fit.model
+    assert np.all(model.weights >= 0) and model.q >= 0
+    model.compensator()  # always exists
+    tv = np.linspace(0.0, 1.0, 3000)
+    for v in (
+        38.0 * np.sin(2 * np.pi * 5 * tv) * np.exp(-2 * tv),
+        20.0 * np.sin(2 * np.pi * 3 * tv) + 15.0 * np.sin(2 * np.pi * 11 * tv),
+        piecewise_monotone(np.random.default_rng(12), n_samples=3000, scale=35.0),
+    ):
+        y = plant(v)
+        err = np.max(np.abs(fit.predict(v) - y))
+        assert err / np.ptp(y) < 0.03, err / np.ptp(y)

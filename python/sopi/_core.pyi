@@ -15,6 +15,13 @@ __all__ = [
     "Stream",
     "__version__",
     "band",
+    "preisach_gram",
+    "preisach_new",
+    "preisach_parameters",
+    "preisach_relays",
+    "preisach_runs",
+    "preisach_state",
+    "preisach_tolerance",
     "rate_invert",
     "rate_operators",
     "rate_simulate",
@@ -41,6 +48,17 @@ def rate_invert(
     thresholds: _F64, weights: _F64, q: float, rate_gain: float, fs: float, y: _F64, state: _F64
 ) -> tuple[_F64, _F64]: ...
 def simulate_portable(thresholds: _F64, weights: _F64, q: float, v: _F64) -> _F64: ...
+def preisach_new(grid: _F64, weights: _F64, q: float) -> Model: ...
+def preisach_parameters(m: Model) -> tuple[_F64, _F64, float]: ...
+def preisach_tolerance(m: Model) -> tuple[float, int]: ...
+def preisach_state(m: Model, extrema: _F64) -> _F64: ...
+def preisach_relays(m: Model, v: _F64, state: _F64 | None = None) -> tuple[_F64, _F64]: ...
+def preisach_runs(
+    m: Model, v: _F64, state: _F64 | None = None
+) -> tuple[_F64, npt.NDArray[np.int64], _F64]: ...
+def preisach_gram(
+    m: Model, u: _F64, y: _F64, warmup: int, state: _F64 | None = None
+) -> tuple[_F64, _F64, _F64, _F64, npt.NDArray[np.bool_], int]: ...
 
 @final
 class Model:

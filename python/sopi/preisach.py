@@ -28,25 +28,28 @@ switches off the triangle v <= beta <= alpha <= M, and an input beyond an older 
 wipes it out. With the triangle sums tabulated once (cumulative sums of the weights over
 the grid cells), a sample costs two binary searches on the grid plus the extrema it
 wipes out: O(stack + log K), not O(K^2). Extrema that no grid level separates are merged,
-so the stack never holds more than 2 K + 4 entries. `PreisachModel._brute_force` keeps
-every relay instead (vectorised numpy, per sample); the two agree to rounding.
+so the stack never holds more than 2 K + 4 entries.
 
-This module is pure Python (numpy and the standard library); there is no core kernel for
-it yet.
+The model and its compensator run in the core (rust/sopi-core/src/preisach.rs; the
+compensator is the core's generic solver on the one-step map), so `sopi.series`,
+`sopi.Bank`, 2-D inputs and streams work as for every core model. The fit's Gram matrix
+of relay outputs is accumulated in the core too. The helpers above the model (argument
+checks, a Python model protocol, the bisection and NNLS helpers) also serve `sopi.kp`.
 """
 
 from __future__ import annotations
 
 import math
-from bisect import bisect_left, bisect_right
 from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 
+from . import _core
 from ._arrays import as_count, as_real, as_signals, as_vector, frozen
 from ._state import _State
-from .models import READERS, Model, _from_params
+from .errors import ParameterError
+from .models import CORE_KINDS, READERS, Model, _from_params
 
 _CHUNK = 4096  # samples per block of relay/kernel matrices
 _DIRECT_NNLS = 4_000_000  # design-matrix entries up to which NNLS runs on the matrix itself
@@ -399,27 +402,49 @@ def _fit_nonneg(
                 col_max = np.maximum(col_max, B.max(axis=0))
             start = stop
         if offset:
-            G = S - np.outer(m, m) / n_used
-            r = s - m * (sb / n_used)
             keep = col_max > col_min
         else:
-            G, r = S, s
             keep = (col_max != 0) | (col_min != 0)
-        x = np.zeros(total)
-        if keep.any():
-            Gk = G[np.ix_(keep, keep)]
-            d = np.sqrt(np.maximum(np.diag(Gk), 0.0))
-            d[d == 0] = 1.0
-            ev, V = np.linalg.eigh(Gk / np.outer(d, d))
-            big = ev > ev.max() * 1e-13
-            root = np.sqrt(ev[big])
-            A_small = root[:, None] * V[:, big].T
-            b_small = (V[:, big].T @ (r[keep] / d)) / root
-            sol, _ = nnls(A_small, b_small, maxiter=50 * total + 100)
-            x[keep] = sol / d
-        c = (sb - float(m @ x)) / n_used if offset else 0.0
+        x, c = _nnls_gram(S, s, m, sb, n_used, keep, offset)
     q = float(x[columns]) if linear else 0.0
     return x[:columns], q, float(c)
+
+
+def _nnls_gram(
+    S: np.ndarray,
+    s: np.ndarray,
+    m: np.ndarray,
+    sb: float,
+    n_used: int,
+    keep: np.ndarray,
+    offset: bool,
+) -> tuple[np.ndarray, float]:
+    """min ||c + A x - b||^2 over x >= 0 (and a free c if `offset`) from the sums S = A^T A,
+    s = A^T b, m = column sums of A, sb = sum b over n_used rows; the columns not in `keep`
+    stay 0. NNLS runs on a square root of the (centred, scaled) Gram matrix, its
+    numerically null directions dropped. Returns (x, c)."""
+    from scipy.optimize import nnls
+
+    total = len(s)
+    if offset:
+        G = S - np.outer(m, m) / n_used
+        r = s - m * (sb / n_used)
+    else:
+        G, r = S, s
+    x = np.zeros(total)
+    if keep.any():
+        Gk = G[np.ix_(keep, keep)]
+        d = np.sqrt(np.maximum(np.diag(Gk), 0.0))
+        d[d == 0] = 1.0
+        ev, V = np.linalg.eigh(Gk / np.outer(d, d))
+        big = ev > ev.max() * 1e-13
+        root = np.sqrt(ev[big])
+        A_small = root[:, None] * V[:, big].T
+        b_small = (V[:, big].T @ (r[keep] / d)) / root
+        sol, _ = nnls(A_small, b_small, maxiter=50 * total + 100)
+        x[keep] = sol / d
+    c = (sb - float(m @ x)) / n_used if offset else 0.0
+    return x, c
 
 
 def _fit_arguments(u: Any, y: Any, warmup: Any) -> tuple[np.ndarray, np.ndarray, int]:
@@ -432,34 +457,52 @@ def _fit_arguments(u: Any, y: Any, warmup: Any) -> tuple[np.ndarray, np.ndarray,
     return u, y, warmup
 
 
-# -- the Preisach model -------------------------------------------------------------------
+
+
+# -- the Preisach model (core-backed) -----------------------------------------------------
 class PreisachState(_State):
     """State of a Preisach model (or of its compensator): `extrema`, the dominant input
     extrema that make up the memory staircase, oldest first: a maximum, then alternately a
     minimum and a maximum, each strictly between the two before it; the last one is the
-    current (previous) input. The zero state is the model's `zero_state` (the demagnetised
-    staircase, ending at the input 0)."""
+    current (previous) input, `v_prev`. The zero state is the model's `zero_state()` (the
+    demagnetised staircase, ending at the input 0).
 
-    __slots__ = ("_extrema",)
+    `PreisachState(extrema)` builds a state by hand; a model converts it to its core
+    layout (`to_array()`: depth, extrema, grid keys and relay sums, see
+    rust/sopi-core/src/preisach.rs) by running the extrema, which merges extrema that no
+    grid level separates. States are equal when their extrema are."""
+
+    __slots__ = ("_extrema", "_full")
     _extrema: np.ndarray
+    _full: np.ndarray | None
 
     def __init__(self, extrema: Any) -> None:
         e = _finite_vector(extrema, "extrema")
         if len(e) == 0:
-            raise ValueError("extrema must hold at least the current input")
+            raise ParameterError("extrema must hold at least the current input")
         full = np.concatenate([[-np.inf], e])
         for k in range(2, len(full)):
             a, b = sorted((full[k - 2], full[k - 1]))
             if not a < full[k] < b:
-                raise ValueError(
+                raise ParameterError(
                     "extrema must alternate maximum, minimum, ... and contract (each strictly "
                     f"between the two before it), but extrema[{k - 1}] = {full[k]} is not "
                     f"between {a} and {b}"
                 )
         object.__setattr__(self, "_extrema", frozen(e.copy()))
+        object.__setattr__(self, "_full", None)
+
+    @classmethod
+    def _from_flat(cls, flat: np.ndarray) -> PreisachState:
+        obj = cls.__new__(cls)
+        full = frozen(np.array(flat, dtype=np.float64))
+        object.__setattr__(obj, "_full", full)
+        object.__setattr__(obj, "_extrema", full[1 : 1 + int(full[0])])
+        return obj
 
     @property
     def extrema(self) -> np.ndarray:
+        """The staircase's extrema, oldest first (read-only)."""
         return self._extrema
 
     @property
@@ -468,16 +511,92 @@ class PreisachState(_State):
         return float(self._extrema[-1])
 
     def _flat(self) -> np.ndarray:
-        return self._extrema
+        # a state built by hand has no core layout until a model converts it
+        return self._extrema if self._full is None else self._full
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and np.array_equal(self._extrema, other._extrema)  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash(("PreisachState", self._extrema.tobytes()))
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (PreisachState, (self._extrema.copy(),))
+        if self._full is None:
+            return (PreisachState, (self._extrema.copy(),))
+        return (PreisachState._from_flat, (self._full.copy(),))
 
     def __repr__(self) -> str:
         return f"PreisachState(extrema={self._extrema.tolist()!r})"
 
 
-class PreisachModel(_GridModel):
+class _PreisachBase(Model):
+    """Shared by the Preisach model and its compensator: the plant's grid, weights and q
+    (read from the core), and its states."""
+
+    __slots__ = ("_grid", "_weights", "_q")
+    _state_type = PreisachState
+    _grid: np.ndarray
+    _weights: np.ndarray
+    _q: float
+
+    def _set_core(self, core: _core.Model) -> None:
+        super()._set_core(core)
+        grid, weights, q = _core.preisach_parameters(core)
+        object.__setattr__(self, "_grid", frozen(grid))
+        object.__setattr__(self, "_weights", frozen(weights))
+        object.__setattr__(self, "_q", q)
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> Any:
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        return obj
+
+    @property
+    def grid(self) -> np.ndarray:
+        """The switching levels x_0 < ... < x_K (read-only)."""
+        return self._grid
+
+    @property
+    def weights(self) -> np.ndarray:
+        """The weights of the relays alpha = x_i >= beta = x_j, in `numpy.tril_indices`
+        order (read-only)."""
+        return self._weights
+
+    @property
+    def density(self) -> np.ndarray:
+        """The weights as a (K+1) x (K+1) lower-triangular array: [i, j] is the relay
+        alpha = grid[i], beta = grid[j]."""
+        n = len(self._grid)
+        d = np.zeros((n, n))
+        d[np.tril_indices(n)] = self._weights
+        return frozen(d)
+
+    @property
+    def q(self) -> float:
+        """The linear term."""
+        return self._q
+
+    @property
+    def n(self) -> int:
+        """The number of relays, (K+1)(K+2)/2."""
+        return len(self._weights)
+
+    def _state_from_flat(self, flat: np.ndarray) -> PreisachState:
+        return PreisachState._from_flat(flat)
+
+    def _encode(self, state: Any) -> np.ndarray:
+        full = state._full
+        if full is not None and len(full) == self._core.state_len:
+            try:
+                self._core.check_state(full)
+                return full
+            except ValueError:
+                pass  # a state of another model: rebuilt from its extrema below
+        return _core.preisach_state(self._core, state._extrema)
+
+
+class PreisachModel(_PreisachBase):
     """The discrete Preisach model (1.1-1.3) y = q v + sum_{i >= j} mu_ij gamma_ij[v].
 
     grid: the switching levels x_0 < ... < x_K (finite, strictly increasing); the relay
@@ -485,237 +604,41 @@ class PreisachModel(_GridModel):
     weights: the density mu, one value per relay, (K+1)(K+2)/2 in all, in the order of
     `numpy.tril_indices(K + 1)`: mu_00, mu_10, mu_11, mu_20, mu_21, mu_22, ... (row i =
     alpha index, column j = beta index); or a (K+1) x (K+1) array with zeros above the
-    diagonal. Any sign for the model; the compensator needs mu >= 0. q: a linear term.
+    diagonal. Any sign for the model; the compensator needs mu >= 0 and q >= 0. q: a
+    linear term.
 
     Ties, the zero state (demagnetised: relay +1 iff alpha + beta < 0, previous input 0)
-    and the evaluation through the memory staircase are described in the module
-    docstring. A PI model (2.4, 2.5) is the special case of weight p_j h / 2 on the
-    nodes of the line alpha - beta = 2 r_j of a grid with spacing h.
+    and the evaluation through the memory staircase (in the core) are described in the
+    module docstring. A PI model (2.4, 2.5) is the special case of weight p_j h / 2 on
+    the nodes of the line alpha - beta = 2 r_j of a grid with spacing h.
     """
 
-    __slots__ = (
-        "_grid",
-        "_weights",
-        "_q",
-        "_levels",
-        "_gain",
-        "_total",
-        "_zero",
-        "_alpha",
-        "_beta",
-    )
-    _state_type = PreisachState
-    _grid: np.ndarray
-    _weights: np.ndarray
-    _q: float
-    _levels: list[float]
-    _gain: Any
-    _total: float
-    _zero: tuple[list, list, list]
-    _alpha: np.ndarray
-    _beta: np.ndarray
+    __slots__ = ()
 
     def __init__(self, grid: Any, weights: Any, q: Any = 0.0) -> None:
         x = _check_grid(grid)
         w = _check_weights(weights, len(x))
-        set_ = object.__setattr__
-        set_(self, "_grid", x)
-        set_(self, "_weights", w)
-        set_(self, "_q", _finite_real(q, "q"))
-        rows, cols = np.tril_indices(len(x))
-        set_(self, "_alpha", x[rows])
-        set_(self, "_beta", x[cols])
-        set_(self, "_levels", x.tolist())
-        # gain[j0][i1] = 2 sum of mu_ij over j0 <= j <= i < i1: twice the weight of the
-        # triangle of relays that a move between two inputs switches (cumulative sums of
-        # the weights over the grid cells, no differences of large sums).
-        n = len(x)
-        L = np.zeros((n, n + 1))
-        L[rows, cols] = w
-        from_col = np.cumsum(L[:, ::-1], axis=1)[:, ::-1]  # sum_{j >= j0} L[i, j]
-        table = np.zeros((n + 1, n + 1))
-        table[1:, :] = np.cumsum(from_col, axis=0)  # [i1, j0]: sum over i < i1
-        gain = 2.0 * table.T
-        set_(self, "_gain", gain.tolist() if n <= 400 else gain)
-        set_(self, "_total", float(np.sum(w)))
-        memory = ([-math.inf], [-self._total], [0])
-        self._run(memory, np.array(_demagnetising_input(x)))
-        set_(self, "_zero", memory)
-
-    # -- properties (grid, weights, density, q, n: _GridModel) ----------------------
-    @property
-    def zero_state(self) -> PreisachState:
-        """The demagnetised state at the input 0 that `m(v)` starts from."""
-        return PreisachState(self._zero[0][1:])
-
-    # -- the staircase ----------------------------------------------------------------
-    def _thaw(self, state: PreisachState | None) -> tuple[list, list, list]:
-        if state is None:
-            vals, outs, keys = self._zero
-            return list(vals), list(outs), list(keys)
-        x, gain = self._levels, self._gain
-        vals, outs, keys = [-math.inf], [-self._total], [0]
-        for k, e in enumerate(state.extrema.tolist(), start=1):
-            if k & 1:  # a maximum, reached by a rise from the minimum below it
-                key = bisect_right(x, e)
-                outs.append(outs[-1] + gain[keys[-1]][key])
-            else:
-                key = bisect_left(x, e)
-                outs.append(outs[-1] - gain[key][keys[-1]])
-            vals.append(e)
-            keys.append(key)
-        return vals, outs, keys
-
-    def _freeze(self, memory: tuple[list, list, list]) -> PreisachState:
-        obj = PreisachState.__new__(PreisachState)
-        object.__setattr__(obj, "_extrema", frozen(np.array(memory[0][1:])))
-        return obj
-
-    def _run(self, memory: tuple[list, list, list], v: np.ndarray) -> np.ndarray:
-        """Advance the staircase through v. Index 0 of the stack is a sentinel minimum at
-        -inf (all relays -1); odd indices are maxima (key: the count of levels <= value,
-        the rows switched on), even indices minima (key: the count of levels < value, the
-        first column switched off); `outs` holds the relay sum at each extremum."""
-        vals, outs, keys = memory
-        x, gain, q = self._levels, self._gain, self._q
-        y = np.empty(len(v))
-        for n, s in enumerate(v.tolist()):
-            t = len(vals) - 1
-            if s > vals[t]:
-                if t & 1:  # the running maximum grows: rise from the minimum below it
-                    t -= 1
-                k = bisect_right(x, s)
-                while t >= 2 and k >= keys[t - 1]:  # wipe out maxima (and their minima)
-                    t -= 2
-                r = outs[t] + gain[keys[t]][k]
-            elif s < vals[t]:
-                if not t & 1:
-                    t -= 1
-                k = bisect_left(x, s)
-                while t >= 3 and k <= keys[t - 1]:
-                    t -= 2
-                r = outs[t] - gain[k][keys[t]]
-            else:
-                y[n] = q * s + outs[t]
-                continue
-            if t + 1 < len(vals):
-                del vals[t + 1 :], outs[t + 1 :], keys[t + 1 :]
-            vals.append(s)
-            outs.append(r)
-            keys.append(k)
-            y[n] = q * s + r
-        return y
-
-    def _peek(self, memory: tuple[list, list, list], s: float) -> float:
-        """The output after moving to s, leaving the memory as it is."""
-        vals, outs, keys = memory
-        x, gain = self._levels, self._gain
-        t = len(vals) - 1
-        if s > vals[t]:
-            t -= t & 1
-            k = bisect_right(x, s)
-            while t >= 2 and k >= keys[t - 1]:
-                t -= 2
-            r = outs[t] + gain[keys[t]][k]
-        elif s < vals[t]:
-            t -= 1 - (t & 1)
-            k = bisect_left(x, s)
-            while t >= 3 and k <= keys[t - 1]:
-                t -= 2
-            r = outs[t] - gain[k][keys[t]]
-        else:
-            r = outs[t]
-        return self._q * s + r
-
-    # -- relays one by one ------------------------------------------------------------
-    def _pattern(self, state: PreisachState | None) -> tuple[np.ndarray, float]:
-        """(relay outputs, previous input) of a state, the zero state by its definition."""
-        if state is None:
-            return np.where(self._alpha + self._beta < 0, 1.0, -1.0), 0.0
-        g = -np.ones(self.n)
-        self._relays_through(state.extrema, g, -math.inf)
-        return g, float(state.extrema[-1])
-
-    def _relays_through(self, v: np.ndarray, g: np.ndarray, prev: float) -> np.ndarray:
-        """(1.1) relay by relay for each sample (ties: the direction of the move); g is
-        updated in place; returns the weighted sums."""
-        a, b, w = self._alpha, self._beta, self._weights
-        out = np.empty(len(v))
-        for n, s in enumerate(v.tolist()):
-            up, down = a <= s, b >= s
-            if s > prev:
-                g[down] = -1.0
-                g[up] = 1.0
-            elif s < prev:
-                g[up] = 1.0
-                g[down] = -1.0
-            else:
-                g[up & ~down] = 1.0
-                g[down & ~up] = -1.0
-            out[n] = float(np.dot(w, g))
-            prev = s
-        return out
-
-    def _brute_force(self, v: Any, state: PreisachState | None = None) -> np.ndarray:
-        """The output evaluated relay by relay (1.1-1.3), vectorised over the relays, for
-        tests: O(K^2) per sample."""
-        v = _check_signal(as_vector(v, "v"))
-        g, prev = self._pattern(self._checked(state))
-        return self._q * v + self._relays_through(v, g, prev)
+        self._set_core(_core.preisach_new(x, w, _finite_real(q, "q")))
 
     def operators(self, v: Any, state: PreisachState | None = None) -> np.ndarray:
         """Each relay's output (+1/-1), shape (len(v), n), from `state` (default: zero),
-        columns in the order of `weights`. Built per relay from the last sample at which
-        the input reached alpha and the last at which it came down to beta (1.1), without
-        the staircase: `operators(v) @ weights + q v` equals `m(v)` to rounding."""
-        v = _check_signal(as_vector(v, "v"))
-        init, prev = self._pattern(self._checked(state))
-        blocks = list(self._relay_blocks(v, init, prev))
-        return np.vstack(blocks) if blocks else np.zeros((0, self.n))
+        columns in the order of `weights`: `operators(v) @ weights + q v` equals `m(v)` to
+        rounding."""
+        out, _ = _core.preisach_relays(self._core, as_vector(v, "v"), self._flat_state(state))
+        return out
 
-    def _relay_blocks(self, v: np.ndarray, init: np.ndarray, prev: float) -> Iterator[np.ndarray]:
-        x = self._grid[:, None]
-        n = len(self._grid)
-        rows, cols = np.tril_indices(n)
-        diag = (rows == cols)[:, None]
-        last = [np.full(n, -1) for _ in range(4)]  # up, down, diagonal up, diagonal down
-        for start in range(0, len(v), _CHUNK):
-            vb = v[start : start + _CHUNK]
-            before = np.concatenate([[prev], vb[:-1]])
-            V = vb[None, :]
-            rising, falling = (vb > before)[None, :], (vb < before)[None, :]
-            events = (
-                V >= x,
-                V <= x,
-                (V > x) | ((V == x) & rising),
-                (V < x) | ((V == x) & falling),
-            )
-            idx = np.arange(start, start + len(vb))[None, :]
-            latest = []  # per level: the last sample index of each kind of event, or -1
-            for i, mask in enumerate(events):
-                a = np.where(mask, idx, -1)
-                a[:, 0] = np.maximum(a[:, 0], last[i])
-                np.maximum.accumulate(a, axis=1, out=a)
-                last[i] = a[:, -1].copy()
-                latest.append(a)
-            up = np.where(diag, latest[2][rows], latest[0][rows])
-            down = np.where(diag, latest[3][cols], latest[1][cols])
-            block = np.where(up > down, 1.0, np.where(down > up, -1.0, init[:, None]))
-            yield np.ascontiguousarray(block.T)
-            prev = float(vb[-1])
-
-    # -- inverse ------------------------------------------------------------------------
-    def compensator(self) -> PreisachCompensator:
-        """A numerical inverse (per sample, bisection on the committed staircase): desired
-        output in, input out. The output is nondecreasing in the current input when mu >= 0
-        and q >= 0, but it jumps where the input crosses a grid level (by up to twice the
-        weight on that grid line), so an exact inverse does not exist: fed to this model,
-        the compensator's output reproduces a reachable desired output to within
-        `compensator().accuracy`, half the largest jump on a grid line (the largest total
-        weight of a row alpha = x_k or a column beta = x_k), plus rounding. With q = 0 the
-        reachable range is [-sum mu, +sum mu]; beyond it the command saturates at the
-        outermost grid level. ValueError for negative weights or q < 0 (not monotone)."""
-        return PreisachCompensator(self)
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> PreisachCompensator:
+        """A numerical inverse (the core's solver on the one-step map of the committed
+        staircase): desired output in, input out. The output is nondecreasing in the
+        current input when mu >= 0 and q >= 0, but it jumps where the input crosses a grid
+        level (by up to twice the weight on that grid line), so an exact inverse does not
+        exist: fed to this model, the compensator's output reproduces a reachable desired
+        output to within `compensator().accuracy`, half the largest jump on a grid line
+        (the largest total weight of a row alpha = x_k or a column beta = x_k), or `tol`
+        if larger, plus rounding. With q = 0 the reachable range is [-sum mu, +sum mu];
+        beyond it the command saturates at the outermost grid level. NotInvertibleError
+        (a ValueError) for negative weights or q < 0 (not monotone)."""
+        return PreisachCompensator(self, tol, max_iter)
 
     def _params(self) -> dict[str, Any]:
         return {
@@ -735,126 +658,112 @@ class PreisachModel(_GridModel):
         )
 
 
-def _demagnetising_input(x: np.ndarray) -> list[float]:
-    """Extrema that leave the relays in the zero state (+1 iff alpha + beta < 0) when run
-    from all relays at -1: for each negative level x_j a maximum that switches on the rows
-    alpha < -x_j in the columns from x_j up, then a minimum just above x_j, and finally a
-    fall to 0 (columns beta >= 0 off). Maxima sit 2/3 and minima 1/3 into a grid cell, so
-    every move goes the intended way."""
-    levels = x.tolist()
-    top = max(levels[-1], 0.0) + max(levels[-1] - levels[0], 1.0)
-    negative = [e for e in levels if e < 0]
-    seq: list[float] = []
-    for j, xj in enumerate(negative):
-        c = bisect_left(levels, -xj)  # the levels < -x_j are switched on
-        seq.append(
-            top if c == len(levels) else levels[c - 1] + (levels[c] - levels[c - 1]) * (2 / 3)
-        )
-        if j + 1 < len(negative):
-            seq.append(xj + (levels[j + 1] - xj) / 3)
-    if not negative:
-        seq.append(top)
-    seq.append(0.0)
-    return seq
-
-
-class PreisachCompensator(_PythonModel):
+class PreisachCompensator(_PreisachBase):
     """The numerical inverse of a `PreisachModel` (build it with `plant.compensator()`):
     desired output in, plant input out. Its state is the plant's (a `PreisachState`) as
     driven by the commands, so `comp.simulate(y)[1] == plant.simulate(comp(y))[1]`."""
 
-    __slots__ = ("_plant",)
-    _state_type = PreisachState
-    _input_name = "y"
-    _plant: PreisachModel
+    __slots__ = ()
 
-    def __init__(self, plant: PreisachModel) -> None:
+    def __init__(self, plant: PreisachModel, tol: float = 0.0, max_iter: int = 100) -> None:
         if not isinstance(plant, PreisachModel):
             raise TypeError(
                 f"PreisachCompensator takes a PreisachModel, got {type(plant).__name__}"
             )
-        if np.any(plant.weights < 0) or plant.q < 0:
-            raise ValueError(
-                "the Preisach model is not monotone (negative weights or q < 0), so it has "
-                "no inverse"
-            )
-        object.__setattr__(self, "_plant", plant)
+        self._set_core(
+            plant._core.compensator(_finite_real(tol, "tol"), as_count(max_iter, "max_iter"))
+        )
 
     @property
     def plant(self) -> PreisachModel:
-        return self._plant
+        return PreisachModel._wrap(_core.preisach_new(self._grid, self._weights, self._q))
 
     @property
     def accuracy(self) -> float:
         """The bound on |plant(comp(y)) - y| for reachable y (to rounding): half the
-        largest output jump, the largest total weight on one grid line."""
-        d = self._plant.density
-        return float(max(d.sum(axis=1).max(), d.sum(axis=0).max()))
-
-    def _thaw(self, state: PreisachState | None) -> tuple[list, list, list]:
-        return self._plant._thaw(state)
-
-    def _freeze(self, memory: tuple[list, list, list]) -> PreisachState:
-        return self._plant._freeze(memory)
-
-    def _run(self, memory: tuple[list, list, list], target: np.ndarray) -> np.ndarray:
-        plant = self._plant
-        grid = plant.grid
-        saturation = (float(grid[0]), float(grid[-1]))
-        span = float(grid[-1] - grid[0]) or max(abs(float(grid[0])), 1.0)
-        out = np.empty(len(target))
-        for n, yd in enumerate(target.tolist()):
-            u = memory[0][-1]
-            current = plant._q * u + memory[1][-1]
-            v = _invert(
-                lambda s: plant._peek(memory, s), yd, u, current, plant._q, saturation, span
-            )
-            plant._run(memory, np.array([v]))
-            out[n] = v
-        return out
+        largest output jump (the largest total weight on one grid line), or the solver's
+        tolerance if larger."""
+        return self._core.accuracy
 
     def _params(self) -> dict[str, Any]:
-        return {"type": "PreisachCompensator", "plant": self._plant._params()}
+        d: dict[str, Any] = {"type": "PreisachCompensator", "plant": self.plant._params()}
+        tol, max_iter = _core.preisach_tolerance(self._core)
+        if (tol, max_iter) != (0.0, 100):
+            d.update(tol=tol, max_iter=max_iter)
+        return d
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (_read, (self._params(),))
 
     def __repr__(self) -> str:
-        return f"PreisachCompensator({self._plant!r})"
+        return f"PreisachCompensator({self.plant!r})"
 
 
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "PreisachCompensator":
-        return _read(d["plant"]).compensator()  # type: ignore[attr-defined]
+        plant = _read(d["plant"])
+        return plant.compensator(d.get("tol", 0.0), d.get("max_iter", 100))  # type: ignore[attr-defined]
     return PreisachModel(d["grid"], d["weights"], d["q"])
 
 
 READERS.update(PreisachModel=_read, PreisachCompensator=_read)
+CORE_KINDS.update(
+    {"preisach": PreisachModel._wrap, "preisach-inverse": PreisachCompensator._wrap}
+)
+
+
+def _default_levels(u: np.ndarray) -> int:
+    """Grid levels for a fit on the input u: as many as the record can determine."""
+    return int(np.clip(round(math.sqrt(len(u) / 8.0)), 6, 40))
 
 
 def fit_preisach(
     u: Any,
     y: Any,
     grid: Any = None,
-    levels: int = 10,
+    levels: int | None = None,
     offset: bool = True,
     warmup: int = 0,
     linear: bool = True,
 ) -> tuple[PreisachModel, float]:
     """Identify a Preisach model (1.3) y = c + q u + sum mu_ij gamma_ij[u] by non-negative
-    least squares (mu >= 0, q >= 0, so the model keeps a compensator) on the matrix of
-    relay outputs (samples x relays, `PreisachModel.operators`). `u` is the input as the
-    model sees it (deviations from where the relays are demagnetised, e.g. v - v[0]).
+    least squares (mu >= 0, q >= 0, so the model keeps a compensator) on the relay outputs
+    (`PreisachModel.operators`), whose Gram matrix the core accumulates without forming
+    them. `u` is the input as the model sees it (deviations from where the relays are
+    demagnetised, e.g. v - v[0]).
 
     grid: the switching levels; default `levels` levels at the centres of equal cells over
-    the range of u. offset=True fits the output offset c; linear=False leaves q at 0.
-    The first `warmup` samples drive the relays but are left out of the error. Relays the
-    data never switch get weight 0 (the offset absorbs them). Returns (model, c)."""
+    the range of u, and by default as many levels as the record supports (6 to 40,
+    growing with the square root of its length). offset=True fits the output offset c;
+    linear=False leaves q at 0. The first `warmup` samples drive the relays but are left
+    out of the error. Relays the data never switch get weight 0 (the offset absorbs
+    them). Returns (model, c)."""
     u, y, warmup = _fit_arguments(u, y, warmup)
-    x = _auto_grid(u, as_count(levels, "levels")) if grid is None else _check_grid(grid)
+    if grid is None:
+        count = _default_levels(u[warmup:]) if levels is None else as_count(levels, "levels")
+        x = _auto_grid(u, count)
+    else:
+        x = _check_grid(grid)
     shape = PreisachModel(x, np.zeros(len(x) * (len(x) + 1) // 2))
-    init, prev = shape._pattern(None)
-    w, q, c = _fit_nonneg(
-        lambda: shape._relay_blocks(u, init, prev), shape.n, u, y, warmup, offset, linear
-    )
-    return PreisachModel(x, w, q), c
+    gg, gy, gu, g1, switched, used = _core.preisach_gram(shape._core, u, y, warmup)
+    n = shape.n
+    ub, yb = u[warmup:], y[warmup:]
+    total = n + int(linear)
+    S = np.zeros((total, total))
+    S[:n, :n] = gg
+    s = np.zeros(total)
+    s[:n] = gy
+    m = np.zeros(total)
+    m[:n] = g1
+    keep = np.ones(total, dtype=bool)
+    if offset:
+        keep[:n] = switched
+    if linear:
+        S[:n, n] = S[n, :n] = gu
+        S[n, n] = float(ub @ ub)
+        s[n] = float(ub @ yb)
+        m[n] = float(ub.sum())
+        keep[n] = np.ptp(ub) > 0 if offset else bool(np.any(ub != 0))
+    w, c = _nnls_gram(S, s, m, float(yb.sum()), used, keep, offset)
+    q = float(w[n]) if linear else 0.0
+    return PreisachModel(x, w[:n], q), float(c)

@@ -61,7 +61,8 @@ def fit(
             )
         if model in ("preisach", "kp"):
             grid = options.get("grid")
-            levels = len(grid) if grid is not None else options.get("levels", 10)
+            default = 10 if model == "kp" else 6  # the Preisach fit's least default
+            levels = len(grid) if grid is not None else options.get("levels", default)
             unknowns = levels * (levels + 1) // 2 + bool(options.get("linear", True))
         else:
             unknowns = 4 if model == "bouc-wen" else options.get("n", 10) + 3

@@ -360,23 +360,36 @@ impl Preisach {
     /// the samples from `warmup` on, accumulated without forming G: a pair's product
     /// g_a g_b is credited for the stretch since either last switched whenever one of
     /// them switches, so a sample costs O(relays) per relay it switches, not relays^2.
-    /// `u` drives the relays from `state` (advanced); `y` is the measured output.
-    pub fn relay_gram(&self, state: &mut [f64], u: &[f64], y: &[f64], warmup: usize) -> Gram {
+    /// `u` drives the relays from `state` (advanced); `targets` are signals of the same
+    /// length (the measured output, the input for a linear term) for G^T x.
+    pub fn relay_gram(
+        &self,
+        state: &mut [f64],
+        u: &[f64],
+        targets: &[&[f64]],
+        warmup: usize,
+    ) -> Gram {
         let n = self.relays();
         let used = u.len().saturating_sub(warmup);
-        // prefix sums of y over the used samples, indexed by used time
-        let mut py = Vec::with_capacity(used + 1);
-        py.push(0.0);
-        let mut acc = 0.0;
-        for &x in &y[warmup.min(y.len())..] {
-            acc += x;
-            py.push(acc);
-        }
+        // prefix sums of each target over the used samples, indexed by used time
+        let prefix: Vec<Vec<f64>> = targets
+            .iter()
+            .map(|x| {
+                let mut p = Vec::with_capacity(used + 1);
+                p.push(0.0);
+                let mut acc = 0.0;
+                for &v in &x[warmup.min(x.len())..] {
+                    acc += v;
+                    p.push(acc);
+                }
+                p
+            })
+            .collect();
         let mut g = self.pattern(state);
         let mut last = vec![0.0f64; n]; // used time since which g_a holds
         let mut gram = Gram {
             gg: vec![0.0; n * n],
-            gy: vec![0.0; n],
+            gx: vec![vec![0.0; n]; targets.len()],
             g1: vec![0.0; n],
             switched: vec![false; n],
             used,
@@ -388,7 +401,9 @@ impl Preisach {
             for ((r, &gb), &tb) in row.iter_mut().zip(g).zip(last.iter()) {
                 *r += ga * gb * (t - ta.max(tb));
             }
-            gram.gy[a] += ga * (py[tk] - py[ta as usize]);
+            for (gx, p) in gram.gx.iter_mut().zip(&prefix) {
+                gx[a] += ga * (p[tk] - p[ta as usize]);
+            }
             gram.g1[a] += ga * (t - ta);
             last[a] = t;
         };
@@ -467,12 +482,12 @@ impl Preisach {
 }
 
 /// Sums over the used samples for a least-squares fit on relay outputs G: `gg` = G^T G
-/// (relays x relays, row-major), `gy` = G^T y, `g1` = column sums, `switched`: whether a
-/// relay changes within the used samples, `used`: their count.
+/// (relays x relays, row-major), `gx` = G^T x for each target x, `g1` = column sums,
+/// `switched`: whether a relay changes within the used samples, `used`: their count.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gram {
     pub gg: Vec<f64>,
-    pub gy: Vec<f64>,
+    pub gx: Vec<Vec<f64>>,
     pub g1: Vec<f64>,
     pub switched: Vec<bool>,
     pub used: usize,
@@ -849,7 +864,7 @@ mod tests {
         let mut dense = vec![0.0; u.len() * n];
         m.relay_outputs(&mut m.zero_state(), &u, &mut dense);
         for warmup in [0, 1, 100, 1199, 1200, 1500] {
-            let gram = m.relay_gram(&mut m.zero_state(), &u, &y, warmup);
+            let gram = m.relay_gram(&mut m.zero_state(), &u, &[&y], warmup);
             let rows: Vec<&[f64]> = dense.chunks(n).skip(warmup).collect();
             assert_eq!(gram.used, rows.len());
             for a in 0..n {
@@ -857,7 +872,7 @@ mod tests {
                 let g1: f64 = col(a).sum();
                 let gy: f64 = col(a).zip(&y[warmup.min(u.len())..]).map(|(g, y)| g * y).sum();
                 assert_eq!(gram.g1[a], g1);
-                assert!((gram.gy[a] - gy).abs() < 1e-9, "{} {gy}", gram.gy[a]);
+                assert!((gram.gx[0][a] - gy).abs() < 1e-9, "{} {gy}", gram.gx[0][a]);
                 let lo = col(a).fold(f64::INFINITY, f64::min);
                 let hi = col(a).fold(f64::NEG_INFINITY, f64::max);
                 assert_eq!(gram.switched[a], lo < hi);

@@ -71,6 +71,12 @@ impl Hysteresis for Series {
         Ok(())
     }
 
+    /// The stages' zero states, end to end (not all of them are zeros: a Preisach
+    /// model's is its demagnetised staircase).
+    fn zero_state(&self) -> Vec<f64> {
+        self.stages.iter().flat_map(Hysteresis::zero_state).collect()
+    }
+
     #[inline]
     fn advance(&self, state: &mut [f64], x: f64) -> f64 {
         let mut u = x;

@@ -12,6 +12,8 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream, Tolerance};
 
+mod preisach;
+
 /// An output array and the final state.
 type WithState<'py, T> = (Bound<'py, T>, Bound<'py, PyArray1<f64>>);
 
@@ -597,6 +599,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rate_invert, m)?)?;
     m.add_function(wrap_pyfunction!(band, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_portable, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_new, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_parameters, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_state, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_tolerance, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_relays, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_runs, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_gram, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
     m.add_class::<PyBank>()?;

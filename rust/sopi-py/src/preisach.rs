@@ -1,0 +1,182 @@
+//! The Preisach family's constructors, parameters, states and relay outputs.
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use sopi_core::{check, Hysteresis, Model, Preisach};
+
+use crate::{slice, value_error, PyModel};
+
+/// Relay outputs (samples x relays) and the final state.
+type Relays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
+
+/// Run rows (runs x relays), run starts and the final state.
+type Runs<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<f64>>,
+);
+
+/// The fit's sums: (G^T G, G^T y, G^T u, column sums, switched, used samples).
+type GramSums<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    usize,
+);
+
+/// The Preisach model of a Preisach model or of its compensator.
+fn plant(m: &PyModel) -> PyResult<&Preisach> {
+    match &m.inner {
+        Model::Preisach(p) => Ok(p),
+        Model::PreisachInverse(c) => Ok(c.plant()),
+        _ => Err(PyTypeError::new_err("not a Preisach model")),
+    }
+}
+
+/// A checked start state for the plant (`None`: the zero state).
+fn start(p: &Preisach, state: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<Vec<f64>> {
+    match state {
+        Some(s) => {
+            let s = slice(&s, "state")?.to_vec();
+            p.check_state(&s).map_err(value_error)?;
+            Ok(s)
+        }
+        None => Ok(p.zero_state()),
+    }
+}
+
+fn shape_error(e: impl ToString) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// A Preisach model on `grid` with weights in `numpy.tril_indices` order and linear term q.
+#[pyfunction]
+pub(crate) fn preisach_new(
+    grid: PyReadonlyArray1<'_, f64>,
+    weights: PyReadonlyArray1<'_, f64>,
+    q: f64,
+) -> PyResult<PyModel> {
+    let m = Preisach::new(slice(&grid, "grid")?, slice(&weights, "weights")?, q)
+        .map_err(value_error)?;
+    Ok(PyModel::wrap(Model::Preisach(m)))
+}
+
+/// (grid, weights, q) of a Preisach model or of its compensator.
+#[pyfunction]
+pub(crate) fn preisach_parameters<'py>(
+    py: Python<'py>,
+    m: &PyModel,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, f64)> {
+    let p = plant(m)?;
+    Ok((
+        PyArray1::from_slice(py, p.grid()),
+        PyArray1::from_slice(py, p.weights()),
+        p.q(),
+    ))
+}
+
+/// (tol, max_iter) of a Preisach compensator.
+#[pyfunction]
+pub(crate) fn preisach_tolerance(m: &PyModel) -> PyResult<(f64, u32)> {
+    match &m.inner {
+        Model::PreisachInverse(c) => Ok((c.tolerance().abs, c.tolerance().max_iter)),
+        _ => Err(PyTypeError::new_err("not a Preisach compensator")),
+    }
+}
+
+/// The state (core layout) whose staircase has the given extrema, merged where no grid
+/// level separates them.
+#[pyfunction]
+pub(crate) fn preisach_state<'py>(
+    py: Python<'py>,
+    m: &PyModel,
+    extrema: PyReadonlyArray1<'_, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let s = plant(m)?
+        .state_from_extrema(slice(&extrema, "extrema")?)
+        .map_err(value_error)?;
+    Ok(s.into_pyarray(py))
+}
+
+/// (relay outputs, samples x relays; final state) for the input `v` from `state`.
+#[pyfunction]
+#[pyo3(signature = (m, v, state=None))]
+pub(crate) fn preisach_relays<'py>(
+    py: Python<'py>,
+    m: &PyModel,
+    v: PyReadonlyArray1<'py, f64>,
+    state: Option<PyReadonlyArray1<'py, f64>>,
+) -> PyResult<Relays<'py>> {
+    let p = plant(m)?;
+    let v = slice(&v, "input")?;
+    check::finite("input", v).map_err(value_error)?;
+    let mut st = start(p, state)?;
+    let n = p.relays();
+    let mut out = vec![0.0; v.len() * n];
+    py.detach(|| p.relay_outputs(&mut st, v, &mut out));
+    let out = Array2::from_shape_vec((v.len(), n), out).map_err(shape_error)?;
+    Ok((out.into_pyarray(py), st.into_pyarray(py)))
+}
+
+/// (rows, starts, final state): one row of relay outputs per run of samples that leaves
+/// them unchanged, and the first sample of each run.
+#[pyfunction]
+#[pyo3(signature = (m, v, state=None))]
+pub(crate) fn preisach_runs<'py>(
+    py: Python<'py>,
+    m: &PyModel,
+    v: PyReadonlyArray1<'py, f64>,
+    state: Option<PyReadonlyArray1<'py, f64>>,
+) -> PyResult<Runs<'py>> {
+    let p = plant(m)?;
+    let v = slice(&v, "input")?;
+    check::finite("input", v).map_err(value_error)?;
+    let mut st = start(p, state)?;
+    let (mut rows, mut starts) = (Vec::new(), Vec::new());
+    py.detach(|| p.relay_runs(&mut st, v, &mut rows, &mut starts));
+    let rows = Array2::from_shape_vec((starts.len(), p.relays()), rows).map_err(shape_error)?;
+    let starts: Vec<i64> = starts.into_iter().map(|k| k as i64).collect();
+    Ok((
+        rows.into_pyarray(py),
+        starts.into_pyarray(py),
+        st.into_pyarray(py),
+    ))
+}
+
+/// The sums a least-squares fit on the relay outputs needs, over the samples from
+/// `warmup` on: (G^T G, G^T y, G^T u, column sums of G, whether each relay switches,
+/// samples).
+#[pyfunction]
+#[pyo3(signature = (m, u, y, warmup, state=None))]
+pub(crate) fn preisach_gram<'py>(
+    py: Python<'py>,
+    m: &PyModel,
+    u: PyReadonlyArray1<'py, f64>,
+    y: PyReadonlyArray1<'py, f64>,
+    warmup: usize,
+    state: Option<PyReadonlyArray1<'py, f64>>,
+) -> PyResult<GramSums<'py>> {
+    let p = plant(m)?;
+    let (u, y) = (slice(&u, "u")?, slice(&y, "y")?);
+    check::length("y", u.len(), y.len()).map_err(value_error)?;
+    check::finite("u", u).map_err(value_error)?;
+    check::finite("y", y).map_err(value_error)?;
+    let mut st = start(p, state)?;
+    let mut g = py.detach(|| p.relay_gram(&mut st, u, &[y, u], warmup));
+    let n = p.relays();
+    let gg = Array2::from_shape_vec((n, n), g.gg).map_err(shape_error)?;
+    let gu = g.gx.pop().unwrap_or_default();
+    let gy = g.gx.pop().unwrap_or_default();
+    Ok((
+        gg.into_pyarray(py),
+        gy.into_pyarray(py),
+        gu.into_pyarray(py),
+        g.g1.into_pyarray(py),
+        g.switched.into_pyarray(py),
+        g.used,
+    ))
+}
