@@ -418,11 +418,14 @@ def _nnls_gram(
     n_used: int,
     keep: np.ndarray,
     offset: bool,
+    cholesky: bool = False,
 ) -> tuple[np.ndarray, float]:
     """min ||c + A x - b||^2 over x >= 0 (and a free c if `offset`) from the sums S = A^T A,
     s = A^T b, m = column sums of A, sb = sum b over n_used rows; the columns not in `keep`
-    stay 0. NNLS runs on a square root of the (centred, scaled) Gram matrix, its
-    numerically null directions dropped. Returns (x, c)."""
+    stay 0. NNLS runs on a square root of the (centred, scaled) Gram matrix: its
+    eigendecomposition with the numerically null directions dropped, or (`cholesky`, a
+    few times cheaper) its Cholesky factor with a ridge of 1e-12 of the unit diagonal,
+    the eigendecomposition only if that fails. Returns (x, c)."""
     from scipy.optimize import nnls
 
     total = len(s)
@@ -436,11 +439,25 @@ def _nnls_gram(
         Gk = G[np.ix_(keep, keep)]
         d = np.sqrt(np.maximum(np.diag(Gk), 0.0))
         d[d == 0] = 1.0
-        ev, V = np.linalg.eigh(Gk / np.outer(d, d))
-        big = ev > ev.max() * 1e-13
-        root = np.sqrt(ev[big])
-        A_small = root[:, None] * V[:, big].T
-        b_small = (V[:, big].T @ (r[keep] / d)) / root
+        Gs = Gk / np.outer(d, d)
+        factor = None
+        if cholesky:
+            try:
+                factor = np.linalg.cholesky(Gs + 1e-12 * np.eye(len(Gs)))
+            except np.linalg.LinAlgError:
+                factor = None
+        if factor is not None:
+            # ||L^T x - L^-1 r||^2 = x^T G x - 2 r^T x + const
+            from scipy.linalg import solve_triangular
+
+            A_small = factor.T
+            b_small = solve_triangular(factor, r[keep] / d, lower=True)
+        else:
+            ev, V = np.linalg.eigh(Gs)
+            big = ev > ev.max() * 1e-13
+            root = np.sqrt(ev[big])
+            A_small = root[:, None] * V[:, big].T
+            b_small = (V[:, big].T @ (r[keep] / d)) / root
         sol, _ = nnls(A_small, b_small, maxiter=50 * total + 100)
         x[keep] = sol / d
     c = (sb - float(m @ x)) / n_used if offset else 0.0
@@ -714,7 +731,7 @@ CORE_KINDS.update(
 
 def _default_levels(u: np.ndarray) -> int:
     """Grid levels for a fit on the input u: as many as the record can determine."""
-    return int(np.clip(round(math.sqrt(len(u) / 8.0)), 6, 40))
+    return int(np.clip(round(math.sqrt(len(u) / 8.0)), 6, 24))
 
 
 def fit_preisach(
@@ -733,7 +750,7 @@ def fit_preisach(
     demagnetised, e.g. v - v[0]).
 
     grid: the switching levels; default `levels` levels at the centres of equal cells over
-    the range of u, and by default as many levels as the record supports (6 to 40,
+    the range of u, and by default as many levels as the record supports (6 to 24,
     growing with the square root of its length). offset=True fits the output offset c;
     linear=False leaves q at 0. The first `warmup` samples drive the relays but are left
     out of the error. Relays the data never switch get weight 0 (the offset absorbs
@@ -764,6 +781,6 @@ def fit_preisach(
         s[n] = float(ub @ yb)
         m[n] = float(ub.sum())
         keep[n] = np.ptp(ub) > 0 if offset else bool(np.any(ub != 0))
-    w, c = _nnls_gram(S, s, m, float(yb.sum()), used, keep, offset)
+    w, c = _nnls_gram(S, s, m, float(yb.sum()), used, keep, offset, cholesky=True)
     q = float(w[n]) if linear else 0.0
     return PreisachModel(x, w[:n], q), float(c)

@@ -638,9 +638,51 @@ impl Hysteresis for Preisach {
         self.zero.clone()
     }
 
+    /// `advance` on a working copy of the stack with integer keys, written back once:
+    /// the same operations, so the same bits.
     fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
-        for (&x, out) in v.iter().zip(y.iter_mut()) {
-            *out = self.advance(state, x);
+        let cap = self.capacity();
+        let (ko, oo) = (self.key_at(0), self.out_at(0));
+        let w = self.grid.len() + 1;
+        let mut d = state[0] as usize;
+        let mut vals = state[..=cap].to_vec();
+        vals[0] = f64::NEG_INFINITY; // the sentinel minimum
+        let mut keys: Vec<usize> = state[ko..=ko + cap].iter().map(|&k| k as usize).collect();
+        let mut outs = state[oo..=oo + cap].to_vec();
+        let (gain, q) = (&self.gain[..], self.q);
+        for (&s, out) in v.iter().zip(y.iter_mut()) {
+            let top = vals[d];
+            let mut t = d;
+            let (k, r) = if s > top {
+                t -= t & 1;
+                let k = self.key_up(s, keys[d]);
+                while t >= 2 && k >= keys[t - 1] {
+                    t -= 2;
+                }
+                (k, outs[t] + gain[keys[t] * w + k])
+            } else if s < top {
+                t -= 1 - (t & 1);
+                let k = self.key_down(s, keys[d]);
+                while t >= 3 && k <= keys[t - 1] {
+                    t -= 2;
+                }
+                (k, outs[t] - gain[k * w + keys[t]])
+            } else {
+                *out = q * s + outs[d];
+                continue;
+            };
+            d = t + 1;
+            vals[d] = s;
+            keys[d] = k;
+            outs[d] = r;
+            *out = q * s + r;
+        }
+        state[0] = d as f64;
+        for i in 1..=cap {
+            let live = i <= d;
+            state[i] = if live { vals[i] } else { 0.0 };
+            state[ko + i] = if live { keys[i] as f64 } else { 0.0 };
+            state[oo + i] = if live { outs[i] } else { 0.0 };
         }
     }
 }
@@ -853,6 +895,23 @@ mod tests {
             assert_eq!(&rows[run * m.relays()..(run + 1) * m.relays()], row);
         }
         assert!(starts.len() < v.len());
+        // the batch kernel ends in the same state, bit for bit
+        let mut batch = m.zero_state();
+        let mut out = vec![0.0; v.len()];
+        m.simulate_into(&v, &mut batch, &mut out).unwrap();
+        assert_eq!(out, y);
+        assert_eq!(
+            batch.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            s.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+        for k in [0, 1, 999, 1999] {
+            let mut a = m.zero_state();
+            let mut ya = vec![0.0; v.len()];
+            m.run(&mut a, &v[..k], &mut ya[..k]);
+            m.run(&mut a, &v[k..], &mut ya[k..]);
+            assert_eq!(ya, y);
+            assert_eq!(a, s);
+        }
     }
 
     #[test]
