@@ -474,8 +474,6 @@ def _fit_arguments(u: Any, y: Any, warmup: Any) -> tuple[np.ndarray, np.ndarray,
     return u, y, warmup
 
 
-
-
 # -- the Preisach model (core-backed) -----------------------------------------------------
 class PreisachState(_State):
     """State of a Preisach model (or of its compensator): `extrema`, the dominant input
@@ -724,9 +722,7 @@ def _read(d: dict[str, Any]) -> Model:
 
 
 READERS.update(PreisachModel=_read, PreisachCompensator=_read)
-CORE_KINDS.update(
-    {"preisach": PreisachModel._wrap, "preisach-inverse": PreisachCompensator._wrap}
-)
+CORE_KINDS.update({"preisach": PreisachModel._wrap, "preisach-inverse": PreisachCompensator._wrap})
 
 
 def _default_levels(u: np.ndarray) -> int:

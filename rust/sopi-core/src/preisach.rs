@@ -606,7 +606,9 @@ impl Hysteresis for Preisach {
                 state[oo + i - 1] - self.gain[key * w + prev]
             };
             if state[oo + i].to_bits() != r.to_bits() {
-                return Err(bad(format!("the relay sum at extremum {i} is inconsistent")));
+                return Err(bad(format!(
+                    "the relay sum at extremum {i} is inconsistent"
+                )));
             }
         }
         for i in d + 1..=cap {
@@ -614,7 +616,9 @@ impl Hysteresis for Preisach {
                 || state[ko + i].to_bits() != 0
                 || state[oo + i].to_bits() != 0
             {
-                return Err(bad(format!("entry {i} lies beyond the depth {d} but is not 0")));
+                return Err(bad(format!(
+                    "entry {i} lies beyond the depth {d} but is not 0"
+                )));
             }
         }
         Ok(())
@@ -929,7 +933,10 @@ mod tests {
             for a in 0..n {
                 let col = |b: usize| rows.iter().map(move |r| r[b]);
                 let g1: f64 = col(a).sum();
-                let gy: f64 = col(a).zip(&y[warmup.min(u.len())..]).map(|(g, y)| g * y).sum();
+                let gy: f64 = col(a)
+                    .zip(&y[warmup.min(u.len())..])
+                    .map(|(g, y)| g * y)
+                    .sum();
                 assert_eq!(gram.g1[a], g1);
                 assert!((gram.gx[0][a] - gy).abs() < 1e-9, "{} {gy}", gram.gx[0][a]);
                 let lo = col(a).fold(f64::INFINITY, f64::min);

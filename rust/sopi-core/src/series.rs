@@ -74,7 +74,10 @@ impl Hysteresis for Series {
     /// The stages' zero states, end to end (not all of them are zeros: a Preisach
     /// model's is its demagnetised staircase).
     fn zero_state(&self) -> Vec<f64> {
-        self.stages.iter().flat_map(Hysteresis::zero_state).collect()
+        self.stages
+            .iter()
+            .flat_map(Hysteresis::zero_state)
+            .collect()
     }
 
     #[inline]

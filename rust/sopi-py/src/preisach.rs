@@ -8,6 +8,9 @@ use sopi_core::{check, Hysteresis, Model, Preisach};
 
 use crate::{slice, value_error, PyModel};
 
+/// (grid, weights, q).
+type Parameters<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, f64);
+
 /// Relay outputs (samples x relays) and the final state.
 type Relays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
 
@@ -67,10 +70,7 @@ pub(crate) fn preisach_new(
 
 /// (grid, weights, q) of a Preisach model or of its compensator.
 #[pyfunction]
-pub(crate) fn preisach_parameters<'py>(
-    py: Python<'py>,
-    m: &PyModel,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, f64)> {
+pub(crate) fn preisach_parameters<'py>(py: Python<'py>, m: &PyModel) -> PyResult<Parameters<'py>> {
     let p = plant(m)?;
     Ok((
         PyArray1::from_slice(py, p.grid()),
