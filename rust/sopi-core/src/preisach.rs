@@ -251,17 +251,13 @@ impl Preisach {
         if s > top {
             t -= t & 1; // rise from the minimum below a growing maximum
             let k = self.key_up(s, hint);
-            while t >= 2 && k >= key(t - 1) {
-                t -= 2; // wipe out a maximum and its minimum
-            }
+            t = wipe_maxima(&key, t, k);
             let r = state[oo + t] + self.gain[key(t) * w + k];
             Move { t, k, r, dir: 1 }
         } else if s < top {
             t -= 1 - (t & 1);
             let k = self.key_down(s, hint);
-            while t >= 3 && k <= key(t - 1) {
-                t -= 2;
-            }
+            t = wipe_minima(&key, t, k);
             let r = state[oo + t] - self.gain[k * w + key(t)];
             Move { t, k, r, dir: -1 }
         } else {
@@ -525,6 +521,60 @@ impl Region {
     }
 }
 
+/// A rise to key k from the minimum at (even) index t: the minimum it continues from once
+/// the maxima whose keys it reaches are wiped out (with their minima). Maxima keys fall
+/// strictly along the stack, so after a few steps a binary search finishes the job.
+#[inline(always)]
+fn wipe_maxima(key: &impl Fn(usize) -> usize, mut t: usize, k: usize) -> usize {
+    for _ in 0..4 {
+        if t >= 2 && k >= key(t - 1) {
+            t -= 2;
+        } else {
+            return t;
+        }
+    }
+    if !(t >= 2 && k >= key(t - 1)) {
+        return t;
+    }
+    // pred(j): the maximum below minimum 2 j survives (j = 0: the sentinel)
+    let (mut lo, mut hi) = (0, t / 2);
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        if k < key(2 * mid - 1) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    2 * lo
+}
+
+/// A fall to key k from the maximum at (odd) index t: the maximum it continues from once
+/// the minima whose keys it reaches are wiped out (minima keys rise strictly).
+#[inline(always)]
+fn wipe_minima(key: &impl Fn(usize) -> usize, mut t: usize, k: usize) -> usize {
+    for _ in 0..4 {
+        if t >= 3 && k <= key(t - 1) {
+            t -= 2;
+        } else {
+            return t;
+        }
+    }
+    if !(t >= 3 && k <= key(t - 1)) {
+        return t;
+    }
+    let (mut lo, mut hi) = (0, (t - 1) / 2);
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        if k > key(2 * mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    2 * lo + 1
+}
+
 /// Extrema alternate maximum, minimum, ... and contract.
 fn check_alternating(e: &[f64]) -> Result<()> {
     for k in 1..e.len() {
@@ -660,16 +710,12 @@ impl Hysteresis for Preisach {
             let (k, r) = if s > top {
                 t -= t & 1;
                 let k = self.key_up(s, keys[d]);
-                while t >= 2 && k >= keys[t - 1] {
-                    t -= 2;
-                }
+                t = wipe_maxima(&|i| keys[i], t, k);
                 (k, outs[t] + gain[keys[t] * w + k])
             } else if s < top {
                 t -= 1 - (t & 1);
                 let k = self.key_down(s, keys[d]);
-                while t >= 3 && k <= keys[t - 1] {
-                    t -= 2;
-                }
+                t = wipe_minima(&|i| keys[i], t, k);
                 (k, outs[t] - gain[k * w + keys[t]])
             } else {
                 *out = q * s + outs[d];
@@ -826,6 +872,32 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn deep_staircases_wiped_out_at_once() {
+        // decaying oscillations build deep stacks; big moves then wipe many extrema
+        let m = random_model(12, 40, false, 0.2);
+        let mut v = Vec::new();
+        for round in 0..6 {
+            let centre = [0.0, 1.3, -2.1, 0.4, -0.7, 2.2][round];
+            for k in 0..40 {
+                let a = 6.0 * 0.9f64.powi(k);
+                v.push(centre + if k % 2 == 0 { a } else { -a });
+            }
+            v.push(if round % 2 == 0 { 9.0 } else { -9.0 });
+        }
+        let y = m.simulate(&v).unwrap();
+        let r = brute_force(&m, &v);
+        let mut s = m.zero_state();
+        let mut deepest = 0;
+        for (k, &x) in v.iter().enumerate() {
+            assert!((y[k] - r[k]).abs() < 1e-10, "{} vs {}", y[k], r[k]);
+            assert_eq!(m.peek(&s, x), y[k]);
+            assert_eq!(m.advance(&mut s, x), y[k]);
+            deepest = deepest.max(s[0] as usize);
+        }
+        assert!(deepest > 12, "{deepest}");
     }
 
     #[test]
