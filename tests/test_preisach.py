@@ -358,6 +358,16 @@ def test_bad_parameters():
         PreisachModel([0.0, 1.0], [1.0, -0.5, 1.0]).compensator()
     with pytest.raises(ValueError, match="not monotone"):
         PreisachModel([0.0, 1.0], [1.0, 0.5, 1.0], q=-0.1).compensator()
+    with pytest.raises(sopi.NotInvertibleError):
+        PreisachModel([0.0, 1.0], [1.0, -0.5, 1.0]).compensator()
+    with pytest.raises(ValueError, match="tolerance"):
+        m.compensator(tol=-1.0)
+    with pytest.raises(TypeError, match="PreisachModel"):
+        PreisachCompensator(sopi.PlayModel([0.0], [1.0]))
+    # a state array of another model is refused in full
+    other = PreisachModel([0.0, 1.5, 2.0], w3 * 2).simulate([3.0, 0.5])[1].to_array()
+    with pytest.raises(sopi.ParameterError):
+        m.state_from_array(other)
     with pytest.raises(AttributeError):
         m.q = 2.0
     with pytest.raises(ValueError):

@@ -185,7 +185,10 @@ impl Preisach {
     fn demagnetising_input(&self) -> Vec<f64> {
         let x = &self.grid;
         let last = x[x.len() - 1];
-        let top = last.max(0.0) + (last - x[0]).max(1.0);
+        let mut top = last.max(0.0) + (last - x[0]).max(1.0);
+        if !top.is_finite() {
+            top = f64::MAX; // a grid near the float range: any finite input above it
+        }
         let negative: Vec<f64> = x.iter().copied().filter(|&e| e < 0.0).collect();
         let mut seq = Vec::new();
         for (j, &xj) in negative.iter().enumerate() {
@@ -193,10 +196,10 @@ impl Preisach {
             seq.push(if c == x.len() {
                 top
             } else {
-                x[c - 1] + (x[c] - x[c - 1]) * (2.0 / 3.0)
+                between(x[c - 1], x[c], 2.0 / 3.0)
             });
             if j + 1 < negative.len() {
-                seq.push(xj + (negative[j + 1] - xj) / 3.0);
+                seq.push(between(xj, negative[j + 1], 1.0 / 3.0));
             }
         }
         if negative.is_empty() {
@@ -518,6 +521,16 @@ impl Region {
                 f(tri(i) + j);
             }
         }
+    }
+}
+
+/// The point a fraction f of the way from a to b (a < b), without overflow.
+fn between(a: f64, b: f64, f: f64) -> f64 {
+    let x = a + (b - a) * f;
+    if x.is_finite() {
+        x
+    } else {
+        a * (1.0 - f) + b * f
     }
 }
 
@@ -1074,5 +1087,10 @@ mod tests {
         assert!(Preisach::new(&[0.0, 1.0], &[1.0, f64::INFINITY, 1.0], 0.0).is_err());
         assert!(Preisach::new(&[0.0, 1.0], &[1.0; 3], f64::NAN).is_err());
         assert!(Preisach::new(&[0.0, 1.0], &[f64::MAX; 3], 0.0).is_err());
+        // a grid spanning the float range still has a finite, valid zero state
+        let m = Preisach::new(&[-f64::MAX, -1e300, 0.0, f64::MAX], &[1.0; 10], 0.0).unwrap();
+        m.check_state(&m.zero_state()).unwrap();
+        let y = m.simulate(&[1e308, -1e308, 0.0]).unwrap();
+        assert_eq!(y, brute_force(&m, &[1e308, -1e308, 0.0]));
     }
 }
