@@ -424,8 +424,8 @@ def _nnls_gram(
     s = A^T b, m = column sums of A, sb = sum b over n_used rows; the columns not in `keep`
     stay 0. NNLS runs on a square root of the (centred, scaled) Gram matrix: its
     eigendecomposition with the numerically null directions dropped, or (`cholesky`, a
-    few times cheaper) its Cholesky factor with a ridge of 1e-12 of the unit diagonal,
-    the eigendecomposition only if that fails. Returns (x, c)."""
+    few times cheaper, in the core) its Cholesky factor with a ridge of 1e-12 of the unit
+    diagonal, the eigendecomposition only if that fails. Returns (x, c)."""
     from scipy.optimize import nnls
 
     total = len(s)
@@ -442,16 +442,12 @@ def _nnls_gram(
         Gs = Gk / np.outer(d, d)
         factor = None
         if cholesky:
-            try:
-                factor = np.linalg.cholesky(Gs + 1e-12 * np.eye(len(Gs)))
-            except np.linalg.LinAlgError:
-                factor = None
+            # ||L^T x - L^-1 r||^2 = x^T G x - 2 r^T x + const (in the core: a threaded
+            # LAPACK is slow on a busy machine at these sizes)
+            ridged = np.ascontiguousarray(Gs + 1e-12 * np.eye(len(Gs)))
+            factor = _core.preisach_factor(ridged, np.ascontiguousarray(r[keep] / d))
         if factor is not None:
-            # ||L^T x - L^-1 r||^2 = x^T G x - 2 r^T x + const
-            from scipy.linalg import solve_triangular
-
-            A_small = factor.T
-            b_small = solve_triangular(factor, r[keep] / d, lower=True)
+            A_small, b_small = factor
         else:
             ev, V = np.linalg.eigh(Gs)
             big = ev > ev.max() * 1e-13
@@ -726,8 +722,11 @@ CORE_KINDS.update({"preisach": PreisachModel._wrap, "preisach-inverse": Preisach
 
 
 def _default_levels(u: np.ndarray) -> int:
-    """Grid levels for a fit on the input u: as many as the record can determine."""
-    return int(np.clip(round(math.sqrt(len(u) / 8.0)), 6, 24))
+    """Grid levels for a fit on the fitted samples u: 24 (on a POPI plant the peak error
+    on unseen inputs stops falling there, about 2 % of the output's range, while the
+    cost grows with the relays, levels^2 / 2), fewer for a record too short to
+    determine (K+1)(K+2)/2 relays with about four samples each, at least 6."""
+    return int(np.clip(math.floor(math.sqrt(len(u) / 2.0)), 6, 24))
 
 
 def fit_preisach(
@@ -746,8 +745,8 @@ def fit_preisach(
     demagnetised, e.g. v - v[0]).
 
     grid: the switching levels; default `levels` levels at the centres of equal cells over
-    the range of u, and by default as many levels as the record supports (6 to 24,
-    growing with the square root of its length). offset=True fits the output offset c;
+    the range of u, and by default 24 levels (fewer, down to 6, for records under 1152
+    fitted samples: about four samples per relay). offset=True fits the output offset c;
     linear=False leaves q at 0. The first `warmup` samples drive the relays but are left
     out of the error. Relays the data never switch get weight 0 (the offset absorbs
     them). Returns (model, c)."""

@@ -492,6 +492,44 @@ pub struct Gram {
     pub used: usize,
 }
 
+/// The Cholesky factor L (lower triangular, row-major) of the symmetric positive definite
+/// n x n matrix `a` (row-major), for the fit's normal equations; `None` when `a` is not
+/// numerically positive definite. Single-threaded on purpose: the fit's matrices are a
+/// few hundred wide, where a threaded LAPACK only contends for the cores.
+pub fn cholesky(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    if a.len() != n * n {
+        return None;
+    }
+    let mut l = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let (ri, rj) = (&l[i * n..i * n + j], &l[j * n..j * n + j]);
+            let dot: f64 = ri.iter().zip(rj).map(|(x, y)| x * y).sum();
+            let sum = a[i * n + j] - dot;
+            if i == j {
+                if !(sum > 0.0 && sum.is_finite()) {
+                    return None;
+                }
+                l[i * n + i] = sum.sqrt();
+            } else {
+                l[i * n + j] = sum / l[j * n + j];
+            }
+        }
+    }
+    Some(l)
+}
+
+/// z with L z = b for a lower triangular L (row-major, n x n, nonzero diagonal).
+pub fn forward_solve(l: &[f64], b: &[f64]) -> Vec<f64> {
+    let n = b.len();
+    let mut z = vec![0.0; n];
+    for i in 0..n {
+        let dot: f64 = l[i * n..i * n + i].iter().zip(&z).map(|(x, y)| x * y).sum();
+        z[i] = (b[i] - dot) / l[i * n + i];
+    }
+    z
+}
+
 /// The relays with rows r0 <= i < r1 and columns c0 <= j < c1 (and j <= i).
 #[derive(Clone, Copy)]
 struct Region {
@@ -1076,6 +1114,36 @@ mod tests {
         assert!(PreisachInverse::new(m, Default::default()).is_err());
         let m = random_model(10, 4, true, -0.2);
         assert!(PreisachInverse::new(m, Default::default()).is_err());
+    }
+
+    #[test]
+    fn cholesky_factors_and_solves() {
+        let n = 7;
+        let mut rng = Lcg::new(5);
+        let b: Vec<f64> = (0..n * n).map(|_| rng.uniform() - 0.5).collect();
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                a[i * n + j] = (0..n).map(|k| b[i * n + k] * b[j * n + k]).sum::<f64>();
+            }
+            a[i * n + i] += 0.1;
+        }
+        let l = cholesky(&a, n).unwrap();
+        for i in 0..n {
+            for j in 0..n {
+                let llt: f64 = (0..n).map(|k| l[i * n + k] * l[j * n + k]).sum();
+                assert!((llt - a[i * n + j]).abs() < 1e-12);
+            }
+        }
+        let rhs: Vec<f64> = (0..n).map(|i| i as f64 - 3.0).collect();
+        let z = forward_solve(&l, &rhs);
+        for i in 0..n {
+            let lz: f64 = (0..n).map(|k| l[i * n + k] * z[k]).sum();
+            assert!((lz - rhs[i]).abs() < 1e-12);
+        }
+        a[0] = -1.0;
+        assert!(cholesky(&a, n).is_none());
+        assert!(cholesky(&a, n + 1).is_none());
     }
 
     #[test]

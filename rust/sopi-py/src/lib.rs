@@ -606,6 +606,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(preisach::preisach_relays, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_runs, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_gram, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_factor, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
     m.add_class::<PyBank>()?;

@@ -1,7 +1,9 @@
 //! The Preisach family's constructors, parameters, states and relay outputs.
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use sopi_core::{check, Hysteresis, Model, Preisach};
@@ -11,7 +13,7 @@ use crate::{slice, value_error, PyModel};
 /// (grid, weights, q).
 type Parameters<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, f64);
 
-/// Relay outputs (samples x relays) and the final state.
+/// Relay outputs (samples x relays) and the final state; also (L^T, L^-1 r) of a factor.
 type Relays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
 
 /// Run rows (runs x relays), run starts and the final state.
@@ -179,4 +181,39 @@ pub(crate) fn preisach_gram<'py>(
         g.switched.into_pyarray(py),
         g.used,
     ))
+}
+
+/// (L^T, L^-1 r) for the Cholesky factor L of the symmetric positive definite `g`, or
+/// None when it is not numerically positive definite: a square root of the fit's normal
+/// equations for NNLS.
+#[pyfunction]
+pub(crate) fn preisach_factor<'py>(
+    py: Python<'py>,
+    g: PyReadonlyArray2<'py, f64>,
+    r: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Option<Relays<'py>>> {
+    let n = g.shape()[0];
+    if g.shape()[1] != n {
+        return Err(PyValueError::new_err("the matrix must be square"));
+    }
+    let a = g
+        .as_slice()
+        .map_err(|_| PyValueError::new_err("the matrix must be C-contiguous"))?;
+    let r = slice(&r, "r")?;
+    check::length("r", n, r.len()).map_err(value_error)?;
+    let Some((lt, z)) = py.detach(|| {
+        let l = sopi_core::preisach::cholesky(a, n)?;
+        let z = sopi_core::preisach::forward_solve(&l, r);
+        let mut lt = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..=i {
+                lt[j * n + i] = l[i * n + j];
+            }
+        }
+        Some((lt, z))
+    }) else {
+        return Ok(None);
+    };
+    let lt = Array2::from_shape_vec((n, n), lt).map_err(shape_error)?;
+    Ok(Some((lt.into_pyarray(py), z.into_pyarray(py))))
 }
