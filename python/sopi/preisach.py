@@ -481,7 +481,8 @@ class PreisachState(_State):
     `PreisachState(extrema)` builds a state by hand; a model converts it to its core
     layout (`to_array()`: depth, extrema, grid keys and relay sums, see
     rust/sopi-core/src/preisach.rs) by running the extrema, which merges extrema that no
-    grid level separates. States are equal when their extrema are."""
+    grid level separates; until then its `to_array()` is just the extrema. States are
+    equal when their extrema are."""
 
     __slots__ = ("_extrema", "_full")
     _extrema: np.ndarray
