@@ -816,6 +816,14 @@ impl Monotone for Preisach {
         self.jump
     }
 
+    /// The middle grid level strictly between lo and hi: the output jumps only where the
+    /// input crosses a level.
+    fn jump_inside(&self, lo: f64, hi: f64) -> Option<f64> {
+        let i0 = self.grid.partition_point(|&x| x <= lo);
+        let i1 = self.grid.partition_point(|&x| x < hi);
+        (i0 < i1).then(|| self.grid[(i0 + i1 - 1) / 2])
+    }
+
     fn check_monotone(&self) -> Result<()> {
         if self.q < 0.0 || self.weights.iter().any(|&w| w < 0.0) {
             return Err(Error::NotInvertible {
@@ -1109,6 +1117,15 @@ mod tests {
             for (a, b) in y.iter().zip(&y_d) {
                 assert!((a - b).abs() <= inv.accuracy() + 1e-9 * total, "{a} vs {b}");
             }
+            // targets inside a jump close at a grid level, not by bisecting to the last bit
+            let mut s = inv.zero_state();
+            let mut evaluations = 0;
+            for &t in &y_d {
+                evaluations += inv.command(&s, t).evaluations;
+                inv.advance(&mut s, t);
+            }
+            let mean = evaluations as f64 / y_d.len() as f64;
+            assert!(mean < 16.0, "{mean} evaluations per sample");
         }
         let m = random_model(10, 4, false, 0.2);
         assert!(PreisachInverse::new(m, Default::default()).is_err());

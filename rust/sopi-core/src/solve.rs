@@ -81,6 +81,13 @@ pub trait Monotone: Hysteresis {
         0.0
     }
 
+    /// An input strictly between `lo` and `hi` where the one-step map may jump (a relay
+    /// model's grid levels; best the middle one of several), for the solver to probe;
+    /// `None` for a continuous map (the default).
+    fn jump_inside(&self, _lo: f64, _hi: f64) -> Option<f64> {
+        None
+    }
+
     /// Whether a compensator exists: the one-step map is nondecreasing everywhere. The
     /// error names the reason.
     fn check_monotone(&self) -> Result<()>;
@@ -101,6 +108,34 @@ pub struct Root {
 /// first step of a doubling search.
 pub fn solve<G: Fn(f64) -> f64>(
     g: G,
+    target: f64,
+    (x0, y0): (f64, f64),
+    slope: f64,
+    saturation: Option<(f64, f64)>,
+    scale: f64,
+    tol: Tolerance,
+) -> Root {
+    solve_with_jumps(
+        g,
+        |_, _| None,
+        target,
+        (x0, y0),
+        slope,
+        saturation,
+        scale,
+        tol,
+    )
+}
+
+/// [`solve`] for a map that may jump only at known inputs: `jumps(lo, hi)` names one of
+/// them strictly inside (lo, hi), if any (best the middle one). The refinement probes
+/// such a point, and then the float next to it, before any secant step, so a target
+/// inside a jump is bracketed by adjacent floats in a few evaluations instead of a
+/// bisection down to the last bit.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
+    g: G,
+    jumps: J,
     target: f64,
     (x0, y0): (f64, f64),
     slope: f64,
@@ -196,6 +231,7 @@ pub fn solve<G: Fn(f64) -> f64>(
     let mut side = 0i8; // which end was kept last: -1 a, +1 b
     let mut width = (b - a).abs();
     let mut iter = 0;
+    let mut jumped: Option<f64> = None; // the jump point probed last
     while iter < tol.max_iter {
         let (lo, hi) = if a < b { (a, b) } else { (b, a) };
         let mid = lo + 0.5 * (hi - lo);
@@ -223,6 +259,19 @@ pub fn solve<G: Fn(f64) -> f64>(
             if !(x > lo && x < hi) {
                 x = mid;
             }
+        }
+        // Where the map jumps at known points, split the bracket at one inside it first
+        // (a secant is exact only on a continuous piece); once such a point is an end,
+        // probe the float next to it inside the bracket, which closes a target in the
+        // jump.
+        if let Some(j) = jumped.take() {
+            let next = next_float(j, j == lo);
+            if (j == lo || j == hi) && lo < next && next < hi {
+                x = next;
+            }
+        } else if let Some(j) = jumps(lo, hi).filter(|&j| lo < j && j < hi) {
+            x = j;
+            jumped = Some(j);
         }
         let r = residual(eval(x));
         iter += 1;
@@ -266,6 +315,16 @@ pub fn solve<G: Fn(f64) -> f64>(
     }
 }
 
+/// The float next to the finite `x`, above it if `up`, else below.
+fn next_float(x: f64, up: bool) -> f64 {
+    if x == 0.0 {
+        let tiny = f64::from_bits(1);
+        return if up { tiny } else { -tiny };
+    }
+    let bits = x.to_bits();
+    f64::from_bits(if (x > 0.0) == up { bits + 1 } else { bits - 1 })
+}
+
 /// The numerical compensator of a monotone plant: desired output in, plant input out.
 /// Its state is the plant's, as the commands drive it, so a compensator and its plant
 /// in series stay in step exactly.
@@ -301,8 +360,9 @@ impl<M: Monotone> Solved<M> {
     pub fn command(&self, state: &[f64], target: f64) -> Root {
         let x0 = self.plant.last_input(state);
         let y0 = self.plant.peek(state, x0);
-        solve(
+        solve_with_jumps(
             |x| self.plant.peek(state, x),
+            |lo, hi| self.plant.jump_inside(lo, hi),
             target,
             (x0, y0),
             self.plant.min_slope(),
@@ -379,6 +439,25 @@ mod tests {
         assert_eq!(r.x, 5.0);
         let r = solve(g, -100.0, (0.5, 0.0), 0.0, Some((-5.0, 5.0)), 1.0, tol());
         assert_eq!(r.x, -5.0);
+    }
+
+    #[test]
+    fn known_jumps_close_in_a_few_steps() {
+        // a staircase of unit steps at the integers: targets inside a jump
+        let g = |x: f64| x.floor().clamp(-5.0, 5.0);
+        let jumps = |lo: f64, hi: f64| {
+            let (a, b) = (lo.floor() + 1.0, hi.ceil() - 1.0);
+            (a <= b)
+                .then(|| ((a + b) / 2.0).floor())
+                .filter(|&j| lo < j && j < hi)
+        };
+        for target in [2.4, 2.6, -3.3, 0.5] {
+            let sat = Some((-5.0, 5.0));
+            let plain = solve(g, target, (0.5, 0.0), 0.0, sat, 1.0, tol());
+            let fast = solve_with_jumps(g, jumps, target, (0.5, 0.0), 0.0, sat, 1.0, tol());
+            assert_eq!(g(fast.x), g(plain.x), "{target}");
+            assert!(fast.evaluations < 12, "{} evaluations", fast.evaluations);
+        }
     }
 
     #[test]
