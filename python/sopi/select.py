@@ -61,7 +61,7 @@ def fit(
             )
         if model in ("preisach", "kp"):
             grid = options.get("grid")
-            default = 10 if model == "preisach" else 4  # kp: the fewest it chooses itself
+            default = 6 if model == "preisach" else 4  # the fewest levels each fit chooses
             levels = len(grid) if grid is not None else options.get("levels") or default
             unknowns = levels * (levels + 1) // 2 + bool(options.get("linear", True))
         else:

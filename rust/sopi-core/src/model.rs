@@ -6,6 +6,7 @@ use crate::check;
 use crate::error::{Error, Result};
 use crate::kp::Kp;
 use crate::play::PlayModel;
+use crate::preisach::Preisach;
 use crate::rate::RatePlay;
 use crate::series::Series;
 use crate::solve::{Solved, Tolerance};
@@ -147,6 +148,10 @@ models! {
     Kp(Kp) = "kp",
     /// The KP model's compensator (the generic solver on its one-step map).
     KpInverse(Solved<Kp>) = "kp-inverse",
+    /// The discrete Preisach model (1.1-1.3).
+    Preisach(Preisach) = "preisach",
+    /// The Preisach model's compensator (the generic solver on its one-step map).
+    PreisachInverse(Solved<Preisach>) = "preisach-inverse",
 }
 
 impl Model {
@@ -164,6 +169,7 @@ impl Model {
                 Ok(Model::RateDependentInverse(Solved::new(m.clone(), tol)?))
             }
             Model::Kp(m) => Ok(Model::KpInverse(Solved::new(m.clone(), tol)?)),
+            Model::Preisach(m) => Ok(Model::PreisachInverse(Solved::new(m.clone(), tol)?)),
             Model::Series(s) => {
                 let stages = s
                     .stages()
@@ -186,6 +192,7 @@ impl Model {
             Model::BoucWenInverse(m) => m.accuracy(),
             Model::RateDependentInverse(m) => m.accuracy(),
             Model::KpInverse(m) => m.accuracy(),
+            Model::PreisachInverse(m) => m.accuracy(),
             Model::Series(s) => s.stages().iter().map(Model::accuracy).fold(0.0, f64::max),
             _ => 0.0,
         }

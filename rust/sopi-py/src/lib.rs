@@ -14,6 +14,7 @@ mod kp;
 
 use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream, Tolerance};
 
+mod preisach;
 mod rate;
 
 /// An output array and the final state.
@@ -527,6 +528,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kp::kp_parameters, m)?)?;
     m.add_function(wrap_pyfunction!(kp::kp_tolerance, m)?)?;
     m.add_function(wrap_pyfunction!(kp::kp_operators, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_new, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_parameters, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_state, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_tolerance, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_relays, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_runs, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_gram, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::preisach_factor, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
     m.add_class::<PyBank>()?;
