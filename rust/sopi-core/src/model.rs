@@ -4,6 +4,7 @@
 use crate::bouc_wen::BoucWen;
 use crate::check;
 use crate::error::{Error, Result};
+use crate::modified::{ModifiedInverse, ModifiedPlay};
 use crate::play::PlayModel;
 use crate::series::Series;
 use crate::solve::{Solved, Tolerance};
@@ -137,6 +138,10 @@ models! {
     BoucWen(BoucWen) = "bouc-wen",
     /// The Bouc-Wen model's compensator (the generic solver on its one-step map).
     BoucWenInverse(Solved<BoucWen>) = "bouc-wen-inverse",
+    /// Kuhnen's modified PI model: a play model, then dead zones.
+    Modified(ModifiedPlay) = "modified",
+    /// The modified PI model's exact compensator.
+    ModifiedInverse(ModifiedInverse) = "modified-inverse",
 }
 
 impl Model {
@@ -150,6 +155,9 @@ impl Model {
             Model::Play(m) => Ok(Model::Stop(m.compensator()?)),
             Model::Stop(m) => Ok(Model::Stop(m.as_play().compensator()?)),
             Model::BoucWen(m) => Ok(Model::BoucWenInverse(Solved::new(m.clone(), tol)?)),
+            Model::Modified(m) => Ok(Model::ModifiedInverse(m.compensator()?)),
+            // the exact inverse is two-sided: the compensator of the compensator is the model
+            Model::ModifiedInverse(m) => Ok(Model::Modified(m.model().clone())),
             Model::Series(s) => {
                 let stages = s
                     .stages()
