@@ -142,10 +142,17 @@ class Fit(_OffsetModel):
 
     def __repr__(self) -> str:
         return (
-            f"Fit({self.kind}: {type(self.model).__name__} n={self.model.n}, "
+            f"Fit({self.kind}: {_describe(self.model)}, "
             f"input_offset={self.input_offset:g}, output_offset={self.output_offset:g}, "
             f"peak {self.peak_percent_error:.3g} %, norm {self.norm_percent_error:.3g} %)"
         )
+
+
+def _describe(model: Any) -> str:
+    """The model's class name, with its operator count where it has one."""
+    n = getattr(model, "n", None)
+    name = type(model).__name__
+    return name if n is None else f"{name} n={n}"
 
 
 def _json_number(x: float) -> float | None:
@@ -207,7 +214,7 @@ class LoadedFit(_OffsetModel):
 
     def __repr__(self) -> str:
         return (
-            f"LoadedFit({self.kind}: {type(self.model).__name__} n={self.model.n}, "
+            f"LoadedFit({self.kind}: {_describe(self.model)}, "
             f"input_offset={self.input_offset:g}, output_offset={self.output_offset:g})"
         )
 

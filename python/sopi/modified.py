@@ -6,8 +6,8 @@ superposition of one-sided dead-zone operators, for asymmetric loops.
 
 The dead-zone part is memoryless, piecewise linear and increasing when every slope (the
 partial sums of d from z = 0 outwards, on each side) is positive; its inverse is again a
-dead-zone superposition (thresholds at the images of the kinks, weights from the inverse
-slopes, as the play inverse 4.12-4.13 on both sides), so the compensator is exact.
+dead-zone superposition (thresholds at the images of the kinks, slopes the reciprocals),
+so the compensator is exact. Both run in the Rust core (rust/sopi-core/src/modified.rs).
 """
 
 from __future__ import annotations
@@ -16,14 +16,17 @@ from typing import Any
 
 import numpy as np
 
-from ._arrays import as_vector
-from ._state import PlayState
-from .generalized import _BlockStream
-from .models import READERS, Model, PlayModel
+from . import _core
+from ._arrays import as_count, as_vector, frozen
+from ._state import PlayState, StopState
+from .errors import LengthMismatchError, NonFiniteError, NotInvertibleError, ParameterError
+from .models import CORE_KINDS, READERS, Model, PlayModel, StopModel
 
 
 class DeadZone:
     """sum_i d_i S_{z_i}(x) with thresholds z (strictly increasing, containing 0)."""
+
+    __slots__ = ("z", "d")
 
     def __init__(self, thresholds: Any, weights: Any) -> None:
         z, d = (
@@ -31,100 +34,119 @@ class DeadZone:
             as_vector(weights, "dead-zone weights"),
         )
         if len(z) != len(d):
-            raise ValueError(f"length mismatch: {len(z)} dead-zone thresholds, {len(d)} weights")
+            raise LengthMismatchError(
+                f"length mismatch: {len(z)} dead-zone thresholds, {len(d)} weights"
+            )
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(d))):
-            raise ValueError("dead-zone thresholds and weights must be finite")
+            raise NonFiniteError("dead-zone thresholds and weights must be finite")
         if np.any(np.diff(z) <= 0):
-            raise ValueError("dead-zone thresholds must be strictly increasing")
+            raise ParameterError("dead-zone thresholds must be strictly increasing")
         if not np.any(z == 0):
-            raise ValueError("dead-zone thresholds must contain 0 (the linear part)")
-        self.z, self.d = z.copy(), d.copy()
-        self.z.flags.writeable = self.d.flags.writeable = False
+            raise ParameterError("dead-zone thresholds must contain 0 (the linear part)")
+        self.z, self.d = frozen(z.copy()), frozen(d.copy())
 
     def slopes(self) -> tuple[np.ndarray, np.ndarray]:
         """Slopes outward from 0: on the right of z_i >= 0 and on the left of z_i <= 0."""
-        pos, neg = self.z >= 0, self.z <= 0
-        return np.cumsum(self.d[pos]), np.cumsum(self.d[neg][::-1])
+        s = _core.dead_zone_slopes(self.z, self.d)
+        i0 = int(np.flatnonzero(self.z == 0)[0])
+        return s[i0:], s[: i0 + 1][::-1]
 
     def check_increasing(self) -> None:
+        """NotInvertibleError unless every slope is positive."""
         right, left = self.slopes()
         if np.any(right <= 0) or np.any(left <= 0):
-            raise ValueError(
+            raise NotInvertibleError(
                 "the dead-zone superposition is not increasing (a partial sum of its weights "
                 "from z = 0 outwards is <= 0), so it has no inverse"
             )
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        out = np.zeros_like(x)
-        for zi, di in zip(self.z, self.d, strict=True):
-            if zi > 0:
-                out += di * np.maximum(x - zi, 0.0)
-            elif zi < 0:
-                out += di * np.minimum(x - zi, 0.0)
-            else:
-                out += di * x
-        return out
+    def __call__(self, x: Any) -> np.ndarray:
+        """The value at every element of x (any shape)."""
+        a = np.asarray(x)
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"x must hold real numbers, got dtype {a.dtype}")
+        flat = np.ascontiguousarray(a.ravel(), dtype=np.float64)
+        return _core.dead_zone_eval(self.z, self.d, flat).reshape(a.shape)
 
     def inverse(self) -> DeadZone:
         """The inverse superposition: thresholds at the images of the kinks, weights the
-        changes of the inverse slope (1/slope) outward from 0."""
+        changes of the inverse slope (1/slope) outward from 0. NotInvertibleError when a
+        slope is <= 0."""
         self.check_increasing()
-        right, left = self.slopes()
-        zr, zl = self.z[self.z >= 0], self.z[self.z <= 0][::-1]
-        inv_r, inv_l = 1.0 / right, 1.0 / left
-        # images of the kinks: y(z) on each side; zr[0] = zl[0] = 0 maps to 0
-        yr = self(zr)
-        yl = self(zl)
-        z_new = np.concatenate([yl[:0:-1], yr])
-        w_r = np.concatenate([[inv_r[0]], np.diff(inv_r)])
-        w_l = np.diff(inv_l)
-        d_new = np.concatenate([w_l[::-1], w_r])
-        return DeadZone(z_new, d_new)
+        z, d, _ = _core.dead_zone_inverse(self.z, self.d)
+        return DeadZone(z, d)
 
     def to_dict(self) -> dict[str, Any]:
         return {"thresholds": self.z.tolist(), "weights": self.d.tolist()}
 
+    def __eq__(self, other: object) -> bool:
+        return (
+            isinstance(other, DeadZone)
+            and np.array_equal(self.z, other.z)
+            and np.array_equal(self.d, other.d)
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.z.tobytes(), self.d.tobytes()))
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (DeadZone, (np.array(self.z), np.array(self.d)))
+
+    def __repr__(self) -> str:
+        return f"DeadZone(thresholds={self.z.tolist()!r}, weights={self.d.tolist()!r})"
+
 
 class ModifiedPlayModel(Model):
     """y = sum_i d_i S_{z_i}[plant(v)]: a PlayModel followed by one-sided dead zones
-    (Kuhnen's modified PI). `thresholds` and `weights` are the dead zones'."""
+    (Kuhnen's modified PI). `thresholds` and `weights` are the dead zones'. Its state is
+    the play model's (a `PlayState`)."""
 
     __slots__ = ("_plant", "_dz")
+    _state_type = PlayState
 
     def __init__(self, plant: PlayModel, thresholds: Any, weights: Any) -> None:
         if not isinstance(plant, PlayModel):
             raise TypeError(f"plant must be a PlayModel, got {type(plant).__name__}")
+        dz = DeadZone(thresholds, weights)
+        self._set_core(_core.new_modified(plant._core, dz.z, dz.d))
         object.__setattr__(self, "_plant", plant)
-        object.__setattr__(self, "_dz", DeadZone(thresholds, weights))
+        object.__setattr__(self, "_dz", dz)
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> ModifiedPlayModel:
+        plant, z, d = _core.modified_parts(core)
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        object.__setattr__(obj, "_plant", PlayModel._wrap(plant))
+        object.__setattr__(obj, "_dz", DeadZone(z, d))
+        return obj
 
     @property
     def plant(self) -> PlayModel:
+        """The play model acting first."""
         return self._plant
 
     @property
     def dead_zone(self) -> DeadZone:
+        """The dead zones acting on the play model's output."""
         return self._dz
 
-    def __call__(self, v: Any) -> np.ndarray:
-        return self._dz(self._plant(v))
+    def _state_from_flat(self, flat: np.ndarray) -> PlayState:
+        return self._plant._state_from_flat(flat)
 
-    def simulate(self, v: Any, state: PlayState | None = None) -> tuple[np.ndarray, Any]:
-        x, st = self._plant.simulate(v, state)
-        return self._dz(x), st
-
-    def stream(self, state: PlayState | None = None) -> _BlockStream:
-        return _BlockStream(self, state)
+    def _encode(self, state: Any) -> np.ndarray:
+        return self._plant._encode(state)
 
     def compensator(self) -> ModifiedCompensator:
-        """The exact inverse: the inverse dead zones, then the play inverse (4.10-4.14)."""
+        """The exact inverse: the inverse dead zones, then the play inverse (4.10-4.14).
+        NotInvertibleError when either part has no inverse."""
         return ModifiedCompensator(self)
 
     def _params(self) -> dict[str, Any]:
         return {"type": "ModifiedPlayModel", "plant": self._plant._params(), **self._dz.to_dict()}
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (ModifiedPlayModel, (self._plant, self._dz.z, self._dz.d))
+        return (ModifiedPlayModel, (self._plant, np.array(self._dz.z), np.array(self._dz.d)))
 
     def __repr__(self) -> str:
         return (
@@ -134,23 +156,51 @@ class ModifiedPlayModel(Model):
 
 
 class ModifiedCompensator(Model):
-    """The inverse of a ModifiedPlayModel: x = DZ^{-1}(y_d), then v = PI^{-1}[x]."""
+    """The exact inverse of a ModifiedPlayModel: x = DZ^{-1}(y_d), then v = PI^{-1}[x]
+    (the play inverse in stop form). Its state is that stop model's (a `StopState`)."""
 
-    __slots__ = ("_model", "_dz_inv", "_comp")
+    __slots__ = ("_model", "_comp")
+    _state_type = StopState
 
     def __init__(self, model: ModifiedPlayModel) -> None:
+        if not isinstance(model, ModifiedPlayModel):
+            raise TypeError(
+                f"ModifiedCompensator takes a ModifiedPlayModel, got {type(model).__name__}"
+            )
+        self._setup(model._core.compensator(), model)
+
+    def _setup(self, core: _core.Model, model: ModifiedPlayModel) -> None:
+        self._set_core(core)
         object.__setattr__(self, "_model", model)
-        object.__setattr__(self, "_dz_inv", model.dead_zone.inverse())
         object.__setattr__(self, "_comp", model.plant.compensator())
 
-    def __call__(self, y: Any) -> np.ndarray:
-        return self._comp(self._dz_inv(as_vector(y, "y")))
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> ModifiedCompensator:
+        plant, z, d = _core.modified_parts(core)
+        obj = cls.__new__(cls)
+        obj._setup(core, ModifiedPlayModel(PlayModel._wrap(plant), z, d))
+        return obj
 
-    def simulate(self, y: Any, state: Any = None) -> tuple[np.ndarray, Any]:
-        return self._comp.simulate(self._dz_inv(as_vector(y, "y")), state)
+    @property
+    def plant(self) -> ModifiedPlayModel:
+        """The model this compensator inverts."""
+        return self._model
 
-    def stream(self, state: Any = None) -> _BlockStream:
-        return _BlockStream(self, state)
+    @property
+    def dead_zone(self) -> DeadZone:
+        """The inverse dead zones, acting first."""
+        return self._model.dead_zone.inverse()
+
+    @property
+    def stop(self) -> StopModel:
+        """The play part's exact inverse in stop form, acting second."""
+        return self._comp
+
+    def _state_from_flat(self, flat: np.ndarray) -> StopState:
+        return self._comp._state_from_flat(flat)
+
+    def _encode(self, state: Any) -> np.ndarray:
+        return self._comp._encode(state)
 
     def _params(self) -> dict[str, Any]:
         return {"type": "ModifiedCompensator", "model": self._model._params()}
@@ -158,17 +208,65 @@ class ModifiedCompensator(Model):
     def __reduce__(self) -> tuple[Any, ...]:
         return (ModifiedCompensator, (self._model,))
 
+    def __repr__(self) -> str:
+        return f"ModifiedCompensator({self._model!r})"
+
 
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "ModifiedCompensator":
-        return _read(d["model"]).compensator()
+        return _read(d["model"]).compensator()  # type: ignore[attr-defined]
     p = d["plant"]
     return ModifiedPlayModel(
         PlayModel(p["thresholds"], p["weights"], p["q"]), d["thresholds"], d["weights"]
     )
 
 
+CORE_KINDS.update({"modified": ModifiedPlayModel._wrap, "modified-inverse": ModifiedCompensator._wrap})
 READERS.update(ModifiedPlayModel=_read, ModifiedCompensator=_read)
+
+
+# -- identification -----------------------------------------------------------------------
+#: Slopes of both parts stay above this fraction of their scale, so a fitted model always
+#: has a compensator (its inverse's slopes stay finite and representable).
+_MARGIN = 1e-6
+
+
+def _play_design(u: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """B with x = B a for the play part in its slopes a_0 = q, a_j = q + p_1 + ... + p_j:
+    x = a_0 (u - F_1) + a_1 (F_1 - F_2) + ... + a_n F_n (invertible: the box a > 0)."""
+    if len(r) == 0:
+        return u[:, None].copy()
+    F = PlayModel(r, np.zeros(len(r))).operators(u)
+    B = np.empty((len(u), len(r) + 1))
+    B[:, 0] = u - F[:, 0]
+    B[:, 1:-1] = F[:, :-1] - F[:, 1:]
+    B[:, -1] = F[:, -1]
+    return B
+
+
+def _zones_for(x: np.ndarray, zones: int) -> np.ndarray:
+    """`zones` thresholds on each side of 0, spread over the range of x on that side."""
+    reach = float(np.max(np.abs(x))) or 1.0
+    hi = float(np.max(x)) if np.max(x) > 0 else reach
+    lo = -float(np.min(x)) if np.min(x) < 0 else reach
+    k = np.arange(1, zones + 1) / (zones + 1)
+    return np.concatenate([-lo * k[::-1], [0.0], hi * k])
+
+
+def _segment(z: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The index of the dead-zone piece (as in `DeadZone` slopes) that holds each x."""
+    j = np.searchsorted(z, x, side="right")
+    return np.where(x >= 0, j - 1, j)
+
+
+def _lstsq(
+    A: np.ndarray, y: np.ndarray, lower: np.ndarray, weights: np.ndarray | None = None
+) -> np.ndarray:
+    from .identify import _bounded_lstsq
+
+    Aw = A if weights is None else A * weights[:, None]
+    yw = y if weights is None else y * weights
+    return _bounded_lstsq(Aw.T @ Aw, Aw.T @ yw, lower, np.full(A.shape[1], np.inf))
 
 
 def fit_modified(
@@ -181,121 +279,147 @@ def fit_modified(
     iterations: int = 20,
     thresholds: Any = None,
     dead_zones: Any = None,
+    refine: bool = True,
 ) -> tuple[ModifiedPlayModel, float]:
-    """Alternating linear least squares, each step linear in its parameters: fit the PI
-    part to DZ^{-1}(y) (`fit_play`), then the dead-zone weights on S_{z_i}(PI[u]) under
-    the constraint that keeps every slope positive (a box in the slopes, as for the play
-    weights). Dead-zone thresholds: `dead_zones` (containing 0), or `zones` on each side
-    of 0 spread over the range of PI[u]; play thresholds: `thresholds` or automatic."""
-    from .identify import _bounded_lstsq, fit_play
+    """Alternating linear least squares, each step linear in its parameters: the dead-zone
+    slopes on the core's design matrix of the dead zones at PI[u], then the play slopes on
+    the play operator matrix (computed once), weighted by the dead zones' slope at their
+    target DZ^{-1}(y - c); then (refine=True) a joint nonlinear least-squares refinement
+    of both with the analytic Jacobian. Both parts are fitted in their slopes, bounded
+    below by a margin, so the fitted model always has an exact compensator. Dead-zone
+    thresholds: `dead_zones` (containing 0), or `zones` on each side of 0 spread over the
+    range of PI[u]; play thresholds: `thresholds` or spread over the input's range."""
+    from .identify import _auto_thresholds
 
-    x_reach = float(np.max(np.abs(u))) or 1.0
-    pi = fit_play(u, y, n=n, offset=offset, warmup=warmup, input_offset=0.0, thresholds=thresholds)
-    plant, c = pi.model, pi.output_offset
+    u = as_vector(u, "u")
+    y = as_vector(y, "y")
+    n = as_count(n, "n", minimum=0)
+    if thresholds is None:
+        r = _auto_thresholds(u, n) if n else np.zeros(0)
+    else:
+        r = as_vector(thresholds, "thresholds")
+        r = r[r > 0] if r.size and r[0] == 0 else r  # r = 0 is the linear term already
+    fixed = None
     if dead_zones is not None:
         fixed = DeadZone(dead_zones, np.ones(len(as_vector(dead_zones, "dead_zones")))).z
-        if np.sum(fixed < 0) != np.sum(fixed > 0):
-            raise ValueError("dead_zones must have as many thresholds below 0 as above")
-        zones = int(np.sum(fixed > 0))
-    i0 = zones  # the index of z = 0
-    # d = T a, with a the slopes outward from 0: a[i0] = d_0, a[i0 + k] = d_0 + ... + d_k
-    # on the right, a[i0 - k] likewise on the left; positive slopes are a box in a
-    T = np.eye(2 * zones + 1)
-    for k in range(1, zones + 1):
-        T[i0 + k, i0 + k - 1] = -1.0
-        T[i0 - k, i0 - k + 1] = -1.0
-    best = None
+    else:
+        zones = as_count(zones, "zones", minimum=0)
+    iterations = as_count(iterations, "iterations")
+    B = _play_design(u, r)
+    Bw, yw = B[warmup:], y[warmup:]
+    ones = np.ones((len(yw), 1))
+    gain = float(np.ptp(yw)) / (float(np.ptp(u)) or 1.0) or 1.0
+    floor_a, floor_b = _MARGIN * gain, _MARGIN
+
+    def with_offset(A: np.ndarray) -> np.ndarray:
+        return np.hstack([A, ones]) if offset else A
+
+    def lower(k: int, floor: float) -> np.ndarray:
+        lo = np.full(k + bool(offset), floor)
+        if offset:
+            lo[-1] = -np.inf
+        return lo
+
+    # start: the dead zones as the identity, the play part fitted to y directly
+    sol = _lstsq(with_offset(Bw), yw, lower(B.shape[1], floor_a))
+    a = np.maximum(sol[: B.shape[1]], floor_a)
+    c = float(sol[-1]) if offset else 0.0
+    best: tuple[float, np.ndarray, np.ndarray, np.ndarray, float] | None = None
     for _ in range(iterations):
-        x = plant(u)
-        reach = max(float(np.max(np.abs(x))), 1e-12 * x_reach)
-        zs = reach * np.arange(1, zones + 1) / (zones + 1)
-        z = fixed if dead_zones is not None else np.concatenate([-zs[::-1], [0.0], zs])
-        S = np.column_stack([DeadZone(z, e)(x) for e in np.eye(len(z))])
-        B = S @ T
-        if offset:
-            B = np.column_stack([B, np.ones(len(x))])
-        yw, Bw = y[warmup:], B[warmup:]
-        lower = np.full(B.shape[1], 1e-9)
-        upper = np.full(B.shape[1], np.inf)
-        if offset:
-            lower[-1] = -np.inf
-        sol = _bounded_lstsq(Bw.T @ Bw, Bw.T @ yw, lower, upper)
-        d = T @ sol[: len(z)]
+        x = B @ a
+        z = fixed if fixed is not None else _zones_for(x, zones)
+        D = _core.dead_zone_design(z, np.ascontiguousarray(x[warmup:]))
+        sol = _lstsq(with_offset(D), yw, lower(len(z), floor_b))
+        b = np.maximum(sol[: len(z)], floor_b)
         c = float(sol[-1]) if offset else 0.0
-        dz = DeadZone(z, d)
-        model = ModifiedPlayModel(plant, z, d)
-        cost = float(np.sum((c + model(u) - y)[warmup:] ** 2))
+        cost = float(np.sum((D @ b + c - yw) ** 2))
         if best is None or cost < best[0]:
-            best = (cost, model, c)
-        # refit the play part to what the dead zones need at their input
-        target = dz.inverse()(y - c)
-        plant = fit_play(
-            u, target, n=n, offset=False, warmup=warmup, input_offset=0.0, thresholds=thresholds
-        ).model
+            best = (cost, a.copy(), z, b, c)
+        # the play part to what the dead zones need at their input, each sample weighted
+        # by the dead zones' slope there (the error in y, to first order)
+        inverse = DeadZone(z, _weights(z, b)).inverse()
+        slope = b[_segment(inverse.z, yw - c)]  # the pieces keep their order under DZ
+        a = _lstsq(Bw, inverse(yw - c), np.full(B.shape[1], floor_a), slope)
+        a = np.maximum(a, floor_a)
     assert best is not None
-    return _refine(u, y, best[1], best[2], offset, warmup)
+    _, a, z, b, c = best
+    if refine:
+        a, b, c = _refine(B, y, z, a, b, c, offset, warmup, floor_a, floor_b)
+    return _build(r, a, z, b), c
+
+
+def _weights(z: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dead-zone weights from the slopes outward from 0 (in threshold order)."""
+    i0 = int(np.flatnonzero(z == 0)[0])
+    d = np.empty(len(z))
+    d[i0] = b[i0]
+    d[i0 + 1 :] = np.diff(b[i0:])
+    d[:i0] = b[:i0] - b[1 : i0 + 1]
+    return d
+
+
+def _build(r: np.ndarray, a: np.ndarray, z: np.ndarray, b: np.ndarray) -> ModifiedPlayModel:
+    return ModifiedPlayModel(PlayModel(r, np.diff(a), a[0]), z, _weights(z, b))
 
 
 def _refine(
-    u: np.ndarray, y: np.ndarray, model: ModifiedPlayModel, c: float, offset: bool, warmup: int
-) -> tuple[ModifiedPlayModel, float]:
+    B: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+    a0: np.ndarray,
+    b0: np.ndarray,
+    c0: float,
+    offset: bool,
+    warmup: int,
+    floor_a: float,
+    floor_b: float,
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Joint nonlinear least squares from the alternating solution, in the slopes of both
-    parts (positive: a box), with the analytic Jacobian: dy/da = DZ'(x) B, dy/db = S(x) T."""
+    parts (bounded below: a box), with the analytic Jacobian: dy/da = DZ'(x) B,
+    dy/db = D(x), the dead zones' design matrix."""
     from scipy.optimize import least_squares
 
-    plant, dz = model.plant, model.dead_zone
-    r, z = plant.thresholds, dz.z
-    F = PlayModel(r, np.zeros(len(r))).operators(u)
-    B = np.column_stack([u - F[:, 0], F[:, :-1] - F[:, 1:], F[:, -1]]) if len(r) else u[:, None]
-    i0 = int(np.flatnonzero(z == 0)[0])
-    T = np.eye(len(z))
-    for k in range(1, len(z)):
-        if i0 + k < len(z):
-            T[i0 + k, i0 + k - 1] = -1.0
-        if i0 - k >= 0:
-            T[i0 - k, i0 - k + 1] = -1.0
-    a0 = np.concatenate([[plant.q], plant.q + np.cumsum(plant.weights)])
-    b0 = np.linalg.solve(T, dz.d)
-    na = len(a0)
+    Bw, yw = B[warmup:], y[warmup:]
+    na, nb = B.shape[1], len(z)
 
-    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        return x[:na], T @ x[na : na + len(z)], (x[-1] if offset else 0.0)
+    def unpack(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        return p[:na], p[na : na + nb], (float(p[-1]) if offset else 0.0)
 
-    def parts(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        a, d, _ = unpack(x)
-        xs = B @ a
-        S = np.column_stack([DeadZone(z, e)(xs) for e in np.eye(len(z))])
-        active = np.column_stack(
-            [(xs > zi) if zi > 0 else (xs < zi) if zi < 0 else np.ones(len(xs), bool) for zi in z]
-        )
-        return xs, S, active @ d
+    def parts(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a, _, _ = unpack(p)
+        x = np.ascontiguousarray(Bw @ a)
+        return x, _core.dead_zone_design(z, x)
 
-    def residual(x: np.ndarray) -> np.ndarray:
-        _, S, _ = parts(x)
-        _, d, cc = unpack(x)
-        return (cc + S @ d - y)[warmup:]
+    def residual(p: np.ndarray) -> np.ndarray:
+        _, D = parts(p)
+        _, b, c = unpack(p)
+        return D @ b + c - yw
 
-    def jacobian(x: np.ndarray) -> np.ndarray:
-        _, S, slope = parts(x)
-        cols = [slope[:, None] * B, S @ T] + ([np.ones((len(u), 1))] if offset else [])
-        return np.hstack(cols)[warmup:]
+    def jacobian(p: np.ndarray) -> np.ndarray:
+        x, D = parts(p)
+        _, b, _ = unpack(p)
+        cols = [b[_segment(z, x)][:, None] * Bw, D]
+        if offset:
+            cols.append(np.ones((len(yw), 1)))
+        return np.hstack(cols)
 
-    x0 = np.concatenate([a0, b0] + ([[c]] if offset else []))
-    lo = np.concatenate([np.full(na + len(z), 1e-12), [-np.inf] if offset else []])
-    hi = np.full(len(x0), np.inf)
+    p0 = np.concatenate([a0, b0] + ([[c0]] if offset else []))
+    lo = np.concatenate([np.full(na, floor_a), np.full(nb, floor_b)] + ([[-np.inf]] if offset else []))
+    p0 = np.maximum(p0, lo)
+    start = float(np.sum(residual(p0) ** 2))
     res = least_squares(
         residual,
-        np.clip(x0, lo, None),
+        p0,
         jac=jacobian,
-        bounds=(lo, hi),
+        bounds=(lo, np.inf),
         x_scale="jac",
         xtol=1e-15,
         ftol=1e-15,
         gtol=1e-15,
-        max_nfev=200,
+        max_nfev=100,
     )
-    a, d, cc = unpack(res.x)
-    refined = ModifiedPlayModel(PlayModel(r, np.diff(a), a[0]), z, d)
-    if res.cost * 2 <= float(np.sum(residual(x0) ** 2)):
-        return refined, float(cc)
-    return model, c
+    if 2 * res.cost <= start:
+        a, b, c = unpack(np.maximum(res.x, lo))
+        return a, b, c
+    a, b, c = unpack(p0)
+    return a, b, c

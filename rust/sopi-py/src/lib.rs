@@ -10,6 +10,8 @@ use numpy::{
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+mod modified;
+
 use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream, Tolerance};
 
 /// An output array and the final state.
@@ -597,6 +599,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rate_invert, m)?)?;
     m.add_function(wrap_pyfunction!(band, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_portable, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::new_modified, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::modified_parts, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::dead_zone_eval, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::dead_zone_inverse, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::dead_zone_slopes, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::dead_zone_design, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
     m.add_class::<PyBank>()?;
