@@ -233,3 +233,23 @@ def random_grid(rng, levels, positive=True, q=None, lo=-5.0, hi=5.0):
     n = levels * (levels + 1) // 2
     w = rng.uniform(0.0, 1.0, n) if positive else rng.uniform(-1.0, 1.0, n)
     return grid, w, rng.uniform(0.0, 1.0) if q is None else q
+
+
+# ----------------------------------------------------------------------------- dead zones
+
+
+def dead_zone_ref(x, z, d):
+    """Kuhnen's dead-zone superposition sum_i d_i S_{z_i}(x), term by term:
+    S_z(x) = max(x - z, 0) for z > 0, x for z = 0, min(x - z, 0) for z < 0."""
+    out = []
+    for xk in np.asarray(x, dtype=float).ravel():
+        acc = 0.0
+        for zi, di in zip(z, d, strict=True):
+            if zi > 0:
+                acc += di * max(xk - zi, 0.0)
+            elif zi < 0:
+                acc += di * min(xk - zi, 0.0)
+            else:
+                acc += di * xk
+        out.append(acc)
+    return np.array(out)

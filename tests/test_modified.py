@@ -4,7 +4,7 @@ import pickle
 
 import numpy as np
 import pytest
-from reference import piecewise_monotone, popi_ref
+from reference import dead_zone_ref, piecewise_monotone, popi_ref
 
 import sopi
 from sopi.modified import DeadZone
@@ -67,3 +67,114 @@ def test_bad_dead_zones():
         falling.compensator()
     with pytest.raises(TypeError):
         sopi.ModifiedPlayModel("plant", [0.0], [1.0])
+
+
+def _model(n=10):
+    plant = sopi.PlayModel.exponential(35.0 / n, 0.97 / n, 0.034, 0.65, n)
+    return sopi.ModifiedPlayModel(plant, [-20, -8, 0, 8, 20], [0.1, 0.05, 1.0, -0.2, 0.3])
+
+
+def test_dead_zone_matches_the_reference_in_any_shape():
+    rng = np.random.default_rng(5)
+    z, d = [-7.0, -1.5, 0.0, 2.0, 9.0], [0.3, -0.2, 0.8, 0.5, -0.4]
+    dz = DeadZone(z, d)
+    x = rng.uniform(-15, 15, size=(3, 200))
+    assert dz(x).shape == x.shape
+    assert np.allclose(dz(x).ravel(), dead_zone_ref(x, z, d), rtol=0, atol=1e-12)
+    right, left = dz.slopes()
+    assert np.allclose(right, [0.8, 1.3, 0.9]) and np.allclose(left, [0.8, 0.6, 0.9])
+    inv = dz.inverse()
+    assert np.allclose(inv(dz(x)), x, rtol=0, atol=1e-12)
+    assert pickle.loads(pickle.dumps(dz)) == dz
+
+
+@pytest.mark.parametrize("n", [1, 10, 80])
+def test_every_path_gives_the_same_bits(n):
+    m = _model(n)
+    rng = np.random.default_rng(n)
+    v = piecewise_monotone(rng, n_samples=3000, scale=40.0) + 0.05 * rng.standard_normal(3000)
+    whole = m(v)
+    assert np.allclose(
+        whole,
+        dead_zone_ref(popi_ref(v, m.plant.thresholds, m.plant.weights, m.plant.q), *_zd(m)),
+        rtol=0,
+        atol=1e-9,
+    )
+    for model, signal in ((m, v), (m.compensator(), whole)):
+        out = model(signal)
+        y1, s1 = model.simulate(signal[:1111])
+        y2, s2 = model.simulate(signal[1111:], pickle.loads(pickle.dumps(s1)))
+        assert np.array_equal(np.concatenate([y1, y2]), out)
+        stream = model.stream()
+        assert np.array_equal([stream.step(x) for x in signal[:500]], out[:500])
+        assert np.array_equal(stream.process(signal[500:]), out[500:])
+        assert stream.state == s2
+        block = np.stack([signal, signal[::-1]])
+        y2d = model(block)
+        assert np.array_equal(y2d[0], out) and np.array_equal(y2d[1], model(signal[::-1]))
+        assert np.array_equal(sopi.Bank([model, model])(block), y2d)
+        # states as vectors and side-effect-free steps
+        assert model.state_from_array(s1.to_array()) == s1
+        assert model.zero_state() == model.simulate(signal[:0])[1]
+        y, nxt = model.step(s1, signal[1111])
+        assert y == y2[0] and nxt == model.simulate(signal[1111:1112], s1)[1]
+    assert isinstance(s1, sopi.StopState)
+
+
+def _zd(m):
+    return m.dead_zone.z, m.dead_zone.d
+
+
+def test_compensator_cancels_the_model_on_unseen_inputs():
+    m = _model()
+    comp = m.compensator()
+    for seed in range(3):
+        rng = np.random.default_rng(100 + seed)
+        y_d = piecewise_monotone(rng, n_samples=5000, scale=30.0) + 0.1 * rng.standard_normal(5000)
+        out = sopi.series(comp, m)(y_d)
+        assert np.max(np.abs(out - y_d)) <= 1e-12 * np.max(np.abs(y_d))
+        assert np.max(np.abs(sopi.series(m, comp)(y_d) - y_d)) <= 1e-12 * np.max(np.abs(y_d))
+    assert comp.plant == m and comp.stop == m.plant.compensator()
+    assert comp.dead_zone == m.dead_zone.inverse()
+    # a series of modified models comes back as modified models (CORE_KINDS)
+    s = sopi.series(comp, m)
+    assert type(s.models[0]) is sopi.ModifiedCompensator and s.models[1] == m
+    assert pickle.loads(pickle.dumps(comp)) == comp
+
+
+def test_files_of_the_old_format_load(tmp_path):
+    import json
+
+    m = _model()
+    old = {
+        "schema": "sopi-model",
+        "version": 1,
+        "type": "ModifiedCompensator",
+        "model": {
+            "type": "ModifiedPlayModel",
+            "plant": m.plant._params(),
+            "thresholds": [-20.0, -8.0, 0.0, 8.0, 20.0],
+            "weights": [0.1, 0.05, 1.0, -0.2, 0.3],
+        },
+    }
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    back = sopi.load(tmp_path / "old.json")
+    assert type(back) is sopi.ModifiedCompensator and back.plant == m
+    assert back.to_dict() == old
+
+
+def test_fit_prints_and_always_compensates():
+    m = _model()
+    rng = np.random.default_rng(7)
+    u = piecewise_monotone(rng, n_samples=4000, scale=35.0, start=0.0)
+    y = m(u) + 0.2 * rng.standard_normal(len(u))
+    f = sopi.fit(u, y, model="modified", n=6, zones=2)
+    assert "ModifiedPlayModel" in repr(f) and "ModifiedPlayModel" in str(f)
+    right, left = f.model.dead_zone.slopes()
+    assert np.all(right > 0) and np.all(left > 0)
+    assert np.all(np.isfinite(f.compensate(y)))
+    assert f.norm_percent_error < 2.0
+    # a fit without refinement is the alternating solution, no better than the refined one
+    plain, c = sopi.modified.fit_modified(u - u[0], y, n=6, zones=2, refine=False)
+    assert np.sum((c + plain(u - u[0]) - y) ** 2) >= f.cost * (1 - 1e-9)
+    assert "LoadedFit(plant: ModifiedPlayModel" in repr(sopi.LoadedFit(f.model))

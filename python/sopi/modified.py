@@ -221,7 +221,9 @@ def _read(d: dict[str, Any]) -> Model:
     )
 
 
-CORE_KINDS.update({"modified": ModifiedPlayModel._wrap, "modified-inverse": ModifiedCompensator._wrap})
+CORE_KINDS.update(
+    {"modified": ModifiedPlayModel._wrap, "modified-inverse": ModifiedCompensator._wrap}
+)
 READERS.update(ModifiedPlayModel=_read, ModifiedCompensator=_read)
 
 
@@ -375,9 +377,11 @@ def _refine(
     floor_b: float,
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """Joint nonlinear least squares from the alternating solution, in the slopes of both
-    parts (bounded below: a box), with the analytic Jacobian: dy/da = DZ'(x) B,
-    dy/db = D(x), the dead zones' design matrix."""
-    from scipy.optimize import least_squares
+    parts (bounded below: a box), with the analytic Jacobian dy/da = DZ'(x) B, dy/db =
+    D(x) (the dead zones' design matrix): Levenberg-Marquardt on the normal equations, each
+    step a bounded linear least-squares problem of the size of the parameters, so the cost
+    per iteration is one pass over the samples."""
+    from .identify import _bounded_lstsq
 
     Bw, yw = B[warmup:], y[warmup:]
     na, nb = B.shape[1], len(z)
@@ -385,41 +389,43 @@ def _refine(
     def unpack(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         return p[:na], p[na : na + nb], (float(p[-1]) if offset else 0.0)
 
-    def parts(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        a, _, _ = unpack(p)
+    def evaluate(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        a, b, c = unpack(p)
         x = np.ascontiguousarray(Bw @ a)
-        return x, _core.dead_zone_design(z, x)
+        D = _core.dead_zone_design(z, x)
+        return x, D, D @ b + c - yw
 
-    def residual(p: np.ndarray) -> np.ndarray:
-        _, D = parts(p)
-        _, b, c = unpack(p)
-        return D @ b + c - yw
-
-    def jacobian(p: np.ndarray) -> np.ndarray:
-        x, D = parts(p)
+    lo = np.concatenate(
+        [np.full(na, floor_a), np.full(nb, floor_b)] + ([[-np.inf]] if offset else [])
+    )
+    p = np.maximum(np.concatenate([a0, b0] + ([[c0]] if offset else [])), lo)
+    x, D, r = evaluate(p)
+    cost = float(r @ r)
+    lam = 1e-4
+    for _ in range(100):
         _, b, _ = unpack(p)
         cols = [b[_segment(z, x)][:, None] * Bw, D]
         if offset:
             cols.append(np.ones((len(yw), 1)))
-        return np.hstack(cols)
-
-    p0 = np.concatenate([a0, b0] + ([[c0]] if offset else []))
-    lo = np.concatenate([np.full(na, floor_a), np.full(nb, floor_b)] + ([[-np.inf]] if offset else []))
-    p0 = np.maximum(p0, lo)
-    start = float(np.sum(residual(p0) ** 2))
-    res = least_squares(
-        residual,
-        p0,
-        jac=jacobian,
-        bounds=(lo, np.inf),
-        x_scale="jac",
-        xtol=1e-15,
-        ftol=1e-15,
-        gtol=1e-15,
-        max_nfev=100,
-    )
-    if 2 * res.cost <= start:
-        a, b, c = unpack(np.maximum(res.x, lo))
-        return a, b, c
-    a, b, c = unpack(p0)
-    return a, b, c
+        J = np.hstack(cols)
+        G, g = J.T @ J, J.T @ r
+        scale = np.diag(G).copy()
+        scale[scale == 0] = 1.0
+        accepted = False
+        while lam < 1e12:
+            step = _bounded_lstsq(G + lam * np.diag(scale), -g, lo - p, np.full(len(p), np.inf))
+            trial = np.maximum(p + step, lo)
+            xt, Dt, rt = evaluate(trial)
+            ct = float(rt @ rt)
+            if ct < cost:
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted:
+            break
+        done = cost - ct <= 1e-14 * cost or np.all(np.abs(trial - p) <= 1e-15 * np.abs(p))
+        p, x, D, r, cost = trial, xt, Dt, rt, ct
+        lam = max(lam * 0.1, 1e-12)
+        if done:
+            break
+    return unpack(p)
