@@ -63,6 +63,26 @@ pub trait Monotone: Hysteresis {
         0.0
     }
 
+    /// An upper bound on that slope over every state (infinite when none is known).
+    fn max_slope(&self) -> f64 {
+        f64::INFINITY
+    }
+
+    /// The one-step map g at `x` from `state` with its first and second derivative,
+    /// taken on the side of x away from the last input (`rising` picks the side where x
+    /// is the last input): lets the solver take Halley steps instead of secants. `None`
+    /// (the default) where the model has no cheap derivatives.
+    fn peek_derivatives(&self, _state: &[f64], _x: f64, _rising: bool) -> Option<[f64; 3]> {
+        None
+    }
+
+    /// A bound on |g''| on either side of the last input over every state (a Lipschitz
+    /// constant of the slope): with `min_slope` it bounds the error of a Newton step, so
+    /// the solver stops without a last evaluation. Infinite when none is known.
+    fn max_curvature(&self) -> f64 {
+        f64::INFINITY
+    }
+
     /// Inputs below `lo` or above `hi` change the output only through its linear part
     /// (the relays or kernels saturate): where the doubling search may stop when the slope
     /// bound is 0. `None`: no such levels.
@@ -266,6 +286,94 @@ pub fn solve<G: Fn(f64) -> f64>(
     }
 }
 
+/// The root of g(x) = target for a nondecreasing map with derivatives: `g3(x)` gives
+/// [g, g', g''] and `at_x0` is g3 at x0 (the current input). Halley steps from x0, kept
+/// inside the bracket that the evaluations build (bisection where a step leaves it); it
+/// stops once the Newton step's error bound M r^2 / (2 m^2 g') (m the least slope, M the
+/// bound on |g''|, r = g - target) is below the last bit of x, so a smooth map needs no
+/// evaluation at the root itself, whose output is then given as the target. Falls back
+/// to the secant solver [`solve`] when the derivatives fail (not finite, slope <= 0).
+pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
+    g3: G,
+    target: f64,
+    (x0, at_x0): (f64, [f64; 3]),
+    (m, curvature): (f64, f64),
+    tol: Tolerance,
+) -> Root {
+    let [y0, ..] = at_x0;
+    if (target - y0).abs() <= tol.abs {
+        return Root {
+            x: x0,
+            y: y0,
+            evaluations: 0,
+        };
+    }
+    let fallback = |evaluations: u32| {
+        let mut root = solve(|x| g3(x)[0], target, (x0, y0), m, None, 1.0, tol);
+        root.evaluations += evaluations;
+        root
+    };
+    // a: the largest x known below the root, b: the smallest known above it
+    let (mut a, mut b) = if y0 < target {
+        (x0, f64::INFINITY)
+    } else {
+        (f64::NEG_INFINITY, x0)
+    };
+    let (mut x, [mut y, mut s, mut c]) = (x0, at_x0);
+    let mut evaluations = 0u32;
+    loop {
+        if !(y.is_finite() && s.is_finite() && s > 0.0 && c.is_finite()) {
+            return fallback(evaluations);
+        }
+        let r = y - target;
+        let newton = x - r / s;
+        let inside = |t: f64| t > a && t < b;
+        // |root - newton| <= M r^2 / (2 m^2 s): g' >= m between x and the root
+        let bound = curvature * (r / m) * (r / m) / (2.0 * s);
+        if bound <= f64::EPSILON * newton.abs() && inside(newton) {
+            return Root {
+                x: newton,
+                y: target,
+                evaluations,
+            };
+        }
+        if evaluations >= tol.max_iter {
+            break;
+        }
+        let denom = 2.0 * s * s - r * c;
+        let mut next = if denom > 0.0 {
+            x - 2.0 * r * s / denom
+        } else {
+            newton
+        };
+        if !inside(next) {
+            next = if inside(newton) {
+                newton
+            } else if a.is_finite() && b.is_finite() {
+                a + 0.5 * (b - a)
+            } else {
+                return fallback(evaluations);
+            };
+        }
+        if !inside(next) {
+            break; // a and b are adjacent floats
+        }
+        x = next;
+        [y, s, c] = g3(x);
+        evaluations += 1;
+        let r = y - target;
+        if r == 0.0 || r.abs() <= tol.abs {
+            return Root { x, y, evaluations };
+        }
+        if r < 0.0 {
+            a = x;
+        } else {
+            b = x;
+        }
+    }
+    Root { x, y, evaluations }
+}
+
 /// The numerical compensator of a monotone plant: desired output in, plant input out.
 /// Its state is the plant's, as the commands drive it, so a compensator and its plant
 /// in series stay in step exactly.
@@ -299,7 +407,22 @@ impl<M: Monotone> Solved<M> {
     /// The command for `target` from `state` (the plant's), without changing the state.
     #[inline]
     pub fn command(&self, state: &[f64], target: f64) -> Root {
-        let x0 = self.plant.last_input(state);
+        let p = &self.plant;
+        let x0 = p.last_input(state);
+        if let Some(above) = p.peek_derivatives(state, x0, true) {
+            let rising = target > above[0];
+            let at_x0 = match rising {
+                true => above,
+                false => p.peek_derivatives(state, x0, false).unwrap_or(above),
+            };
+            return solve_smooth(
+                |x| p.peek_derivatives(state, x, rising).unwrap_or([f64::NAN; 3]),
+                target,
+                (x0, at_x0),
+                (p.min_slope(), p.max_curvature()),
+                self.tol,
+            );
+        }
         let y0 = self.plant.peek(state, x0);
         solve(
             |x| self.plant.peek(state, x),
