@@ -282,9 +282,10 @@ fn one_minus_exp_neg2(y: [f64; 2]) -> [f64; 2] {
     }
     for l in 0..2 {
         let r = (x[l] - kf[l] * L_HI) - kf[l] * L_LO;
-        let q = r * (1.0
-            + r * (1.0 / 2.0
-                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+        let q = r
+            * (1.0
+                + r * (1.0 / 2.0
+                    + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
         // 1 - s is exact for s in [1/2, 1] (Sterbenz)
         out[l] = (1.0 - s[l]) - (s_lo[l] + s[l] * q);
     }
@@ -390,7 +391,10 @@ mod tests {
         while y < 800.0 {
             let exact = -(-y).exp_m1();
             let got = one_minus_exp_neg(y);
-            assert!((got - exact).abs() <= 4.0 * f64::EPSILON * exact, "{y}: {got} {exact}");
+            assert!(
+                (got - exact).abs() <= 4.0 * f64::EPSILON * exact,
+                "{y}: {got} {exact}"
+            );
             y *= 1.0137;
         }
     }

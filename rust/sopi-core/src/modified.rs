@@ -246,7 +246,7 @@ impl ModifiedPlay {
         let zone = self.zone.inverse()?;
         let comp = self.plant.compensator()?;
         Ok(ModifiedInverse {
-            model: self.clone(),
+            model: Box::new(self.clone()),
             zone,
             comp,
         })
@@ -294,7 +294,8 @@ impl Hysteresis for ModifiedPlay {
 /// model's exact inverse in stop form. Its state is that stop model's.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModifiedInverse {
-    model: ModifiedPlay,
+    // boxed: the model is only read back, and it keeps the `Model` enum small
+    model: Box<ModifiedPlay>,
     zone: DeadZone,
     comp: StopModel,
 }
@@ -442,7 +443,10 @@ mod tests {
         let falling = DeadZone::new(vec![0.0, 2.0], vec![1.0, -1.5]).unwrap();
         let e = falling.inverse().unwrap_err();
         assert!(e.to_string().contains("no inverse"), "{e}");
-        assert!(DeadZone::new(vec![0.0], vec![0.0]).unwrap().inverse().is_err());
+        assert!(DeadZone::new(vec![0.0], vec![0.0])
+            .unwrap()
+            .inverse()
+            .is_err());
     }
 
     fn model(n: usize) -> ModifiedPlay {
@@ -493,7 +497,11 @@ mod tests {
                 .simulate(&v)
                 .unwrap();
             let scale = v.iter().fold(1.0f64, |a, b| a.max(b.abs()));
-            assert!(max_abs_diff(&y, &v) < 1e-12 * scale, "{}", max_abs_diff(&y, &v));
+            assert!(
+                max_abs_diff(&y, &v) < 1e-12 * scale,
+                "{}",
+                max_abs_diff(&y, &v)
+            );
             let back = Series::new(vec![mm.clone(), cc.clone()])
                 .unwrap()
                 .simulate(&v)
@@ -509,6 +517,9 @@ mod tests {
             PlayModel::new(vec![1.0], vec![1.0], 0.0).unwrap(),
             DeadZone::new(vec![0.0], vec![1.0]).unwrap(),
         );
-        assert!(matches!(bad.compensator(), Err(Error::NotInvertible { .. })));
+        assert!(matches!(
+            bad.compensator(),
+            Err(Error::NotInvertible { .. })
+        ));
     }
 }

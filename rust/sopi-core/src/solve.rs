@@ -321,15 +321,18 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
     };
     let (mut x, [mut y, mut s, mut c]) = (x0, at_x0);
     let mut evaluations = 0u32;
+    // divisions are slow and sit on the critical path: one per step and one here
+    let half_m_over_m2 = 0.5 * curvature / (m * m);
     loop {
         if !(y.is_finite() && s.is_finite() && s > 0.0 && c.is_finite()) {
             return fallback(evaluations);
         }
         let r = y - target;
-        let newton = x - r / s;
+        let inv_s = 1.0 / s;
+        let newton = x - r * inv_s;
         let inside = |t: f64| t > a && t < b;
         // |root - newton| <= M r^2 / (2 m^2 s): g' >= m between x and the root
-        let bound = curvature * (r / m) * (r / m) / (2.0 * s);
+        let bound = half_m_over_m2 * (r * r) * inv_s;
         if bound <= f64::EPSILON * newton.abs() && inside(newton) {
             return Root {
                 x: newton,
@@ -340,9 +343,10 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
         if evaluations >= tol.max_iter {
             break;
         }
-        let denom = 2.0 * s * s - r * c;
+        // Halley: the Newton step divided by 1 - r g'' / (2 g'^2)
+        let denom = 1.0 - 0.5 * r * c * inv_s * inv_s;
         let mut next = if denom > 0.0 {
-            x - 2.0 * r * s / denom
+            x - r * inv_s / denom
         } else {
             newton
         };
@@ -416,7 +420,10 @@ impl<M: Monotone> Solved<M> {
                 false => p.peek_derivatives(state, x0, false).unwrap_or(above),
             };
             return solve_smooth(
-                |x| p.peek_derivatives(state, x, rising).unwrap_or([f64::NAN; 3]),
+                |x| {
+                    p.peek_derivatives(state, x, rising)
+                        .unwrap_or([f64::NAN; 3])
+                },
                 target,
                 (x0, at_x0),
                 (p.min_slope(), p.max_curvature()),

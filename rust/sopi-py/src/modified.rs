@@ -27,8 +27,24 @@ pub(crate) fn new_modified(
         _ => return Err(PyTypeError::new_err("the plant must be a play model")),
     };
     let zone = dead_zone(&thresholds, &weights)?;
-    Ok(PyModel::wrap(Model::Modified(ModifiedPlay::new(plant, zone))))
+    Ok(PyModel::wrap(Model::Modified(ModifiedPlay::new(
+        plant, zone,
+    ))))
 }
+
+/// A play model and two arrays.
+type Parts<'py> = (
+    PyModel,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
+
+/// Three arrays.
+type Arrays3<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
 
 /// (play model, dead-zone thresholds, dead-zone weights) of a modified PI model or of
 /// its compensator (the model it inverts).
@@ -36,7 +52,7 @@ pub(crate) fn new_modified(
 pub(crate) fn modified_parts<'py>(
     py: Python<'py>,
     model: &Bound<'py, PyModel>,
-) -> PyResult<(PyModel, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+) -> PyResult<Parts<'py>> {
     let m = match &model.get().inner {
         Model::Modified(m) => m,
         Model::ModifiedInverse(c) => c.model(),
@@ -68,16 +84,11 @@ pub(crate) fn dead_zone_eval<'py>(
 
 /// (thresholds, weights, slopes) of the exact inverse dead zones.
 #[pyfunction]
-#[allow(clippy::type_complexity)]
 pub(crate) fn dead_zone_inverse<'py>(
     py: Python<'py>,
     thresholds: PyReadonlyArray1<'py, f64>,
     weights: PyReadonlyArray1<'py, f64>,
-) -> PyResult<(
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<f64>>,
-)> {
+) -> PyResult<Arrays3<'py>> {
     let inv = dead_zone(&thresholds, &weights)?
         .inverse()
         .map_err(value_error)?;
