@@ -282,10 +282,12 @@ fn one_minus_exp_neg2(y: [f64; 2]) -> [f64; 2] {
     }
     for l in 0..2 {
         let r = (x[l] - kf[l] * L_HI) - kf[l] * L_LO;
-        let q = r
-            * (1.0
-                + r * (1.0 / 2.0
-                    + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+        // Estrin's scheme: a shorter dependency chain than Horner's (the compensator
+        // waits on it)
+        let r2 = r * r;
+        let low = 1.0 / 2.0 + r * (1.0 / 6.0);
+        let high = (1.0 / 24.0 + r * (1.0 / 120.0)) + r2 * (1.0 / 720.0);
+        let q = r + r2 * (low + r2 * high);
         // 1 - s is exact for s in [1/2, 1] (Sterbenz)
         out[l] = (1.0 - s[l]) - (s_lo[l] + s[l] * q);
     }

@@ -321,7 +321,7 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
     };
     let (mut x, [mut y, mut s, mut c]) = (x0, at_x0);
     let mut evaluations = 0u32;
-    // divisions are slow and sit on the critical path: one per step and one here
+    // divisions are slow: the bound's constant once, and 1 / s off the Halley step's path
     let half_m_over_m2 = 0.5 * curvature / (m * m);
     loop {
         if !(y.is_finite() && s.is_finite() && s > 0.0 && c.is_finite()) {
@@ -343,10 +343,10 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
         if evaluations >= tol.max_iter {
             break;
         }
-        // Halley: the Newton step divided by 1 - r g'' / (2 g'^2)
-        let denom = 1.0 - 0.5 * r * c * inv_s * inv_s;
+        // Halley, with its own division (not after 1 / s: the two run side by side)
+        let denom = 2.0 * s * s - r * c;
         let mut next = if denom > 0.0 {
-            x - r * inv_s / denom
+            x - 2.0 * r * s / denom
         } else {
             newton
         };
