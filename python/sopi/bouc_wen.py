@@ -4,8 +4,8 @@
 
 Rate independent, so time drops out: the core integrates every input increment in closed
 form (rust/sopi-core/src/bouc_wen.rs). It is monotone, and so invertible, when
-alpha < (beta + gamma) / (2 beta); the compensator inverts each sample exactly, by
-bisection on the closed form, to the last bit.
+alpha < (beta + gamma) / (2 beta); the compensator inverts each sample with the core's
+generic solver (Halley steps on the closed form and its derivatives), to the last bit.
 """
 
 from __future__ import annotations

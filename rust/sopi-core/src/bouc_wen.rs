@@ -402,6 +402,29 @@ mod tests {
     }
 
     #[test]
+    fn derivatives_match_differences_and_bounds_hold() {
+        let m = BoucWen::new(1.06, 0.2, 0.04, 0.02).unwrap();
+        let v = random_input(63, 3000, 40.0);
+        let mut state = m.zero_state();
+        for (k, &x) in v.iter().enumerate() {
+            m.advance(&mut state, x);
+            let step = if k % 2 == 0 { 0.7 } else { -0.3 };
+            let at = x + step;
+            let [y, s, c] = m.peek_derivatives(&state, at, step > 0.0).unwrap();
+            assert_eq!(y, m.peek(&state, at));
+            let hd = 1e-6;
+            let [yp, sp, _] = m.peek_derivatives(&state, at + hd, step > 0.0).unwrap();
+            let [ym, sm, _] = m.peek_derivatives(&state, at - hd, step > 0.0).unwrap();
+            assert!(((yp - ym) / (2.0 * hd) - s).abs() < 1e-6, "{k}");
+            // g'' jumps where h crosses zero; elsewhere it is the slope's derivative
+            let fd = (sp - sm) / (2.0 * hd);
+            assert!((fd - c).abs() < 1e-5 || (fd - c).abs() <= 2.0 * m.max_curvature());
+            assert!(s >= m.min_slope() - 1e-12 && s <= Monotone::max_slope(&m) + 1e-12);
+            assert!(c.abs() <= m.max_curvature() + 1e-12, "{c}");
+        }
+    }
+
+    #[test]
     fn rate_independent() {
         // Splitting every increment into ten leaves the outputs unchanged.
         let m = BoucWen::new(1.0, 0.3, 0.02, 0.005).unwrap();

@@ -10,6 +10,9 @@
 //! safeguarded by bisection whenever the bracket does not halve in two steps: superlinear
 //! on smooth maps, and still certain on maps that jump (a Preisach model's relays). The
 //! iteration count is bounded, and where g jumps over the target the nearer side wins.
+//! A plant that gives the map's derivatives (`Monotone::peek_derivatives`, Bouc-Wen) is
+//! solved by Halley steps instead (`solve_smooth`), which stop on a proven error bound
+//! of the Newton step: usually one evaluation per sample.
 
 use crate::check;
 use crate::error::{Error, Result};
@@ -488,6 +491,32 @@ mod tests {
             assert!((g(r.x) - target).abs() <= 4.0 * f64::EPSILON * target.abs().max(1.0));
             assert!(r.evaluations < 60, "{} evaluations", r.evaluations);
         }
+    }
+
+    #[test]
+    fn smooth_solver_to_the_last_bit_and_its_fallback() {
+        let eps = f64::EPSILON;
+        let cubic = |x: f64| [x * x * x + x, 3.0 * x * x + 1.0, 6.0 * x];
+        for target in [-50.0, -1.0, 0.3, 2.0, 1e3] {
+            let r = solve_smooth(cubic, target, (0.0, cubic(0.0)), (1.0, f64::INFINITY), tol());
+            let err = (cubic(r.x)[0] - target).abs();
+            assert!(err <= 8.0 * eps * target.abs().max(1.0), "{target}: {err}");
+            assert!(r.evaluations < 30, "{}", r.evaluations);
+        }
+        // |g''| <= 0.02: stops on the Newton bound after few evaluations
+        let soft = |x: f64| [x + 0.01 * x * x.abs(), 1.0 + 0.02 * x.abs(), 0.02 * x.signum()];
+        let mut x0 = 0.0;
+        for k in 0..200 {
+            let target = 3.0 * (k as f64 * 0.37).sin();
+            let r = solve_smooth(soft, target, (x0, soft(x0)), (1.0, 0.02), tol());
+            assert!((soft(r.x)[0] - target).abs() <= 4.0 * eps * target.abs().max(1.0));
+            assert!(r.evaluations <= 4, "{}", r.evaluations);
+            x0 = r.x;
+        }
+        // derivatives that fail hand over to the secant solver
+        let broken = |x: f64| [2.0 * x, f64::NAN, 0.0];
+        let r = solve_smooth(broken, 5.0, (0.0, [0.0, 2.0, 0.0]), (2.0, 0.0), tol());
+        assert!((r.x - 2.5).abs() <= 4.0 * eps * 2.5, "{}", r.x);
     }
 
     #[test]
