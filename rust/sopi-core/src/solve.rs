@@ -498,13 +498,25 @@ mod tests {
         let eps = f64::EPSILON;
         let cubic = |x: f64| [x * x * x + x, 3.0 * x * x + 1.0, 6.0 * x];
         for target in [-50.0, -1.0, 0.3, 2.0, 1e3] {
-            let r = solve_smooth(cubic, target, (0.0, cubic(0.0)), (1.0, f64::INFINITY), tol());
+            let r = solve_smooth(
+                cubic,
+                target,
+                (0.0, cubic(0.0)),
+                (1.0, f64::INFINITY),
+                tol(),
+            );
             let err = (cubic(r.x)[0] - target).abs();
             assert!(err <= 8.0 * eps * target.abs().max(1.0), "{target}: {err}");
             assert!(r.evaluations < 30, "{}", r.evaluations);
         }
         // |g''| <= 0.02: stops on the Newton bound after few evaluations
-        let soft = |x: f64| [x + 0.01 * x * x.abs(), 1.0 + 0.02 * x.abs(), 0.02 * x.signum()];
+        let soft = |x: f64| {
+            [
+                x + 0.01 * x * x.abs(),
+                1.0 + 0.02 * x.abs(),
+                0.02 * x.signum(),
+            ]
+        };
         let mut x0 = 0.0;
         for k in 0..200 {
             let target = 3.0 * (k as f64 * 0.37).sin();
