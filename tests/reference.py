@@ -259,3 +259,21 @@ def kp_reference(grid, weights, a, q, v):
         out[n] = q * s + float(np.dot(w, M))
         prev = s
     return out
+# ----------------------------------------------------------------------------- dead zones
+
+
+def dead_zone_ref(x, z, d):
+    """Kuhnen's dead-zone superposition sum_i d_i S_{z_i}(x), term by term:
+    S_z(x) = max(x - z, 0) for z > 0, x for z = 0, min(x - z, 0) for z < 0."""
+    out = []
+    for xk in np.asarray(x, dtype=float).ravel():
+        acc = 0.0
+        for zi, di in zip(z, d, strict=True):
+            if zi > 0:
+                acc += di * max(xk - zi, 0.0)
+            elif zi < 0:
+                acc += di * min(xk - zi, 0.0)
+            else:
+                acc += di * xk
+        out.append(acc)
+    return np.array(out)

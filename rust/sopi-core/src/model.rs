@@ -5,6 +5,7 @@ use crate::bouc_wen::BoucWen;
 use crate::check;
 use crate::error::{Error, Result};
 use crate::kp::Kp;
+use crate::modified::{ModifiedInverse, ModifiedPlay};
 use crate::play::PlayModel;
 use crate::preisach::Preisach;
 use crate::rate::RatePlay;
@@ -152,6 +153,10 @@ models! {
     Preisach(Preisach) = "preisach",
     /// The Preisach model's compensator (the generic solver on its one-step map).
     PreisachInverse(Solved<Preisach>) = "preisach-inverse",
+    /// Kuhnen's modified PI model: a play model, then dead zones.
+    Modified(ModifiedPlay) = "modified",
+    /// The modified PI model's exact compensator.
+    ModifiedInverse(ModifiedInverse) = "modified-inverse",
 }
 
 impl Model {
@@ -170,6 +175,9 @@ impl Model {
             }
             Model::Kp(m) => Ok(Model::KpInverse(Solved::new(m.clone(), tol)?)),
             Model::Preisach(m) => Ok(Model::PreisachInverse(Solved::new(m.clone(), tol)?)),
+            Model::Modified(m) => Ok(Model::ModifiedInverse(m.compensator()?)),
+            // the exact inverse is two-sided: the compensator of the compensator is the model
+            Model::ModifiedInverse(m) => Ok(Model::Modified(m.model().clone())),
             Model::Series(s) => {
                 let stages = s
                     .stages()

@@ -10,6 +10,9 @@
 //! safeguarded by bisection whenever the bracket does not halve in two steps: superlinear
 //! on smooth maps, and still certain on maps that jump (a Preisach model's relays). The
 //! iteration count is bounded, and where g jumps over the target the nearer side wins.
+//! A plant that gives the map's derivatives (`Monotone::peek_derivatives`, Bouc-Wen) is
+//! solved by Halley steps instead (`solve_smooth`), which stop on a proven error bound
+//! of the Newton step: usually one evaluation per sample.
 
 use crate::check;
 use crate::error::{Error, Result};
@@ -61,6 +64,26 @@ pub trait Monotone: Hysteresis {
     /// state and pair of inputs; 0 when none is known (a relay model without linear term).
     fn min_slope(&self) -> f64 {
         0.0
+    }
+
+    /// An upper bound on that slope over every state (infinite when none is known).
+    fn max_slope(&self) -> f64 {
+        f64::INFINITY
+    }
+
+    /// The one-step map g at `x` from `state` with its first and second derivative,
+    /// taken on the side of x away from the last input (`rising` picks the side where x
+    /// is the last input): lets the solver take Halley steps instead of secants. `None`
+    /// (the default) where the model has no cheap derivatives.
+    fn peek_derivatives(&self, _state: &[f64], _x: f64, _rising: bool) -> Option<[f64; 3]> {
+        None
+    }
+
+    /// A bound on |g''| on either side of the last input over every state (a Lipschitz
+    /// constant of the slope): with `min_slope` it bounds the error of a Newton step, so
+    /// the solver stops without a last evaluation. Infinite when none is known.
+    fn max_curvature(&self) -> f64 {
+        f64::INFINITY
     }
 
     /// Inputs below `lo` or above `hi` change the output only through its linear part
@@ -332,6 +355,98 @@ fn next_float(x: f64, up: bool) -> f64 {
     f64::from_bits(if (x > 0.0) == up { bits + 1 } else { bits - 1 })
 }
 
+/// The root of g(x) = target for a nondecreasing map with derivatives: `g3(x)` gives
+/// [g, g', g''] and `at_x0` is g3 at x0 (the current input). Halley steps from x0, kept
+/// inside the bracket that the evaluations build (bisection where a step leaves it); it
+/// stops once the Newton step's error bound M r^2 / (2 m^2 g') (m the least slope, M the
+/// bound on |g''|, r = g - target) is below the last bit of x, so a smooth map needs no
+/// evaluation at the root itself, whose output is then given as the target. Falls back
+/// to the secant solver [`solve`] when the derivatives fail (not finite, slope <= 0).
+pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
+    g3: G,
+    target: f64,
+    (x0, at_x0): (f64, [f64; 3]),
+    (m, curvature): (f64, f64),
+    tol: Tolerance,
+) -> Root {
+    let [y0, ..] = at_x0;
+    if (target - y0).abs() <= tol.abs {
+        return Root {
+            x: x0,
+            y: y0,
+            evaluations: 0,
+        };
+    }
+    let fallback = |evaluations: u32| {
+        let mut root = solve(|x| g3(x)[0], target, (x0, y0), m, None, 1.0, tol);
+        root.evaluations += evaluations;
+        root
+    };
+    // a: the largest x known below the root, b: the smallest known above it
+    let (mut a, mut b) = if y0 < target {
+        (x0, f64::INFINITY)
+    } else {
+        (f64::NEG_INFINITY, x0)
+    };
+    let (mut x, [mut y, mut s, mut c]) = (x0, at_x0);
+    let mut evaluations = 0u32;
+    // divisions are slow: the bound's constant once, and 1 / s off the Halley step's path
+    let half_m_over_m2 = 0.5 * curvature / (m * m);
+    loop {
+        if !(y.is_finite() && s.is_finite() && s > 0.0 && c.is_finite()) {
+            return fallback(evaluations);
+        }
+        let r = y - target;
+        let inv_s = 1.0 / s;
+        let newton = x - r * inv_s;
+        let inside = |t: f64| t > a && t < b;
+        // |root - newton| <= M r^2 / (2 m^2 s): g' >= m between x and the root
+        let bound = half_m_over_m2 * (r * r) * inv_s;
+        if bound <= f64::EPSILON * newton.abs() && inside(newton) {
+            return Root {
+                x: newton,
+                y: target,
+                evaluations,
+            };
+        }
+        if evaluations >= tol.max_iter {
+            break;
+        }
+        // Halley, with its own division (not after 1 / s: the two run side by side)
+        let denom = 2.0 * s * s - r * c;
+        let mut next = if denom > 0.0 {
+            x - 2.0 * r * s / denom
+        } else {
+            newton
+        };
+        if !inside(next) {
+            next = if inside(newton) {
+                newton
+            } else if a.is_finite() && b.is_finite() {
+                a + 0.5 * (b - a)
+            } else {
+                return fallback(evaluations);
+            };
+        }
+        if !inside(next) {
+            break; // a and b are adjacent floats
+        }
+        x = next;
+        [y, s, c] = g3(x);
+        evaluations += 1;
+        let r = y - target;
+        if r == 0.0 || r.abs() <= tol.abs {
+            return Root { x, y, evaluations };
+        }
+        if r < 0.0 {
+            a = x;
+        } else {
+            b = x;
+        }
+    }
+    Root { x, y, evaluations }
+}
+
 /// The numerical compensator of a monotone plant: desired output in, plant input out.
 /// Its state is the plant's, as the commands drive it, so a compensator and its plant
 /// in series stay in step exactly.
@@ -365,16 +480,34 @@ impl<M: Monotone> Solved<M> {
     /// The command for `target` from `state` (the plant's), without changing the state.
     #[inline]
     pub fn command(&self, state: &[f64], target: f64) -> Root {
-        let x0 = self.plant.last_input(state);
-        self.plant.with_one_step(state, |g| {
+        let p = &self.plant;
+        let x0 = p.last_input(state);
+        if let Some(above) = p.peek_derivatives(state, x0, true) {
+            let rising = target > above[0];
+            let at_x0 = match rising {
+                true => above,
+                false => p.peek_derivatives(state, x0, false).unwrap_or(above),
+            };
+            return solve_smooth(
+                |x| {
+                    p.peek_derivatives(state, x, rising)
+                        .unwrap_or([f64::NAN; 3])
+                },
+                target,
+                (x0, at_x0),
+                (p.min_slope(), p.max_curvature()),
+                self.tol,
+            );
+        }
+        p.with_one_step(state, |g| {
             solve_with_jumps(
                 g,
-                |lo, hi| self.plant.jump_inside(lo, hi),
+                |lo, hi| p.jump_inside(lo, hi),
                 target,
                 (x0, g(x0)),
-                self.plant.min_slope(),
-                self.plant.saturation(),
-                self.plant.input_scale(),
+                p.min_slope(),
+                p.saturation(),
+                p.input_scale(),
                 self.tol,
             )
         })
@@ -426,6 +559,44 @@ mod tests {
             assert!((g(r.x) - target).abs() <= 4.0 * f64::EPSILON * target.abs().max(1.0));
             assert!(r.evaluations < 60, "{} evaluations", r.evaluations);
         }
+    }
+
+    #[test]
+    fn smooth_solver_to_the_last_bit_and_its_fallback() {
+        let eps = f64::EPSILON;
+        let cubic = |x: f64| [x * x * x + x, 3.0 * x * x + 1.0, 6.0 * x];
+        for target in [-50.0, -1.0, 0.3, 2.0, 1e3] {
+            let r = solve_smooth(
+                cubic,
+                target,
+                (0.0, cubic(0.0)),
+                (1.0, f64::INFINITY),
+                tol(),
+            );
+            let err = (cubic(r.x)[0] - target).abs();
+            assert!(err <= 8.0 * eps * target.abs().max(1.0), "{target}: {err}");
+            assert!(r.evaluations < 30, "{}", r.evaluations);
+        }
+        // |g''| <= 0.02: stops on the Newton bound after few evaluations
+        let soft = |x: f64| {
+            [
+                x + 0.01 * x * x.abs(),
+                1.0 + 0.02 * x.abs(),
+                0.02 * x.signum(),
+            ]
+        };
+        let mut x0 = 0.0;
+        for k in 0..200 {
+            let target = 3.0 * (k as f64 * 0.37).sin();
+            let r = solve_smooth(soft, target, (x0, soft(x0)), (1.0, 0.02), tol());
+            assert!((soft(r.x)[0] - target).abs() <= 4.0 * eps * target.abs().max(1.0));
+            assert!(r.evaluations <= 4, "{}", r.evaluations);
+            x0 = r.x;
+        }
+        // derivatives that fail hand over to the secant solver
+        let broken = |x: f64| [2.0 * x, f64::NAN, 0.0];
+        let r = solve_smooth(broken, 5.0, (0.0, [0.0, 2.0, 0.0]), (2.0, 0.0), tol());
+        assert!((r.x - 2.5).abs() <= 4.0 * eps * 2.5, "{}", r.x);
     }
 
     #[test]

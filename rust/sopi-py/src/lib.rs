@@ -11,6 +11,7 @@ use numpy::{
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 mod kp;
+mod modified;
 
 use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream, Tolerance};
 
@@ -536,6 +537,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(preisach::preisach_runs, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_gram, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_factor, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::new_modified, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::modified_parts, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::dead_zone_eval, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::dead_zone_inverse, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::dead_zone_slopes, m)?)?;
+    m.add_function(wrap_pyfunction!(modified::dead_zone_design, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
     m.add_class::<PyBank>()?;
