@@ -17,11 +17,12 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
-pub mod band;
 pub mod bouc_wen;
 pub mod channels;
 pub mod check;
+pub mod envelope;
 pub mod error;
+pub mod generalized;
 pub mod inverse;
 pub mod kernel;
 pub mod model;
@@ -36,7 +37,9 @@ pub mod stream;
 mod testing;
 
 pub use bouc_wen::{BoucWen, BoucWenInverse};
+pub use envelope::Envelope;
 pub use error::{Error, Result};
+pub use generalized::{Generalized, GeneralizedInverse, GeneralizedPlay, GeneralizedStop};
 pub use model::{Hysteresis, Model};
 pub use play::{play, PlayModel};
 pub use series::Series;

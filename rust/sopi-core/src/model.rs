@@ -4,6 +4,7 @@
 use crate::bouc_wen::BoucWen;
 use crate::check;
 use crate::error::{Error, Result};
+use crate::generalized::{GeneralizedInverse, GeneralizedPlay, GeneralizedStop};
 use crate::play::PlayModel;
 use crate::series::Series;
 use crate::solve::{Solved, Tolerance};
@@ -137,6 +138,12 @@ models! {
     BoucWen(BoucWen) = "bouc-wen",
     /// The Bouc-Wen model's compensator (the generic solver on its one-step map).
     BoucWenInverse(Solved<BoucWen>) = "bouc-wen-inverse",
+    /// The generalized PI model: a POPI model of the envelope band S_0[v].
+    Generalized(GeneralizedPlay) = "generalized",
+    /// The generalized stop model: a SOPI model of S_0[v].
+    GeneralizedStop(GeneralizedStop) = "generalized-stop",
+    /// The generalized PI model's exact compensator.
+    GeneralizedInverse(GeneralizedInverse) = "generalized-inverse",
 }
 
 impl Model {
@@ -150,6 +157,9 @@ impl Model {
             Model::Play(m) => Ok(Model::Stop(m.compensator()?)),
             Model::Stop(m) => Ok(Model::Stop(m.as_play().compensator()?)),
             Model::BoucWen(m) => Ok(Model::BoucWenInverse(Solved::new(m.clone(), tol)?)),
+            Model::Generalized(m) => Ok(Model::GeneralizedInverse(m.compensator()?)),
+            Model::GeneralizedStop(m) => Ok(Model::GeneralizedInverse(m.as_play().compensator()?)),
+            Model::GeneralizedInverse(m) => Ok(Model::Generalized(m.plant().clone())),
             Model::Series(s) => {
                 let stages = s
                     .stages()

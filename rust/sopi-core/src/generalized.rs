@@ -1,0 +1,431 @@
+//! The generalized Prandtl-Ishlinskii model (Al Janaideh, Rakheja and Su) for asymmetric
+//! and saturating hysteresis, its stop form, and its exact compensator.
+//!
+//! The generalized play operator of threshold r follows the band
+//! w_k = max(g_l(v_k) - r, min(g_r(v_k) + r, w_{k-1})) between increasing envelopes
+//! g_l <= g_r. It equals the classical play F_r applied to S_0[v], the generalized play of
+//! threshold 0, so the model is a classical PI model of S_0[v]:
+//!
+//!   y = q S_0[v] + sum_j p_j F_{r_j}[S_0[v]]   (`Generalized<PlayModel>`)
+//!   y = q S_0[v] + sum_j g_j E_{s_j}[S_0[v]]   (`Generalized<StopModel>`)
+//!
+//! Its compensator inverts the PI part exactly (4.10-4.14, stop form), then the envelopes:
+//! where the target u of S_0 rises the command is g_l^{-1}(u), where it falls g_r^{-1}(u),
+//! where it stays the command holds. A target beyond a Tanh envelope's saturation gets the
+//! command of the nearest level the envelope reaches (finite), as the generic solver does.
+//!
+//! State layout (model and compensator alike): `[w, v_prev, inner...]`: w the output of
+//! S_0 after the last sample (for the compensator: the S_0 output it steered the plant
+//! to), v_prev the last input (compensator: the last command), then the inner PI model's
+//! state (the compensator's: its stop model's). All zero initially.
+
+use crate::check;
+use crate::envelope::{check_band, Envelope};
+use crate::error::Result;
+use crate::model::Hysteresis;
+use crate::play::PlayModel;
+use crate::stop::StopModel;
+
+/// Samples per block of a batch run: the envelope values are computed a block at a time
+/// (vectorised), the band and the PI kernel then run over the block.
+const BLOCK: usize = 256;
+
+/// A classical PI model (play or stop form) of S_0[v], the generalized play operator of
+/// threshold 0 between the envelopes `rising` (g_l) and `falling` (g_r).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Generalized<M> {
+    rising: Envelope,
+    falling: Envelope,
+    inner: M,
+    // g_l == g_r: a band of zero width, S_0 = g(v), one envelope to evaluate
+    same: bool,
+}
+
+/// The generalized play model.
+pub type GeneralizedPlay = Generalized<PlayModel>;
+/// The generalized stop model.
+pub type GeneralizedStop = Generalized<StopModel>;
+
+impl<M> Generalized<M> {
+    /// The model `inner` of S_0[v]; the envelopes must satisfy g_l <= g_r everywhere
+    /// (`check_band`), or the band is empty somewhere.
+    pub fn new(inner: M, rising: Envelope, falling: Envelope) -> Result<Self> {
+        check_band(&rising, &falling)?;
+        Ok(Self {
+            same: rising == falling,
+            rising,
+            falling,
+            inner,
+        })
+    }
+
+    pub fn rising(&self) -> &Envelope {
+        &self.rising
+    }
+
+    pub fn falling(&self) -> &Envelope {
+        &self.falling
+    }
+
+    /// The classical PI model acting on S_0[v].
+    pub fn inner(&self) -> &M {
+        &self.inner
+    }
+
+    /// One step of S_0 from the output w.
+    #[inline(always)]
+    fn band(&self, w: f64, x: f64) -> f64 {
+        let lo = self.rising.eval(x);
+        if self.same {
+            return lo; // a band of zero width: S_0 = g(v)
+        }
+        w.min(self.falling.eval(x)).max(lo)
+    }
+
+    /// S_0 over a block from `w` (updated) into `s`.
+    fn band_block(&self, w: &mut f64, v: &[f64], s: &mut [f64], hi: &mut [f64]) {
+        self.rising.eval_into(v, s);
+        if self.same {
+            if let Some(&last) = s.last() {
+                *w = last;
+            }
+            return;
+        }
+        self.falling.eval_into(v, hi);
+        let mut z = *w;
+        for (o, &h) in s.iter_mut().zip(hi.iter()) {
+            z = z.min(h).max(*o);
+            *o = z;
+        }
+        *w = z;
+    }
+}
+
+impl GeneralizedPlay {
+    /// The same map with the PI part in stop form (2.17).
+    pub fn as_stop(&self) -> GeneralizedStop {
+        Generalized {
+            rising: self.rising.clone(),
+            falling: self.falling.clone(),
+            inner: self.inner.as_stop(),
+            same: self.same,
+        }
+    }
+
+    /// The exact compensator: the PI inverse in stop form, then the envelope inverses.
+    /// `NotInvertible` when the PI part has no inverse.
+    pub fn compensator(&self) -> Result<GeneralizedInverse> {
+        let comp = self.inner.compensator()?;
+        Ok(GeneralizedInverse {
+            plant: self.clone(),
+            comp,
+        })
+    }
+}
+
+impl GeneralizedStop {
+    /// The same map with the PI part in play form (2.17).
+    pub fn as_play(&self) -> GeneralizedPlay {
+        Generalized {
+            rising: self.rising.clone(),
+            falling: self.falling.clone(),
+            inner: self.inner.as_play(),
+            same: self.same,
+        }
+    }
+}
+
+impl<M: Hysteresis> Hysteresis for Generalized<M> {
+    fn state_len(&self) -> usize {
+        2 + self.inner.state_len()
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        check::length("generalized state", self.state_len(), state.len())?;
+        check::finite("generalized state", &state[..2])?;
+        self.inner.check_state(&state[2..])
+    }
+
+    #[inline]
+    fn advance(&self, state: &mut [f64], x: f64) -> f64 {
+        let s = self.band(state[0], x);
+        state[0] = s;
+        state[1] = x;
+        self.inner.advance(&mut state[2..], s)
+    }
+
+    #[inline]
+    fn peek(&self, state: &[f64], x: f64) -> f64 {
+        self.inner.peek(&state[2..], self.band(state[0], x))
+    }
+
+    fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+        let (head, inner) = state.split_at_mut(2);
+        let mut s = [0.0; BLOCK];
+        let mut hi = [0.0; BLOCK];
+        for (vb, yb) in v.chunks(BLOCK).zip(y.chunks_mut(BLOCK)) {
+            let n = vb.len();
+            self.band_block(&mut head[0], vb, &mut s[..n], &mut hi[..n]);
+            self.inner.run(inner, &s[..n], yb);
+        }
+        if let Some(&last) = v.last() {
+            head[1] = last;
+        }
+    }
+
+    fn sync_state(&self, state: &mut [f64]) {
+        self.inner.sync_state(&mut state[2..]);
+    }
+
+    fn zero_state(&self) -> Vec<f64> {
+        let mut s = vec![0.0; 2];
+        s.extend(self.inner.zero_state());
+        s
+    }
+}
+
+/// The exact inverse of a generalized play model: desired output in, command out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneralizedInverse {
+    plant: GeneralizedPlay,
+    comp: StopModel,
+}
+
+impl GeneralizedInverse {
+    /// The plant this compensator inverts.
+    pub fn plant(&self) -> &GeneralizedPlay {
+        &self.plant
+    }
+
+    /// The inverse of the PI part (a stop model), whose output is the target of S_0.
+    pub fn inner(&self) -> &StopModel {
+        &self.comp
+    }
+
+    /// The command for the S_0 target u from the last target w and command v.
+    #[inline(always)]
+    fn command(&self, w: f64, v: f64, u: f64) -> f64 {
+        if u > w {
+            self.plant.rising.inverse_saturating(u)
+        } else if u < w {
+            self.plant.falling.inverse_saturating(u)
+        } else {
+            v
+        }
+    }
+}
+
+impl Hysteresis for GeneralizedInverse {
+    fn state_len(&self) -> usize {
+        2 + self.comp.state_len()
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        check::length(
+            "generalized compensator state",
+            self.state_len(),
+            state.len(),
+        )?;
+        check::finite("generalized compensator state", &state[..2])?;
+        self.comp.check_state(&state[2..])
+    }
+
+    #[inline]
+    fn advance(&self, state: &mut [f64], y: f64) -> f64 {
+        let u = self.comp.advance(&mut state[2..], y);
+        let v = self.command(state[0], state[1], u);
+        state[0] = u;
+        state[1] = v;
+        v
+    }
+
+    #[inline]
+    fn peek(&self, state: &[f64], y: f64) -> f64 {
+        self.command(state[0], state[1], self.comp.peek(&state[2..], y))
+    }
+
+    fn run(&self, state: &mut [f64], y: &[f64], out: &mut [f64]) {
+        let (head, inner) = state.split_at_mut(2);
+        let same = self.plant.same;
+        let mut up = [0.0; BLOCK];
+        let mut down = [0.0; BLOCK];
+        let (mut w, mut v) = (head[0], head[1]);
+        for (yb, ob) in y.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
+            let n = yb.len();
+            // the targets of S_0 into `ob`, their inverses on both envelopes, then the
+            // choice by direction (the same numbers `command` gives)
+            self.comp.run(inner, yb, ob);
+            self.plant.rising.inverse_into(ob, &mut up[..n]);
+            let down = if same {
+                &up[..n]
+            } else {
+                self.plant.falling.inverse_into(ob, &mut down[..n]);
+                &down[..n]
+            };
+            for ((o, &a), &b) in ob.iter_mut().zip(&up[..n]).zip(down) {
+                let u = *o;
+                v = if u > w {
+                    a
+                } else if u < w {
+                    b
+                } else {
+                    v
+                };
+                w = u;
+                *o = v;
+            }
+        }
+        head[0] = w;
+        head[1] = v;
+    }
+
+    fn sync_state(&self, state: &mut [f64]) {
+        self.comp.sync_state(&mut state[2..]);
+    }
+
+    fn zero_state(&self) -> Vec<f64> {
+        let mut s = vec![0.0; 2];
+        s.extend(self.comp.zero_state());
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::{random_input, random_model};
+
+    /// The definition, operator by operator, with the platform's tanh:
+    /// w_k = max(g_l(v_k) - r, min(g_r(v_k) + r, w_{k-1})), y = q S_0 + sum p_j S_{r_j}.
+    fn direct(v: &[f64], r: &[f64], p: &[f64], q: f64, gl: &Envelope, gr: &Envelope) -> Vec<f64> {
+        let g = |e: &Envelope, x: f64| match *e {
+            Envelope::Tanh { a0, a1, a2, a3 } => a0 * (a1 * x + a2).tanh() + a3,
+            _ => e.eval(x),
+        };
+        let mut w = vec![0.0f64; r.len() + 1];
+        v.iter()
+            .map(|&x| {
+                let (lo, hi) = (g(gl, x), g(gr, x));
+                for (j, wj) in w.iter_mut().enumerate() {
+                    let rj = if j == 0 { 0.0 } else { r[j - 1] };
+                    *wj = wj.min(hi + rj).max(lo - rj);
+                }
+                q * w[0] + p.iter().zip(&w[1..]).map(|(p, w)| p * w).sum::<f64>()
+            })
+            .collect()
+    }
+
+    fn pairs() -> Vec<(Envelope, Envelope)> {
+        let t = |a0, a1, a2, a3| Envelope::tanh(a0, a1, a2, a3).unwrap();
+        let g = t(40.0, 1.0 / 30.0, 0.2, -40.0 * 0.2f64.tanh());
+        vec![
+            (g.clone(), g),
+            (
+                Envelope::linear(1.0, -1.5).unwrap(),
+                Envelope::linear(1.0, 1.5).unwrap(),
+            ),
+            (t(40.0, 1.0 / 25.0, 0.0, 0.0), t(40.0, 1.0 / 25.0, 0.1, 1.0)),
+            (
+                Envelope::table(vec![-50.0, 0.0, 10.0, 50.0], vec![-30.0, 0.0, 8.0, 20.0]).unwrap(),
+                Envelope::table(vec![-50.0, 0.0, 10.0, 50.0], vec![-29.0, 1.0, 9.5, 22.0]).unwrap(),
+            ),
+        ]
+    }
+
+    #[test]
+    fn equals_the_definition_in_both_forms() {
+        for (i, (gl, gr)) in pairs().into_iter().enumerate() {
+            for n in [3, 40] {
+                let (r, p) = random_model(20 + i as u64, n);
+                let r: Vec<f64> = r.iter().map(|x| x * 3.0).collect();
+                let m = Generalized::new(
+                    PlayModel::new(r.clone(), p.clone(), 0.6).unwrap(),
+                    gl.clone(),
+                    gr.clone(),
+                )
+                .unwrap();
+                let v = random_input(30 + i as u64, 5000, 45.0);
+                let y = m.simulate(&v).unwrap();
+                let reference = direct(&v, &r, &p, 0.6, &gl, &gr);
+                for (a, b) in y.iter().zip(&reference) {
+                    assert!((a - b).abs() <= 1e-11 * (1.0 + b.abs()), "{a} vs {b}");
+                }
+                let stop = m.as_stop();
+                let ys = stop.simulate(&v).unwrap();
+                for (a, b) in ys.iter().zip(&y) {
+                    assert!((a - b).abs() <= 1e-11 * (1.0 + b.abs()));
+                }
+                // whole == per sample == chunked, bit for bit
+                let mut state = m.zero_state();
+                let stepped: Vec<f64> = v.iter().map(|&x| m.step(&mut state, x).unwrap()).collect();
+                assert_eq!(stepped, y);
+                let mut st = m.zero_state();
+                let mut out = vec![0.0; v.len()];
+                let (a, b) = out.split_at_mut(1234);
+                m.simulate_into(&v[..1234], &mut st, a).unwrap();
+                m.simulate_into(&v[1234..], &mut st, b).unwrap();
+                assert_eq!(out, y);
+                assert_eq!(st[1], *v.last().unwrap());
+            }
+        }
+    }
+
+    #[test]
+    fn compensator_reproduces_the_target() {
+        for (i, (gl, gr)) in pairs().into_iter().enumerate() {
+            let (r, p) = random_model(40 + i as u64, 8);
+            let m = Generalized::new(PlayModel::new(r, p, 0.5).unwrap(), gl, gr).unwrap();
+            let comp = m.compensator().unwrap();
+            let y_d = m
+                .simulate(&random_input(50 + i as u64, 6000, 40.0))
+                .unwrap();
+            let v = comp.simulate(&y_d).unwrap();
+            let out = m.simulate(&v).unwrap();
+            let scale = y_d.iter().fold(1.0f64, |a, b| a.max(b.abs()));
+            for (a, b) in out.iter().zip(&y_d) {
+                assert!((a - b).abs() <= 1e-10 * scale, "{a} vs {b}");
+            }
+            let mut state = comp.zero_state();
+            let stepped: Vec<f64> = y_d
+                .iter()
+                .map(|&y| comp.step(&mut state, y).unwrap())
+                .collect();
+            assert_eq!(stepped, v);
+            let mut st = comp.zero_state();
+            assert_eq!(comp.peek(&st, y_d[0]), v[0]);
+            let mut out = vec![0.0; y_d.len()];
+            let (a, b) = out.split_at_mut(777);
+            comp.simulate_into(&y_d[..777], &mut st, a).unwrap();
+            comp.simulate_into(&y_d[777..], &mut st, b).unwrap();
+            assert_eq!(out, v);
+        }
+    }
+
+    #[test]
+    fn unreachable_targets_saturate_and_bad_states_are_refused() {
+        let g = Envelope::tanh(1.0, 1.0, 0.0, 0.0).unwrap();
+        let m = Generalized::new(
+            PlayModel::new(vec![0.5], vec![1.0], 0.5).unwrap(),
+            g.clone(),
+            g,
+        )
+        .unwrap();
+        let comp = m.compensator().unwrap();
+        let v = comp.simulate(&[0.0, 5.0, -5.0]).unwrap();
+        assert!(v.iter().all(|x| x.is_finite()));
+        assert!(v[1] > 10.0 && v[2] < -10.0);
+        assert!(m.simulate_into(&[0.0], &mut [0.0; 3], &mut [0.0]).is_ok());
+        assert!(m
+            .simulate_into(&[0.0], &mut [f64::NAN, 0.0, 0.0], &mut [0.0])
+            .is_err());
+        assert!(m.simulate_into(&[0.0], &mut [0.0; 2], &mut [0.0]).is_err());
+        assert!(m.simulate(&[f64::INFINITY]).is_err());
+        let l = |c| Envelope::linear(1.0, c).unwrap();
+        assert!(Generalized::new(
+            PlayModel::new(vec![], vec![], 1.0).unwrap(),
+            l(1.0),
+            l(-1.0)
+        )
+        .is_err());
+    }
+}
