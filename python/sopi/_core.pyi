@@ -14,7 +14,10 @@ __all__ = [
     "Model",
     "Stream",
     "__version__",
-    "band",
+    "envelope_values",
+    "generalized_band",
+    "generalized_new",
+    "generalized_parts",
     "rate_invert",
     "rate_operators",
     "rate_simulate",
@@ -30,7 +33,19 @@ class IdentificationError(ValueError): ...
 
 _F64 = npt.NDArray[np.float64]
 
-def band(lo: _F64, hi: _F64, w: float) -> tuple[_F64, float]: ...
+def envelope_values(kind: str, params: list[float], v: _F64, inverse: bool) -> _F64: ...
+def generalized_new(
+    thresholds: _F64,
+    weights: _F64,
+    q: float,
+    rising: tuple[str, list[float]],
+    falling: tuple[str, list[float]],
+    stop: bool,
+) -> Model: ...
+def generalized_parts(
+    model: Model,
+) -> tuple[Model, tuple[str, list[float]], tuple[str, list[float]], Model | None]: ...
+def generalized_band(model: Model, v: _F64, w: float) -> tuple[_F64, float]: ...
 def rate_simulate(
     thresholds: _F64, weights: _F64, q: float, rate_gain: float, fs: float, v: _F64, state: _F64
 ) -> tuple[_F64, _F64]: ...

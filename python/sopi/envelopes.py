@@ -1,7 +1,8 @@
 """Envelope functions of the generalized play operator (Al Janaideh, Rakheja, Su): strictly
-increasing maps g with an inverse, used as the rising (g_l) and falling (g_r) boundaries
-of the play band. A user-supplied callable works for the model; the compensator needs an
-`inverse` method as well."""
+increasing maps g with an exact inverse, used as the rising (g_l) and falling (g_r)
+boundaries of the play band. They are evaluated in the core: `Tanh`, `Linear`, and
+`Table`, a monotone piecewise-linear envelope into which a user's own function is sampled
+(`Table.sample(f, lo, hi, n)`): a model never calls Python per sample."""
 
 from __future__ import annotations
 
@@ -9,44 +10,74 @@ from typing import Any
 
 import numpy as np
 
-from ._arrays import as_real
+from . import _core
+from ._arrays import as_real, as_vector, frozen
+from .errors import ParameterError
+
+
+def _values(kind: str, params: list[float], v: Any, inverse: bool) -> np.ndarray:
+    a = np.asarray(v)
+    if a.dtype.kind not in "biuf":
+        raise TypeError(f"an envelope takes real numbers, got dtype {a.dtype}")
+    flat = np.ascontiguousarray(a.ravel(), dtype=np.float64)
+    return _core.envelope_values(kind, params, flat, inverse).reshape(a.shape)
 
 
 class Envelope:
-    """An increasing envelope: `g(v)` and `g.inverse(w)`, both vectorised."""
+    """An increasing envelope evaluated in the core: `g(v)` and `g.inverse(w)`, both
+    vectorised; NaN or infinite input raises NonFiniteError, a level outside the range
+    NotInvertibleError."""
 
-    def __call__(self, v: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+    __slots__ = ()
+
+    def _spec(self) -> tuple[str, list[float]]:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def inverse(self, w: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
+    def __call__(self, v: Any) -> np.ndarray:
+        kind, params = self._spec()
+        return _values(kind, params, v, False)
+
+    def inverse(self, w: Any) -> np.ndarray:
+        """g^{-1}(w); every level must lie inside the envelope's range."""
+        kind, params = self._spec()
+        return _values(kind, params, w, True)
 
     def to_dict(self) -> dict[str, Any]:
         raise ValueError(f"{type(self).__name__} envelopes cannot be saved")
 
     def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and vars(self) == vars(other)
+        return type(other) is type(self) and self._spec() == other._spec()  # type: ignore[attr-defined]
 
     def __hash__(self) -> int:
-        return hash((type(self).__name__, tuple(sorted(vars(self).items()))))
+        kind, params = self._spec()
+        return hash((kind, tuple(params)))
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable")
+
+
+def _check(kind: str, params: list[float]) -> None:
+    _core.envelope_values(kind, params, np.zeros(0), False)  # validates the parameters
 
 
 class Linear(Envelope):
     """g(v) = k v + c, k > 0."""
 
+    __slots__ = ("k", "c")
+
     def __init__(self, k: Any = 1.0, c: Any = 0.0) -> None:
-        self.k, self.c = as_real(k, "k"), as_real(c, "c")
-        if not (np.isfinite(self.k) and self.k > 0 and np.isfinite(self.c)):
-            raise ValueError(f"Linear envelope needs a finite k > 0 and finite c: {k}, {c}")
+        object.__setattr__(self, "k", as_real(k, "k"))
+        object.__setattr__(self, "c", as_real(c, "c"))
+        _check(*self._spec())
 
-    def __call__(self, v: np.ndarray) -> np.ndarray:
-        return self.k * np.asarray(v, dtype=float) + self.c
-
-    def inverse(self, w: np.ndarray) -> np.ndarray:
-        return (np.asarray(w, dtype=float) - self.c) / self.k
+    def _spec(self) -> tuple[str, list[float]]:
+        return "linear", [self.k, self.c]
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": "Linear", "k": self.k, "c": self.c}
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Linear, (self.k, self.c))
 
     def __repr__(self) -> str:
         return f"Linear(k={self.k!r}, c={self.c!r})"
@@ -55,68 +86,131 @@ class Linear(Envelope):
 class Tanh(Envelope):
     """g(v) = a0 tanh(a1 v + a2) + a3 with a0 > 0, a1 > 0: saturating, so asymmetric and
     bounded loops (magnetostrictive, SMA) can be described. Its inverse exists on
-    |w - a3| < a0."""
+    |w - a3| < a0; a compensator asked for a level beyond it commands the nearest level
+    the envelope reaches."""
+
+    __slots__ = ("a0", "a1", "a2", "a3")
 
     def __init__(self, a0: Any, a1: Any, a2: Any = 0.0, a3: Any = 0.0) -> None:
-        self.a0, self.a1 = as_real(a0, "a0"), as_real(a1, "a1")
-        self.a2, self.a3 = as_real(a2, "a2"), as_real(a3, "a3")
-        values = (self.a0, self.a1, self.a2, self.a3)
-        if not (all(np.isfinite(values)) and self.a0 > 0 and self.a1 > 0):
-            raise ValueError(f"Tanh envelope needs finite values and a0, a1 > 0: {values}")
+        for name, x in (("a0", a0), ("a1", a1), ("a2", a2), ("a3", a3)):
+            object.__setattr__(self, name, as_real(x, name))
+        _check(*self._spec())
 
-    def __call__(self, v: np.ndarray) -> np.ndarray:
-        return self.a0 * np.tanh(self.a1 * np.asarray(v, dtype=float) + self.a2) + self.a3
-
-    def inverse(self, w: np.ndarray) -> np.ndarray:
-        x = (np.asarray(w, dtype=float) - self.a3) / self.a0
-        if np.any(np.abs(x) >= 1):
-            raise ValueError(
-                f"a desired value lies outside the Tanh envelope's range "
-                f"({self.a3 - self.a0}, {self.a3 + self.a0}): it cannot be reached"
-            )
-        return (np.arctanh(x) - self.a2) / self.a1
+    def _spec(self) -> tuple[str, list[float]]:
+        return "tanh", [self.a0, self.a1, self.a2, self.a3]
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": "Tanh", "a0": self.a0, "a1": self.a1, "a2": self.a2, "a3": self.a3}
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Tanh, (self.a0, self.a1, self.a2, self.a3))
 
     def __repr__(self) -> str:
         return f"Tanh(a0={self.a0!r}, a1={self.a1!r}, a2={self.a2!r}, a3={self.a3!r})"
 
 
-class Custom(Envelope):
-    """A user-supplied increasing function (and optionally its inverse)."""
+class Table(Envelope):
+    """A monotone piecewise-linear envelope through the knots (x_i, y_i), x and y
+    strictly increasing (at least two knots), continued beyond the ends with the end
+    segments' slopes. Its inverse interpolates the other way."""
+
+    __slots__ = ("x", "y")
+
+    def __init__(self, x: Any, y: Any) -> None:
+        object.__setattr__(self, "x", frozen(as_vector(x, "x").copy()))
+        object.__setattr__(self, "y", frozen(as_vector(y, "y").copy()))
+        _check(*self._spec())
+
+    @classmethod
+    def sample(cls, f: Any, lo: Any, hi: Any, n: int = 1025) -> Table:
+        """Your own increasing function `f` (vectorised: array in, array out) sampled at
+        `n` evenly spaced points over [lo, hi], the working range of the input; between
+        the samples the envelope is linear, beyond them it continues with the end slopes."""
+        if not callable(f):
+            raise TypeError("Table.sample takes a callable")
+        lo, hi = as_real(lo, "lo"), as_real(hi, "hi")
+        if not hi > lo or int(n) != n or n < 2:
+            raise ParameterError(f"Table.sample needs lo < hi and n >= 2, got {lo}, {hi}, {n}")
+        x = np.linspace(lo, hi, int(n))
+        y = np.asarray(f(x), dtype=np.float64)
+        if y.shape != x.shape:
+            raise ParameterError(f"the function returned shape {y.shape} for input {x.shape}")
+        if np.all(np.isfinite(y)) and np.any(np.diff(y) <= 0):
+            k = int(np.argmax(np.diff(y) <= 0))
+            raise ParameterError(
+                f"the sampled function is not increasing on [{lo}, {hi}]: f({x[k + 1]}) = "
+                f"{y[k + 1]} does not exceed f({x[k]}) = {y[k]} (an envelope must be "
+                "strictly increasing)"
+            )
+        return cls(x, y)
+
+    def _spec(self) -> tuple[str, list[float]]:
+        return "table", [*self.x.tolist(), *self.y.tolist()]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "Table", "x": self.x.tolist(), "y": self.y.tolist()}
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Table, (np.array(self.x), np.array(self.y)))
+
+    def __repr__(self) -> str:
+        return f"Table(x={self.x.tolist()!r}, y={self.y.tolist()!r})"
+
+
+class Custom:
+    """A user-supplied increasing function, evaluated in Python. Models do not take it
+    (they would call Python per sample): sample it with `Table.sample(f, lo, hi, n)`."""
+
+    __slots__ = ("_f", "_inv")
 
     def __init__(self, f: Any, inverse: Any = None) -> None:
         if not callable(f) or (inverse is not None and not callable(inverse)):
             raise TypeError("Custom envelope takes a callable and optionally its inverse")
-        self._f, self._inv = f, inverse
+        object.__setattr__(self, "_f", f)
+        object.__setattr__(self, "_inv", inverse)
 
-    def __call__(self, v: np.ndarray) -> np.ndarray:
-        v = np.asarray(v, dtype=float)
-        out = np.asarray(self._f(v), dtype=float)
-        if out.shape != v.shape:
-            raise ValueError(f"the envelope returned shape {out.shape} for input {v.shape}")
-        # an envelope must be increasing: check it where it is used
-        order = np.argsort(v, kind="stable")
-        if np.any(np.diff(out[order]) < 0):
-            raise ValueError("the custom envelope is not increasing over the input's values")
-        return out
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("Custom is immutable")
 
-    def inverse(self, w: np.ndarray) -> np.ndarray:
+    def __call__(self, v: Any) -> np.ndarray:
+        return np.asarray(self._f(np.asarray(v, dtype=float)), dtype=float)
+
+    def inverse(self, w: Any) -> np.ndarray:
         if self._inv is None:
-            raise ValueError("this custom envelope has no inverse, so no compensator")
+            raise ValueError("this custom envelope has no inverse")
         return np.asarray(self._inv(np.asarray(w, dtype=float)), dtype=float)
+
+    def to_dict(self) -> dict[str, Any]:
+        raise ValueError("Custom envelopes cannot be saved; sample it with Table.sample")
 
     def __repr__(self) -> str:
         return f"Custom({self._f!r})"
 
 
 def as_envelope(g: Any, name: str) -> Envelope:
-    if isinstance(g, Envelope):
+    """`g` as a core envelope; a Python callable is refused with the fix named."""
+    if isinstance(g, Envelope) and type(g)._spec is not Envelope._spec:
         return g
     if callable(g):
-        return Custom(g, getattr(g, "inverse", None))
-    raise TypeError(f"{name} must be an envelope (sopi.envelopes.Tanh, Linear) or a callable")
+        raise TypeError(
+            f"{name}: a custom envelope ({g!r}) would run in Python for every sample; sample "
+            "it into the core with sopi.envelopes.Table.sample(f, lo, hi, n) over the "
+            "input's working range"
+        )
+    raise TypeError(
+        f"{name} must be an envelope (sopi.envelopes.Tanh, Linear, Table), got "
+        f"{type(g).__name__}"
+    )
+
+
+def from_spec(kind: str, params: list[float]) -> Envelope:
+    """The envelope of the core's (kind, parameters) pair."""
+    if kind == "tanh":
+        return Tanh(*params)
+    if kind == "linear":
+        return Linear(*params)
+    half = len(params) // 2
+    return Table(params[:half], params[half:])
 
 
 def from_dict(d: dict[str, Any]) -> Envelope:
@@ -125,4 +219,6 @@ def from_dict(d: dict[str, Any]) -> Envelope:
         return Linear(d["k"], d["c"])
     if kind == "Tanh":
         return Tanh(d["a0"], d["a1"], d["a2"], d["a3"])
+    if kind == "Table":
+        return Table(d["x"], d["y"])
     raise ValueError(f"unknown envelope type {kind!r}")

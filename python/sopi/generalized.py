@@ -1,18 +1,19 @@
 """The generalized Prandtl-Ishlinskii model for asymmetric and saturating hysteresis
 (Al Janaideh, Rakheja, Su; the dissertation's [40]) and its generalized stop form (the
-dissertation's future work 2).
+dissertation's future work 2), run in the core (rust/sopi-core/src/generalized.rs).
 
 The generalized play operator of threshold r follows the band
 w_k = max(g_l(v_k) - r, min(g_r(v_k) + r, w_{k-1})) between increasing envelopes
 g_l <= g_r. It equals the classical play F_r applied to S_0[v], the generalized play of
-threshold 0, so the model is a classical PI model of S_0[v] and reuses the core kernels:
+threshold 0, so the model is a classical PI model of S_0[v]:
 
     y = q S_0[v] + sum_j p_j F_{r_j}[S_0[v]]        (GeneralizedPlayModel)
     y = q S_0[v] + sum_j g_j E_{s_j}[S_0[v]]        (GeneralizedStopModel)
 
 Its compensator inverts the PI part exactly (4.10-4.14) and then the envelopes: where
 the target of S_0 rises, v = g_l^{-1}; where it falls, v = g_r^{-1}; where it stays, v
-holds.
+holds. A target beyond a Tanh envelope's saturation gets the command of the nearest level
+the envelope reaches.
 """
 
 from __future__ import annotations
@@ -24,15 +25,17 @@ import numpy as np
 from . import _core
 from ._arrays import as_real, as_vector
 from ._state import PlayState, StopState, _State
-from .envelopes import Envelope, Tanh, as_envelope
+from .envelopes import Envelope, Tanh, as_envelope, from_spec
 from .envelopes import from_dict as envelope_from_dict
-from .models import READERS, Model, PlayModel, StopModel
+from .models import CORE_KINDS, READERS, Model, PlayModel, StopModel
 
 
 class GeneralizedState(_State):
     """State of a generalized model: `w`, the output of S_0 after the last sample, and
-    `inner`, the state of the classical PI model acting on S_0[v]. For a compensator,
-    `w` is the S_0 output it has steered the plant to, `v_prev` the last command."""
+    `inner`, the state of the classical PI model acting on S_0[v]; `v_prev` is the last
+    input. For a compensator, `w` is the S_0 output it has steered the plant to, `v_prev`
+    the last command and `inner` the state of its stop model (the PI inverse). Layout of
+    `to_array()`: [w, v_prev, inner...]."""
 
     __slots__ = ("_w", "_v_prev", "_inner")
 
@@ -65,25 +68,42 @@ class GeneralizedState(_State):
         return f"GeneralizedState(w={self._w!r}, inner={self._inner!r}, v_prev={self._v_prev!r})"
 
 
-def _band(rising: Envelope, falling: Envelope, v: np.ndarray, w: float) -> tuple[np.ndarray, float]:
-    """S_0[v] from the band output w: the core's band recurrence on the envelopes."""
-    lo = np.ascontiguousarray(rising(v), dtype=np.float64)
-    hi = np.ascontiguousarray(falling(v), dtype=np.float64)
-    return _core.band(lo, hi, float(w))
-
-
 class _GeneralizedBase(Model):
-    __slots__ = ("_inner", "_rising", "_falling")
+    """Shared by the models and the compensator: the core model, the wrapper of the PI
+    model whose state sits after [w, v_prev], and the plant's envelopes."""
 
-    def _setup(self, inner: PlayModel | StopModel, rising: Any, falling: Any) -> None:
-        object.__setattr__(self, "_inner", inner)
-        object.__setattr__(self, "_rising", as_envelope(rising, "rising"))
-        object.__setattr__(self, "_falling", as_envelope(falling, "falling"))
+    __slots__ = ("_inner", "_rising", "_falling", "_state_model")
+    _state_type = GeneralizedState
 
-    @property
-    def inner(self) -> PlayModel | StopModel:
-        """The classical PI model acting on S_0[v]."""
-        return self._inner
+    def _set_core(self, core: _core.Model) -> None:
+        super()._set_core(core)
+        inner, rising, falling, comp = _core.generalized_parts(core)
+        wrap = PlayModel._wrap if inner.kind == "play" else StopModel._wrap
+        object.__setattr__(self, "_inner", wrap(inner))
+        object.__setattr__(self, "_rising", from_spec(*rising))
+        object.__setattr__(self, "_falling", from_spec(*falling))
+        state_model = self._inner if comp is None else StopModel._wrap(comp)
+        object.__setattr__(self, "_state_model", state_model)
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> Any:
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        return obj
+
+    def _encode(self, state: Any) -> np.ndarray:
+        inner_type = self._state_model._state_type
+        if not isinstance(state.inner, inner_type):
+            raise TypeError(
+                f"the inner state of a {type(self).__name__} must be a {inner_type.__name__}, "
+                f"got {type(state.inner).__name__}"
+            )
+        inner = self._state_model._encode(state.inner)
+        return np.concatenate([[state.w, state.v_prev], inner])
+
+    def _state_from_flat(self, flat: np.ndarray) -> GeneralizedState:
+        inner = self._state_model._state_from_flat(np.array(flat[2:]))
+        return GeneralizedState(float(flat[0]), inner, float(flat[1]))
 
     @property
     def rising(self) -> Envelope:
@@ -92,6 +112,28 @@ class _GeneralizedBase(Model):
     @property
     def falling(self) -> Envelope:
         return self._falling
+
+
+def _new(cls: type, stop: bool, args: tuple[Any, ...]) -> Any:
+    thresholds, weights, rising, falling, q = args
+    core = _core.generalized_new(
+        as_vector(thresholds, "thresholds"),
+        as_vector(weights, "weights"),
+        as_real(q, "q"),
+        as_envelope(rising, "rising")._spec(),
+        as_envelope(falling, "falling")._spec(),
+        stop,
+    )
+    return cls._wrap(core)
+
+
+class _GeneralizedModel(_GeneralizedBase):
+    __slots__ = ()
+
+    @property
+    def inner(self) -> PlayModel | StopModel:
+        """The classical PI model acting on S_0[v]."""
+        return self._inner
 
     @property
     def thresholds(self) -> np.ndarray:
@@ -111,24 +153,7 @@ class _GeneralizedBase(Model):
 
     def envelope_output(self, v: Any) -> np.ndarray:
         """S_0[v] from the zero state: the generalized play of threshold 0."""
-        return _band(self._rising, self._falling, as_vector(v, "v"), 0.0)[0]
-
-    def __call__(self, v: Any) -> np.ndarray:
-        """The output from the zero state (S_0 output 0, the PI part at rest)."""
-        return self._inner(self.envelope_output(v))
-
-    def simulate(self, v: Any, state: GeneralizedState | None = None) -> tuple[np.ndarray, Any]:
-        """(y, final state) from `state`; chunked runs equal the whole run exactly."""
-        v = as_vector(v, "v")
-        if state is not None and not isinstance(state, GeneralizedState):
-            raise TypeError(f"state must be a GeneralizedState, got {type(state).__name__}")
-        w0, inner_state = (0.0, None) if state is None else (state.w, state.inner)
-        s, w = _band(self._rising, self._falling, v, w0)
-        y, inner_out = self._inner.simulate(s, inner_state)
-        return y, GeneralizedState(w, inner_out, v[-1] if len(v) else 0.0)
-
-    def stream(self, state: GeneralizedState | None = None) -> _BlockStream:
-        return _BlockStream(self, state)
+        return _core.generalized_band(self._core, as_vector(v, "v"), 0.0)[0]
 
     def _params(self) -> dict[str, Any]:
         return {
@@ -149,19 +174,21 @@ class _GeneralizedBase(Model):
         )
 
 
-class GeneralizedPlayModel(_GeneralizedBase):
+class GeneralizedPlayModel(_GeneralizedModel):
     """y = q S_0[v] + sum_j p_j F_{r_j}[S_0[v]]: asymmetric PI with envelope functions
     `rising` (g_l) and `falling` (g_r), g_l <= g_r increasing (`sopi.envelopes.Tanh`,
-    `Linear`, or callables). With g_l = g_r = identity it is the classical PlayModel."""
+    `Linear`, `Table`; sample your own function with `Table.sample`). With g_l = g_r =
+    identity it is the classical PlayModel. ParameterError when the envelopes cross."""
 
     __slots__ = ()
 
     def __init__(self, thresholds: Any, weights: Any, rising: Any, falling: Any, q: Any = 0.0):
-        self._setup(PlayModel(thresholds, weights, q), rising, falling)
+        self._set_core(_new(type(self), False, (thresholds, weights, rising, falling, q))._core)
 
     def compensator(self) -> GeneralizedCompensator:
-        """The inverse: the exact PI inverse in stop form, then the envelope inverses."""
-        return GeneralizedCompensator(self)
+        """The exact inverse: the exact PI inverse in stop form, then the envelope inverses.
+        NotInvertibleError when the PI part has no inverse."""
+        return GeneralizedCompensator._wrap(self._core.compensator())
 
     def as_stop(self) -> GeneralizedStopModel:
         """The same map with the PI part as a stop model (2.17)."""
@@ -171,14 +198,14 @@ class GeneralizedPlayModel(_GeneralizedBase):
         )
 
 
-class GeneralizedStopModel(_GeneralizedBase):
+class GeneralizedStopModel(_GeneralizedModel):
     """y = q S_0[v] + sum_j g_j E_{s_j}[S_0[v]]: the generalized stop operator model, a
     classical stop model of the envelope output S_0[v]."""
 
     __slots__ = ()
 
     def __init__(self, thresholds: Any, weights: Any, rising: Any, falling: Any, q: Any = 0.0):
-        self._setup(StopModel(thresholds, weights, q), rising, falling)
+        self._set_core(_new(type(self), True, (thresholds, weights, rising, falling, q))._core)
 
     def as_play(self) -> GeneralizedPlayModel:
         play = self._inner.as_play()
@@ -186,64 +213,45 @@ class GeneralizedStopModel(_GeneralizedBase):
             play.thresholds, play.weights, self._rising, self._falling, play.q
         )
 
+    def compensator(self) -> GeneralizedCompensator:
+        """The exact inverse of the same map (through its play form)."""
+        return GeneralizedCompensator._wrap(self._core.compensator())
 
-class GeneralizedCompensator(Model):
+
+class GeneralizedCompensator(_GeneralizedBase):
     """The inverse of a GeneralizedPlayModel: u = PI^{-1}[y_d] (exact, stop form), then
-    v = g_l^{-1}(u) where u rises, g_r^{-1}(u) where it falls, the last v where it stays."""
+    v = g_l^{-1}(u) where u rises, g_r^{-1}(u) where it falls, the last v where it stays.
+    Exact to rounding (`accuracy` 0) for reachable targets; a target beyond a Tanh
+    envelope's saturation gets the command of the nearest level it reaches."""
 
-    __slots__ = ("_plant", "_comp")
+    __slots__ = ()
 
     def __init__(self, plant: GeneralizedPlayModel) -> None:
         if not isinstance(plant, GeneralizedPlayModel):
             raise TypeError("GeneralizedCompensator takes a GeneralizedPlayModel")
-        object.__setattr__(self, "_plant", plant)
-        object.__setattr__(self, "_comp", plant.inner.compensator())
+        self._set_core(plant._core.compensator())
 
     @property
     def plant(self) -> GeneralizedPlayModel:
-        return self._plant
+        return GeneralizedPlayModel._wrap(self._core.compensator())
 
-    def __call__(self, y: Any) -> np.ndarray:
-        return self.simulate(y)[0]
-
-    def simulate(self, y: Any, state: GeneralizedState | None = None) -> tuple[np.ndarray, Any]:
-        y = as_vector(y, "y")
-        if state is not None and not isinstance(state, GeneralizedState):
-            raise TypeError(f"state must be a GeneralizedState, got {type(state).__name__}")
-        w0, v0, inner = (0.0, 0.0, None) if state is None else (state.w, state.v_prev, state.inner)
-        u, inner_out = self._comp.simulate(y, inner)
-        step = np.diff(np.concatenate([[w0], u]))
-        v = np.full(len(u), np.nan)
-        up, down = step > 0, step < 0
-        if up.any():
-            v[up] = self._plant.rising.inverse(u[up])
-        if down.any():
-            v[down] = self._plant.falling.inverse(u[down])
-        # where the target holds, the command holds (forward fill from v0)
-        held = np.isnan(v)
-        if held.any():
-            idx = np.where(held, 0, np.arange(1, len(v) + 1))
-            np.maximum.accumulate(idx, out=idx)
-            v = np.where(held, np.concatenate([[v0], v])[idx], v)
-        w_end = float(u[-1]) if len(u) else w0
-        v_end = float(v[-1]) if len(v) else v0
-        return v, GeneralizedState(w_end, inner_out, v_end)
-
-    def stream(self, state: GeneralizedState | None = None) -> _BlockStream:
-        return _BlockStream(self, state)
+    @property
+    def accuracy(self) -> float:
+        """|plant(command) - target| is at most this plus rounding: 0, exact."""
+        return float(self._core.accuracy)
 
     def _params(self) -> dict[str, Any]:
-        return {"type": "GeneralizedCompensator", "plant": self._plant._params()}
+        return {"type": "GeneralizedCompensator", "plant": self.plant._params()}
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (GeneralizedCompensator, (self._plant,))
+        return (GeneralizedCompensator, (self.plant,))
 
     def __repr__(self) -> str:
-        return f"GeneralizedCompensator({self._plant!r})"
+        return f"GeneralizedCompensator({self.plant!r})"
 
 
 class _BlockStream:
-    """Per-sample use of a model whose batch `simulate` carries its state exactly;
+    """(Used by the modified and rate-dependent families.) Per-sample use of a model whose batch `simulate` carries its state exactly;
     `options` (such as fs) go to every `simulate` call."""
 
     def __init__(self, model: Any, state: Any = None, **options: Any) -> None:
@@ -286,6 +294,13 @@ def _parts(d: dict[str, Any]) -> tuple[Any, ...]:
     )
 
 
+CORE_KINDS.update(
+    {
+        "generalized": GeneralizedPlayModel._wrap,
+        "generalized-stop": GeneralizedStopModel._wrap,
+        "generalized-inverse": GeneralizedCompensator._wrap,
+    }
+)
 READERS.update(GeneralizedPlayModel=_read, GeneralizedStopModel=_read, GeneralizedCompensator=_read)
 
 

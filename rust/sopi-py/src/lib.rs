@@ -10,6 +10,8 @@ use numpy::{
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+mod generalized;
+
 use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream, Tolerance};
 
 /// An output array and the final state.
@@ -493,22 +495,6 @@ fn simulate_portable<'py>(
     Ok(y.into_pyarray(py))
 }
 
-/// The band recurrence w_k = max(lo_k, min(hi_k, w_{k-1})) from `w`: (outputs, final w).
-#[pyfunction]
-fn band<'py>(
-    py: Python<'py>,
-    lo: PyReadonlyArray1<'py, f64>,
-    hi: PyReadonlyArray1<'py, f64>,
-    w: f64,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, f64)> {
-    let (lo, hi) = (slice(&lo, "lower band")?, slice(&hi, "upper band")?);
-    let mut w = w;
-    let mut out = vec![0.0; lo.len()];
-    py.detach(|| sopi_core::band::band_run(lo, hi, &mut w, &mut out))
-        .map_err(value_error)?;
-    Ok((out.into_pyarray(py), w))
-}
-
 /// A rate-dependent model; without weights, zero weights (for its operator matrix).
 fn rate_model(
     r: &PyReadonlyArray1<'_, f64>,
@@ -595,7 +581,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rate_simulate, m)?)?;
     m.add_function(wrap_pyfunction!(rate_operators, m)?)?;
     m.add_function(wrap_pyfunction!(rate_invert, m)?)?;
-    m.add_function(wrap_pyfunction!(band, m)?)?;
+    m.add_function(wrap_pyfunction!(generalized::envelope_values, m)?)?;
+    m.add_function(wrap_pyfunction!(generalized::generalized_new, m)?)?;
+    m.add_function(wrap_pyfunction!(generalized::generalized_parts, m)?)?;
+    m.add_function(wrap_pyfunction!(generalized::generalized_band, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_portable, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<PyStream>()?;
