@@ -80,24 +80,36 @@ fn exp_small(y: f64) -> f64 {
     let t = y * LOG2E + MAGIC;
     let k = t - MAGIC;
     let r = (y - k * LN2_HI) - k * LN2_LO;
-    let mut p = 1.0 / 6_227_020_800.0;
-    for d in [
-        479_001_600.0,
-        39_916_800.0,
-        3_628_800.0,
-        362_880.0,
-        40_320.0,
-        5040.0,
-        720.0,
-        120.0,
-        24.0,
-        6.0,
-        2.0,
+    // Estrin's scheme: short dependency chains, so the vector units stay busy
+    const C: [f64; 14] = [
         1.0,
         1.0,
-    ] {
-        p = p * r + 1.0 / d;
-    }
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40_320.0,
+        1.0 / 362_880.0,
+        1.0 / 3_628_800.0,
+        1.0 / 39_916_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 6_227_020_800.0,
+    ];
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let p01 = C[0] + C[1] * r;
+    let p23 = C[2] + C[3] * r;
+    let p45 = C[4] + C[5] * r;
+    let p67 = C[6] + C[7] * r;
+    let p89 = C[8] + C[9] * r;
+    let p1011 = C[10] + C[11] * r;
+    let p1213 = C[12] + C[13] * r;
+    let lo = (p01 + r2 * p23) + r4 * (p45 + r2 * p67);
+    let hi = (p89 + r2 * p1011) + r4 * p1213;
+    let p = lo + r8 * hi;
     // k is t's low mantissa bits as an integer: 2^k from the exponent field
     let k_int = t.to_bits().wrapping_sub(MAGIC.to_bits());
     p * f64::from_bits(k_int.wrapping_add(1023) << 52)
@@ -107,7 +119,9 @@ fn exp_small(y: f64) -> f64 {
 /// tanh is 1 in double precision (so +-inf gives +-1, never NaN).
 #[inline(always)]
 pub fn tanh(x: f64) -> f64 {
-    let t = x.abs().min(20.0);
+    let a = x.abs();
+    // a plain comparison (no NaN rule to honour: x is never NaN here) maps to one min
+    let t = if a < 20.0 { a } else { 20.0 };
     let e = exp_small(2.0 * t);
     (1.0 - 2.0 / (e + 1.0)).copysign(x)
 }
@@ -124,10 +138,13 @@ fn ln_normal(z: f64) -> f64 {
     let m = f64::from_bits(bits.wrapping_sub(shifted & 0xfff0_0000_0000_0000));
     let s = (m - 1.0) / (m + 1.0);
     let s2 = s * s;
-    let mut p = 1.0 / 23.0;
-    for d in [21.0, 19.0, 17.0, 15.0, 13.0, 11.0, 9.0, 7.0, 5.0, 3.0, 1.0] {
-        p = p * s2 + 1.0 / d;
-    }
+    let s4 = s2 * s2;
+    let s8 = s4 * s4;
+    // 1 + s^2/3 + ... + s^22/23 by Estrin's scheme
+    let t = |a: f64, b: f64| 1.0 / a + s2 * (1.0 / b);
+    let lo = (t(1.0, 3.0) + s4 * t(5.0, 7.0)) + s8 * (t(9.0, 11.0) + s4 * t(13.0, 15.0));
+    let hi = (t(17.0, 19.0) + s4 * t(21.0, 23.0)) * (s8 * s8);
+    let p = lo + hi;
     e * LN2_HI + (2.0 * s * p + e * LN2_LO)
 }
 

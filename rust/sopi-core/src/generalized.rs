@@ -79,7 +79,13 @@ impl<M> Generalized<M> {
         if self.same {
             return lo; // a band of zero width: S_0 = g(v)
         }
-        w.min(self.falling.eval(x)).max(lo)
+        let h = self.falling.eval(x);
+        let c = if h < w { h } else { w };
+        if lo > c {
+            lo
+        } else {
+            c
+        }
     }
 
     /// S_0 over a block from `w` (updated) into `s`.
@@ -94,7 +100,9 @@ impl<M> Generalized<M> {
         self.falling.eval_into(v, hi);
         let mut z = *w;
         for (o, &h) in s.iter_mut().zip(hi.iter()) {
-            z = z.min(h).max(*o);
+            // the values are finite: plain comparisons, one instruction each
+            let c = if h < z { h } else { z };
+            z = if *o > c { *o } else { c };
             *o = z;
         }
         *w = z;

@@ -29,7 +29,11 @@ fn envelope(kind: &str, p: &[f64]) -> PyResult<Envelope> {
             Envelope::table(x.to_vec(), y.to_vec())
         }
         "table" => return Err(wrong("an even number of")),
-        _ => return Err(PyValueError::new_err(format!("unknown envelope kind {kind:?}"))),
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "unknown envelope kind {kind:?}"
+            )))
+        }
     };
     e.map_err(value_error)
 }
@@ -55,7 +59,14 @@ pub(crate) fn envelope_values<'py>(
     let e = envelope(kind, &params)?;
     let v = slice(&v, "envelope input")?;
     let out: sopi_core::Result<Vec<f64>> = py.detach(|| {
-        sopi_core::check::finite(if inverse { "envelope level" } else { "envelope input" }, v)?;
+        sopi_core::check::finite(
+            if inverse {
+                "envelope level"
+            } else {
+                "envelope input"
+            },
+            v,
+        )?;
         if inverse {
             v.iter().map(|&w| e.inverse(w)).collect()
         } else {
@@ -80,7 +91,10 @@ pub(crate) fn generalized_new(
 ) -> PyResult<PyModel> {
     let r = slice(&thresholds, "thresholds")?.to_vec();
     let p = slice(&weights, "weights")?.to_vec();
-    let (lo, hi) = (envelope(&rising.0, &rising.1)?, envelope(&falling.0, &falling.1)?);
+    let (lo, hi) = (
+        envelope(&rising.0, &rising.1)?,
+        envelope(&falling.0, &falling.1)?,
+    );
     let model = if stop {
         let inner = StopModel::new(r, p, q).map_err(value_error)?;
         Model::GeneralizedStop(Generalized::new(inner, lo, hi).map_err(value_error)?)
@@ -98,14 +112,27 @@ pub(crate) fn generalized_parts(
     model: &PyModel,
 ) -> PyResult<(PyModel, Spec, Spec, Option<PyModel>)> {
     let (inner, lo, hi, comp) = match &model.inner {
-        Model::Generalized(m) => (Model::Play(m.inner().clone()), m.rising(), m.falling(), None),
-        Model::GeneralizedStop(m) => {
-            (Model::Stop(m.inner().clone()), m.rising(), m.falling(), None)
-        }
+        Model::Generalized(m) => (
+            Model::Play(m.inner().clone()),
+            m.rising(),
+            m.falling(),
+            None,
+        ),
+        Model::GeneralizedStop(m) => (
+            Model::Stop(m.inner().clone()),
+            m.rising(),
+            m.falling(),
+            None,
+        ),
         Model::GeneralizedInverse(c) => {
             let m = c.plant();
             let comp = Some(PyModel::wrap(Model::Stop(c.inner().clone())));
-            (Model::Play(m.inner().clone()), m.rising(), m.falling(), comp)
+            (
+                Model::Play(m.inner().clone()),
+                m.rising(),
+                m.falling(),
+                comp,
+            )
         }
         _ => return Err(PyTypeError::new_err("not a generalized model")),
     };
@@ -127,8 +154,12 @@ pub(crate) fn generalized_band<'py>(
     };
     let v = slice(&v, "input")?;
     // a PI part that passes S_0 through: y = S_0
-    let identity = Generalized::new(PlayModel::new(vec![], vec![], 1.0).map_err(value_error)?, lo, hi)
-        .map_err(value_error)?;
+    let identity = Generalized::new(
+        PlayModel::new(vec![], vec![], 1.0).map_err(value_error)?,
+        lo,
+        hi,
+    )
+    .map_err(value_error)?;
     let mut state = vec![w, 0.0];
     let mut out = vec![0.0; v.len()];
     py.detach(|| sopi_core::Hysteresis::simulate_into(&identity, v, &mut state, &mut out))
