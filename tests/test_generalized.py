@@ -9,7 +9,21 @@ from hypothesis import strategies as st
 from reference import piecewise_monotone, popi_ref
 
 import sopi
-from sopi.envelopes import Custom, Linear, Tanh
+from sopi.envelopes import Custom, Linear, Table, Tanh
+
+
+def envelope_ref(g, x):
+    """An envelope from its formula, in numpy (independent of the core's evaluation)."""
+    x = np.asarray(x, dtype=float)
+    if isinstance(g, Tanh):
+        return g.a0 * np.tanh(g.a1 * x + g.a2) + g.a3
+    if isinstance(g, Linear):
+        return g.k * x + g.c
+    gx, gy = np.asarray(g.x), np.asarray(g.y)
+    inside = np.interp(x, gx, gy)
+    left = gy[0] + (x - gx[0]) * (gy[1] - gy[0]) / (gx[1] - gx[0])
+    right = gy[-1] + (x - gx[-1]) * (gy[-1] - gy[-2]) / (gx[-1] - gx[-2])
+    return np.where(x < gx[0], left, np.where(x > gx[-1], right, inside))
 
 
 def generalized_ref(v, r, p, q, g_l, g_r):
@@ -19,7 +33,7 @@ def generalized_ref(v, r, p, q, g_l, g_r):
     w = np.zeros(len(rs))
     y = np.empty(len(v))
     for k, x in enumerate(v):
-        lo, hi = float(g_l(np.array([x]))[0]), float(g_r(np.array([x]))[0])
+        lo, hi = float(envelope_ref(g_l, x)), float(envelope_ref(g_r, x))
         w = np.maximum(lo - rs, np.minimum(hi + rs, w))
         y[k] = q * w[0] + p @ w[1:]
     return y
@@ -29,6 +43,10 @@ ENVELOPES = {
     "tanh": (Tanh(40.0, 1 / 30, 0.2, -40 * np.tanh(0.2)),) * 2,
     "band": (Linear(1.0, -1.5), Linear(1.0, 1.5)),
     "asymmetric": (Tanh(40.0, 1 / 25, 0.0, 0.0), Tanh(40.0, 1 / 25, 0.1, 1.0)),
+    "table": (
+        Table([-40.0, 0.0, 15.0, 40.0], [-25.0, 0.0, 12.0, 20.0]),
+        Table([-40.0, 0.0, 15.0, 40.0], [-23.5, 1.5, 13.0, 22.0]),
+    ),
 }
 
 
@@ -97,25 +115,126 @@ def test_fit_recovers_its_own_family():
 
 
 def test_bad_envelopes():
-    with pytest.raises(ValueError, match="exceeds"):
-        sopi.GeneralizedPlayModel([1.0], [1.0], Linear(1.0, 1.0), Linear(1.0, -1.0))([0.0, 1.0])
+    with pytest.raises(sopi.ParameterError, match="exceeds"):
+        sopi.GeneralizedPlayModel([1.0], [1.0], Linear(1.0, 1.0), Linear(1.0, -1.0))
+    # a bounded and an unbounded envelope cross somewhere
+    with pytest.raises(sopi.ParameterError, match="exceeds"):
+        sopi.GeneralizedPlayModel([1.0], [1.0], Tanh(1.0, 1.0), Linear(1.0, 0.0))
     with pytest.raises(ValueError, match="k > 0"):
         Linear(-1.0)
     with pytest.raises(ValueError, match="a0, a1 > 0"):
         Tanh(1.0, -1.0)
+    with pytest.raises(sopi.NonFiniteError):
+        Tanh(1.0, np.inf)
+    with pytest.raises(sopi.ParameterError, match="strictly increasing"):
+        Table([0.0, 1.0, 2.0], [0.0, 2.0, 1.0])
+    with pytest.raises(sopi.ParameterError, match="two knots"):
+        Table([0.0], [0.0])
     with pytest.raises(TypeError):
         sopi.GeneralizedPlayModel([1.0], [1.0], "up", Linear())
-    m = sopi.GeneralizedPlayModel([1.0], [1.0], Tanh(1.0, 1.0), Tanh(1.0, 1.0), 0.5)
-    with pytest.raises(ValueError, match="outside"):
-        m.compensator()([0.0, 5.0])  # beyond the envelope's saturation
-    custom = sopi.GeneralizedPlayModel([1.0], [1.0], Custom(np.cbrt), Custom(np.cbrt), 0.5)
-    with pytest.raises(ValueError, match="no inverse"):
-        custom.compensator()([0.0, 0.5, 0.2])
+    g = Tanh(1.0, 1.0)
+    with pytest.raises(sopi.NotInvertibleError, match="outside"):
+        g.inverse([0.0, 5.0])
+    with pytest.raises(sopi.NonFiniteError):
+        g([0.0, np.inf])  # never the silent finite saturation level
+    m = sopi.GeneralizedPlayModel([1.0], [1.0], g, g, 0.5)
+    # a target beyond the saturation gets the command of the nearest level reached
+    v = m.compensator()([0.0, 5.0, -5.0])
+    assert np.all(np.isfinite(v))
+    assert np.allclose(m(v)[1], m(np.array([0.0, 40.0]))[1], rtol=0, atol=1e-12)
+    with pytest.raises(sopi.NonFiniteError):
+        m([0.0, np.inf])
+    with pytest.raises(sopi.NonFiniteError):
+        m.compensator()([0.0, -np.inf])
+    with pytest.raises(sopi.NonFiniteError):
+        m.stream().step(np.nan)
+
+
+def test_custom_callables_are_sampled_into_a_table():
+    # a Python callable would run per sample: refused, naming the fix
+    for f in (Custom(np.cbrt), np.cbrt, lambda x: 2 * x):
+        with pytest.raises(TypeError, match=r"Table\.sample"):
+            sopi.GeneralizedPlayModel([1.0], [1.0], f, f, 0.5)
+    g = Table.sample(np.cbrt, -30.0, 30.0, 2001)
+    m = sopi.GeneralizedPlayModel([1.0], [1.0], g, g, 0.5)
+    v = np.linspace(-20, 20, 300)
+    assert np.allclose(m.envelope_output(v), np.cbrt(v), atol=1e-2)
+    with pytest.raises(sopi.ParameterError, match="not increasing"):
+        Table.sample(np.cos, 0.0, 3.0, 50)
     with pytest.raises(ValueError, match="cannot be saved"):
-        custom.to_dict()
+        Custom(np.cbrt).to_dict()
 
 
-def test_a_non_increasing_custom_envelope_is_refused():
-    m = sopi.GeneralizedPlayModel([1.0], [1.0], Custom(np.cos), Custom(np.cos), 0.5)
-    with pytest.raises(ValueError, match="not increasing"):
-        m(np.linspace(0, 3, 50))
+def test_envelopes_in_the_core_match_their_formulas():
+    v = np.linspace(-300, 300, 20001)
+    for pair in ENVELOPES.values():
+        for g in pair:
+            assert np.allclose(g(v), envelope_ref(g, v), rtol=0, atol=1e-13)
+            w = g(v[::50])
+            inside = np.abs(w - getattr(g, "a3", 0.0)) < 0.999 * getattr(g, "a0", np.inf)
+            assert np.allclose(envelope_ref(g, g.inverse(w[inside])), w[inside], atol=1e-12)
+        assert pickle.loads(pickle.dumps(pair[0])) == pair[0]
+
+
+@pytest.mark.parametrize("name", ENVELOPES)
+def test_core_models_everywhere(name):
+    g_l, g_r = ENVELOPES[name]
+    m = sopi.GeneralizedPlayModel(np.array([1.0, 4.0, 9.0]), [0.3, 0.2, 0.1], g_l, g_r, 0.7)
+    comp = m.compensator()
+    rng = np.random.default_rng(7)
+    v = piecewise_monotone(rng, n_samples=900, scale=30.0)
+    for model, x in ((m, v), (comp, m(v)), (m.as_stop(), v)):
+        whole = model(x)
+        # 2-D input: channels in parallel, each from its own zero state
+        block = model(np.stack([x, x[::-1]]))
+        assert np.array_equal(block[0], whole)
+        assert np.array_equal(block[1], model(x[::-1]))
+        # step and state vectors
+        s = model.zero_state()
+        out = []
+        for a in x[:40]:
+            y, s = model.step(s, a)
+            out.append(y)
+        assert np.array_equal(out, whole[:40])
+        assert model.state_from_array(s.to_array()) == s
+        _, end = model.simulate(x[:40])
+        assert end == s
+        st = model.stream(s)
+        assert np.array_equal(st.process(x[40:]), whole[40:])
+        st.state = s
+        assert st.step(x[40]) == whole[40]
+    # series and banks take them; a series of compensator and plant is the identity
+    y_d = m(piecewise_monotone(rng, n_samples=1200, scale=28.0))
+    assert np.max(np.abs(sopi.series(comp, m)(y_d) - y_d)) <= 1e-9 * (1 + np.max(np.abs(y_d)))
+    assert np.array_equal(sopi.Bank([m, comp])(np.stack([v, y_d[: len(v)]]))[0], m(v))
+    assert comp.accuracy == 0.0
+    assert np.max(np.abs(m(m.as_stop().compensator()(y_d)) - y_d)) <= 1e-9 * np.max(np.abs(y_d))
+
+
+def test_old_files_still_load(tmp_path):
+    import json
+
+    old = {
+        "schema": "sopi-model",
+        "version": 1,
+        "type": "GeneralizedCompensator",
+        "plant": {
+            "type": "GeneralizedPlayModel",
+            "inner": {"type": "PlayModel", "thresholds": [1.0, 4.0], "weights": [0.3, 0.2], "q": 0.7},
+            "rising": {"type": "Tanh", "a0": 40.0, "a1": 0.04, "a2": 0.0, "a3": 0.0},
+            "falling": {"type": "Tanh", "a0": 40.0, "a1": 0.04, "a2": 0.1, "a3": 1.0},
+        },
+    }
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(old))
+    comp = sopi.load(path)
+    assert isinstance(comp, sopi.GeneralizedCompensator)
+    assert comp.plant.to_dict()["inner"] == old["plant"]["inner"] | {"type": "PlayModel"}
+    assert comp.to_dict() == old
+    # a state built by hand, as the old version's constructor allows
+    m = comp.plant
+    state = sopi.GeneralizedState(2.0, sopi.PlayState([1.0, 0.0]), 3.0)
+    y, s = m.simulate([3.5, 2.0], state)
+    assert isinstance(s, sopi.GeneralizedState) and s.v_prev == 2.0
+    with pytest.raises(TypeError):
+        m.simulate([1.0], sopi.GeneralizedState(0.0, sopi.StopState([0.0, 0.0])))

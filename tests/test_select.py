@@ -115,8 +115,20 @@ def test_grid_families_through_fit(family, tmp_path):
 
 
 def test_python_models_are_refused_by_series_and_bank():
-    g = sopi.GeneralizedPlayModel([1.0], [0.5], sopi.envelopes.Linear(), sopi.envelopes.Linear(), 1)
+    class PythonModel(sopi.models.Model):
+        """A model that runs in Python, without a core model."""
+
+        def __init__(self) -> None:
+            pass
+
+    g = PythonModel()
     with pytest.raises(TypeError, match="one after the other"):
         sopi.series(g, sopi.PlayModel([1.0], [0.5], 1.0))
     with pytest.raises(TypeError, match="bank"):
         sopi.Bank([g])
+    # the generalized family runs in the core now
+    lin = sopi.envelopes.Linear()
+    gen = sopi.GeneralizedPlayModel([1.0], [0.5], lin, lin, 1)
+    v = np.linspace(0, 3, 20)
+    assert np.array_equal(sopi.Bank([gen])(v[None])[0], gen(v))
+    assert np.array_equal(sopi.series(gen, sopi.PlayModel([1.0], [0.5], 1.0))(v), sopi.PlayModel([1.0], [0.5], 1.0)(gen(v)))

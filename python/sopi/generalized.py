@@ -304,6 +304,23 @@ CORE_KINDS.update(
 READERS.update(GeneralizedPlayModel=_read, GeneralizedStopModel=_read, GeneralizedCompensator=_read)
 
 
+def _slope_solve(
+    gram: np.ndarray, rhs: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
+    """argmin ||B x - y|| over lower <= x <= upper from gram = B^T B, rhs = B^T y: the
+    unconstrained solution when it lies in the box (the usual case, cheap), else the
+    bounded solver."""
+    from .identify import _bounded_lstsq
+
+    scale = np.sqrt(np.diag(gram))
+    scale[scale == 0] = 1.0
+    gs = gram / np.outer(scale, scale)
+    x = np.linalg.lstsq(gs, rhs / scale, rcond=1e-13)[0] / scale
+    if np.all(x >= lower) and np.all(x <= upper):
+        return x
+    return _bounded_lstsq(gram, rhs, lower, upper)
+
+
 def fit_generalized(
     u: np.ndarray,
     y: np.ndarray,
@@ -313,37 +330,71 @@ def fit_generalized(
     thresholds: Any = None,
 ) -> tuple[GeneralizedPlayModel, float]:
     """Envelope outer, weights inner: one Tanh envelope g(u) = A tanh((u - c)/s) +
-    A tanh(c/s) for both sides (g(0) = 0, A the input's reach), its softness s and centre
-    c found by scipy, and for each the constrained linear fit of `fit_play` on g(u)."""
+    A tanh(c/s) for both sides (g(0) = 0, A the input's reach); its softness s and centre
+    c by a coarse grid and then Nelder-Mead, and for each the constrained linear fit of
+    the PI weights on S_0 = g(u) (as `fit_play`: every slope q + p_1 + ... + p_j at least
+    1e-6 of the data's gain, so every model searched has a compensator). The operators
+    come from the core; each trial costs one pass over the data and a small solve on
+    the Gram matrix."""
     from scipy.optimize import minimize
 
-    from .identify import fit_play
+    from ._arrays import as_count
+    from .identify import _auto_thresholds
 
+    n = as_count(n, "n")
+    u, y = as_vector(u, "u"), as_vector(y, "y")
     reach = float(np.max(np.abs(u))) or 1.0
+    yw = y[warmup:]
+    yy = float(yw @ yw)
+    gain = float(np.ptp(y) / np.ptp(u)) if np.ptp(u) > 0 else 0.0
+    floor = 1e-6 * gain if gain > 0 else 1e-12
+    given = None
+    if thresholds is not None:
+        given = as_vector(thresholds, "thresholds")
+        given = given[given > 0] if given.size and given[0] == 0 else given
 
     def envelope(x: np.ndarray) -> Tanh:
         s, c = reach * np.exp(x[0]), reach * x[1]
         return Tanh(reach, 1.0 / s, -c / s, reach * np.tanh(c / s))
 
-    def inner(x: np.ndarray) -> Any:
+    def solve(x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, Tanh]:
         g = envelope(x)
-        return fit_play(
-            g(u), y, n=n, offset=offset, warmup=warmup, input_offset=0.0, thresholds=thresholds
-        )
+        s0 = g(u)  # S_0 = g(u): one envelope for both sides
+        r = _auto_thresholds(s0, n) if given is None else given
+        F = PlayModel(r, np.zeros(len(r))).operators(s0)[warmup:]
+        sw = s0[warmup:]
+        # in the slopes a_0 = q, a_j = q + p_1 + ... + p_j the model reads
+        # a_0 (s - F_1) + a_1 (F_1 - F_2) + ... + a_n F_n (+ c)
+        cols = [sw - F[:, 0]] if len(r) else [sw]
+        if len(r):
+            cols += [F[:, j] - F[:, j + 1] for j in range(len(r) - 1)] + [F[:, -1]]
+        if offset:
+            cols.append(np.ones(len(sw)))
+        B = np.column_stack(cols)
+        gram, rhs = B.T @ B, B.T @ yw
+        lower = np.full(B.shape[1], floor)
+        if offset:
+            lower[-1] = -np.inf
+        a = _slope_solve(gram, rhs, lower, np.full(B.shape[1], np.inf))
+        return float(yy - 2 * a @ rhs + a @ gram @ a), a, r, g
 
     def cost(x: np.ndarray) -> float:
         try:
-            return inner(x).cost
+            return solve(x)[0]
         except ValueError:
             return np.inf
 
-    best = None
-    for x0 in ([0.5, 0.0], [0.0, 0.3], [0.0, -0.3], [1.5, 0.0]):
-        res = minimize(cost, x0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-12})
-        if best is None or res.fun < best.fun:
-            best = res
-    assert best is not None
-    g = envelope(best.x)
-    f = inner(best.x)
-    m = f.model
-    return GeneralizedPlayModel(m.thresholds, m.weights, g, g, m.q), f.output_offset
+    # a coarse grid over softness and centre, then Nelder-Mead from the best point
+    grid = [(ls, c) for ls in (-0.5, 0.0, 0.5, 1.0, 1.5) for c in (-0.4, -0.2, 0.0, 0.2, 0.4)]
+    x0 = np.array(min(grid, key=lambda x: cost(np.array(x))))
+    res = minimize(
+        cost,
+        x0,
+        method="Nelder-Mead",
+        options={"xatol": 1e-4, "fatol": 1e-12 * (yy or 1.0), "maxfev": 200},
+    )
+    x = res.x if res.fun <= cost(x0) else x0
+    _, a, r, g = solve(x)
+    slopes = a[: len(r) + 1]
+    c = float(a[-1]) if offset else 0.0
+    return GeneralizedPlayModel(r, np.diff(slopes), g, g, slopes[0]), c
