@@ -220,7 +220,12 @@ def test_old_files_still_load(tmp_path):
         "type": "GeneralizedCompensator",
         "plant": {
             "type": "GeneralizedPlayModel",
-            "inner": {"type": "PlayModel", "thresholds": [1.0, 4.0], "weights": [0.3, 0.2], "q": 0.7},
+            "inner": {
+                "type": "PlayModel",
+                "thresholds": [1.0, 4.0],
+                "weights": [0.3, 0.2],
+                "q": 0.7,
+            },
             "rising": {"type": "Tanh", "a0": 40.0, "a1": 0.04, "a2": 0.0, "a3": 0.0},
             "falling": {"type": "Tanh", "a0": 40.0, "a1": 0.04, "a2": 0.1, "a3": 1.0},
         },

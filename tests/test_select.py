@@ -131,4 +131,7 @@ def test_python_models_are_refused_by_series_and_bank():
     gen = sopi.GeneralizedPlayModel([1.0], [0.5], lin, lin, 1)
     v = np.linspace(0, 3, 20)
     assert np.array_equal(sopi.Bank([gen])(v[None])[0], gen(v))
-    assert np.array_equal(sopi.series(gen, sopi.PlayModel([1.0], [0.5], 1.0))(v), sopi.PlayModel([1.0], [0.5], 1.0)(gen(v)))
+    assert np.array_equal(
+        sopi.series(gen, sopi.PlayModel([1.0], [0.5], 1.0))(v),
+        sopi.PlayModel([1.0], [0.5], 1.0)(gen(v)),
+    )

@@ -198,8 +198,7 @@ def as_envelope(g: Any, name: str) -> Envelope:
             "input's working range"
         )
     raise TypeError(
-        f"{name} must be an envelope (sopi.envelopes.Tanh, Linear, Table), got "
-        f"{type(g).__name__}"
+        f"{name} must be an envelope (sopi.envelopes.Tanh, Linear, Table), got {type(g).__name__}"
     )
 
 

@@ -251,8 +251,9 @@ class GeneralizedCompensator(_GeneralizedBase):
 
 
 class _BlockStream:
-    """(Used by the modified and rate-dependent families.) Per-sample use of a model whose batch `simulate` carries its state exactly;
-    `options` (such as fs) go to every `simulate` call."""
+    """Per-sample use of a model whose batch `simulate` carries its state exactly;
+    `options` (such as fs) go to every `simulate` call. (Used by the modified and
+    rate-dependent families, which still run in Python.)"""
 
     def __init__(self, model: Any, state: Any = None, **options: Any) -> None:
         self._model, self._start, self._state = model, state, state

@@ -125,7 +125,7 @@ impl GeneralizedPlay {
     pub fn compensator(&self) -> Result<GeneralizedInverse> {
         let comp = self.inner.compensator()?;
         Ok(GeneralizedInverse {
-            plant: self.clone(),
+            plant: Box::new(self.clone()),
             comp,
         })
     }
@@ -195,7 +195,8 @@ impl<M: Hysteresis> Hysteresis for Generalized<M> {
 /// The exact inverse of a generalized play model: desired output in, command out.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeneralizedInverse {
-    plant: GeneralizedPlay,
+    // boxed: keeps the `Model` enum small
+    plant: Box<GeneralizedPlay>,
     comp: StopModel,
 }
 
