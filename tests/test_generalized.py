@@ -203,6 +203,8 @@ def test_core_models_everywhere(name):
         assert np.array_equal(st.process(x[40:]), whole[40:])
         st.state = s
         assert st.step(x[40]) == whole[40]
+        assert np.array_equal(pickle.loads(pickle.dumps(model))(x), whole)
+        assert np.array_equal(sopi.from_dict(model.to_dict())(x), whole)
     # series and banks take them; a series of compensator and plant is the identity
     y_d = m(piecewise_monotone(rng, n_samples=1200, scale=28.0))
     assert np.max(np.abs(sopi.series(comp, m)(y_d) - y_d)) <= 1e-9 * (1 + np.max(np.abs(y_d)))
@@ -243,3 +245,21 @@ def test_old_files_still_load(tmp_path):
     assert isinstance(s, sopi.GeneralizedState) and s.v_prev == 2.0
     with pytest.raises(TypeError):
         m.simulate([1.0], sopi.GeneralizedState(0.0, sopi.StopState([0.0, 0.0])))
+
+
+def test_many_operators_use_the_stack_kernel_and_keep_their_state():
+    g_l, g_r = ENVELOPES["asymmetric"]
+    r = np.linspace(0.5, 30.0, 40)
+    m = sopi.GeneralizedPlayModel(r, np.full(40, 0.02), g_l, g_r, 0.5)
+    v = piecewise_monotone(np.random.default_rng(9), n_samples=3000, scale=35.0)
+    whole = m(v)
+    assert np.allclose(whole, generalized_ref(v, r, np.full(40, 0.02), 0.5, g_l, g_r), atol=1e-11)
+    y1, s1 = m.simulate(v[:1000])
+    assert m.state_from_array(s1.to_array()) == s1
+    y2, _ = m.simulate(v[1000:], pickle.loads(pickle.dumps(s1)))
+    assert np.array_equal(np.concatenate([y1, y2]), whole)
+    # the operator outputs alone (no memory stack) are a valid state too
+    bare = sopi.GeneralizedState(s1.w, sopi.PlayState(s1.inner.z), s1.v_prev)
+    assert np.allclose(m.simulate(v[1000:], bare)[0], y2, atol=1e-12)
+    comp = m.compensator()
+    assert np.max(np.abs(m(comp(whole)) - whole)) <= 1e-9 * np.max(np.abs(whole))
