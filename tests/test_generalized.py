@@ -112,6 +112,9 @@ def test_fit_recovers_its_own_family():
     assert f.peak_percent_error < 1e-3
     y_d = 3 + plant(0.8 * u)
     assert np.max(np.abs(3 + plant(f.compensate(y_d) - 50) - y_d)) < 1e-3 * np.ptp(y_d)
+    # every model the fit searches has a compensator: even unreachable targets (beyond
+    # the envelope's saturation) get finite commands instead of an error
+    assert np.all(np.isfinite(f.compensate(3 + 10 * (y_d - 3))))
 
 
 def test_bad_envelopes():

@@ -28,7 +28,7 @@ use crate::stop::StopModel;
 
 /// Samples per block of a batch run: the envelope values are computed a block at a time
 /// (vectorised), the band and the PI kernel then run over the block.
-const BLOCK: usize = 256;
+const BLOCK: usize = 1024;
 
 /// A classical PI model (play or stop form) of S_0[v], the generalized play operator of
 /// threshold 0 between the envelopes `rising` (g_l) and `falling` (g_r).
