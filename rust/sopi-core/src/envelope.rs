@@ -299,6 +299,30 @@ impl Envelope {
         }
     }
 
+    /// For two Tanh envelopes: the saturating inverse of `up` where the level u_k rises
+    /// from the one before it (`w` before the first), of `down` elsewhere, into `out`;
+    /// one evaluation per sample, the same numbers as `inverse_saturating`. `false` (and
+    /// nothing written) for other envelopes.
+    pub fn directed_inverse_into(
+        up: &Self,
+        down: &Self,
+        w: f64,
+        u: &[f64],
+        out: &mut [f64],
+    ) -> bool {
+        if !matches!((up, down), (Self::Tanh { .. }, Self::Tanh { .. })) {
+            return false;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { directed_avx2(up, down, w, u, out) };
+            return true;
+        }
+        directed_block(up, down, w, u, out);
+        true
+    }
+
     /// Slopes at -inf and +inf and the knots of a piecewise-linear envelope (`None` for
     /// Tanh).
     fn piecewise(&self) -> Option<(f64, f64, &[f64])> {
@@ -343,6 +367,45 @@ fn inverse_block(g: &Envelope, w: &[f64], out: &mut [f64]) {
             *o = g.inverse_saturating(y);
         }
     }
+}
+
+#[inline(always)]
+fn directed_block(up: &Envelope, down: &Envelope, w: f64, u: &[f64], out: &mut [f64]) {
+    let (
+        Envelope::Tanh {
+            a0: p0,
+            a1: p1,
+            a2: p2,
+            a3: p3,
+        },
+        Envelope::Tanh {
+            a0: q0,
+            a1: q1,
+            a2: q2,
+            a3: q3,
+        },
+    ) = (up, down)
+    else {
+        return;
+    };
+    let (p0, p1, p2, p3, q0, q1, q2, q3) = (*p0, *p1, *p2, *p3, *q0, *q1, *q2, *q3);
+    let prev = std::iter::once(w).chain(u.iter().copied());
+    for ((o, &y), p) in out.iter_mut().zip(u).zip(prev) {
+        let rising = y > p;
+        let (a0, a1, a2, a3) = if rising {
+            (p0, p1, p2, p3)
+        } else {
+            (q0, q1, q2, q3)
+        };
+        let x = ((y - a3) / a0).clamp(-BELOW_ONE, BELOW_ONE);
+        *o = (atanh(x) - a2) / a1;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn directed_avx2(up: &Envelope, down: &Envelope, w: f64, u: &[f64], out: &mut [f64]) {
+    directed_block(up, down, w, u, out)
 }
 
 // AVX2 without FMA: the same IEEE operations as the portable build, so both agree bit

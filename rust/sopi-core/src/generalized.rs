@@ -264,11 +264,22 @@ impl Hysteresis for GeneralizedInverse {
             // the targets of S_0 into `ob`, their inverses on both envelopes, then the
             // choice by direction (the same numbers `command` gives)
             self.comp.run(inner, yb, ob);
-            self.plant.rising.inverse_into(ob, &mut up[..n]);
+            let (rising, falling) = (&self.plant.rising, &self.plant.falling);
+            if !same && Envelope::directed_inverse_into(rising, falling, w, ob, &mut up[..n]) {
+                // one inverse per sample, of the envelope the direction picks
+                for (o, &a) in ob.iter_mut().zip(&up[..n]) {
+                    let u = *o;
+                    v = if u != w { a } else { v };
+                    w = u;
+                    *o = v;
+                }
+                continue;
+            }
+            rising.inverse_into(ob, &mut up[..n]);
             let down = if same {
                 &up[..n]
             } else {
-                self.plant.falling.inverse_into(ob, &mut down[..n]);
+                falling.inverse_into(ob, &mut down[..n]);
                 &down[..n]
             };
             for ((o, &a), &b) in ob.iter_mut().zip(&up[..n]).zip(down) {
