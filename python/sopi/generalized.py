@@ -107,10 +107,12 @@ class _GeneralizedBase(Model):
 
     @property
     def rising(self) -> Envelope:
+        """g_l, the envelope S_0 follows while the input rises (the plant's)."""
         return self._rising
 
     @property
     def falling(self) -> Envelope:
+        """g_r, the envelope S_0 follows while the input falls (the plant's)."""
         return self._falling
 
 
@@ -137,18 +139,22 @@ class _GeneralizedModel(_GeneralizedBase):
 
     @property
     def thresholds(self) -> np.ndarray:
+        """The PI part's thresholds (read-only)."""
         return self._inner.thresholds
 
     @property
     def weights(self) -> np.ndarray:
+        """The PI part's weights (read-only)."""
         return self._inner.weights
 
     @property
     def q(self) -> float:
+        """The PI part's linear term (the weight of S_0 itself)."""
         return self._inner.q
 
     @property
     def n(self) -> int:
+        """The number of operators of the PI part."""
         return self._inner.n
 
     def envelope_output(self, v: Any) -> np.ndarray:
@@ -208,6 +214,7 @@ class GeneralizedStopModel(_GeneralizedModel):
         self._set_core(_new(type(self), True, (thresholds, weights, rising, falling, q))._core)
 
     def as_play(self) -> GeneralizedPlayModel:
+        """The same map with the PI part as a play model (2.17)."""
         play = self._inner.as_play()
         return GeneralizedPlayModel(
             play.thresholds, play.weights, self._rising, self._falling, play.q
@@ -233,6 +240,7 @@ class GeneralizedCompensator(_GeneralizedBase):
 
     @property
     def plant(self) -> GeneralizedPlayModel:
+        """The model this compensator inverts."""
         return GeneralizedPlayModel._wrap(self._core.compensator())
 
     @property
