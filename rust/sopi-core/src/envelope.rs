@@ -504,6 +504,8 @@ pub fn check_band(lo: &Envelope, hi: &Envelope) -> Result<()> {
             ];
             let a = ends.iter().copied().fold(f64::INFINITY, f64::min);
             let b = ends.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            // a tiny a1 puts the transition beyond the doubles: keep the grid finite
+            let (a, b) = (a.max(-1e300), b.min(1e300));
             const POINTS: usize = 1 << 16;
             for i in 0..=POINTS {
                 check_at(a + (b - a) * i as f64 / POINTS as f64)?;
@@ -633,6 +635,7 @@ mod tests {
         // equal limits, but the steeper one crosses in between
         assert!(check_band(&t(1.0, 1.0, 0.0, 0.0), &t(1.0, 2.0, 0.0, 0.0)).is_err());
         assert!(check_band(&t(1.0, 1.0, 0.0, 0.0), &l(1.0, 0.0)).is_err());
+        assert!(check_band(&t(1.0, 1e-310, 0.0, 0.0), &t(1.0, 1.0, 0.0, 0.0)).is_err());
         let a = tab(&[0.0, 1.0, 2.0], &[0.0, 1.0, 3.0]);
         let b = tab(&[0.0, 1.0, 2.0], &[0.5, 1.5, 3.5]);
         assert!(check_band(&a, &b).is_ok());
