@@ -14,7 +14,6 @@ __all__ = [
     "Model",
     "Stream",
     "__version__",
-    "band",
     "rate_model",
     "kp_new",
     "kp_operators",
@@ -34,6 +33,10 @@ __all__ = [
     "dead_zone_slopes",
     "modified_parts",
     "new_modified",
+    "envelope_values",
+    "generalized_band",
+    "generalized_new",
+    "generalized_parts",
     "rate_operators",
     "rate_parameters",
 ]
@@ -47,7 +50,6 @@ class IdentificationError(ValueError): ...
 
 _F64 = npt.NDArray[np.float64]
 
-def band(lo: _F64, hi: _F64, w: float) -> tuple[_F64, float]: ...
 def rate_model(
     thresholds: _F64, weights: _F64, q: float, rate_gain: float, fs: float
 ) -> Model: ...
@@ -75,6 +77,19 @@ def dead_zone_eval(thresholds: _F64, weights: _F64, x: _F64) -> _F64: ...
 def dead_zone_inverse(thresholds: _F64, weights: _F64) -> tuple[_F64, _F64, _F64]: ...
 def dead_zone_slopes(thresholds: _F64, weights: _F64) -> _F64: ...
 def dead_zone_design(thresholds: _F64, x: _F64) -> _F64: ...
+def envelope_values(kind: str, params: list[float], v: _F64, inverse: bool) -> _F64: ...
+def generalized_new(
+    thresholds: _F64,
+    weights: _F64,
+    q: float,
+    rising: tuple[str, list[float]],
+    falling: tuple[str, list[float]],
+    stop: bool,
+) -> Model: ...
+def generalized_parts(
+    model: Model,
+) -> tuple[Model, tuple[str, list[float]], tuple[str, list[float]], Model | None]: ...
+def generalized_band(model: Model, v: _F64, w: float) -> tuple[_F64, float]: ...
 
 @final
 class Model:

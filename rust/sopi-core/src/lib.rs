@@ -15,11 +15,12 @@
 //! assert!(v.iter().zip(&y).all(|(a, b)| (a - b).abs() < 1e-9));
 //! ```
 
-pub mod band;
 pub mod bouc_wen;
 pub mod channels;
 pub mod check;
+pub mod envelope;
 pub mod error;
+pub mod generalized;
 pub mod inverse;
 pub mod kernel;
 pub mod kp;
@@ -37,7 +38,9 @@ pub mod stream;
 mod testing;
 
 pub use bouc_wen::{BoucWen, BoucWenInverse};
+pub use envelope::Envelope;
 pub use error::{Error, Result};
+pub use generalized::{Generalized, GeneralizedInverse, GeneralizedPlay, GeneralizedStop};
 pub use kp::{Kp, KpInverse};
 pub use model::{Hysteresis, Model};
 pub use modified::{DeadZone, ModifiedInverse, ModifiedPlay};

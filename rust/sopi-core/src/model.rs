@@ -4,6 +4,7 @@
 use crate::bouc_wen::BoucWen;
 use crate::check;
 use crate::error::{Error, Result};
+use crate::generalized::{GeneralizedInverse, GeneralizedPlay, GeneralizedStop};
 use crate::kp::Kp;
 use crate::modified::{ModifiedInverse, ModifiedPlay};
 use crate::play::PlayModel;
@@ -157,6 +158,12 @@ models! {
     Modified(ModifiedPlay) = "modified",
     /// The modified PI model's exact compensator.
     ModifiedInverse(ModifiedInverse) = "modified-inverse",
+    /// The generalized PI model: a POPI model of the envelope band S_0[v].
+    Generalized(GeneralizedPlay) = "generalized",
+    /// The generalized stop model: a SOPI model of S_0[v].
+    GeneralizedStop(GeneralizedStop) = "generalized-stop",
+    /// The generalized PI model's exact compensator.
+    GeneralizedInverse(GeneralizedInverse) = "generalized-inverse",
 }
 
 impl Model {
@@ -178,6 +185,9 @@ impl Model {
             Model::Modified(m) => Ok(Model::ModifiedInverse(m.compensator()?)),
             // the exact inverse is two-sided: the compensator of the compensator is the model
             Model::ModifiedInverse(m) => Ok(Model::Modified(m.model().clone())),
+            Model::Generalized(m) => Ok(Model::GeneralizedInverse(m.compensator()?)),
+            Model::GeneralizedStop(m) => Ok(Model::GeneralizedInverse(m.as_play().compensator()?)),
+            Model::GeneralizedInverse(m) => Ok(Model::Generalized(m.plant().clone())),
             Model::Series(s) => {
                 let stages = s
                     .stages()

@@ -199,21 +199,19 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
     let (mut a, mut ra) = (x0, residual(y0));
     let mut b;
     let mut rb;
-    let mut step = if slope > 0.0 && slope.is_finite() {
-        ((target - y0) / slope).abs()
-    } else {
-        match saturation {
-            Some((lo, hi)) => {
-                let edge = if up { hi } else { lo };
-                let d = sign * (edge - x0);
-                if d > 0.0 {
-                    d
-                } else {
-                    scale
-                }
-            }
-            None => scale,
-        }
+    // The first probe: the nearer of the point that the slope bound guarantees and the
+    // saturation level (beyond which only the linear part moves the output), so a tiny
+    // slope bound never sends the command far past where the plant saturates.
+    let has_slope = slope > 0.0 && slope.is_finite();
+    let by_slope = has_slope.then(|| ((target - y0) / slope).abs());
+    let to_edge = saturation
+        .map(|(lo, hi)| sign * ((if up { hi } else { lo }) - x0))
+        .filter(|d| *d > 0.0);
+    let mut step = match (by_slope, to_edge) {
+        (Some(s), Some(e)) => s.min(e),
+        (Some(s), None) => s,
+        (None, Some(e)) => e,
+        (None, None) => scale,
     };
     if !(step.is_finite() && step > 0.0) {
         step = scale;
@@ -235,7 +233,7 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
             break;
         }
         let flat_beyond =
-            slope <= 0.0 && saturation.is_some_and(|(lo, hi)| if up { b >= hi } else { b <= lo });
+            !has_slope && saturation.is_some_and(|(lo, hi)| if up { b >= hi } else { b <= lo });
         tries += 1;
         if flat_beyond || tries >= 64 {
             // Out of reach: the plant saturates here (or the search gave up), so the
@@ -248,7 +246,14 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
         }
         a = b;
         ra = rb;
-        step *= 2.0;
+        // From b the slope bound says how much farther the target lies at most; without
+        // one (or when rounding leaves that step no progress) the step doubles.
+        let further = if has_slope { -rb / slope } else { 0.0 };
+        step = if further > step * 1e-9 && further.is_finite() {
+            step + further
+        } else {
+            2.0 * step
+        };
     }
     if rb == 0.0 {
         return Root {
@@ -637,6 +642,17 @@ mod tests {
             assert_eq!(g(fast.x), g(plain.x), "{target}");
             assert!(fast.evaluations < 12, "{} evaluations", fast.evaluations);
         }
+    }
+
+    #[test]
+    fn a_tiny_slope_bound_does_not_send_the_command_past_saturation() {
+        // a saturating ramp on [0, 3] plus a linear part of slope 1e-129: the target is
+        // reached at x = 2, and the bracket comes from the saturation level, not from
+        // (target - y0) / slope = 1e129 (found by hypothesis on a KP model)
+        let q = 1e-129;
+        let g = |x: f64| x.clamp(0.0, 3.0) * 0.5 + q * x;
+        let r = solve(g, 1.0, (0.0, 0.0), q, Some((0.0, 3.0)), 1.0, tol());
+        assert!((r.x - 2.0).abs() < 1e-12, "{}", r.x);
     }
 
     #[test]

@@ -10,11 +10,12 @@ use numpy::{
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-mod kp;
-mod modified;
 
 use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream, Tolerance};
 
+mod generalized;
+mod kp;
+mod modified;
 mod preisach;
 mod rate;
 
@@ -501,28 +502,15 @@ fn simulate_portable<'py>(
     Ok(y.into_pyarray(py))
 }
 
-/// The band recurrence w_k = max(lo_k, min(hi_k, w_{k-1})) from `w`: (outputs, final w).
-#[pyfunction]
-fn band<'py>(
-    py: Python<'py>,
-    lo: PyReadonlyArray1<'py, f64>,
-    hi: PyReadonlyArray1<'py, f64>,
-    w: f64,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, f64)> {
-    let (lo, hi) = (slice(&lo, "lower band")?, slice(&hi, "upper band")?);
-    let mut w = w;
-    let mut out = vec![0.0; lo.len()];
-    py.detach(|| sopi_core::band::band_run(lo, hi, &mut w, &mut out))
-        .map_err(value_error)?;
-    Ok((out.into_pyarray(py), w))
-}
-
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rate::rate_model, m)?)?;
     m.add_function(wrap_pyfunction!(rate::rate_parameters, m)?)?;
     m.add_function(wrap_pyfunction!(rate::rate_operators, m)?)?;
-    m.add_function(wrap_pyfunction!(band, m)?)?;
+    m.add_function(wrap_pyfunction!(generalized::envelope_values, m)?)?;
+    m.add_function(wrap_pyfunction!(generalized::generalized_new, m)?)?;
+    m.add_function(wrap_pyfunction!(generalized::generalized_parts, m)?)?;
+    m.add_function(wrap_pyfunction!(generalized::generalized_band, m)?)?;
     #[cfg(feature = "bench")]
     m.add_function(wrap_pyfunction!(simulate_portable, m)?)?;
     m.add_function(wrap_pyfunction!(kp::kp_new, m)?)?;
