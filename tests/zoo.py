@@ -35,6 +35,33 @@ def _rate() -> sopi.RateDependentPlayModel:
     return sopi.RateDependentPlayModel(p.thresholds, p.weights, q=p.q, rate_gain=2e-5, fs=1e4)
 
 
+def _generalized() -> sopi.GeneralizedPlayModel:
+    p = _play()
+    rising = sopi.envelopes.Tanh(40.0, 1 / 25, 0.0, 0.0)
+    falling = sopi.envelopes.Tanh(40.0, 1 / 25, 0.1, 1.0)
+    return sopi.GeneralizedPlayModel(p.thresholds / 2, p.weights, rising, falling, q=p.q)
+
+
+def _modified() -> sopi.ModifiedPlayModel:
+    return sopi.ModifiedPlayModel(_play(), [-20, -8, 0, 8, 20], [0.1, 0.05, 1.0, -0.2, 0.3])
+
+
+def _grid_weights(levels: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    grid = np.linspace(-32.0, 32.0, levels)
+    return grid, rng.uniform(0.0, 1.0, levels * (levels + 1) // 2) / levels
+
+
+def _preisach() -> sopi.PreisachModel:
+    grid, w = _grid_weights(12, 1)
+    return sopi.PreisachModel(grid, w, 0.3)
+
+
+def _kp() -> sopi.KPModel:
+    grid, w = _grid_weights(8, 2)
+    return sopi.KPModel(grid, w, 64.0 / 7, 0.2)
+
+
 #: name -> a factory of a model; each family's compensator is its own entry.
 MODELS = {
     "play": _play,
@@ -46,6 +73,15 @@ MODELS = {
     "bouc-wen-compensator": lambda: _bouc_wen().compensator(),
     "rate-dependent": _rate,
     "rate-dependent-compensator": lambda: _rate().compensator(),
+    "generalized": _generalized,
+    "generalized-stop": lambda: _generalized().as_stop(),
+    "generalized-compensator": lambda: _generalized().compensator(),
+    "modified": _modified,
+    "modified-compensator": lambda: _modified().compensator(),
+    "preisach": _preisach,
+    "preisach-compensator": lambda: _preisach().compensator(),
+    "kp": _kp,
+    "kp-compensator": lambda: _kp().compensator(),
 }
 
 #: name -> a factory of a plant with a compensator (`plant.compensator()`).
@@ -55,4 +91,9 @@ PLANTS = {
     "series": lambda: sopi.series(_play(), _bouc_wen()),
     "bouc-wen": _bouc_wen,
     "rate-dependent": _rate,
+    "generalized": _generalized,
+    "modified": _modified,
+    "preisach": _preisach,
+    "kp": _kp,
+    "everything": lambda: sopi.series(_modified(), _bouc_wen(), _kp()),
 }
