@@ -122,10 +122,12 @@ def test_python_models_are_refused_by_series_and_bank():
             pass
 
     g = PythonModel()
-    with pytest.raises(TypeError, match="one after the other"):
+    with pytest.raises(TypeError, match="must build its core model"):
         sopi.series(g, sopi.PlayModel([1.0], [0.5], 1.0))
-    with pytest.raises(TypeError, match="bank"):
+    with pytest.raises(TypeError, match="a bank takes sopi models"):
         sopi.Bank([g])
+    with pytest.raises(TypeError, match="got str"):
+        sopi.series("play")
     # the generalized family runs in the core now
     lin = sopi.envelopes.Linear()
     gen = sopi.GeneralizedPlayModel([1.0], [0.5], lin, lin, 1)

@@ -19,7 +19,7 @@ __all__ = [
     "kp_operators",
     "kp_parameters",
     "kp_tolerance",
-    "preisach_factor",
+    "gram_factor",
     "preisach_gram",
     "preisach_new",
     "preisach_parameters",
@@ -67,7 +67,7 @@ def preisach_relays(m: Model, v: _F64, state: _F64 | None = None) -> tuple[_F64,
 def preisach_runs(
     m: Model, v: _F64, state: _F64 | None = None
 ) -> tuple[_F64, npt.NDArray[np.int64], _F64]: ...
-def preisach_factor(g: _F64, r: _F64) -> tuple[_F64, _F64] | None: ...
+def gram_factor(g: _F64, r: _F64) -> tuple[_F64, _F64] | None: ...
 def preisach_gram(
     m: Model, u: _F64, y: _F64, warmup: int, state: _F64 | None = None
 ) -> tuple[_F64, _F64, _F64, _F64, npt.NDArray[np.bool_], int]: ...

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from ._arrays import as_count, as_real, as_signals, as_vector, frozen
 from .errors import LengthMismatchError, NonFiniteError, ParameterError
 
@@ -183,24 +184,59 @@ def fit_nonneg(
                 col_max = np.maximum(col_max, B.max(axis=0))
             start = stop
         if offset:
-            G = S - np.outer(m, m) / n_used
-            r = s - m * (sb / n_used)
             keep = col_max - col_min > np.append(np.full(columns, min_range), [0.0] * linear)
         else:
-            G, r = S, s
             keep = (col_max != 0) | (col_min != 0)
-        x = np.zeros(total)
-        if keep.any():
-            Gk = G[np.ix_(keep, keep)]
-            d = np.sqrt(np.maximum(np.diag(Gk), 0.0))
-            d[d == 0] = 1.0
-            ev, V = np.linalg.eigh(Gk / np.outer(d, d))
+        x, c = nnls_gram(S, s, m, sb, n_used, keep, offset)
+    q = float(x[columns]) if linear else 0.0
+    return x[:columns], q, float(c)
+
+
+def nnls_gram(
+    S: np.ndarray,
+    s: np.ndarray,
+    m: np.ndarray,
+    sb: float,
+    n_used: int,
+    keep: np.ndarray,
+    offset: bool,
+    cholesky: bool = False,
+) -> tuple[np.ndarray, float]:
+    """min ||c + A x - b||^2 over x >= 0 (and a free c if `offset`) from the sums S = A^T A,
+    s = A^T b, m = column sums of A, sb = sum b over n_used rows; the columns not in `keep`
+    stay 0. NNLS runs on a square root of the (centred, scaled) Gram matrix: its
+    eigendecomposition with the numerically null directions dropped, or (`cholesky`, a
+    few times cheaper, in the core) its Cholesky factor with a ridge of 1e-12 of the unit
+    diagonal, the eigendecomposition only if that fails. Returns (x, c)."""
+    from scipy.optimize import nnls
+
+    total = len(s)
+    if offset:
+        G = S - np.outer(m, m) / n_used
+        r = s - m * (sb / n_used)
+    else:
+        G, r = S, s
+    x = np.zeros(total)
+    if keep.any():
+        Gk = G[np.ix_(keep, keep)]
+        d = np.sqrt(np.maximum(np.diag(Gk), 0.0))
+        d[d == 0] = 1.0
+        Gs = Gk / np.outer(d, d)
+        factor = None
+        if cholesky:
+            # ||L^T x - L^-1 r||^2 = x^T G x - 2 r^T x + const (in the core: a threaded
+            # LAPACK is slow on a busy machine at these sizes)
+            ridged = np.ascontiguousarray(Gs + 1e-12 * np.eye(len(Gs)))
+            factor = _core.gram_factor(ridged, np.ascontiguousarray(r[keep] / d))
+        if factor is not None:
+            A_small, b_small = factor
+        else:
+            ev, V = np.linalg.eigh(Gs)
             big = ev > ev.max() * 1e-13
             root = np.sqrt(ev[big])
             A_small = root[:, None] * V[:, big].T
             b_small = (V[:, big].T @ (r[keep] / d)) / root
-            sol, _ = nnls(A_small, b_small, maxiter=50 * total + 100)
-            x[keep] = sol / d
-        c = (sb - float(m @ x)) / n_used if offset else 0.0
-    q = float(x[columns]) if linear else 0.0
-    return x[:columns], q, float(c)
+        sol, _ = nnls(A_small, b_small, maxiter=50 * total + 100)
+        x[keep] = sol / d
+    c = (sb - float(m @ x)) / n_used if offset else 0.0
+    return x, c

@@ -258,33 +258,6 @@ class GeneralizedCompensator(_GeneralizedBase):
         return f"GeneralizedCompensator({self.plant!r})"
 
 
-class _BlockStream:
-    """Per-sample use of a model whose batch `simulate` carries its state exactly;
-    `options` (such as fs) go to every `simulate` call. (Used by the modified and
-    rate-dependent families, which still run in Python.)"""
-
-    def __init__(self, model: Any, state: Any = None, **options: Any) -> None:
-        self._model, self._start, self._state = model, state, state
-        self._options = options
-
-    def step(self, x: float) -> float:
-        y, self._state = self._model.simulate(
-            np.array([as_real(x, "x")]), self._state, **self._options
-        )
-        return float(y[0])
-
-    def process(self, block: Any) -> np.ndarray:
-        y, self._state = self._model.simulate(block, self._state, **self._options)
-        return y
-
-    @property
-    def state(self) -> Any:
-        return self._state
-
-    def reset(self) -> None:
-        self._state = self._start
-
-
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "GeneralizedCompensator":
         return GeneralizedPlayModel(*_parts(d["plant"])).compensator()

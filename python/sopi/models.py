@@ -376,15 +376,7 @@ class Series(Model):
         models = tuple(models)
         if not models:
             raise ValueError("a series needs at least one model")
-        for m in models:
-            if not isinstance(m, Model):
-                raise TypeError(f"series takes sopi models, got {type(m).__name__}")
-            if not hasattr(m, "_core"):
-                raise TypeError(
-                    f"series composes the core's models (play, stop, Bouc-Wen); a "
-                    f"{type(m).__name__} runs in Python: apply the models one after the other"
-                )
-        self._set_core(_core.Model.new_series([m._core for m in models]))
+        self._set_core(_core.Model.new_series([_core_of(m, "series") for m in models]))
         stages = tuple(_wrap_core(c) for c in self._core.stages())
         object.__setattr__(self, "_models", stages)
 
@@ -439,13 +431,8 @@ class Bank:
         models = tuple(models)
         if not models:
             raise ValueError("a bank needs at least one model")
-        for m in models:
-            if not isinstance(m, Model):
-                raise TypeError(f"a bank takes sopi models, got {type(m).__name__}")
-            if not hasattr(m, "_core"):
-                raise TypeError(f"a bank runs the core's models; a {type(m).__name__} is not one")
         self._models = models
-        self._core = _core.Bank([m._core for m in models])
+        self._core = _core.Bank([_core_of(m, "a bank") for m in models])
 
     @property
     def models(self) -> tuple[Model, ...]:
@@ -476,6 +463,18 @@ class Bank:
             flat = [m._checked_flat(s) for m, s in zip(self._models, states, strict=True)]
         y, out = self._core.simulate(a, flat)
         return y, tuple(m._state_from_flat(f) for m, f in zip(self._models, out, strict=True))
+
+
+def _core_of(m: Any, what: str) -> _CoreModel:
+    """The core model behind `m`; TypeError for anything that is not a sopi model (every
+    family runs in the core, so a model without one is a subclass that never built it)."""
+    core = getattr(m, "_core", None) if isinstance(m, Model) else None
+    if core is None:
+        raise TypeError(
+            f"{what} takes sopi models (every family, and their compensators), got "
+            f"{type(m).__name__}: a subclass of sopi.Model must build its core model"
+        )
+    return core
 
 
 # Python classes of the core's model kinds, and readers of `to_dict` output by type

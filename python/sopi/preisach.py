@@ -33,441 +33,31 @@ so the stack never holds more than 2 K + 4 entries.
 The model and its compensator run in the core (rust/sopi-core/src/preisach.rs; the
 compensator is the core's generic solver on the one-step map), so `sopi.series`,
 `sopi.Bank`, 2-D inputs and streams work as for every core model. The fit's Gram matrix
-of relay outputs is accumulated in the core too. The helpers above the model (argument
-checks, a Python model protocol, the bisection and NNLS helpers) also serve `sopi.kp`.
+of relay outputs is accumulated in the core too; the checks and the non-negative least
+squares that Preisach and KP share live in `sopi._grid`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 
 from . import _core
-from ._arrays import as_count, as_real, as_signals, as_vector, frozen
+from ._arrays import as_count, as_vector, frozen
+from ._grid import (
+    auto_grid,
+    check_grid,
+    check_weights,
+    finite_real,
+    finite_vector,
+    fit_arguments,
+    nnls_gram,
+)
 from ._state import _State
 from .errors import ParameterError
-from .models import CORE_KINDS, READERS, Model, _from_params
-
-_CHUNK = 4096  # samples per block of relay/kernel matrices
-_DIRECT_NNLS = 4_000_000  # design-matrix entries up to which NNLS runs on the matrix itself
-_EPS = 2.0**-52
-
-
-# -- argument checks shared with sopi.kp ------------------------------------------------
-def _finite_vector(x: Any, name: str) -> np.ndarray:
-    a = as_vector(x, name)
-    bad = np.flatnonzero(~np.isfinite(a))
-    if bad.size:
-        raise ValueError(f"{name} must be finite, but {name}[{bad[0]}] is {a[bad[0]]}")
-    return a
-
-
-def _finite_real(x: Any, name: str) -> float:
-    f = as_real(x, name)
-    if not math.isfinite(f):
-        raise ValueError(f"{name} must be finite, got {f}")
-    return f
-
-
-def _check_grid(grid: Any) -> np.ndarray:
-    x = _finite_vector(grid, "grid")
-    if len(x) == 0:
-        raise ValueError("grid must hold at least one switching level")
-    bad = np.flatnonzero(np.diff(x) <= 0)
-    if bad.size:
-        k = int(bad[0]) + 1
-        raise ValueError(
-            f"grid must be strictly increasing, but grid[{k}] = {x[k]} <= grid[{k - 1}] = "
-            f"{x[k - 1]}"
-        )
-    return frozen(x.copy())
-
-
-def _check_weights(weights: Any, levels: int) -> np.ndarray:
-    """The weights in node order (row by row, numpy.tril_indices): 1-D with
-    (K+1)(K+2)/2 values, or a (K+1) x (K+1) array whose upper triangle is 0."""
-    count = levels * (levels + 1) // 2
-    a = np.asarray(weights)
-    if a.ndim == 2:
-        if a.dtype.kind not in "biuf":
-            raise TypeError(f"weights must hold real numbers, got dtype {a.dtype}")
-        if a.shape != (levels, levels):
-            raise ValueError(
-                f"a 2-D weights array must be {levels} x {levels} (grid levels squared), "
-                f"got shape {a.shape}"
-            )
-        a = np.asarray(a, dtype=np.float64)
-        if np.any(np.triu(a, 1) != 0):
-            raise ValueError("weights above the diagonal (alpha < beta) must be 0")
-        a = a[np.tril_indices(levels)]
-    w = _finite_vector(a, "weights")
-    if len(w) != count:
-        raise ValueError(
-            f"weights must hold (K+1)(K+2)/2 = {count} values for a grid of {levels} levels "
-            f"(one per relay alpha = grid[i] >= beta = grid[j]), got {len(w)}"
-        )
-    return frozen(w.copy())
-
-
-def _check_signal(v: Any, name: str = "v") -> np.ndarray:
-    a = as_signals(v, name)
-    bad = np.argwhere(~np.isfinite(a))
-    if bad.size:
-        where = tuple(int(i) for i in bad[0])
-        at = where[0] if a.ndim == 1 else where
-        raise ValueError(f"{name} must be finite, but sample {at} is {a[where]}")
-    return a
-
-
-def _auto_grid(u: np.ndarray, levels: int) -> np.ndarray:
-    """`levels` switching levels at the centres of equal cells spanning the input."""
-    lo, hi = float(np.min(u)), float(np.max(u))
-    if not hi > lo:
-        raise ValueError("the input is constant: it switches no relay")
-    return lo + (np.arange(levels) + 0.5) * ((hi - lo) / levels)
-
-
-# -- shared model machinery -------------------------------------------------------------
-class _PythonModel(Model):
-    """The model protocol for families evaluated in Python: subclasses provide
-    `_thaw(state) -> memory` (mutable), `_freeze(memory) -> state` and
-    `_run(memory, v) -> y` (advancing the memory); `simulate`, `__call__` and `stream`
-    are built on these, so the three agree exactly."""
-
-    __slots__ = ()
-    _state_type: type = object
-
-    def __call__(self, v: Any) -> np.ndarray:
-        """The output for the input samples `v` from the zero state (see the module).
-        A 2-D `v` is a block of channels (channels x samples), each from its zero state."""
-        return self.simulate(v)[0]
-
-    def simulate(self, v: Any, state: Any = None) -> tuple[np.ndarray, Any]:
-        """(y, final state) for `v` from `state` (default: the zero state).
-        `simulate(v[:k])` then `simulate(v[k:], state)` gives exactly `m(v)`. For a 2-D `v`
-        (channels x samples) `state` is one state per channel (or None) and a tuple of final
-        states comes back."""
-        a = _check_signal(v, self._input_name)
-        if a.ndim == 2:
-            states = (None,) * a.shape[0] if state is None else tuple(state)
-            if len(states) != a.shape[0]:
-                raise ValueError(f"length mismatch: {a.shape[0]} channels but {len(states)} states")
-            runs = [self._simulate1(row, s) for row, s in zip(a, states, strict=True)]
-            y = np.stack([r[0] for r in runs]) if runs else np.zeros(a.shape)
-            return y, tuple(r[1] for r in runs)
-        return self._simulate1(a, state)
-
-    def _simulate1(self, v: np.ndarray, state: Any) -> tuple[np.ndarray, Any]:
-        memory = self._thaw(self._checked(state))
-        y = self._run(memory, v)
-        return y, self._freeze(memory)
-
-    def stream(self, state: Any = None) -> _Stream:  # type: ignore[override]
-        """A per-sample stream from `state` (default: the zero state); it agrees with
-        `m(v)` sample for sample."""
-        return _Stream(self, self._checked(state))
-
-    def _checked(self, state: Any) -> Any:
-        if state is not None and not isinstance(state, self._state_type):
-            raise TypeError(
-                f"state must be a {self._state_type.__name__} for a {type(self).__name__}, "
-                f"got {type(state).__name__}"
-            )
-        return state
-
-    _input_name = "v"
-
-    def _thaw(self, state: Any) -> Any:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def _freeze(self, memory: Any) -> Any:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def _run(self, memory: Any, v: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (_from_params, (self._params(),))
-
-
-class _GridModel(_PythonModel):
-    """Shared by the Preisach and KP models: weights on the triangular grid alpha = x_i >=
-    beta = x_j of switching levels, and a linear term q."""
-
-    __slots__ = ()
-
-    @property
-    def grid(self) -> np.ndarray:
-        """The switching levels x_0 < ... < x_K (read-only)."""
-        return self._grid  # type: ignore[attr-defined]
-
-    @property
-    def weights(self) -> np.ndarray:
-        """The weights of the cells alpha = x_i >= beta = x_j, in `numpy.tril_indices`
-        order (read-only)."""
-        return self._weights  # type: ignore[attr-defined]
-
-    @property
-    def density(self) -> np.ndarray:
-        """The weights as a (K+1) x (K+1) lower-triangular array: [i, j] is the cell
-        alpha = grid[i], beta = grid[j]."""
-        n = len(self.grid)
-        d = np.zeros((n, n))
-        d[np.tril_indices(n)] = self.weights
-        return frozen(d)
-
-    @property
-    def q(self) -> float:
-        """The linear term."""
-        return self._q  # type: ignore[attr-defined]
-
-    @property
-    def n(self) -> int:
-        """The number of cells (relays or kernels), (K+1)(K+2)/2."""
-        return len(self.weights)
-
-
-class _Stream:
-    """A model with its own state, advanced sample by sample or block by block. Agrees
-    with `model(v)` sample for sample. Get one from `model.stream()`."""
-
-    __slots__ = ("_model", "_start", "_memory")
-
-    def __init__(self, model: _PythonModel, state: Any = None) -> None:
-        self._model = model
-        self._start = state
-        self._memory = model._thaw(state)
-
-    def step(self, x: float) -> float:
-        """One input sample in, one output sample out. A NaN/inf sample raises ValueError
-        and leaves the state untouched."""
-        f = as_real(x, "x")
-        if not math.isfinite(f):
-            raise ValueError(f"x must be finite, got {f}")
-        return float(self._model._run(self._memory, np.array([f]))[0])
-
-    def process(self, block: Any) -> np.ndarray:
-        """A block of input samples; checked in full before any is applied."""
-        b = _check_signal(as_vector(block, "block"), "block")
-        return self._model._run(self._memory, b)
-
-    @property
-    def state(self) -> Any:
-        """The current state (immutable), usable with `model.simulate(v, state)`."""
-        return self._model._freeze(self._memory)
-
-    @property
-    def model(self) -> _PythonModel:
-        return self._model
-
-    def reset(self) -> None:
-        """Return to the state the stream started from."""
-        self._memory = self._model._thaw(self._start)
-
-
-def _invert(
-    output: Callable[[float], float],
-    target: float,
-    u: float,
-    current: float,
-    q: float,
-    saturation: tuple[float, float],
-    span: float,
-) -> float:
-    """The input v that brings the nondecreasing map `output` (the plant's output after
-    moving from its current input u, where it gives `current`) closest to `target`: a
-    bracket, then bisection down to the last bits of v. Where the map jumps over the
-    target, the nearer side. Beyond the saturation levels the relay/kernel part is
-    constant, so with q = 0 an unreachable target gives the saturation level."""
-    if target == current:
-        return u
-    lo_sat, hi_sat = saturation
-    if target > current:
-        lo, g_lo = u, current
-        hi = hi_sat if hi_sat > u else u + span
-        g_hi = output(hi)
-        if g_hi < target:
-            if q <= 0.0:
-                return hi
-            step = max((target - g_hi) / q, span * _EPS)
-            for _ in range(64):
-                lo, g_lo = hi, g_hi
-                hi = hi + step
-                if not math.isfinite(hi):
-                    raise ValueError(f"desired output {target} is out of reach")
-                g_hi = output(hi)
-                if g_hi >= target:
-                    break
-                step *= 2.0
-            else:  # pragma: no cover - the linear part always gets there
-                return hi
-    else:
-        hi, g_hi = u, current
-        lo = lo_sat if lo_sat < u else u - span
-        g_lo = output(lo)
-        if g_lo > target:
-            if q <= 0.0:
-                return lo
-            step = max((g_lo - target) / q, span * _EPS)
-            for _ in range(64):
-                hi, g_hi = lo, g_lo
-                lo = lo - step
-                if not math.isfinite(lo):
-                    raise ValueError(f"desired output {target} is out of reach")
-                g_lo = output(lo)
-                if g_lo <= target:
-                    break
-                step *= 2.0
-            else:  # pragma: no cover
-                return lo
-    # bisection: g_lo <= target <= g_hi
-    tol = 4.0 * _EPS * max(span, abs(lo), abs(hi))
-    while hi - lo > tol:
-        mid = lo + 0.5 * (hi - lo)
-        if not lo < mid < hi:
-            break
-        g = output(mid)
-        if g < target:
-            lo, g_lo = mid, g
-        elif g > target:
-            hi, g_hi = mid, g
-        else:
-            return mid
-    return lo if target - g_lo <= g_hi - target else hi
-
-
-def _fit_nonneg(
-    design: Callable[[], Iterator[np.ndarray]],
-    columns: int,
-    u: np.ndarray,
-    y: np.ndarray,
-    warmup: int,
-    offset: bool,
-    linear: bool,
-) -> tuple[np.ndarray, float, float]:
-    """min sum_{k >= warmup} (c + q u_k + D_k w - y_k)^2 over w >= 0, q >= 0 (if
-    `linear`, else q = 0) and a free c (if `offset`, else c = 0), by non-negative least
-    squares (scipy.optimize.nnls). `design()` yields the rows of D (all samples, in
-    order) in blocks. The offset is eliminated by centring; columns constant over the
-    fitted samples (relays that never switch) are left at 0, the offset takes them. Small
-    problems run on the matrix itself, long records on its Gram matrix."""
-    from scipy.optimize import nnls
-
-    n_used = len(u) - warmup
-    total = columns + int(linear)
-    if n_used * total <= _DIRECT_NNLS:
-        D = np.vstack(list(design()))[warmup:] if columns else np.zeros((len(u), 0))[warmup:]
-        A = np.column_stack([D, u[warmup:]]) if linear else D
-        b = y[warmup:].copy()
-        if offset:
-            mean_a, mean_b = A.mean(axis=0), float(b.mean())
-            A = A - mean_a
-            b = b - mean_b
-            keep = np.ptp(D, axis=0) > 0 if columns else np.zeros(0, dtype=bool)
-            if linear:
-                keep = np.append(keep, np.ptp(u[warmup:]) > 0)
-        else:
-            keep = np.any(A != 0, axis=0)
-        x = np.zeros(total)
-        if keep.any():
-            Ak = A[:, keep]
-            scale = np.linalg.norm(Ak, axis=0)
-            sol, _ = nnls(Ak / scale, b, maxiter=50 * total + 100)
-            x[keep] = sol / scale
-        c = mean_b - float(mean_a @ x) if offset else 0.0
-    else:
-        S = np.zeros((total, total))
-        s = np.zeros(total)
-        m = np.zeros(total)
-        sb = 0.0
-        col_min = np.full(total, np.inf)
-        col_max = np.full(total, -np.inf)
-        start = 0
-        for block in design():
-            stop = start + len(block)
-            lo = max(warmup - start, 0)
-            if lo < len(block):
-                B = block[lo:]
-                if linear:
-                    B = np.column_stack([B, u[start + lo : stop]])
-                yb = y[start + lo : stop]
-                S += B.T @ B
-                s += B.T @ yb
-                m += B.sum(axis=0)
-                sb += float(yb.sum())
-                col_min = np.minimum(col_min, B.min(axis=0))
-                col_max = np.maximum(col_max, B.max(axis=0))
-            start = stop
-        if offset:
-            keep = col_max > col_min
-        else:
-            keep = (col_max != 0) | (col_min != 0)
-        x, c = _nnls_gram(S, s, m, sb, n_used, keep, offset)
-    q = float(x[columns]) if linear else 0.0
-    return x[:columns], q, float(c)
-
-
-def _nnls_gram(
-    S: np.ndarray,
-    s: np.ndarray,
-    m: np.ndarray,
-    sb: float,
-    n_used: int,
-    keep: np.ndarray,
-    offset: bool,
-    cholesky: bool = False,
-) -> tuple[np.ndarray, float]:
-    """min ||c + A x - b||^2 over x >= 0 (and a free c if `offset`) from the sums S = A^T A,
-    s = A^T b, m = column sums of A, sb = sum b over n_used rows; the columns not in `keep`
-    stay 0. NNLS runs on a square root of the (centred, scaled) Gram matrix: its
-    eigendecomposition with the numerically null directions dropped, or (`cholesky`, a
-    few times cheaper, in the core) its Cholesky factor with a ridge of 1e-12 of the unit
-    diagonal, the eigendecomposition only if that fails. Returns (x, c)."""
-    from scipy.optimize import nnls
-
-    total = len(s)
-    if offset:
-        G = S - np.outer(m, m) / n_used
-        r = s - m * (sb / n_used)
-    else:
-        G, r = S, s
-    x = np.zeros(total)
-    if keep.any():
-        Gk = G[np.ix_(keep, keep)]
-        d = np.sqrt(np.maximum(np.diag(Gk), 0.0))
-        d[d == 0] = 1.0
-        Gs = Gk / np.outer(d, d)
-        factor = None
-        if cholesky:
-            # ||L^T x - L^-1 r||^2 = x^T G x - 2 r^T x + const (in the core: a threaded
-            # LAPACK is slow on a busy machine at these sizes)
-            ridged = np.ascontiguousarray(Gs + 1e-12 * np.eye(len(Gs)))
-            factor = _core.preisach_factor(ridged, np.ascontiguousarray(r[keep] / d))
-        if factor is not None:
-            A_small, b_small = factor
-        else:
-            ev, V = np.linalg.eigh(Gs)
-            big = ev > ev.max() * 1e-13
-            root = np.sqrt(ev[big])
-            A_small = root[:, None] * V[:, big].T
-            b_small = (V[:, big].T @ (r[keep] / d)) / root
-        sol, _ = nnls(A_small, b_small, maxiter=50 * total + 100)
-        x[keep] = sol / d
-    c = (sb - float(m @ x)) / n_used if offset else 0.0
-    return x, c
-
-
-def _fit_arguments(u: Any, y: Any, warmup: Any) -> tuple[np.ndarray, np.ndarray, int]:
-    u, y = _finite_vector(u, "u"), _finite_vector(y, "y")
-    if len(u) != len(y):
-        raise ValueError(f"length mismatch: u has {len(u)} samples, y has {len(y)}")
-    warmup = as_count(warmup, "warmup", minimum=0)
-    if len(u) - warmup < 2:
-        raise ValueError(f"too few samples: {len(u)} with a warmup of {warmup}")
-    return u, y, warmup
+from .models import CORE_KINDS, READERS, Model
 
 
 # -- the Preisach model (core-backed) -----------------------------------------------------
@@ -489,7 +79,7 @@ class PreisachState(_State):
     _full: np.ndarray | None
 
     def __init__(self, extrema: Any) -> None:
-        e = _finite_vector(extrema, "extrema")
+        e = finite_vector(extrema, "extrema")
         if len(e) == 0:
             raise ParameterError("extrema must hold at least the current input")
         full = np.concatenate([[-np.inf], e])
@@ -628,9 +218,9 @@ class PreisachModel(_PreisachBase):
     __slots__ = ()
 
     def __init__(self, grid: Any, weights: Any, q: Any = 0.0) -> None:
-        x = _check_grid(grid)
-        w = _check_weights(weights, len(x))
-        self._set_core(_core.preisach_new(x, w, _finite_real(q, "q")))
+        x = check_grid(grid)
+        w = check_weights(weights, len(x))
+        self._set_core(_core.preisach_new(x, w, finite_real(q, "q")))
 
     def operators(self, v: Any, state: PreisachState | None = None) -> np.ndarray:
         """Each relay's output (+1/-1), shape (len(v), n), from `state` (default: zero),
@@ -683,7 +273,7 @@ class PreisachCompensator(_PreisachBase):
                 f"PreisachCompensator takes a PreisachModel, got {type(plant).__name__}"
             )
         self._set_core(
-            plant._core.compensator(_finite_real(tol, "tol"), as_count(max_iter, "max_iter"))
+            plant._core.compensator(finite_real(tol, "tol"), as_count(max_iter, "max_iter"))
         )
 
     @property
@@ -751,12 +341,12 @@ def fit_preisach(
     linear=False leaves q at 0. The first `warmup` samples drive the relays but are left
     out of the error. Relays the data never switch get weight 0 (the offset absorbs
     them). Returns (model, c)."""
-    u, y, warmup = _fit_arguments(u, y, warmup)
+    u, y, warmup = fit_arguments(u, y, warmup)
     if grid is None:
         count = _default_levels(u[warmup:]) if levels is None else as_count(levels, "levels")
-        x = _auto_grid(u, count)
+        x = auto_grid(u, count)
     else:
-        x = _check_grid(grid)
+        x = check_grid(grid)
     shape = PreisachModel(x, np.zeros(len(x) * (len(x) + 1) // 2))
     gg, gy, gu, g1, switched, used = _core.preisach_gram(shape._core, u, y, warmup)
     n = shape.n
@@ -777,6 +367,6 @@ def fit_preisach(
         s[n] = float(ub @ yb)
         m[n] = float(ub.sum())
         keep[n] = np.ptp(ub) > 0 if offset else bool(np.any(ub != 0))
-    w, c = _nnls_gram(S, s, m, float(yb.sum()), used, keep, offset, cholesky=True)
+    w, c = nnls_gram(S, s, m, float(yb.sum()), used, keep, offset, cholesky=True)
     q = float(w[n]) if linear else 0.0
     return PreisachModel(x, w[:n], q), float(c)

@@ -524,7 +524,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(preisach::preisach_relays, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_runs, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_gram, m)?)?;
-    m.add_function(wrap_pyfunction!(preisach::preisach_factor, m)?)?;
+    m.add_function(wrap_pyfunction!(preisach::gram_factor, m)?)?;
     m.add_function(wrap_pyfunction!(modified::new_modified, m)?)?;
     m.add_function(wrap_pyfunction!(modified::modified_parts, m)?)?;
     m.add_function(wrap_pyfunction!(modified::dead_zone_eval, m)?)?;

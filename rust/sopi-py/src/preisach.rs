@@ -187,7 +187,7 @@ pub(crate) fn preisach_gram<'py>(
 /// None when it is not numerically positive definite: a square root of the fit's normal
 /// equations for NNLS.
 #[pyfunction]
-pub(crate) fn preisach_factor<'py>(
+pub(crate) fn gram_factor<'py>(
     py: Python<'py>,
     g: PyReadonlyArray2<'py, f64>,
     r: PyReadonlyArray1<'py, f64>,
