@@ -456,3 +456,41 @@ def test_console_script(tmp_path):
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("sopi fit")
     assert "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize(
+    "family", ["play", "generalized", "modified", "rate-dependent", "preisach", "kp", "bouc-wen"]
+)
+def test_every_family_fits_compensates_and_applies_from_the_cli(pipeline, tmp_path, family):
+    """`sopi fit --model FAMILY`, then `sopi compensate` and `sopi apply`: one line each,
+    no traceback, and the command drives the fitted model along the desired trajectory."""
+    d = pipeline["dir"]
+    model_path, comp_path = tmp_path / "m.json", tmp_path / "c.json"
+    code, out, err = run(
+        ["fit", pipeline["data"], "-o", model_path, "--model", family, "--warmup", WARMUP]
+    )
+    assert code == 0, err
+    fit = sopi.load(model_path)
+    assert (
+        type(fit.model).__name__
+        == {
+            "play": "PlayModel",
+            "generalized": "GeneralizedPlayModel",
+            "modified": "ModifiedPlayModel",
+            "rate-dependent": "RateDependentPlayModel",
+            "preisach": "PreisachModel",
+            "kp": "KPModel",
+            "bouc-wen": "BoucWenModel",
+        }[family]
+    )
+    code, out, err = run(["compensate", model_path, "-o", comp_path])
+    assert code == 0 and "compensator" in out and "Traceback" not in err, err
+    t = pipeline["t"]
+    desired = fit.predict(OFFSET + 30.0 * np.sin(2 * np.pi * t))  # reachable by construction
+    target = write_csv(tmp_path / "desired.csv", {"t": t, "y": desired})
+    code, out, err = run(["apply", comp_path, target, "-o", tmp_path / "cmd.csv"])
+    assert code == 0, err
+    command = sopi.io.read(tmp_path / "cmd.csv").v
+    bound = fit.model.compensator().accuracy + 1e-9 * float(np.max(np.abs(desired)))
+    assert np.max(np.abs(fit.predict(command) - desired)) <= bound
+    assert d.exists()

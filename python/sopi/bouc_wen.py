@@ -16,6 +16,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_real, as_vector, frozen
+from ._family import Family
 from ._state import _State
 from .models import CORE_KINDS, READERS, Model
 
@@ -173,3 +174,12 @@ def fit_bouc_wen(u: np.ndarray, y: np.ndarray, offset: bool, warmup: int) -> tup
     if best is None:
         raise ValueError("the Bouc-Wen fit found no valid parameters for this data")
     return build(best.x), float(best.x[4]) if offset else 0.0
+
+
+FAMILY = Family(
+    "bouc-wen",
+    fit_bouc_wen,
+    frozenset(),
+    lambda options: 4,
+    "the rate-independent Bouc-Wen model, nonlinear least squares",
+)

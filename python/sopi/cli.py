@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import io
-from .identify import LoadedFit, fit_play
+from .identify import LoadedFit
 from .models import PlayModel, StopModel, load
 
 
@@ -54,11 +54,30 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
     print(reproduce(progress=_say))
 
 
+def _families() -> dict:
+    from .select import FAMILIES
+
+    return FAMILIES
+
+
 def cmd_fit(args: argparse.Namespace) -> None:
+    from .select import FAMILIES, fit
+
     m = _read(args.data, "v", "y")
-    fit = fit_play(m.v, m.y, n=args.n, family=args.family, warmup=args.warmup)
-    fit.save(args.output)
-    print(f"{fit}\nwrote {args.output}")
+    family = FAMILIES[args.model]
+    options: dict[str, object] = {}
+    if "n" in family.options:
+        options["n"] = args.n
+    if args.model == "play":
+        options["family"] = args.family
+    fs = m.sample_rate
+    if family.needs_fs and fs is None:
+        raise CliError(
+            f"{args.data}: the {args.model} fit needs the sample rate (a t column or fs)"
+        )
+    result = fit(m.v, m.y, model=args.model, fs=fs, warmup=args.warmup, **options)
+    result.save(args.output)
+    print(f"{result}\nwrote {args.output}")
 
 
 def cmd_compensate(args: argparse.Namespace) -> None:
@@ -70,10 +89,13 @@ def cmd_compensate(args: argparse.Namespace) -> None:
     # plant's output offset and adds the plant's input offset.
     out = LoadedFit(comp, fit.output_offset, fit.input_offset, "compensator", 0.0, 0.0)
     out.save(args.output)
-    print(
-        f"exact compensator: {comp.n} stop operators + linear term {comp.q:.6g}\n"
-        f"wrote {args.output}"
-    )
+    if isinstance(comp, StopModel):
+        what = f"exact compensator: {comp.n} stop operators + linear term {comp.q:.6g}"
+    elif comp.accuracy == 0.0:
+        what = f"compensator: {type(comp).__name__}, exact to rounding"
+    else:
+        what = f"compensator: {type(comp).__name__}, accurate to {comp.accuracy:.3g}"
+    print(f"{what}\nwrote {args.output}")
 
 
 def cmd_apply(args: argparse.Namespace) -> None:
@@ -166,11 +188,23 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="the dissertation's simulation tables, beside sopi's")
     r.set_defaults(func=cmd_reproduce)
 
-    f = sub.add_parser("fit", help="identify a POPI model from a measurement file")
+    f = sub.add_parser("fit", help="identify a model (any family) from a measurement file")
     f.add_argument("data", help="CSV (columns v, y, optional t), NPZ or MAT file")
     f.add_argument("-o", "--output", required=True, help="model file to write (JSON)")
     f.add_argument("-n", type=int, default=10, help="number of play operators (default 10)")
-    f.add_argument("--family", choices=["free", "exponential"], default="free")
+    f.add_argument(
+        "--model",
+        choices=list(_families()),
+        default="play",
+        help="model family (default play): "
+        + "; ".join(f"{name}: {fam.summary}" for name, fam in _families().items()),
+    )
+    f.add_argument(
+        "--family",
+        choices=["free", "exponential"],
+        default="free",
+        help="weights of the play model: free (default) or the paper's exponential",
+    )
     f.add_argument("--warmup", type=int, default=0, help="start-up samples left out of the fit")
     f.set_defaults(func=cmd_fit)
 
@@ -220,6 +254,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as e:
         _say(f"sopi {args.command}: error: {e}")
         return 1
+    except Exception as e:  # a bug of sopi's: still one line, never a traceback
+        _say(f"sopi {args.command}: internal error ({type(e).__name__}: {e}); please report it")
+        return 2
     return 0
 
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_real, as_vector
+from ._family import Family, operator_unknowns
 from ._state import PlayState, StopState, _State
 from .envelopes import Envelope, Tanh, as_envelope, from_spec
 from .envelopes import from_dict as envelope_from_dict
@@ -380,3 +381,12 @@ def fit_generalized(
     slopes = a[: len(r) + 1]
     c = float(a[-1]) if offset else 0.0
     return GeneralizedPlayModel(r, np.diff(slopes), g, g, slopes[0]), c
+
+
+FAMILY = Family(
+    "generalized",
+    fit_generalized,
+    frozenset({"n", "thresholds"}),
+    operator_unknowns(3),
+    "the generalized PI model with one Tanh envelope for both sides",
+)

@@ -18,6 +18,7 @@ from scipy.optimize import least_squares, lsq_linear
 
 from . import metrics
 from ._arrays import as_count, as_real, as_vector
+from ._family import Family, operator_unknowns
 from .errors import LengthMismatchError, NonFiniteError
 from .models import SCHEMA_VERSION, PlayModel, Series, StopModel, from_dict, series
 
@@ -547,3 +548,13 @@ def relations(plant: PlayModel, comp: StopModel) -> Relations:
     total = float(np.sum((g - g.mean()) ** 2))
     r2 = 1.0 - float(np.sum(resid**2)) / total if total > 0 else 1.0
     return Relations(ratio, (float(coef[0]), float(coef[1]), float(coef[2])), r2)
+
+
+FAMILY = Family(
+    "play",
+    fit_play,
+    frozenset({"n", "family", "thresholds"}),
+    operator_unknowns(2),
+    "the classical PI model (2.4, 2.5), free or exponential weights (3.1-3.3)",
+    measured=True,
+)

@@ -42,6 +42,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_count, as_vector, frozen
+from ._family import Family, grid_unknowns
 from ._grid import (
     auto_grid,
     check_grid,
@@ -362,3 +363,12 @@ def _auto_levels(samples: int) -> int:
     one per 50 samples, 4 to 20 levels."""
     levels = int((np.sqrt(1 + 8 * samples / 50) - 1) / 2)
     return min(max(levels, 4), 20)
+
+
+FAMILY = Family(
+    "kp",
+    fit_kp,
+    frozenset({"grid", "levels", "linear", "a"}),
+    grid_unknowns(4),
+    "Krasnosel'skii-Pokrovskii ramp kernels on a triangular grid (1.4-1.6)",
+)

@@ -18,6 +18,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_count, as_vector, frozen
+from ._family import Family, operator_unknowns
 from ._state import PlayState, StopState
 from .errors import LengthMismatchError, NonFiniteError, NotInvertibleError, ParameterError
 from .models import CORE_KINDS, READERS, Model, PlayModel, StopModel
@@ -429,3 +430,12 @@ def _refine(
         if done:
             break
     return unpack(p)
+
+
+FAMILY = Family(
+    "modified",
+    fit_modified,
+    frozenset({"n", "thresholds", "zones", "dead_zones", "iterations", "refine"}),
+    operator_unknowns(3),
+    "Kuhnen's modified PI model: a PI model, then a dead-zone superposition",
+)

@@ -46,6 +46,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_count, as_vector, frozen
+from ._family import Family, grid_unknowns
 from ._grid import (
     auto_grid,
     check_grid,
@@ -370,3 +371,12 @@ def fit_preisach(
     w, c = nnls_gram(S, s, m, float(yb.sum()), used, keep, offset, cholesky=True)
     q = float(w[n]) if linear else 0.0
     return PreisachModel(x, w[:n], q), float(c)
+
+
+FAMILY = Family(
+    "preisach",
+    fit_preisach,
+    frozenset({"grid", "levels", "linear"}),
+    grid_unknowns(6),
+    "relays on a triangular grid (1.1-1.3), non-negative least squares",
+)

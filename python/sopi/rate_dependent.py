@@ -22,6 +22,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_real, as_vector, frozen
+from ._family import Family, operator_unknowns
 from ._state import _State
 from .errors import LengthMismatchError, ParameterError
 from .models import CORE_KINDS, READERS, Model, Stream
@@ -362,3 +363,13 @@ def fit_rate_dependent(
     p = np.maximum(x[1 : len(r) + 1], 0.0)
     c = float(x[-1]) if offset else 0.0
     return RateDependentPlayModel(r, p, q, gain, fs=fs), c
+
+
+FAMILY = Family(
+    "rate-dependent",
+    fit_rate_dependent,
+    frozenset({"n", "thresholds"}),
+    operator_unknowns(3),
+    "PI thresholds growing with the input rate (needs fs); fit it on several frequencies",
+    needs_fs=True,
+)

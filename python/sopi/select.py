@@ -10,17 +10,25 @@ from typing import Any
 
 import numpy as np
 
+from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_dependent
 from ._arrays import as_real
-from .bouc_wen import fit_bouc_wen
-from .generalized import fit_generalized
-from .identify import Fit, _measurement, fit_play
-from .kp import fit_kp
-from .modified import fit_modified
-from .preisach import fit_preisach
-from .rate_dependent import fit_rate_dependent
+from ._family import Family
+from .identify import Fit, _measurement
 
-#: The families `fit` knows.
-AVAILABLE = ("play", "generalized", "modified", "rate-dependent", "preisach", "kp", "bouc-wen")
+#: The families `fit` knows, by name: each module declares its own entry.
+FAMILIES: dict[str, Family] = {
+    f.name: f
+    for f in (
+        identify.FAMILY,
+        generalized.FAMILY,
+        modified.FAMILY,
+        rate_dependent.FAMILY,
+        preisach.FAMILY,
+        kp.FAMILY,
+        bouc_wen.FAMILY,
+    )
+}
+AVAILABLE = tuple(FAMILIES)
 
 
 def fit(
@@ -36,58 +44,35 @@ def fit(
     """Identify a model of the given family from input v and output y, with the offsets
     and warmup of `fit_play`: the model acts on v - input_offset (default v[0]), an output
     offset is fitted with offset=True, the first `warmup` samples are left out of the
-    error. "play": `fit_play` (options n, family, thresholds). "generalized": the
-    generalized PI with one Tanh envelope (options n, thresholds). "modified": Kuhnen's
-    modified PI (options n, thresholds, zones, dead_zones). "rate-dependent": thresholds
-    growing with the input rate (needs fs= in Hz; options n, thresholds); fit it on data
-    at several frequencies. "preisach", "kp": relays or Krasnosel'skii-Pokrovskii kernels
-    on a triangular grid by non-negative least squares (options grid, levels, linear;
-    "kp" also a, the ramp width). "bouc-wen": the rate-independent Bouc-Wen model by
-    nonlinear least squares."""
-    if model == "play":
-        return fit_play(v, y, offset=offset, warmup=warmup, input_offset=input_offset, **options)
-    if model in AVAILABLE:
-        allowed = {
-            "bouc-wen": set(),
-            "generalized": {"n", "thresholds"},
-            "modified": {"n", "thresholds", "zones", "dead_zones", "iterations"},
-            "rate-dependent": {"n", "thresholds"},
-            "preisach": {"grid", "levels", "linear"},
-            "kp": {"grid", "levels", "linear", "a"},
-        }[model]
-        if set(options) - allowed:
-            raise TypeError(
-                f"unknown options for the {model} fit: {sorted(set(options) - allowed)}"
-            )
-        if model in ("preisach", "kp"):
-            grid = options.get("grid")
-            default = 6 if model == "preisach" else 4  # the fewest levels each fit chooses
-            levels = len(grid) if grid is not None else options.get("levels") or default
-            unknowns = levels * (levels + 1) // 2 + bool(options.get("linear", True))
-        else:
-            unknowns = 4 if model == "bouc-wen" else options.get("n", 10) + 3
-        v, y, warmup = _measurement(v, y, warmup, unknowns + offset)
-        x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
-        u = v - x0
-        if model == "bouc-wen":
-            m, c = fit_bouc_wen(u, y, offset, warmup)
-        elif model == "generalized":
-            m, c = fit_generalized(u, y, offset=offset, warmup=warmup, **options)
-        elif model == "modified":
-            m, c = fit_modified(u, y, offset=offset, warmup=warmup, **options)
-        elif model == "preisach":
-            m, c = fit_preisach(u, y, offset=offset, warmup=warmup, **options)
-        elif model == "kp":
-            m, c = fit_kp(u, y, offset=offset, warmup=warmup, **options)
-        else:
-            if fs is None:
-                raise TypeError("the rate-dependent fit needs the sample rate: pass fs= (Hz)")
-            m, c = fit_rate_dependent(u, y, fs, offset=offset, warmup=warmup, **options)
-        rate = {} if model != "rate-dependent" else {"fs": as_real(fs, "fs")}
-        prediction = c + m(u, **rate)
-        cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
-        return Fit(m, x0, c, prediction, y, warmup, "plant", cost, rate.get("fs"))
-    raise ValueError(f"unknown model family {model!r}; available: {', '.join(AVAILABLE)}")
+    error. Every family's fit searches only models that have a compensator, so
+    `fit.compensate` works on what it returns.
+
+    model (options): "play" (n, family, thresholds: `fit_play`); "generalized" (n,
+    thresholds): one Tanh envelope for both sides; "modified" (n, thresholds, zones,
+    dead_zones, iterations, refine): Kuhnen's modified PI; "rate-dependent" (n,
+    thresholds; needs fs= in Hz): thresholds growing with the input rate, best fitted on
+    data at several frequencies; "preisach", "kp" (grid, levels, linear; "kp" also a, the
+    ramp width): relays or Krasnosel'skii-Pokrovskii kernels on a triangular grid by
+    non-negative least squares; "bouc-wen": the rate-independent Bouc-Wen model by
+    nonlinear least squares. `sopi.select.FAMILIES` lists them."""
+    family = FAMILIES.get(model) if isinstance(model, str) else None
+    if family is None:
+        raise ValueError(f"unknown model family {model!r}; available: {', '.join(AVAILABLE)}")
+    unknown = set(options) - family.options
+    if unknown:
+        raise TypeError(f"unknown options for the {model} fit: {sorted(unknown)}")
+    if family.measured:
+        return family.fit(v, y, offset=offset, warmup=warmup, input_offset=input_offset, **options)
+    if family.needs_fs and fs is None:
+        raise TypeError(f"the {model} fit needs the sample rate: pass fs= (Hz)")
+    v, y, warmup = _measurement(v, y, warmup, family.unknowns(options) + offset)
+    x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
+    u = v - x0
+    rate = {"fs": as_real(fs, "fs")} if family.needs_fs else {}
+    m, c = family.fit(u, y, offset=offset, warmup=warmup, **rate, **options)
+    prediction = c + m(u, **rate)
+    cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
+    return Fit(m, x0, c, prediction, y, warmup, "plant", cost, rate.get("fs"))
 
 
 #: What `compare` fits: label, family, options.

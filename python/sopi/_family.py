@@ -1,0 +1,46 @@
+"""What `sopi.fit` knows of a model family: its registry entry. Each family module declares
+one (`FAMILY`) beside its fit, and `sopi.select` collects them, so adding a family is one
+declaration, not another branch in `fit`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Family:
+    """A model family as `sopi.fit(model=name)` runs it.
+
+    fit: `fit(u, y, offset=, warmup=, **options) -> (model, output offset)` on the input
+    as the model sees it (u = v - input_offset), or, with `measured=True`, a fit of the
+    measured (v, y) that returns a `Fit` itself (the play model's `fit_play`). `fs=` is
+    passed too when `needs_fs`. options: the keyword options the fit takes. unknowns: the
+    number of parameters it determines for given options (a record must hold more
+    samples). summary: one line for the documentation and `sopi fit --help`."""
+
+    name: str
+    fit: Callable[..., Any]
+    options: frozenset[str]
+    unknowns: Callable[[Mapping[str, Any]], int]
+    summary: str
+    needs_fs: bool = False
+    measured: bool = False
+
+
+def grid_unknowns(fewest_levels: int) -> Callable[[Mapping[str, Any]], int]:
+    """Unknowns of a fit on a triangular grid: one weight per node, plus q, for the grid or
+    level count given (else the fewest levels the fit chooses by itself)."""
+
+    def count(options: Mapping[str, Any]) -> int:
+        grid = options.get("grid")
+        levels = len(grid) if grid is not None else options.get("levels") or fewest_levels
+        return levels * (levels + 1) // 2 + bool(options.get("linear", True))
+
+    return count
+
+
+def operator_unknowns(extra: int) -> Callable[[Mapping[str, Any]], int]:
+    """Unknowns of a fit with n operators (option `n`, default 10) and `extra` more."""
+    return lambda options: int(options.get("n", 10)) + extra
