@@ -16,13 +16,6 @@ type Parameters<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, f6
 /// Relay outputs (samples x relays) and the final state; also (L^T, L^-1 r) of a factor.
 type Relays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
 
-/// Run rows (runs x relays), run starts and the final state.
-type Runs<'py> = (
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray1<i64>>,
-    Bound<'py, PyArray1<f64>>,
-);
-
 /// The fit's sums: (G^T G, G^T y, G^T u, column sums, switched, used samples).
 type GramSums<'py> = (
     Bound<'py, PyArray2<f64>>,
@@ -122,31 +115,6 @@ pub(crate) fn preisach_relays<'py>(
     py.detach(|| p.relay_outputs(&mut st, v, &mut out));
     let out = Array2::from_shape_vec((v.len(), n), out).map_err(shape_error)?;
     Ok((out.into_pyarray(py), st.into_pyarray(py)))
-}
-
-/// (rows, starts, final state): one row of relay outputs per run of samples that leaves
-/// them unchanged, and the first sample of each run.
-#[pyfunction]
-#[pyo3(signature = (m, v, state=None))]
-pub(crate) fn preisach_runs<'py>(
-    py: Python<'py>,
-    m: &PyModel,
-    v: PyReadonlyArray1<'py, f64>,
-    state: Option<PyReadonlyArray1<'py, f64>>,
-) -> PyResult<Runs<'py>> {
-    let p = plant(m)?;
-    let v = slice(&v, "input")?;
-    check::finite("input", v).map_err(value_error)?;
-    let mut st = start(p, state)?;
-    let (mut rows, mut starts) = (Vec::new(), Vec::new());
-    py.detach(|| p.relay_runs(&mut st, v, &mut rows, &mut starts));
-    let rows = Array2::from_shape_vec((starts.len(), p.relays()), rows).map_err(shape_error)?;
-    let starts: Vec<i64> = starts.into_iter().map(|k| k as i64).collect();
-    Ok((
-        rows.into_pyarray(py),
-        starts.into_pyarray(py),
-        st.into_pyarray(py),
-    ))
 }
 
 /// The sums a least-squares fit on the relay outputs needs, over the samples from

@@ -1,0 +1,64 @@
+//! `sopi._core.Bank`: models of any family, one per channel, run in parallel threads.
+
+use numpy::ndarray::Array2;
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use sopi_core::{Hysteresis, Model};
+
+use crate::errors::value_error;
+use crate::{slice, PyModel};
+
+/// A bank's outputs and final states.
+type WithStates<'py> = (Bound<'py, PyArray2<f64>>, Vec<Bound<'py, PyArray1<f64>>>);
+
+/// Models, one per channel, run in parallel threads without the GIL.
+#[pyclass(frozen, module = "sopi._core", name = "Bank")]
+pub(crate) struct PyBank {
+    models: Vec<Model>,
+}
+
+#[pymethods]
+impl PyBank {
+    #[new]
+    fn new(models: Vec<Bound<'_, PyModel>>) -> Self {
+        Self {
+            models: models.iter().map(|m| m.get().inner.clone()).collect(),
+        }
+    }
+
+    fn zero_states<'py>(&self, py: Python<'py>) -> Vec<Bound<'py, PyArray1<f64>>> {
+        self.models
+            .iter()
+            .map(|m| m.zero_state().into_pyarray(py))
+            .collect()
+    }
+
+    /// (y of shape channels x samples, final states) for `v` (channels x samples).
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        v: PyReadonlyArray2<'py, f64>,
+        states: Vec<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<WithStates<'py>> {
+        let (channels, samples) = (v.shape()[0], v.shape()[1]);
+        let v = v
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("input must be a C-contiguous array"))?;
+        let mut st = states
+            .iter()
+            .map(|s| slice(s, "state").map(<[f64]>::to_vec))
+            .collect::<PyResult<Vec<_>>>()?;
+        let mut y = vec![0.0; v.len()];
+        py.detach(|| sopi_core::channels::simulate_bank(&self.models, v, samples, &mut st, &mut y))
+            .map_err(value_error)?;
+        let y = Array2::from_shape_vec((channels, samples), y)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok((
+            y.into_pyarray(py),
+            st.into_iter().map(|s| s.into_pyarray(py)).collect(),
+        ))
+    }
+}
