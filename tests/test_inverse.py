@@ -152,3 +152,22 @@ def test_inverse_of_table_3_2_plant_is_clockwise():
     assert shoelace_area(v, plant.inverse()(v)) < 0
     assert sopi.metrics.loop_orientation(v, plant.inverse()(v)) == "clockwise"
     assert sopi.metrics.loop_orientation(v, plant.compensator()(v)) == "clockwise"
+
+
+def test_a_stop_model_without_linear_term_has_no_compensator():
+    """Its play form's last slope is q = 0 exactly, but the partial sums round to 1e-16;
+    a compensator built from that (linear term 7e16) was silently wrong (found by review)."""
+    table_4_1 = sopi.StopModel.exponential(9.8722, 0.1683, 0.0058, 10)
+    with pytest.raises(sopi.NotInvertibleError, match="play model cannot be inverted"):
+        table_4_1.compensator()
+    with pytest.raises(sopi.NotInvertibleError):
+        sopi.StopModel([1.0, 2.0], [0.1, 0.2]).compensator()
+    # with a linear term it has one, and it cancels the model
+    s = sopi.StopModel.exponential(9.8722, 0.1683, 0.0058, 10, q=0.2)
+    v = 40 * np.sin(np.linspace(0, 12, 3000))
+    assert np.max(np.abs(sopi.series(s.compensator(), s)(v) - v)) < 1e-9
+
+
+def test_overflowing_slopes_are_refused():
+    with pytest.raises(sopi.NotInvertibleError, match="overflows"):
+        sopi.PlayModel([0.0], [1.7e308], 1.7e308).compensator()

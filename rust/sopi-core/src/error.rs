@@ -31,7 +31,8 @@ pub enum Error {
         expected: usize,
         got: usize,
     },
-    /// A play model without an inverse (4.10-4.14 need every slope to be positive).
+    /// A model without an inverse (4.10-4.14 need every slope of a play model to be
+    /// positive; the numerical inverses a monotone model). `reason` names the model.
     NotInvertible { reason: String },
     /// A scalar parameter outside its admissible set.
     InvalidParameter { what: &'static str, reason: String },
@@ -68,9 +69,7 @@ impl fmt::Display for Error {
                 f,
                 "length mismatch: {what} has length {got}, expected {expected}"
             ),
-            Error::NotInvertible { reason } => {
-                write!(f, "the play model cannot be inverted: {reason}")
-            }
+            Error::NotInvertible { reason } => write!(f, "{reason}"),
             Error::InvalidParameter { what, reason } => write!(f, "invalid {what}: {reason}"),
         }
     }

@@ -20,13 +20,26 @@ fn inverse_parameters(m: &PlayModel) -> Result<Inverse> {
     let (r, p) = (m.thresholds(), m.weights());
     let skip = usize::from(r.first() == Some(&0.0));
     let mut slope = m.q() + p[..skip].iter().sum::<f64>();
-    if slope <= 0.0 {
+    // A slope within the rounding of the partial sums is zero: a stop model with q = 0
+    // has q + sum g - g_1 - ... - g_n = 0 exactly, but computed it may come out 1e-16,
+    // whose inverse (1e16) would be a silently wrong compensator.
+    let noise = 4.0
+        * (r.len() as f64 + 1.0)
+        * f64::EPSILON
+        * (m.q().abs() + p.iter().map(|x| x.abs()).sum::<f64>());
+    let not_invertible = |reason: String| Error::NotInvertible {
+        reason: format!("the play model cannot be inverted: {reason}"),
+    };
+    if !slope.is_finite() {
+        return Err(not_invertible(format!("its slope {slope} overflows")));
+    }
+    if slope <= noise {
         let reason = if skip == 1 {
             format!("q + p_1 = {slope} (with r_1 = 0) must be > 0")
         } else {
             format!("q = {slope} must be > 0 (the initial slope of the loading curve)")
         };
-        return Err(Error::NotInvertible { reason });
+        return Err(not_invertible(reason));
     }
     let q_inv = 1.0 / slope;
     let n = r.len() - skip;
@@ -36,14 +49,18 @@ fn inverse_parameters(m: &PlayModel) -> Result<Inverse> {
         // (4.12) in incremental form: h_j = h_{j-1} + a_{j-1} (r_j - r_{j-1}).
         let hj = h_prev + slope * (r[j] - r_prev);
         let next = slope + p[j];
-        if next <= 0.0 {
-            return Err(Error::NotInvertible {
-                reason: format!(
-                    "the partial sum q + p_1 + ... + p_{} = {next} must be > 0 \
-                     (the loading curve would stop rising)",
-                    j + 1
-                ),
-            });
+        if !next.is_finite() {
+            return Err(not_invertible(format!(
+                "the partial sum q + p_1 + ... + p_{} = {next} overflows",
+                j + 1
+            )));
+        }
+        if next <= noise {
+            return Err(not_invertible(format!(
+                "the partial sum q + p_1 + ... + p_{} = {next} must be > 0 (the loading \
+                 curve would stop rising; values within {noise:.1e} are rounding)",
+                j + 1
+            )));
         }
         // (4.13): p'_j = -p_j / (a_j a_{j-1}).
         p_inv.push(-p[j] / (next * slope));
