@@ -337,7 +337,12 @@ def fit_generalized(
         given = given[given > 0] if given.size and given[0] == 0 else given
 
     def envelope(x: np.ndarray) -> Tanh:
-        s, c = reach * np.exp(x[0]), reach * x[1]
+        # softness within e^-3..e^3 of the reach and a centre within two softnesses of 0
+        # keep the envelope's gain at 0 within a factor of about 300 of 1: unbounded, a
+        # nearly linear envelope of tiny gain took PI weights of 1e8, whose compensator
+        # missed by 1e-5 and whose slopes were lost to rounding
+        s = reach * np.exp(np.clip(x[0], -3.0, 3.0))
+        c = s * np.clip(x[1] * reach / s, -2.0, 2.0)
         return Tanh(reach, 1.0 / s, -c / s, reach * np.tanh(c / s))
 
     def solve(x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, Tanh]:

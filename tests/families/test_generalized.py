@@ -266,3 +266,16 @@ def test_many_operators_use_the_stack_kernel_and_keep_their_state():
     assert np.allclose(m.simulate(v[1000:], bare)[0], y2, atol=1e-12)
     comp = m.compensator()
     assert np.max(np.abs(m(comp(whole)) - whole)) <= 1e-9 * np.max(np.abs(whole))
+
+
+def test_fit_of_a_pi_plant_is_well_conditioned():
+    """On data of a classical PI plant the envelope's gain and the PI weights could trade
+    scale without bound: a fit with weights of 1e8 predicted well but its compensator
+    missed by 2e-5 (found by review). Softness and centre are bounded now."""
+    plant = sopi.PlayModel.exponential(3.548, 0.097, 0.034, 0.65, 10)
+    v = 40 * np.sin(np.linspace(0, 12, 800))
+    f = sopi.fit(v, plant(v) + 3, model="generalized")
+    assert np.max(np.abs(f.model.weights)) < 1e3
+    w = 30 * np.sin(np.linspace(0, 7, 500)) * np.linspace(1, 0.3, 500)
+    target = f.model(w)
+    assert np.max(np.abs(f.model(f.model.compensator()(target)) - target)) < 1e-9
