@@ -34,7 +34,7 @@ class _State:
     def __eq__(self, other: object) -> bool:
         return type(other) is type(self) and np.array_equal(
             self._flat(),
-            other._flat(),  # type: ignore[attr-defined]
+            other._flat(),
         )
 
     def __hash__(self) -> int:

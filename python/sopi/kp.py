@@ -280,7 +280,7 @@ class KPCompensator(_KPBase):
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "KPCompensator":
         plant = _read(d["plant"])
-        return plant.compensator(d.get("tol", 0.0), d.get("max_iter", 100))  # type: ignore[attr-defined]
+        return plant.compensator(d.get("tol", 0.0), d.get("max_iter", 100))
     return KPModel(d["grid"], d["weights"], d["a"], d["q"])
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from . import _core
 from ._arrays import as_count, as_real, as_signals, as_vector, frozen
 from ._core import Model as _CoreModel
-from ._state import PlayState, SeriesState, StopState
+from ._state import PlayState, SeriesState, StopState, _State
 from .errors import LengthMismatchError
 
 SCHEMA = "sopi-model"
@@ -96,7 +96,7 @@ class Model:
         plus rounding (0: exact to rounding)."""
         return float(self._core.accuracy)
 
-    def stream(self, state: State | None = None) -> Stream:
+    def stream(self, state: _State | None = None) -> Stream:
         """A per-sample stream starting from `state` (default: the zero state)."""
         return Stream(self, self._flat_state(state))
 
@@ -127,7 +127,7 @@ class Model:
         return y, self._state_from_flat(nxt)
 
     # -- state conversion -------------------------------------------------------------
-    def _flat_state(self, state: State | None) -> np.ndarray | None:
+    def _flat_state(self, state: _State | None) -> np.ndarray | None:
         return None if state is None else self._checked_flat(state)
 
     def _checked_flat(self, state: Any) -> np.ndarray:
@@ -143,7 +143,7 @@ class Model:
         """The core's flat state."""
         return state._flat()
 
-    def _state_from_flat(self, flat: np.ndarray) -> State:
+    def _state_from_flat(self, flat: np.ndarray) -> _State:
         raise NotImplementedError
 
     # -- serialisation ----------------------------------------------------------------
@@ -161,7 +161,7 @@ class Model:
             f.write("\n")
 
     def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and self._params() == other._params()  # type: ignore[attr-defined]
+        return type(other) is type(self) and self._params() == other._params()
 
     def __hash__(self) -> int:
         return hash(json.dumps(self._params()))
@@ -514,13 +514,13 @@ class Stream:
         return self._core.process(as_vector(block, "block"))
 
     @property
-    def state(self) -> State:
+    def state(self) -> _State:
         """The current state (immutable), usable with `model.simulate(v, state)`; assign a
         state of the stream's model to continue from it."""
         return self._model._state_from_flat(self._core.get_state())
 
     @state.setter
-    def state(self, state: State) -> None:
+    def state(self, state: _State) -> None:
         self._core.set_state(self._model._checked_flat(state))
 
     @property

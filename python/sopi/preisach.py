@@ -118,7 +118,7 @@ class PreisachState(_State):
         return self._extrema if self._full is None else self._full
 
     def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and np.array_equal(self._extrema, other._extrema)  # type: ignore[attr-defined]
+        return type(other) is type(self) and np.array_equal(self._extrema, other._extrema)
 
     def __hash__(self) -> int:
         return hash(("PreisachState", self._extrema.tobytes()))
@@ -305,7 +305,7 @@ class PreisachCompensator(_PreisachBase):
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "PreisachCompensator":
         plant = _read(d["plant"])
-        return plant.compensator(d.get("tol", 0.0), d.get("max_iter", 100))  # type: ignore[attr-defined]
+        return plant.compensator(d.get("tol", 0.0), d.get("max_iter", 100))
     return PreisachModel(d["grid"], d["weights"], d["q"])
 
 
