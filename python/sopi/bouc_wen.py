@@ -26,6 +26,7 @@ class BoucWenState(_State):
     previous input `u_prev` of the plant. Zero initially."""
 
     __slots__ = ("_flat_values",)
+    _flat_values: np.ndarray
 
     def __init__(self, h: Any = 0.0, u_prev: Any = 0.0) -> None:
         values = np.array([as_real(h, "h"), as_real(u_prev, "u_prev")])

@@ -6,9 +6,11 @@ boundaries of the play band. They are evaluated in the core: `Tanh`, `Linear`, a
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _core
 from ._arrays import as_real, as_vector, frozen
@@ -46,7 +48,7 @@ class Envelope:
         raise ValueError(f"{type(self).__name__} envelopes cannot be saved")
 
     def __eq__(self, other: object) -> bool:
-        return type(other) is type(self) and self._spec() == other._spec()  # type: ignore[attr-defined]
+        return type(other) is type(self) and self._spec() == other._spec()
 
     def __hash__(self) -> int:
         kind, params = self._spec()
@@ -64,6 +66,8 @@ class Linear(Envelope):
     """g(v) = k v + c, k > 0."""
 
     __slots__ = ("k", "c")
+    k: float
+    c: float
 
     def __init__(self, k: Any = 1.0, c: Any = 0.0) -> None:
         object.__setattr__(self, "k", as_real(k, "k"))
@@ -90,6 +94,10 @@ class Tanh(Envelope):
     the envelope reaches."""
 
     __slots__ = ("a0", "a1", "a2", "a3")
+    a0: float
+    a1: float
+    a2: float
+    a3: float
 
     def __init__(self, a0: Any, a1: Any, a2: Any = 0.0, a3: Any = 0.0) -> None:
         for name, x in (("a0", a0), ("a1", a1), ("a2", a2), ("a3", a3)):
@@ -115,6 +123,8 @@ class Table(Envelope):
     segments' slopes. Its inverse interpolates the other way."""
 
     __slots__ = ("x", "y")
+    x: np.ndarray
+    y: np.ndarray
 
     def __init__(self, x: Any, y: Any) -> None:
         object.__setattr__(self, "x", frozen(as_vector(x, "x").copy()))
@@ -162,6 +172,8 @@ class Custom:
     (they would call Python per sample): sample it with `Table.sample(f, lo, hi, n)`."""
 
     __slots__ = ("_f", "_inv")
+    _f: Callable[[np.ndarray], ArrayLike]
+    _inv: Callable[[np.ndarray], ArrayLike] | None
 
     def __init__(self, f: Any, inverse: Any = None) -> None:
         if not callable(f) or (inverse is not None and not callable(inverse)):

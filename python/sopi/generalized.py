@@ -39,6 +39,9 @@ class GeneralizedState(_State):
     `to_array()`: [w, v_prev, inner...]."""
 
     __slots__ = ("_w", "_v_prev", "_inner")
+    _w: float
+    _v_prev: float
+    _inner: PlayState | StopState
 
     def __init__(self, w: Any, inner: PlayState | StopState, v_prev: Any = 0.0) -> None:
         if not isinstance(inner, (PlayState, StopState)):
@@ -75,6 +78,10 @@ class _GeneralizedBase(Model):
 
     __slots__ = ("_inner", "_rising", "_falling", "_state_model")
     _state_type = GeneralizedState
+    _inner: PlayModel | StopModel
+    _rising: Envelope
+    _falling: Envelope
+    _state_model: PlayModel | StopModel
 
     def _set_core(self, core: _core.Model) -> None:
         super()._set_core(core)
@@ -117,7 +124,7 @@ class _GeneralizedBase(Model):
         return self._falling
 
 
-def _new(cls: type, stop: bool, args: tuple[Any, ...]) -> Any:
+def _new(cls: type[_GeneralizedBase], stop: bool, args: tuple[Any, ...]) -> Any:
     thresholds, weights, rising, falling, q = args
     core = _core.generalized_new(
         as_vector(thresholds, "thresholds"),
@@ -188,13 +195,15 @@ class GeneralizedPlayModel(_GeneralizedModel):
     identity it is the classical PlayModel. ParameterError when the envelopes cross."""
 
     __slots__ = ()
+    _inner: PlayModel
 
     def __init__(self, thresholds: Any, weights: Any, rising: Any, falling: Any, q: Any = 0.0):
         self._set_core(_new(type(self), False, (thresholds, weights, rising, falling, q))._core)
 
-    def compensator(self) -> GeneralizedCompensator:
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> GeneralizedCompensator:
         """The exact inverse: the exact PI inverse in stop form, then the envelope inverses.
-        NotInvertibleError when the PI part has no inverse."""
+        NotInvertibleError when the PI part has no inverse (closed form: `tol` and
+        `max_iter` do not apply)."""
         return GeneralizedCompensator._wrap(self._core.compensator())
 
     def as_stop(self) -> GeneralizedStopModel:
@@ -210,6 +219,7 @@ class GeneralizedStopModel(_GeneralizedModel):
     classical stop model of the envelope output S_0[v]."""
 
     __slots__ = ()
+    _inner: StopModel
 
     def __init__(self, thresholds: Any, weights: Any, rising: Any, falling: Any, q: Any = 0.0):
         self._set_core(_new(type(self), True, (thresholds, weights, rising, falling, q))._core)
@@ -221,8 +231,9 @@ class GeneralizedStopModel(_GeneralizedModel):
             play.thresholds, play.weights, self._rising, self._falling, play.q
         )
 
-    def compensator(self) -> GeneralizedCompensator:
-        """The exact inverse of the same map (through its play form)."""
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> GeneralizedCompensator:
+        """The exact inverse of the same map (through its play form; closed form: `tol`
+        and `max_iter` do not apply)."""
         return GeneralizedCompensator._wrap(self._core.compensator())
 
 

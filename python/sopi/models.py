@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,7 +29,10 @@ class Model:
 
     __slots__ = ("_core",)
     _state_type: type = object
-    _core: _CoreModel
+    if TYPE_CHECKING:
+        # read-only: set once by _set_core (a rate-dependent model computes it)
+        @property
+        def _core(self) -> _CoreModel: ...
 
     def __init__(self) -> None:  # pragma: no cover - abstract
         raise TypeError("use PlayModel, StopModel or sopi.series")

@@ -104,6 +104,8 @@ class ModifiedPlayModel(Model):
 
     __slots__ = ("_plant", "_dz")
     _state_type = PlayState
+    _plant: PlayModel
+    _dz: DeadZone
 
     def __init__(self, plant: PlayModel, thresholds: Any, weights: Any) -> None:
         if not isinstance(plant, PlayModel):
@@ -138,9 +140,10 @@ class ModifiedPlayModel(Model):
     def _encode(self, state: Any) -> np.ndarray:
         return self._plant._encode(state)
 
-    def compensator(self) -> ModifiedCompensator:
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> ModifiedCompensator:
         """The exact inverse: the inverse dead zones, then the play inverse (4.10-4.14).
-        NotInvertibleError when either part has no inverse."""
+        NotInvertibleError when either part has no inverse (closed form: `tol` and
+        `max_iter` do not apply)."""
         return ModifiedCompensator(self)
 
     def _params(self) -> dict[str, Any]:
@@ -162,6 +165,8 @@ class ModifiedCompensator(Model):
 
     __slots__ = ("_model", "_comp")
     _state_type = StopState
+    _model: ModifiedPlayModel
+    _comp: StopModel
 
     def __init__(self, model: ModifiedPlayModel) -> None:
         if not isinstance(model, ModifiedPlayModel):
@@ -215,7 +220,7 @@ class ModifiedCompensator(Model):
 
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "ModifiedCompensator":
-        return _read(d["model"]).compensator()  # type: ignore[attr-defined]
+        return _read(d["model"]).compensator()
     p = d["plant"]
     return ModifiedPlayModel(
         PlayModel(p["thresholds"], p["weights"], p["q"]), d["thresholds"], d["weights"]

@@ -16,9 +16,10 @@ same model at another rate.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _core
 from ._arrays import as_real, as_vector, frozen
@@ -33,6 +34,7 @@ class RateState(_State):
     the previous input `v_prev` of the plant. Zero initially."""
 
     __slots__ = ("_flat_values",)
+    _flat_values: np.ndarray
 
     def __init__(self, z: Any, v_prev: Any = 0.0) -> None:
         flat = np.append(as_vector(z, "z"), as_real(v_prev, "v_prev"))
@@ -73,6 +75,17 @@ def _fs(fs: Any) -> float:
 class _RateBase(Model):
     __slots__ = ("_thresholds", "_weights", "_q", "_gain", "_fs", "_at")
     _state_type = RateState
+    _thresholds: np.ndarray
+    _weights: np.ndarray
+    _q: float
+    _gain: float
+    _fs: float | None
+    _at: _core.Model | None
+
+    def __init__(
+        self, thresholds: Any, weights: Any, q: Any = 0.0, rate_gain: Any = 0.0, fs: Any = None
+    ) -> None:
+        self._setup(thresholds, weights, q, rate_gain, fs)
 
     def _setup(self, thresholds: Any, weights: Any, q: Any, rate_gain: Any, fs: Any) -> None:
         rate = None if fs is None else _fs(fs)
@@ -105,7 +118,7 @@ class _RateBase(Model):
         obj._adopt(core, _core.rate_parameters(core)[4])
         return obj
 
-    @property  # type: ignore[override]
+    @property
     def _core(self) -> _core.Model:
         core = self._at
         if core is None:
@@ -146,12 +159,12 @@ class _RateBase(Model):
         """The model's sample rate (Hz), or None when every call passes fs=."""
         return self._fs
 
-    def at(self, fs: Any) -> Any:
+    def at(self, fs: Any) -> Self:
         """The same model at sample rate `fs` (Hz): what `sopi.series`, `sopi.Bank` and
         `stream()` without fs= need."""
         return type(self)(self._thresholds, self._weights, self._q, self._gain, fs=fs)
 
-    def _with(self, fs: Any) -> Any:
+    def _with(self, fs: Any) -> Self:
         if fs is None:
             return self
         rate = _fs(fs)
@@ -230,11 +243,6 @@ class RateDependentPlayModel(_RateBase):
 
     __slots__ = ()
 
-    def __init__(
-        self, thresholds: Any, weights: Any, q: Any = 0.0, rate_gain: Any = 0.0, fs: Any = None
-    ) -> None:
-        self._setup(thresholds, weights, q, rate_gain, fs)
-
     def operators(self, v: Any, fs: Any = None, state: Any = None) -> np.ndarray:
         """Each rate-dependent play operator's output, shape (len(v), n), at `fs` Hz
         (default: the model's) from `state` (default: zero)."""
@@ -242,12 +250,13 @@ class RateDependentPlayModel(_RateBase):
         out, _ = _core.rate_operators(m._core, as_vector(v, "v"), m._flat_state(state))
         return out
 
-    def compensator(self) -> RateDependentCompensator:
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> RateDependentCompensator:
         """The exact inverse, the core's solver on the plant's one-step map (needs q > 0,
         weights >= 0 and rate_gain * fs < 1, else NotInvertibleError, at once when the
         model has an fs, else when called at one). Targets are met to rounding; every
         target is reachable since q > 0, and the command is always finite (never a
-        silent 0): beyond the largest finite input, the farthest finite command tried."""
+        silent 0): beyond the largest finite input, the farthest finite command tried.
+        (`tol` and `max_iter` do not apply.)"""
         return RateDependentCompensator(
             self._thresholds, self._weights, self._q, self._gain, fs=self._fs
         )
@@ -259,11 +268,6 @@ class RateDependentCompensator(_RateBase):
     driven by the commands."""
 
     __slots__ = ()
-
-    def __init__(
-        self, thresholds: Any, weights: Any, q: Any = 0.0, rate_gain: Any = 0.0, fs: Any = None
-    ) -> None:
-        self._setup(thresholds, weights, q, rate_gain, fs)
 
     def simulate(self, y: Any, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
         """(commands, final state) for the desired outputs `y` sampled at `fs` Hz (default:
@@ -335,7 +339,10 @@ def fit_rate_dependent(
     span = float(np.ptp(uw))
     slope = abs(float(np.ptp(yw))) / span if span > 0 else 0.0
     q_min = 1e-3 * slope if slope > 0 else 1e-12
-    lower = np.concatenate([[q_min], zeros] + ([[-np.inf]] if offset else []))
+    lower_parts: list[ArrayLike] = [[q_min], zeros]
+    if offset:
+        lower_parts.append([-np.inf])
+    lower = np.concatenate(lower_parts)
     upper = np.full(len(lower), np.inf)
     ones = [np.ones(len(uw))] if offset else []
 
