@@ -8,6 +8,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from . import io
 from .identify import LoadedFit
@@ -41,8 +42,9 @@ def _load_fit(path: str) -> LoadedFit:
 def cmd_demo(args: argparse.Namespace) -> None:
     from .demo import run_demo
 
-    kwargs = {"fs": 2_000.0, "duration": 2.0} if args.quick else {}
+    kwargs: dict[str, Any] = {"fs": 2_000.0, "duration": 2.0} if args.quick else {}
     result = run_demo(args.out, seed=args.seed, progress=_say, stage=args.stage, **kwargs)
+    assert result.report is not None  # run_demo always writes the report
     for title, table in result.tables.items():
         print(f"\n{title}\n\n{table}")
     print(f"\nReport and figures are in {result.out.resolve()} (open {result.report.name}).")
@@ -65,7 +67,7 @@ def cmd_fit(args: argparse.Namespace) -> None:
 
     m = _read(args.data, "v", "y")
     family = FAMILIES[args.model]
-    options: dict[str, object] = {}
+    options: dict[str, Any] = {}
     if "n" in family.options:
         options["n"] = args.n
     if args.model == "play":
@@ -155,6 +157,7 @@ def cmd_plot(args: argparse.Namespace) -> None:
     from . import plot
 
     m = _read(args.data, "v", "y")
+    assert m.v is not None and m.y is not None  # required above
     prediction = None
     if args.model:
         fit = _load_fit(args.model)

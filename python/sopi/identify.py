@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Generic, Literal, TypeVar
 
 import numpy as np
 from scipy.optimize import least_squares, lsq_linear
@@ -20,7 +20,7 @@ from . import metrics
 from ._arrays import as_count, as_real, as_vector
 from ._family import Family, operator_unknowns
 from .errors import LengthMismatchError, NonFiniteError
-from .models import SCHEMA_VERSION, PlayModel, Series, StopModel, from_dict, series
+from .models import SCHEMA_VERSION, Model, PlayModel, Series, StopModel, from_dict, series
 
 FIT_SCHEMA = "sopi-fit"
 
@@ -51,17 +51,26 @@ def _measurement(v: Any, y: Any, warmup: Any, unknowns: int) -> tuple[np.ndarray
 
 
 # -- the result ---------------------------------------------------------------------------
-class _OffsetModel:
+# the model's type: any sopi model; fit_play gives a PlayModel, fit_compensator a StopModel
+M = TypeVar("M", bound=Model, covariant=True)
+
+
+class _OffsetModel(Generic[M]):
     """What a fitted model with offsets offers, whether fresh (`Fit`) or read back
     (`LoadedFit`): both carry `model`, `input_offset`, `output_offset`, `kind` and the
     error figures."""
 
-    model: PlayModel | StopModel
+    model: M
     input_offset: float
     output_offset: float
     kind: str
-    peak_percent_error: float
-    norm_percent_error: float
+    if TYPE_CHECKING:
+        # a Fit computes them, a LoadedFit stores them
+
+        @property
+        def peak_percent_error(self) -> float: ...
+        @property
+        def norm_percent_error(self) -> float: ...
 
     fs: float | None
 
@@ -105,7 +114,7 @@ class _OffsetModel:
 
 
 @dataclass(frozen=True, eq=False)
-class Fit(_OffsetModel):
+class Fit(_OffsetModel[M]):
     """An identified model and how well it fits.
 
     `model` acts on deviations from `input_offset`, and its output is shifted by
@@ -113,7 +122,7 @@ class Fit(_OffsetModel):
     compensator both offsets are 0 and `prediction` is `plant(comp(v))`.
     """
 
-    model: PlayModel | StopModel
+    model: M
     input_offset: float
     output_offset: float
     prediction: np.ndarray
@@ -164,15 +173,19 @@ def _number_or_nan(x: Any) -> float:
     return float("nan") if x is None else float(x)
 
 
-class LoadedFit(_OffsetModel):
+class LoadedFit(_OffsetModel[Model]):
     """A fit read back from JSON (or assembled by hand): the model and its offsets,
     without the fitting data. `kind` is "plant" (predict = output_offset +
     model(v - input_offset)) or "compensator" (the same formula maps a desired output to
     a command)."""
 
+    model: Model
+    peak_percent_error: float
+    norm_percent_error: float
+
     def __init__(
         self,
-        model: PlayModel | StopModel,
+        model: Model,
         input_offset: float = 0.0,
         output_offset: float = 0.0,
         kind: str = "plant",
@@ -260,7 +273,7 @@ def fit_play(
     offset: bool = True,
     warmup: int = 0,
     input_offset: float | None = None,
-) -> Fit:
+) -> Fit[PlayModel]:
     """Identify a POPI model y = output_offset + q u + sum p_j F_{r_j}[u], u = v - input_offset,
     from measured input v and output y, minimising the squared error (3.3).
 
@@ -400,7 +413,7 @@ def fit_compensator(
     family: Literal["exponential", "free"] = "exponential",
     linear: bool = False,
     thresholds: Any = None,
-) -> Fit:
+) -> Fit[StopModel]:
     """Identify a SOPI compensator for a known plant by minimising (4.4)
 
         sum_i (plant(comp(v))(i) - v(i))^2

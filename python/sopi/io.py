@@ -192,7 +192,7 @@ def write(path: str | os.PathLike[str], m: Measurement) -> None:
     cols = {k: getattr(m, k) for k in ("t", "v", "y") if getattr(m, k) is not None}
     suffix = p.suffix.lower()
     if suffix == ".npz":
-        extra = {"fs": m.fs} if m.fs is not None else {}
+        extra: dict[str, Any] = {"fs": m.fs} if m.fs is not None else {}
         np.savez(p, **cols, **extra)
     elif suffix == ".mat":
         from scipy.io import savemat

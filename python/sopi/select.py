@@ -14,6 +14,7 @@ from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_depe
 from ._arrays import as_real
 from ._family import Family
 from .identify import Fit, _measurement
+from .models import Model
 
 #: The families `fit` knows, by name: each module declares its own entry.
 FAMILIES: dict[str, Family] = {
@@ -40,7 +41,7 @@ def fit(
     warmup: int = 0,
     input_offset: float | None = None,
     **options: Any,
-) -> Fit:
+) -> Fit[Model]:
     """Identify a model of the given family from input v and output y, with the offsets
     and warmup of `fit_play`: the model acts on v - input_offset (default v[0]), an output
     offset is fitted with offset=True, the first `warmup` samples are left out of the
