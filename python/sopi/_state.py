@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._arrays import as_real, as_vector, frozen
 
@@ -49,7 +50,7 @@ class PlayState(_State):
     _z: np.ndarray
     _memory: np.ndarray | None
 
-    def __init__(self, z: Any) -> None:
+    def __init__(self, z: ArrayLike) -> None:
         object.__setattr__(self, "_z", frozen(as_vector(z, "z").copy()))
         object.__setattr__(self, "_memory", None)
 
@@ -90,7 +91,7 @@ class StopState(_State):
     _v_prev: float
     _memory: np.ndarray | None
 
-    def __init__(self, w: Any, v_prev: Any = 0.0) -> None:
+    def __init__(self, w: ArrayLike, v_prev: Any = 0.0) -> None:
         w = as_vector(w, "w")
         v_prev = as_real(v_prev, "v_prev")
         object.__setattr__(self, "_z", frozen(v_prev - w))

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import signal
 
 from . import _core
@@ -154,7 +155,7 @@ class SimulatedActuator:
     def _noise(self, n: int) -> np.ndarray:
         return self.options.noise * np.random.default_rng(self.seed).standard_normal(n)
 
-    def measure(self, v: Any, fs: float) -> np.ndarray:
+    def measure(self, v: ArrayLike, fs: float) -> np.ndarray:
         """Displacement (um) for the voltage samples v (V) at fs Hz, from rest."""
         v = as_vector(v, "v")
         if not np.all(np.isfinite(v)):
@@ -201,7 +202,7 @@ class ActuatorStream:
             filters[i] = (b, a, zf)
         return x
 
-    def process(self, block: Any) -> np.ndarray:
+    def process(self, block: ArrayLike) -> np.ndarray:
         """The displacement for a block of voltage samples, continuing the stream."""
         v = as_vector(block, "block")
         if not np.all(np.isfinite(v)):

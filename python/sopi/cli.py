@@ -66,6 +66,7 @@ def cmd_fit(args: argparse.Namespace) -> None:
     from .select import FAMILIES, fit
 
     m = _read(args.data, "v", "y")
+    assert m.v is not None and m.y is not None  # required above
     family = FAMILIES[args.model]
     options: dict[str, Any] = {}
     if "n" in family.options:
@@ -121,6 +122,7 @@ def cmd_compare(args: argparse.Namespace) -> None:
 
     train = _read(args.data, "v", "y")
     holdout = _read(args.holdout, "v", "y") if args.holdout else None
+    assert train.v is not None and train.y is not None  # required above
     _say(f"fitting {', '.join(label for label, _, _ in CANDIDATES)}")
     result = compare(
         train.v,
@@ -142,6 +144,7 @@ def cmd_compare(args: argparse.Namespace) -> None:
             )
         ]
         if holdout is not None:
+            assert holdout.v is not None and holdout.y is not None  # required above
             panels.append(
                 (
                     "holdout: " + Path(args.holdout).name,

@@ -17,7 +17,7 @@ from ._arrays import as_real, as_vector, frozen
 from .errors import ParameterError
 
 
-def _values(kind: str, params: list[float], v: Any, inverse: bool) -> np.ndarray:
+def _values(kind: str, params: list[float], v: ArrayLike, inverse: bool) -> np.ndarray:
     a = np.asarray(v)
     if a.dtype.kind not in "biuf":
         raise TypeError(f"an envelope takes real numbers, got dtype {a.dtype}")
@@ -35,11 +35,11 @@ class Envelope:
     def _spec(self) -> tuple[str, list[float]]:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def __call__(self, v: Any) -> np.ndarray:
+    def __call__(self, v: ArrayLike) -> np.ndarray:
         kind, params = self._spec()
         return _values(kind, params, v, False)
 
-    def inverse(self, w: Any) -> np.ndarray:
+    def inverse(self, w: ArrayLike) -> np.ndarray:
         """g^{-1}(w); every level must lie inside the envelope's range."""
         kind, params = self._spec()
         return _values(kind, params, w, True)
@@ -126,7 +126,7 @@ class Table(Envelope):
     x: np.ndarray
     y: np.ndarray
 
-    def __init__(self, x: Any, y: Any) -> None:
+    def __init__(self, x: ArrayLike, y: ArrayLike) -> None:
         object.__setattr__(self, "x", frozen(as_vector(x, "x").copy()))
         object.__setattr__(self, "y", frozen(as_vector(y, "y").copy()))
         _check(*self._spec())
@@ -184,10 +184,10 @@ class Custom:
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("Custom is immutable")
 
-    def __call__(self, v: Any) -> np.ndarray:
+    def __call__(self, v: ArrayLike) -> np.ndarray:
         return np.asarray(self._f(np.asarray(v, dtype=float)), dtype=float)
 
-    def inverse(self, w: Any) -> np.ndarray:
+    def inverse(self, w: ArrayLike) -> np.ndarray:
         if self._inv is None:
             raise ValueError("this custom envelope has no inverse")
         return np.asarray(self._inv(np.asarray(w, dtype=float)), dtype=float)

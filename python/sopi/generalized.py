@@ -21,6 +21,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _core
 from ._arrays import as_real, as_vector
@@ -165,7 +166,7 @@ class _GeneralizedModel(_GeneralizedBase):
         """The number of operators of the PI part."""
         return self._inner.n
 
-    def envelope_output(self, v: Any) -> np.ndarray:
+    def envelope_output(self, v: ArrayLike) -> np.ndarray:
         """S_0[v] from the zero state: the generalized play of threshold 0."""
         return _core.generalized_band(self._core, as_vector(v, "v"), 0.0)[0]
 
@@ -197,7 +198,9 @@ class GeneralizedPlayModel(_GeneralizedModel):
     __slots__ = ()
     _inner: PlayModel
 
-    def __init__(self, thresholds: Any, weights: Any, rising: Any, falling: Any, q: Any = 0.0):
+    def __init__(
+        self, thresholds: ArrayLike, weights: ArrayLike, rising: Any, falling: Any, q: Any = 0.0
+    ):
         self._set_core(_new(type(self), False, (thresholds, weights, rising, falling, q))._core)
 
     def compensator(self, tol: float = 0.0, max_iter: int = 100) -> GeneralizedCompensator:
@@ -221,7 +224,9 @@ class GeneralizedStopModel(_GeneralizedModel):
     __slots__ = ()
     _inner: StopModel
 
-    def __init__(self, thresholds: Any, weights: Any, rising: Any, falling: Any, q: Any = 0.0):
+    def __init__(
+        self, thresholds: ArrayLike, weights: ArrayLike, rising: Any, falling: Any, q: Any = 0.0
+    ):
         self._set_core(_new(type(self), True, (thresholds, weights, rising, falling, q))._core)
 
     def as_play(self) -> GeneralizedPlayModel:
@@ -321,7 +326,7 @@ def fit_generalized(
     n: int = 10,
     offset: bool = True,
     warmup: int = 0,
-    thresholds: Any = None,
+    thresholds: ArrayLike | None = None,
 ) -> tuple[GeneralizedPlayModel, float]:
     """Envelope outer, weights inner: one Tanh envelope g(u) = A tanh((u - c)/s) +
     A tanh(c/s) for both sides (g(0) = 0, A the input's reach); its softness s and centre

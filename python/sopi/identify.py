@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Generic, Literal, TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import least_squares, lsq_linear
 
 from . import metrics
@@ -78,12 +79,12 @@ class _OffsetModel(Generic[M]):
         # rate-dependent models take the sample rate the fit was made at
         return {} if self.fs is None else {"fs": self.fs}
 
-    def predict(self, v: Any) -> np.ndarray:
+    def predict(self, v: ArrayLike) -> np.ndarray:
         """output_offset + model(v - input_offset), from the zero state."""
         u = as_vector(v, "v") - self.input_offset
         return self.output_offset + self.model(u, **self._rate())
 
-    def compensate(self, y_desired: Any) -> np.ndarray:
+    def compensate(self, y_desired: ArrayLike) -> np.ndarray:
         """The input that makes the fitted plant follow `y_desired`:
         input_offset + model.compensator()(y_desired - output_offset) (exact inverse)."""
         if self.kind != "plant" or not hasattr(self.model, "compensator"):
@@ -265,11 +266,11 @@ def _auto_thresholds(u: np.ndarray, n: int) -> np.ndarray:
 
 
 def fit_play(
-    v: Any,
-    y: Any,
+    v: ArrayLike,
+    y: ArrayLike,
     n: int = 10,
     family: Literal["free", "exponential"] = "free",
-    thresholds: Any = None,
+    thresholds: ArrayLike | None = None,
     offset: bool = True,
     warmup: int = 0,
     input_offset: float | None = None,
@@ -408,11 +409,11 @@ def _fit_exponential(
 # -- fitting a compensator ------------------------------------------------------------------
 def fit_compensator(
     plant: PlayModel,
-    v: Any,
+    v: ArrayLike,
     n: int = 10,
     family: Literal["exponential", "free"] = "exponential",
     linear: bool = False,
-    thresholds: Any = None,
+    thresholds: ArrayLike | None = None,
 ) -> Fit[StopModel]:
     """Identify a SOPI compensator for a known plant by minimising (4.4)
 

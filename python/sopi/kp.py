@@ -39,6 +39,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _core
 from ._arrays import as_count, as_vector, frozen
@@ -70,7 +71,7 @@ class KPState(_State):
     __slots__ = ("_flat_values",)
     _flat_values: np.ndarray
 
-    def __init__(self, z: Any, v_prev: Any = 0.0) -> None:
+    def __init__(self, z: ArrayLike, v_prev: Any = 0.0) -> None:
         z = finite_vector(z, "z")
         flat = np.append(z, finite_real(v_prev, "v_prev"))
         object.__setattr__(self, "_flat_values", frozen(flat))
@@ -195,7 +196,7 @@ class KPModel(_KPBase):
 
     __slots__ = ()
 
-    def __init__(self, grid: Any, weights: Any, a: Any, q: Any = 0.0) -> None:
+    def __init__(self, grid: ArrayLike, weights: ArrayLike, a: Any, q: Any = 0.0) -> None:
         x = check_grid(grid)
         w = check_weights(weights, len(x))
         a = finite_real(a, "a")
@@ -203,7 +204,7 @@ class KPModel(_KPBase):
             raise ParameterError(f"the ramp width a must be > 0, got {a}")
         self._set_core(_core.kp_new(x.copy(), w.copy(), a, finite_real(q, "q")))
 
-    def operators(self, v: Any, state: KPState | None = None) -> np.ndarray:
+    def operators(self, v: ArrayLike, state: KPState | None = None) -> np.ndarray:
         """Each kernel's output M_ij in [-1, 1], shape (len(v), n), columns in the order
         of `weights`, from `state` (default: zero): `operators(v) @ weights + q v` is
         `m(v)` to rounding."""
@@ -297,9 +298,9 @@ def _design(shape: KPModel, u: np.ndarray) -> Iterator[np.ndarray]:
 
 
 def fit_kp(
-    u: Any,
-    y: Any,
-    grid: Any = None,
+    u: ArrayLike,
+    y: ArrayLike,
+    grid: ArrayLike | None = None,
     levels: int | None = None,
     a: Any = None,
     offset: bool = True,

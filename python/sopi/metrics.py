@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._arrays import as_vector
 from .errors import LengthMismatchError, NonFiniteError
 
 
-def _pair(y: Any, ref: Any, names: tuple[str, str] = ("y", "ref")) -> tuple[np.ndarray, np.ndarray]:
+def _pair(
+    y: ArrayLike, ref: ArrayLike, names: tuple[str, str] = ("y", "ref")
+) -> tuple[np.ndarray, np.ndarray]:
     a, b = as_vector(y, names[0]), as_vector(ref, names[1])
     if len(a) != len(b):
         raise LengthMismatchError(
@@ -24,13 +27,13 @@ def _pair(y: Any, ref: Any, names: tuple[str, str] = ("y", "ref")) -> tuple[np.n
     return a, b
 
 
-def peak_error(y: Any, ref: Any) -> float:
+def peak_error(y: ArrayLike, ref: ArrayLike) -> float:
     """max |y - ref|: the peak error (Tables 3.1, 3.4, 4.3, in the signal's units)."""
     a, b = _pair(y, ref)
     return float(np.max(np.abs(a - b)))
 
 
-def peak_percent_error(y: Any, ref: Any) -> float:
+def peak_percent_error(y: ArrayLike, ref: ArrayLike) -> float:
     """100 max |y - ref| / max |ref| (Tables 3.1, 3.4, 4.3)."""
     a, b = _pair(y, ref)
     scale = np.max(np.abs(b))
@@ -39,7 +42,7 @@ def peak_percent_error(y: Any, ref: Any) -> float:
     return float(100.0 * np.max(np.abs(a - b)) / scale)
 
 
-def norm_percent_error(y: Any, ref: Any) -> float:
+def norm_percent_error(y: ArrayLike, ref: ArrayLike) -> float:
     """100 ||y - ref||_2 / ||ref||_2 (Table 3.4)."""
     a, b = _pair(y, ref)
     scale = np.linalg.norm(b)
@@ -48,7 +51,7 @@ def norm_percent_error(y: Any, ref: Any) -> float:
     return float(100.0 * np.linalg.norm(a - b) / scale)
 
 
-def loop_area(v: Any, y: Any) -> float:
+def loop_area(v: ArrayLike, y: ArrayLike) -> float:
     """The signed area enclosed by the path (v, y), closed back to its start (shoelace
     formula): positive when the loops run counterclockwise in the (v, y) plane."""
     a, b = _pair(v, y, ("v", "y"))
@@ -58,7 +61,7 @@ def loop_area(v: Any, y: Any) -> float:
     return float(0.5 * (np.dot(a, np.roll(b, -1)) - np.dot(np.roll(a, -1), b)))
 
 
-def loop_orientation(v: Any, y: Any) -> Literal["counterclockwise", "clockwise"]:
+def loop_orientation(v: ArrayLike, y: ArrayLike) -> Literal["counterclockwise", "clockwise"]:
     """The sense in which the (v, y) loops run, from the sign of their enclosed area:
     "counterclockwise" for a piezo stage and a POPI model (Figure 2.3), "clockwise" for a
     SOPI model (Figure 2.5). ValueError when the path encloses no area."""

@@ -11,6 +11,7 @@ import os
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _core
 from ._arrays import as_count, as_real, as_signals, as_vector, frozen
@@ -44,7 +45,7 @@ class Model:
         object.__setattr__(self, "_core", core)
 
     # -- evaluation -------------------------------------------------------------------
-    def __call__(self, v: Any) -> np.ndarray:
+    def __call__(self, v: ArrayLike) -> np.ndarray:
         """The output for the input samples `v` from the zero state (every operator
         output 0 and the previous input 0 before the first sample, as in 2.1 and 2.7).
 
@@ -57,7 +58,7 @@ class Model:
         y, _ = self._core.simulate(a)
         return y
 
-    def simulate(self, v: Any, state: Any = None) -> tuple[np.ndarray, Any]:
+    def simulate(self, v: ArrayLike, state: Any = None) -> tuple[np.ndarray, Any]:
         """(y, final state) for the input `v` from `state` (default: the zero state).
 
         `simulate(v[:k])` followed by `simulate(v[k:], state)` gives exactly `m(v)`.
@@ -108,7 +109,7 @@ class Model:
         """The state before the first sample (as in 2.1 and 2.7), the one `m(v)` starts from."""
         return self._state_from_flat(self._core.zero_state())
 
-    def state_from_array(self, a: Any) -> Any:
+    def state_from_array(self, a: ArrayLike) -> Any:
         """The state whose `to_array()` is `a` (a flat float64 vector in the core's layout,
         memory stack included), checked in full: `m.state_from_array(s.to_array())` equals
         `s` bit for bit. For tools that keep state as vectors (python-control, scipy, a
@@ -220,12 +221,12 @@ class _OperatorModel(Model):
                 flat = np.concatenate([flat, np.zeros(missing)])
         return flat
 
-    def operators(self, v: Any, state: State | None = None) -> np.ndarray:
+    def operators(self, v: ArrayLike, state: State | None = None) -> np.ndarray:
         """Each operator's output, shape (len(v), n), from `state` (default: zero)."""
         out, _ = self._core.operators(as_vector(v, "v"), self._flat_state(state))
         return out
 
-    def initial_loading(self, x: Any) -> np.ndarray:
+    def initial_loading(self, x: ArrayLike) -> np.ndarray:
         """The initial loading curve (shape function, 2.18-2.25): the output when the
         input rises monotonically from 0 to x >= 0 from the zero state. Odd in x, so a
         negative x gives the curve of an input falling from 0."""
@@ -281,7 +282,7 @@ class PlayModel(_OperatorModel):
     __slots__ = ()
     _state_type = PlayState
 
-    def __init__(self, thresholds: Any, weights: Any, q: Any = 0.0) -> None:
+    def __init__(self, thresholds: ArrayLike, weights: ArrayLike, q: Any = 0.0) -> None:
         core = _core.Model.new_play(
             as_vector(thresholds, "thresholds"), as_vector(weights, "weights"), as_real(q, "q")
         )
@@ -337,7 +338,7 @@ class StopModel(_OperatorModel):
     __slots__ = ()
     _state_type = StopState
 
-    def __init__(self, thresholds: Any, weights: Any, q: Any = 0.0) -> None:
+    def __init__(self, thresholds: ArrayLike, weights: ArrayLike, q: Any = 0.0) -> None:
         core = _core.Model.new_stop(
             as_vector(thresholds, "thresholds"), as_vector(weights, "weights"), as_real(q, "q")
         )
@@ -444,11 +445,11 @@ class Bank:
     def __len__(self) -> int:
         return len(self._models)
 
-    def __call__(self, v: Any) -> np.ndarray:
+    def __call__(self, v: ArrayLike) -> np.ndarray:
         """Outputs (channels x samples) from the zero states."""
         return self.simulate(v)[0]
 
-    def simulate(self, v: Any, states: Any = None) -> tuple[np.ndarray, tuple]:
+    def simulate(self, v: ArrayLike, states: Any = None) -> tuple[np.ndarray, tuple]:
         """(outputs, final states) from `states` (one per model; default: zero)."""
         a = as_signals(v, "v")
         if a.ndim != 2 or a.shape[0] != len(self._models):
@@ -512,7 +513,7 @@ class Stream:
         and leaves the state untouched."""
         return self._core.step(x)
 
-    def process(self, block: Any) -> np.ndarray:
+    def process(self, block: ArrayLike) -> np.ndarray:
         """A block of input samples; checked in full before any is applied."""
         return self._core.process(as_vector(block, "block"))
 

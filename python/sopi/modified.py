@@ -15,6 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _core
 from ._arrays import as_count, as_vector, frozen
@@ -29,7 +30,7 @@ class DeadZone:
 
     __slots__ = ("z", "d")
 
-    def __init__(self, thresholds: Any, weights: Any) -> None:
+    def __init__(self, thresholds: ArrayLike, weights: ArrayLike) -> None:
         z, d = (
             as_vector(thresholds, "dead-zone thresholds"),
             as_vector(weights, "dead-zone weights"),
@@ -61,7 +62,7 @@ class DeadZone:
                 "from z = 0 outwards is <= 0), so it has no inverse"
             )
 
-    def __call__(self, x: Any) -> np.ndarray:
+    def __call__(self, x: ArrayLike) -> np.ndarray:
         """The value at every element of x (any shape)."""
         a = np.asarray(x)
         if a.dtype.kind not in "biuf":
@@ -107,7 +108,7 @@ class ModifiedPlayModel(Model):
     _plant: PlayModel
     _dz: DeadZone
 
-    def __init__(self, plant: PlayModel, thresholds: Any, weights: Any) -> None:
+    def __init__(self, plant: PlayModel, thresholds: ArrayLike, weights: ArrayLike) -> None:
         if not isinstance(plant, PlayModel):
             raise TypeError(f"plant must be a PlayModel, got {type(plant).__name__}")
         dz = DeadZone(thresholds, weights)
@@ -285,7 +286,7 @@ def fit_modified(
     offset: bool = True,
     warmup: int = 0,
     iterations: int = 20,
-    thresholds: Any = None,
+    thresholds: ArrayLike | None = None,
     dead_zones: Any = None,
     refine: bool = True,
 ) -> tuple[ModifiedPlayModel, float]:

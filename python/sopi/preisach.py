@@ -43,6 +43,7 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _core
 from ._arrays import as_count, as_vector, frozen
@@ -79,7 +80,7 @@ class PreisachState(_State):
     _extrema: np.ndarray
     _full: np.ndarray | None
 
-    def __init__(self, extrema: Any) -> None:
+    def __init__(self, extrema: ArrayLike) -> None:
         e = finite_vector(extrema, "extrema")
         if len(e) == 0:
             raise ParameterError("extrema must hold at least the current input")
@@ -218,12 +219,12 @@ class PreisachModel(_PreisachBase):
 
     __slots__ = ()
 
-    def __init__(self, grid: Any, weights: Any, q: Any = 0.0) -> None:
+    def __init__(self, grid: ArrayLike, weights: ArrayLike, q: Any = 0.0) -> None:
         x = check_grid(grid)
         w = check_weights(weights, len(x))
         self._set_core(_core.preisach_new(x, w, finite_real(q, "q")))
 
-    def operators(self, v: Any, state: PreisachState | None = None) -> np.ndarray:
+    def operators(self, v: ArrayLike, state: PreisachState | None = None) -> np.ndarray:
         """Each relay's output (+1/-1), shape (len(v), n), from `state` (default: zero),
         columns in the order of `weights`: `operators(v) @ weights + q v` equals `m(v)` to
         rounding."""
@@ -322,9 +323,9 @@ def _default_levels(u: np.ndarray) -> int:
 
 
 def fit_preisach(
-    u: Any,
-    y: Any,
-    grid: Any = None,
+    u: ArrayLike,
+    y: ArrayLike,
+    grid: ArrayLike | None = None,
     levels: int | None = None,
     offset: bool = True,
     warmup: int = 0,

@@ -36,7 +36,7 @@ class RateState(_State):
     __slots__ = ("_flat_values",)
     _flat_values: np.ndarray
 
-    def __init__(self, z: Any, v_prev: Any = 0.0) -> None:
+    def __init__(self, z: ArrayLike, v_prev: Any = 0.0) -> None:
         flat = np.append(as_vector(z, "z"), as_real(v_prev, "v_prev"))
         object.__setattr__(self, "_flat_values", frozen(flat))
 
@@ -83,7 +83,12 @@ class _RateBase(Model):
     _at: _core.Model | None
 
     def __init__(
-        self, thresholds: Any, weights: Any, q: Any = 0.0, rate_gain: Any = 0.0, fs: Any = None
+        self,
+        thresholds: ArrayLike,
+        weights: ArrayLike,
+        q: Any = 0.0,
+        rate_gain: Any = 0.0,
+        fs: Any = None,
     ) -> None:
         self._setup(thresholds, weights, q, rate_gain, fs)
 
@@ -171,12 +176,12 @@ class _RateBase(Model):
         return self if rate == self._fs else self.at(rate)
 
     # -- evaluation: fs= per call, else the model's -------------------------------------
-    def __call__(self, v: Any, fs: Any = None) -> np.ndarray:
+    def __call__(self, v: ArrayLike, fs: Any = None) -> np.ndarray:
         """The output for `v` (1-D, or channels x samples) sampled at `fs` Hz (default:
         the model's), from the zero state."""
         return Model.__call__(self._with(fs), v)
 
-    def simulate(self, v: Any, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
+    def simulate(self, v: ArrayLike, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
         """(output, final state) for `v` sampled at `fs` Hz (default: the model's), from
         `state` (default: zero); chunked runs equal the whole run bit for bit."""
         return Model.simulate(self._with(fs), v, state)
@@ -195,7 +200,7 @@ class _RateBase(Model):
         """The state before the first sample: every operator output 0, v_prev = 0."""
         return RateState(np.zeros(self.n), 0.0)
 
-    def state_from_array(self, a: Any) -> RateState:
+    def state_from_array(self, a: ArrayLike) -> RateState:
         """The state whose `to_array()` is `a` ([z_1, ..., z_n, v_prev]), checked."""
         flat = as_vector(a, "state array").copy()
         if len(flat) != self.n + 1:
@@ -243,7 +248,7 @@ class RateDependentPlayModel(_RateBase):
 
     __slots__ = ()
 
-    def operators(self, v: Any, fs: Any = None, state: Any = None) -> np.ndarray:
+    def operators(self, v: ArrayLike, fs: Any = None, state: Any = None) -> np.ndarray:
         """Each rate-dependent play operator's output, shape (len(v), n), at `fs` Hz
         (default: the model's) from `state` (default: zero)."""
         m = self._with(fs)
@@ -269,7 +274,7 @@ class RateDependentCompensator(_RateBase):
 
     __slots__ = ()
 
-    def simulate(self, y: Any, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
+    def simulate(self, y: ArrayLike, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
         """(commands, final state) for the desired outputs `y` sampled at `fs` Hz (default:
         the compensator's), from `state` (the plant's; default: zero)."""
         return Model.simulate(self._with(fs), y, state)
@@ -318,7 +323,7 @@ def fit_rate_dependent(
     n: int = 10,
     offset: bool = True,
     warmup: int = 0,
-    thresholds: Any = None,
+    thresholds: ArrayLike | None = None,
 ) -> tuple[RateDependentPlayModel, float]:
     """(model at `fs`, output offset): the rate gain outer (a bounded scalar search), the
     weights inner (linear least squares on the rate-dependent operator matrix).

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_dependent
 from ._arrays import as_real
@@ -33,8 +34,8 @@ AVAILABLE = tuple(FAMILIES)
 
 
 def fit(
-    v: Any,
-    y: Any,
+    v: ArrayLike,
+    y: ArrayLike,
     model: str = "play",
     fs: float | None = None,
     offset: bool = True,
@@ -138,8 +139,8 @@ class Comparison:
 
 
 def compare(
-    v: Any,
-    y: Any,
+    v: ArrayLike,
+    y: ArrayLike,
     holdout: tuple[Any, Any] | None = None,
     warmup: int = 0,
     candidates: Sequence[tuple[str, str, dict[str, Any]]] = CANDIDATES,
