@@ -11,16 +11,17 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Generic, Literal, TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import least_squares, lsq_linear
 
 from . import metrics
 from ._arrays import as_count, as_real, as_vector
 from ._family import Family, operator_unknowns
 from .errors import LengthMismatchError, NonFiniteError
-from .models import SCHEMA_VERSION, PlayModel, Series, StopModel, from_dict, series
+from .models import SCHEMA_VERSION, Model, PlayModel, Series, StopModel, from_dict, series
 
 FIT_SCHEMA = "sopi-fit"
 
@@ -51,17 +52,26 @@ def _measurement(v: Any, y: Any, warmup: Any, unknowns: int) -> tuple[np.ndarray
 
 
 # -- the result ---------------------------------------------------------------------------
-class _OffsetModel:
+# the model's type: any sopi model; fit_play gives a PlayModel, fit_compensator a StopModel
+M = TypeVar("M", bound=Model, covariant=True)
+
+
+class _OffsetModel(Generic[M]):
     """What a fitted model with offsets offers, whether fresh (`Fit`) or read back
     (`LoadedFit`): both carry `model`, `input_offset`, `output_offset`, `kind` and the
     error figures."""
 
-    model: PlayModel | StopModel
+    model: M
     input_offset: float
     output_offset: float
     kind: str
-    peak_percent_error: float
-    norm_percent_error: float
+    if TYPE_CHECKING:
+        # a Fit computes them, a LoadedFit stores them
+
+        @property
+        def peak_percent_error(self) -> float: ...
+        @property
+        def norm_percent_error(self) -> float: ...
 
     fs: float | None
 
@@ -69,12 +79,12 @@ class _OffsetModel:
         # rate-dependent models take the sample rate the fit was made at
         return {} if self.fs is None else {"fs": self.fs}
 
-    def predict(self, v: Any) -> np.ndarray:
+    def predict(self, v: ArrayLike) -> np.ndarray:
         """output_offset + model(v - input_offset), from the zero state."""
         u = as_vector(v, "v") - self.input_offset
         return self.output_offset + self.model(u, **self._rate())
 
-    def compensate(self, y_desired: Any) -> np.ndarray:
+    def compensate(self, y_desired: ArrayLike) -> np.ndarray:
         """The input that makes the fitted plant follow `y_desired`:
         input_offset + model.compensator()(y_desired - output_offset) (exact inverse)."""
         if self.kind != "plant" or not hasattr(self.model, "compensator"):
@@ -105,7 +115,7 @@ class _OffsetModel:
 
 
 @dataclass(frozen=True, eq=False)
-class Fit(_OffsetModel):
+class Fit(_OffsetModel[M]):
     """An identified model and how well it fits.
 
     `model` acts on deviations from `input_offset`, and its output is shifted by
@@ -113,7 +123,7 @@ class Fit(_OffsetModel):
     compensator both offsets are 0 and `prediction` is `plant(comp(v))`.
     """
 
-    model: PlayModel | StopModel
+    model: M
     input_offset: float
     output_offset: float
     prediction: np.ndarray
@@ -164,15 +174,19 @@ def _number_or_nan(x: Any) -> float:
     return float("nan") if x is None else float(x)
 
 
-class LoadedFit(_OffsetModel):
+class LoadedFit(_OffsetModel[Model]):
     """A fit read back from JSON (or assembled by hand): the model and its offsets,
     without the fitting data. `kind` is "plant" (predict = output_offset +
     model(v - input_offset)) or "compensator" (the same formula maps a desired output to
     a command)."""
 
+    model: Model
+    peak_percent_error: float
+    norm_percent_error: float
+
     def __init__(
         self,
-        model: PlayModel | StopModel,
+        model: Model,
         input_offset: float = 0.0,
         output_offset: float = 0.0,
         kind: str = "plant",
@@ -252,15 +266,15 @@ def _auto_thresholds(u: np.ndarray, n: int) -> np.ndarray:
 
 
 def fit_play(
-    v: Any,
-    y: Any,
+    v: ArrayLike,
+    y: ArrayLike,
     n: int = 10,
     family: Literal["free", "exponential"] = "free",
-    thresholds: Any = None,
+    thresholds: ArrayLike | None = None,
     offset: bool = True,
     warmup: int = 0,
     input_offset: float | None = None,
-) -> Fit:
+) -> Fit[PlayModel]:
     """Identify a POPI model y = output_offset + q u + sum p_j F_{r_j}[u], u = v - input_offset,
     from measured input v and output y, minimising the squared error (3.3).
 
@@ -395,12 +409,12 @@ def _fit_exponential(
 # -- fitting a compensator ------------------------------------------------------------------
 def fit_compensator(
     plant: PlayModel,
-    v: Any,
+    v: ArrayLike,
     n: int = 10,
     family: Literal["exponential", "free"] = "exponential",
     linear: bool = False,
-    thresholds: Any = None,
-) -> Fit:
+    thresholds: ArrayLike | None = None,
+) -> Fit[StopModel]:
     """Identify a SOPI compensator for a known plant by minimising (4.4)
 
         sum_i (plant(comp(v))(i) - v(i))^2

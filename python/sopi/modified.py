@@ -15,6 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _core
 from ._arrays import as_count, as_vector, frozen
@@ -29,7 +30,7 @@ class DeadZone:
 
     __slots__ = ("z", "d")
 
-    def __init__(self, thresholds: Any, weights: Any) -> None:
+    def __init__(self, thresholds: ArrayLike, weights: ArrayLike) -> None:
         z, d = (
             as_vector(thresholds, "dead-zone thresholds"),
             as_vector(weights, "dead-zone weights"),
@@ -61,7 +62,7 @@ class DeadZone:
                 "from z = 0 outwards is <= 0), so it has no inverse"
             )
 
-    def __call__(self, x: Any) -> np.ndarray:
+    def __call__(self, x: ArrayLike) -> np.ndarray:
         """The value at every element of x (any shape)."""
         a = np.asarray(x)
         if a.dtype.kind not in "biuf":
@@ -104,8 +105,10 @@ class ModifiedPlayModel(Model):
 
     __slots__ = ("_plant", "_dz")
     _state_type = PlayState
+    _plant: PlayModel
+    _dz: DeadZone
 
-    def __init__(self, plant: PlayModel, thresholds: Any, weights: Any) -> None:
+    def __init__(self, plant: PlayModel, thresholds: ArrayLike, weights: ArrayLike) -> None:
         if not isinstance(plant, PlayModel):
             raise TypeError(f"plant must be a PlayModel, got {type(plant).__name__}")
         dz = DeadZone(thresholds, weights)
@@ -138,9 +141,10 @@ class ModifiedPlayModel(Model):
     def _encode(self, state: Any) -> np.ndarray:
         return self._plant._encode(state)
 
-    def compensator(self) -> ModifiedCompensator:
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> ModifiedCompensator:
         """The exact inverse: the inverse dead zones, then the play inverse (4.10-4.14).
-        NotInvertibleError when either part has no inverse."""
+        NotInvertibleError when either part has no inverse (closed form: `tol` and
+        `max_iter` do not apply)."""
         return ModifiedCompensator(self)
 
     def _params(self) -> dict[str, Any]:
@@ -162,6 +166,8 @@ class ModifiedCompensator(Model):
 
     __slots__ = ("_model", "_comp")
     _state_type = StopState
+    _model: ModifiedPlayModel
+    _comp: StopModel
 
     def __init__(self, model: ModifiedPlayModel) -> None:
         if not isinstance(model, ModifiedPlayModel):
@@ -215,7 +221,7 @@ class ModifiedCompensator(Model):
 
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "ModifiedCompensator":
-        return _read(d["model"]).compensator()  # type: ignore[attr-defined]
+        return _read(d["model"]).compensator()
     p = d["plant"]
     return ModifiedPlayModel(
         PlayModel(p["thresholds"], p["weights"], p["q"]), d["thresholds"], d["weights"]
@@ -280,7 +286,7 @@ def fit_modified(
     offset: bool = True,
     warmup: int = 0,
     iterations: int = 20,
-    thresholds: Any = None,
+    thresholds: ArrayLike | None = None,
     dead_zones: Any = None,
     refine: bool = True,
 ) -> tuple[ModifiedPlayModel, float]:

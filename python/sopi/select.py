@@ -9,11 +9,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_dependent
 from ._arrays import as_real
 from ._family import Family
 from .identify import Fit, _measurement
+from .models import Model
 
 #: The families `fit` knows, by name: each module declares its own entry.
 FAMILIES: dict[str, Family] = {
@@ -32,15 +34,15 @@ AVAILABLE = tuple(FAMILIES)
 
 
 def fit(
-    v: Any,
-    y: Any,
+    v: ArrayLike,
+    y: ArrayLike,
     model: str = "play",
     fs: float | None = None,
     offset: bool = True,
     warmup: int = 0,
     input_offset: float | None = None,
     **options: Any,
-) -> Fit:
+) -> Fit[Model]:
     """Identify a model of the given family from input v and output y, with the offsets
     and warmup of `fit_play`: the model acts on v - input_offset (default v[0]), an output
     offset is fitted with offset=True, the first `warmup` samples are left out of the
@@ -137,8 +139,8 @@ class Comparison:
 
 
 def compare(
-    v: Any,
-    y: Any,
+    v: ArrayLike,
+    y: ArrayLike,
     holdout: tuple[Any, Any] | None = None,
     warmup: int = 0,
     candidates: Sequence[tuple[str, str, dict[str, Any]]] = CANDIDATES,
