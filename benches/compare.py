@@ -4,8 +4,9 @@
 
 Yardsticks (benches/yardsticks.py): a per-sample numpy loop and a numba-jitted scalar
 loop (skipped when numba is not installed); plus sopi's own portable Rust kernel without
-run-time AVX2 dispatch or the memory stack, in a build with the binding's `bench` feature
-(`pip install . --config-settings=build-args="--features bench"`; "n/a" otherwise). Every path runs the same POPI
+run-time AVX2 dispatch or the memory stack, in a build with the binding's `bench`
+feature (`pip install . --config-settings=build-args="--features bench"`; "n/a"
+otherwise). Every path runs the same POPI
 y = q v + sum p_j F_{r_j}[v] on the same input from the zero state, the outputs are
 checked equal (to 1e-12 relative), and one table of samples/s and ratios is printed.
 Absolute numbers on shared machines are noisy; the ratios are what to read.
@@ -118,9 +119,7 @@ def main() -> int:
     here = Path(__file__).resolve().parent
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
-    ap.add_argument(
-        "--yardstick", type=Path, default=here / "yardsticks.py"
-    )
+    ap.add_argument("--yardstick", type=Path, default=here / "yardsticks.py")
     ap.add_argument("--markdown", action="store_true", help="print a Markdown table")
     ap.add_argument(
         "--input",

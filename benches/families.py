@@ -41,8 +41,10 @@ def wave(samples: int, seed: int, noise: float = 0.002) -> np.ndarray:
     """A multi-tone command between about -40 and 40 with white noise."""
     rng = np.random.default_rng(seed)
     t = np.arange(samples) / FS
-    v = 25 * np.sin(2 * np.pi * 3 * t) + 10 * np.sin(2 * np.pi * 17 * t + 1) + 5 * np.sin(
-        2 * np.pi * 0.7 * t
+    v = (
+        25 * np.sin(2 * np.pi * 3 * t)
+        + 10 * np.sin(2 * np.pi * 17 * t + 1)
+        + 5 * np.sin(2 * np.pi * 0.7 * t)
     )
     return v + noise * 80 * rng.standard_normal(samples)
 
@@ -93,9 +95,9 @@ def main() -> None:
         pair = sopi.series(comp, model)
         times = {"model": [], "compensator": [], "series": []}
         for _ in range(repeats):  # in turns: the three see the same machine state
-            times["model"].append(best(lambda: model(u), 1))
-            times["compensator"].append(best(lambda: comp(y_target), 1))
-            times["series"].append(best(lambda: pair(y_target), 1))
+            times["model"].append(best(lambda m=model, x=u: m(x), 1))
+            times["compensator"].append(best(lambda m=comp, x=y_target: m(x), 1))
+            times["series"].append(best(lambda m=pair, x=y_target: m(x), 1))
         err = float(np.max(np.abs(pair(y_target) - y_target)))
         t_long = None
         if args.long and family in LINEAR:

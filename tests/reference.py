@@ -259,6 +259,8 @@ def kp_reference(grid, weights, a, q, v):
         out[n] = q * s + float(np.dot(w, M))
         prev = s
     return out
+
+
 # ----------------------------------------------------------------------------- dead zones
 
 
