@@ -73,10 +73,11 @@ def cmd_fit(args: argparse.Namespace) -> None:
         options["n"] = args.n
     if args.model == "play":
         options["family"] = args.family
-    fs = m.sample_rate
+    fs = args.fs if args.fs is not None else m.sample_rate
     if family.needs_fs and fs is None:
         raise CliError(
-            f"{args.data}: the {args.model} fit needs the sample rate (a t column or fs)"
+            f"{args.data}: the {args.model} fit needs the sample rate: a t column, a "
+            "'# fs = ...' line or --fs HZ"
         )
     result = fit(m.v, m.y, model=args.model, fs=fs, warmup=args.warmup, **options)
     result.save(args.output)
@@ -212,6 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="weights of the play model: free (default) or the paper's exponential",
     )
     f.add_argument("--warmup", type=int, default=0, help="start-up samples left out of the fit")
+    f.add_argument("--fs", type=float, help="sample rate in Hz (default: from the file)")
     f.set_defaults(func=cmd_fit)
 
     c = sub.add_parser("compensate", help="the exact compensator of a fitted model")

@@ -338,7 +338,7 @@ def fit_generalized(
     from scipy.optimize import minimize
 
     from ._arrays import as_count
-    from .identify import _auto_thresholds
+    from .identify import _auto_thresholds, slope_design
 
     n = as_count(n, "n")
     u, y = as_vector(u, "u"), as_vector(y, "y")
@@ -365,16 +365,10 @@ def fit_generalized(
         g = envelope(x)
         s0 = g(u)  # S_0 = g(u): one envelope for both sides
         r = _auto_thresholds(s0, n) if given is None else given
-        F = PlayModel(r, np.zeros(len(r))).operators(s0)[warmup:]
-        sw = s0[warmup:]
-        # in the slopes a_0 = q, a_j = q + p_1 + ... + p_j the model reads
-        # a_0 (s - F_1) + a_1 (F_1 - F_2) + ... + a_n F_n (+ c)
-        cols = [sw - F[:, 0]] if len(r) else [sw]
-        if len(r):
-            cols += [F[:, j] - F[:, j + 1] for j in range(len(r) - 1)] + [F[:, -1]]
+        # the PI part of S_0 in its slopes (every model searched is invertible)
+        B = slope_design(s0, r)[warmup:]
         if offset:
-            cols.append(np.ones(len(sw)))
-        B = np.column_stack(cols)
+            B = np.column_stack([B, np.ones(len(B))])
         gram, rhs = B.T @ B, B.T @ yw
         lower = np.full(B.shape[1], floor)
         if offset:

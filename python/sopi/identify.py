@@ -87,7 +87,7 @@ class _OffsetModel(Generic[M]):
     def compensate(self, y_desired: ArrayLike) -> np.ndarray:
         """The input that makes the fitted plant follow `y_desired`:
         input_offset + model.compensator()(y_desired - output_offset) (exact inverse)."""
-        if self.kind != "plant" or not hasattr(self.model, "compensator"):
+        if self.kind != "plant":
             raise TypeError("compensate() needs a fitted plant (from fit_play or sopi.fit)")
         comp = self.model.compensator()
         target = as_vector(y_desired, "y_desired") - self.output_offset
@@ -305,6 +305,21 @@ def fit_play(
     prediction = c + model(u)
     cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
     return Fit(model, x0, c, prediction, y, warmup, "plant", cost)
+
+
+def slope_design(u: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """B with y = B a for a play model on the thresholds r in its slopes a_0 = q,
+    a_j = q + p_1 + ... + p_j (the loading curve's, 2.26): y = a_0 (u - F_1) +
+    a_1 (F_1 - F_2) + ... + a_n F_n, so invertibility (4.10-4.14) is the box a > 0. The
+    play outputs F come from the core."""
+    if len(r) == 0:
+        return u[:, None].copy()
+    F = PlayModel(r, np.zeros(len(r))).operators(u)
+    B = np.empty((len(u), len(r) + 1))
+    B[:, 0] = u - F[:, 0]
+    B[:, 1:-1] = F[:, :-1] - F[:, 1:]
+    B[:, -1] = F[:, -1]
+    return B
 
 
 def _fit_free(

@@ -22,6 +22,7 @@ from ._arrays import as_count, as_vector, frozen
 from ._family import Family, operator_unknowns
 from ._state import PlayState, StopState
 from .errors import LengthMismatchError, NonFiniteError, NotInvertibleError, ParameterError
+from .identify import slope_design
 from .models import CORE_KINDS, READERS, Model, PlayModel, StopModel
 
 
@@ -240,19 +241,6 @@ READERS.update(ModifiedPlayModel=_read, ModifiedCompensator=_read)
 _MARGIN = 1e-6
 
 
-def _play_design(u: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """B with x = B a for the play part in its slopes a_0 = q, a_j = q + p_1 + ... + p_j:
-    x = a_0 (u - F_1) + a_1 (F_1 - F_2) + ... + a_n F_n (invertible: the box a > 0)."""
-    if len(r) == 0:
-        return u[:, None].copy()
-    F = PlayModel(r, np.zeros(len(r))).operators(u)
-    B = np.empty((len(u), len(r) + 1))
-    B[:, 0] = u - F[:, 0]
-    B[:, 1:-1] = F[:, :-1] - F[:, 1:]
-    B[:, -1] = F[:, -1]
-    return B
-
-
 def _zones_for(x: np.ndarray, zones: int) -> np.ndarray:
     """`zones` thresholds on each side of 0, spread over the range of x on that side."""
     reach = float(np.max(np.abs(x))) or 1.0
@@ -314,7 +302,7 @@ def fit_modified(
     else:
         zones = as_count(zones, "zones", minimum=0)
     iterations = as_count(iterations, "iterations")
-    B = _play_design(u, r)
+    B = slope_design(u, r)
     Bw, yw = B[warmup:], y[warmup:]
     ones = np.ones((len(yw), 1))
     gain = float(np.ptp(yw)) / (float(np.ptp(u)) or 1.0) or 1.0

@@ -494,3 +494,16 @@ def test_every_family_fits_compensates_and_applies_from_the_cli(pipeline, tmp_pa
     bound = fit.model.compensator().accuracy + 1e-9 * float(np.max(np.abs(desired)))
     assert np.max(np.abs(fit.predict(command) - desired)) <= bound
     assert d.exists()
+
+
+def test_fit_takes_the_sample_rate_from_the_command_line(pipeline, tmp_path):
+    t, v, y = pipeline["t"], pipeline["v"], pipeline["y"]
+    data = write_csv(tmp_path / "no_time.csv", {"v": v, "y": y})
+    code, _, err = run(["fit", data, "-o", tmp_path / "m.json", "--model", "rate-dependent"])
+    assert code == 1 and "--fs" in err
+    code, _, err = run(
+        ["fit", data, "-o", tmp_path / "m.json", "--model", "rate-dependent", "--fs", FS]
+    )
+    assert code == 0, err
+    assert sopi.load(tmp_path / "m.json").fs == FS
+    assert len(t) == len(v)
