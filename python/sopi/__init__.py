@@ -24,6 +24,7 @@ from .errors import (
     NotInvertibleError,
     ParameterError,
 )
+from .files import load
 from .generalized import (
     GeneralizedCompensator,
     GeneralizedPlayModel,
@@ -34,13 +35,13 @@ from .identify import Fit, LoadedFit, Relations, fit_compensator, fit_play, rela
 from .kp import KPCompensator, KPModel, KPState
 from .models import (
     Bank,
+    HysteresisModel,
     Model,
     PlayModel,
     Series,
     StopModel,
     Stream,
     from_dict,
-    load,
     series,
 )
 from .modified import ModifiedCompensator, ModifiedPlayModel
@@ -89,6 +90,7 @@ __all__ = [
     "fit_compensator",
     "fit_play",
     "relations",
+    "HysteresisModel",
     "Model",
     "PlayModel",
     "PlayState",

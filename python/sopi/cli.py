@@ -11,8 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from . import io
+from .files import load
 from .identify import LoadedFit
-from .models import PlayModel, StopModel, load
+from .models import PlayModel, StopModel
 
 
 class CliError(Exception):

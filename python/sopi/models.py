@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -23,6 +23,31 @@ SCHEMA = "sopi-model"
 SCHEMA_VERSION = 1
 
 State = PlayState | StopState | SeriesState
+
+
+@runtime_checkable
+class HysteresisModel(Protocol):
+    """What every sopi model offers, as a protocol for type checkers and for code that
+    accepts any model (`isinstance(m, sopi.HysteresisModel)`). `Model` is its one
+    implementation: every family's class derives from it and runs in the core."""
+
+    def __call__(self, v: ArrayLike) -> np.ndarray: ...
+
+    def simulate(self, v: ArrayLike, state: Any = None) -> tuple[np.ndarray, Any]: ...
+
+    def stream(self, state: Any = None) -> Stream: ...
+
+    def step(self, state: Any, x: Any) -> tuple[float, Any]: ...
+
+    def zero_state(self) -> Any: ...
+
+    def state_from_array(self, a: ArrayLike) -> Any: ...
+
+    def compensator(self, tol: float = 0.0, max_iter: int = 100) -> Model: ...
+
+    def to_dict(self) -> dict[str, Any]: ...
+
+    def save(self, path: str | os.PathLike[str]) -> None: ...
 
 
 class Model:
@@ -567,17 +592,3 @@ READERS.update(
     StopModel=lambda d: StopModel(d["thresholds"], d["weights"], d["q"]),
     Series=lambda d: Series([_from_params(m) for m in d["models"]]),
 )
-
-
-def load(path: str | os.PathLike[str]) -> Any:
-    """Read a model written by `Model.save` (or a fit written by `Fit.save`)."""
-    with open(path, encoding="utf-8") as f:
-        try:
-            d = json.load(f)
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{os.fspath(path)} is not valid JSON: {e}") from None
-    if isinstance(d, dict) and d.get("schema") == "sopi-fit":
-        from .identify import LoadedFit
-
-        return LoadedFit.from_dict(d)
-    return from_dict(d)

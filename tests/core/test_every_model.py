@@ -89,3 +89,9 @@ def _shares_state(plant, comp) -> bool:
     return len(plant.zero_state().to_array()) == len(comp.zero_state().to_array()) and type(
         plant.zero_state()
     ) is type(comp.zero_state())
+
+
+def test_every_model_meets_the_protocol(model):
+    assert isinstance(model, sopi.HysteresisModel)
+    assert isinstance(model, sopi.Model)
+    assert not isinstance("not a model", sopi.HysteresisModel)
