@@ -29,22 +29,13 @@ from sopi import _core
 
 
 def load_yardstick(path: Path):
-    if path.is_file():
-        spec = importlib.util.spec_from_file_location("yardstick", path)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        return module.popi_numpy, getattr(module, "popi_numba", None)
-
-    # Without the shared file: the same numpy loop, written from (2.2) and (2.5).
-    def popi_numpy(v, r, p, q):
-        z = np.zeros_like(r)
-        y = np.empty(len(v))
-        for k, x in enumerate(v):
-            z = np.maximum(x - r, np.minimum(x + r, z))
-            y[k] = q * x + p @ z
-        return y
-
-    return popi_numpy, None
+    """(popi_numpy, popi_numba or None) from a yardstick file (default: yardsticks.py)."""
+    if not path.is_file():
+        raise SystemExit(f"no yardstick file at {path}")
+    spec = importlib.util.spec_from_file_location("yardstick", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.popi_numpy, getattr(module, "popi_numba", None)
 
 
 def best_time(f, budget: float, min_repeat: int = 3) -> float:

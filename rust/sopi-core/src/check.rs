@@ -91,3 +91,29 @@ pub fn thresholds(what: &'static str, values: &[f64], allow_zero: bool) -> Resul
     }
     Ok(())
 }
+
+/// The switching levels of a grid family (Preisach, KP) and their weights: levels finite,
+/// strictly increasing and at least one; one finite weight per node alpha = grid[i] >=
+/// beta = grid[j], (K+1)(K+2)/2 of them.
+pub fn grid(levels: &[f64], weights: &[f64]) -> Result<()> {
+    finite("grid", levels)?;
+    if levels.is_empty() {
+        return Err(Error::InvalidParameter {
+            what: "grid",
+            reason: "the grid must hold at least one switching level".into(),
+        });
+    }
+    for (index, pair) in levels.windows(2).enumerate() {
+        if pair[1] <= pair[0] {
+            return Err(Error::NotIncreasing {
+                what: "grid",
+                index: index + 1,
+                previous: pair[0],
+                value: pair[1],
+            });
+        }
+    }
+    let k = levels.len();
+    length("weights", k * (k + 1) / 2, weights.len())?;
+    finite("weights", weights)
+}

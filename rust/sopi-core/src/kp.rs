@@ -78,26 +78,8 @@ impl Kp {
     /// node, (K+1)(K+2)/2 in `numpy.tril_indices` order; ramp width a finite and > 0; q
     /// finite. Any sign of the weights and q (the compensator needs them >= 0).
     pub fn new(grid: Vec<f64>, weights: Vec<f64>, a: f64, q: f64) -> Result<Self> {
-        check::finite("grid", &grid)?;
-        if grid.is_empty() {
-            return Err(Error::InvalidParameter {
-                what: "grid",
-                reason: "the grid must hold at least one level".into(),
-            });
-        }
-        for (index, pair) in grid.windows(2).enumerate() {
-            if pair[1] <= pair[0] {
-                return Err(Error::NotIncreasing {
-                    what: "grid",
-                    index: index + 1,
-                    previous: pair[0],
-                    value: pair[1],
-                });
-            }
-        }
+        check::grid(&grid, &weights)?;
         let levels = grid.len();
-        check::length("weights", levels * (levels + 1) / 2, weights.len())?;
-        check::finite("weights", &weights)?;
         check::finite_scalar("a", a)?;
         if a <= 0.0 {
             return Err(Error::InvalidParameter {

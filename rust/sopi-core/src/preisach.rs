@@ -66,26 +66,8 @@ impl Preisach {
     /// per relay alpha = grid[i] >= beta = grid[j] in `numpy.tril_indices` order
     /// ((K+1)(K+2)/2 values, any sign) and a linear term `q`.
     pub fn new(grid: &[f64], weights: &[f64], q: f64) -> Result<Self> {
-        check::finite("grid", grid)?;
-        if grid.is_empty() {
-            return Err(Error::InvalidParameter {
-                what: "grid",
-                reason: "the grid must hold at least one switching level".into(),
-            });
-        }
-        for (index, pair) in grid.windows(2).enumerate() {
-            if pair[1] <= pair[0] {
-                return Err(Error::NotIncreasing {
-                    what: "grid",
-                    index: index + 1,
-                    previous: pair[0],
-                    value: pair[1],
-                });
-            }
-        }
+        check::grid(grid, weights)?;
         let n = grid.len();
-        check::length("weights", tri(n), weights.len())?;
-        check::finite("weights", weights)?;
         check::finite_scalar("q", q)?;
         // Cumulative sums over the grid cells, in the order of the Python staircase
         // (sums from the last column down, then over the rows), no differences of sums.
