@@ -82,12 +82,15 @@ fn main() {
     let mut rng = Rng(7);
     let v = wave(len, fs, &mut rng);
 
+    let which = std::env::args().nth(1).unwrap_or_default();
     let n = 10;
     let r: Vec<f64> = (0..n).map(|j| 3.0 * j as f64).collect();
     let p: Vec<f64> = (0..n).map(|_| 0.05 + rng.uniform()).collect();
     let rate = RatePlay::new(r, p, 0.5, 0.5 / fs, fs).unwrap();
     let rate_inv = RatePlayInverse::new(rate.clone(), Tolerance::default()).unwrap();
-    report("rate n=10", &rate, &rate_inv, &v);
+    if which != "kp" {
+        report("rate n=10", &rate, &rate_inv, &v);
+    }
 
     let levels = 20;
     let grid: Vec<f64> = (0..levels)
@@ -98,5 +101,7 @@ fn main() {
         .collect();
     let kp = Kp::new(grid, w, 64.0 / 19.0, 0.2).unwrap();
     let kp_inv = KpInverse::new(kp.clone(), Tolerance::default()).unwrap();
-    report("KP 20 levels", &kp, &kp_inv, &v);
+    if which != "rate" {
+        report("KP 20 levels", &kp, &kp_inv, &v);
+    }
 }

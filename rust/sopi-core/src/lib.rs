@@ -48,6 +48,6 @@ pub use play::{play, PlayModel};
 pub use preisach::{Preisach, PreisachInverse};
 pub use rate::{RatePlay, RatePlayInverse};
 pub use series::Series;
-pub use solve::{Monotone, Solved, Tolerance};
+pub use solve::{Monotone, Piece, Solved, Tolerance};
 pub use stop::{stop, StopModel};
 pub use stream::Stream;

@@ -16,7 +16,7 @@ use crate::check;
 use crate::error::{Error, Result};
 use crate::kernel::{max, min};
 use crate::model::Hysteresis;
-use crate::solve::{Monotone, Solved};
+use crate::solve::{Monotone, Piece, Solved};
 
 /// Operators, weights, linear term, rate gain and sample rate.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,12 +28,19 @@ pub struct RatePlay {
     fs: f64,
     /// gain * fs: the threshold growth per unit of input change in one sample.
     k: f64,
+    /// 1 / (1 - k) and 1 / (1 + k): the inverse slopes of the band edges, for the
+    /// distances to the one-step map's breakpoints.
+    inv_slow: f64,
+    inv_fast: f64,
 }
 
 // The weighted sum of one sample over every operator, in a fixed order: operator j adds
 // into lane j % 4, the lanes combined as (0 + 2) + (1 + 3), so `run`, `advance` and
 // `peek` agree bit for bit. Blocks of four without bounds checks let the compiler
 // vectorise across operators.
+
+/// Distances to a breakpoint below this many ulps of the input count as 0.
+const SNAP: f64 = 4.0;
 
 /// One operator's next output: z clamped to the band [x - rk, x + rk].
 #[inline(always)]
@@ -119,6 +126,8 @@ impl RatePlay {
             gain,
             fs,
             k,
+            inv_slow: 1.0 / (1.0 - k),
+            inv_fast: 1.0 / (1.0 + k),
         })
     }
 
@@ -242,6 +251,64 @@ impl Monotone for RatePlay {
 
     fn input_scale(&self) -> f64 {
         self.r.last().copied().filter(|&r| r > 0.0).unwrap_or(1.0)
+    }
+
+    /// From x, each operator's output is its band edge or its stored value: in the
+    /// direction of the walk the leading edge (the one that drags the output along) moves
+    /// with slope 1 - e and the trailing one with 1 + e, where e = k while the input moves
+    /// away from the last input and -k while it moves back toward it (the band widens,
+    /// then narrows). An operator on its leading edge moves for good; one on its trailing
+    /// edge (a state left by a fast sample) until the edge passes its value; one inside
+    /// the band until the leading edge reaches it; and at the last input itself the
+    /// slopes change. The output is `peek`'s, bit for bit.
+    #[inline]
+    fn segment(&self, state: &[f64], x: f64, rising: bool) -> Option<Piece> {
+        if self.k >= 1.0 {
+            return None;
+        }
+        let n = self.r.len();
+        let (z, v) = (&state[..n], state[n]);
+        let extra = self.extra(state, x);
+        let sign = if rising { 1.0 } else { -1.0 };
+        let away = sign * (x - v) >= -SNAP * f64::EPSILON * x.abs();
+        let (lead, trail, inv_lead, inv_trail) = if away {
+            (1.0 - self.k, 1.0 + self.k, self.inv_slow, self.inv_fast)
+        } else {
+            (1.0 + self.k, 1.0 - self.k, self.inv_fast, self.inv_slow)
+        };
+        let mut reach = if away { f64::INFINITY } else { sign * (v - x) };
+        // Distances within rounding of 0 count as reached: the walk then crosses a
+        // breakpoint in one step, not in one more of an ulp.
+        let snap = SNAP * f64::EPSILON * x.abs();
+        let y = self.q * x + sweep(&self.r, &self.p, z, x, extra) + 0.0;
+        let mut slope = 0.0;
+        for ((&r, &p), &zj) in self.r.iter().zip(&self.p).zip(z) {
+            let rk = r + extra;
+            // the stored output ahead of x (> 0) or behind it, in the walk's direction
+            let d = sign * (zj - x);
+            let (ahead, past) = (d + rk, d - rk);
+            let dragged = ahead <= snap;
+            let behind = past > snap;
+            slope += p * if dragged {
+                lead
+            } else if behind {
+                trail
+            } else {
+                0.0
+            };
+            let dist = if behind {
+                past * inv_trail
+            } else {
+                ahead * inv_lead
+            };
+            let dist = if dragged { f64::INFINITY } else { dist };
+            reach = if dist < reach { dist } else { reach };
+        }
+        Some(Piece {
+            y,
+            slope: self.q + slope,
+            reach,
+        })
     }
 
     fn check_monotone(&self) -> Result<()> {

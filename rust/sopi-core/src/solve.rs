@@ -111,6 +111,18 @@ pub trait Monotone: Hysteresis {
         None
     }
 
+    /// The linear piece of the one-step map from `state` that starts at `x` and runs in
+    /// the direction of `rising` (up from x if true, down if false): g(x) (best `peek`'s
+    /// value bit for bit), the slope dg/dx just beyond x in that direction, and the
+    /// distance from x to the piece's far end (the next breakpoint; infinite if none).
+    /// For a map that is piecewise linear with breakpoints computable from the state
+    /// (play-based models: each operator moves past its own breakpoint): the solver then
+    /// walks from piece to piece and solves the last one linearly, checking the answer
+    /// with one evaluation. `None` (the default): no such pieces.
+    fn segment(&self, _state: &[f64], _x: f64, _rising: bool) -> Option<Piece> {
+        None
+    }
+
     /// Whether a compensator exists: the one-step map is nondecreasing everywhere. The
     /// error names the reason.
     fn check_monotone(&self) -> Result<()>;
@@ -121,6 +133,18 @@ pub trait Monotone: Hysteresis {
     fn with_one_step<R>(&self, state: &[f64], f: impl FnOnce(&dyn Fn(f64) -> f64) -> R) -> R {
         f(&|x| self.peek(state, x))
     }
+}
+
+/// A linear piece of a one-step map ([`Monotone::segment`]): from x, g(x + t) =
+/// y + slope t (rising) or y - slope t (falling) for 0 <= t <= reach.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Piece {
+    /// g at the piece's start.
+    pub y: f64,
+    /// dg/dx on the piece (>= 0 for a monotone map).
+    pub slope: f64,
+    /// The piece's length in the input (>= 0, infinite for the last one).
+    pub reach: f64,
 }
 
 /// A root found by [`solve`]: the command, its output, and the evaluations it took.
@@ -483,8 +507,31 @@ impl<M: Monotone> Solved<M> {
     }
 
     /// The command for `target` from `state` (the plant's), without changing the state.
+    /// A plant with linear pieces ([`Monotone::segment`]) is solved by walking them and
+    /// checking the linear answer with one evaluation; where that answer misses by more
+    /// than rounding, or the plant has no pieces, by [`Solved::command_bracketed`].
     #[inline]
     pub fn command(&self, state: &[f64], target: f64) -> Root {
+        match self.walk(state, target) {
+            Walk::Done(root) => return root,
+            Walk::Linear { x, slope, steps } => {
+                let y = self.plant.peek(state, x);
+                if self.meets(x, y, target, slope) {
+                    return Root {
+                        x,
+                        y,
+                        evaluations: steps + 1,
+                    };
+                }
+            }
+            Walk::Unsupported | Walk::Failed => {}
+        }
+        self.command_bracketed(state, target)
+    }
+
+    /// The command without the walk over linear pieces: Halley steps for a plant with
+    /// derivatives, else the bracket and regula falsi of [`solve_with_jumps`].
+    pub fn command_bracketed(&self, state: &[f64], target: f64) -> Root {
         let p = &self.plant;
         let x0 = p.last_input(state);
         if let Some(above) = p.peek_derivatives(state, x0, true) {
@@ -517,6 +564,105 @@ impl<M: Monotone> Solved<M> {
             )
         })
     }
+
+    /// Whether output `y` at the linear answer `x` (on a piece of slope `slope`) meets
+    /// `target`: within the tolerance, or off by no more than a few ulps of the target or
+    /// of what a few ulps of x change (rounding).
+    #[inline(always)]
+    fn meets(&self, x: f64, y: f64, target: f64, slope: f64) -> bool {
+        let miss = (y - target).abs();
+        miss <= self.tol.abs || miss <= ROUNDING * f64::EPSILON * (target.abs() + x.abs() * slope)
+    }
+
+    /// The walk over the plant's linear pieces from its last input toward `target`: from
+    /// piece to piece while the target lies beyond the current one, then the linear
+    /// answer on the piece that holds it (at most `max_iter` pieces).
+    #[inline(always)]
+    fn walk(&self, state: &[f64], target: f64) -> Walk {
+        let p = &self.plant;
+        let x0 = p.last_input(state);
+        let Some(up) = p.segment(state, x0, true) else {
+            return Walk::Unsupported;
+        };
+        if (target - up.y).abs() <= self.tol.abs {
+            return Walk::Done(Root {
+                x: x0,
+                y: up.y,
+                evaluations: 0,
+            });
+        }
+        if !target.is_finite() {
+            return Walk::Failed;
+        }
+        let rising = target > up.y;
+        let mut piece = if rising {
+            up
+        } else {
+            match p.segment(state, x0, false) {
+                Some(piece) => piece,
+                None => return Walk::Failed,
+            }
+        };
+        let sign = if rising { 1.0 } else { -1.0 };
+        let (mut x, mut steps) = (x0, 0u32);
+        loop {
+            if !(piece.slope >= 0.0 && piece.slope.is_finite() && piece.reach >= 0.0) {
+                return Walk::Failed;
+            }
+            if piece.slope > 0.0 {
+                let dx = (target - piece.y) / piece.slope;
+                if sign * dx <= piece.reach {
+                    let x = x + dx;
+                    if !x.is_finite() {
+                        return Walk::Failed;
+                    }
+                    return Walk::Linear {
+                        x,
+                        slope: piece.slope,
+                        steps,
+                    };
+                }
+            } else if sign * (target - piece.y) <= 0.0 {
+                return Walk::Linear {
+                    x,
+                    slope: 0.0,
+                    steps,
+                };
+            }
+            if !piece.reach.is_finite() || steps >= self.tol.max_iter {
+                return Walk::Failed; // out of reach (saturation), or too many pieces
+            }
+            let mut next = x + sign * piece.reach;
+            if next == x {
+                next = next_float(x, rising);
+            }
+            if !next.is_finite() {
+                return Walk::Failed;
+            }
+            x = next;
+            steps += 1;
+            piece = match p.segment(state, x, rising) {
+                Some(piece) => piece,
+                None => return Walk::Failed,
+            };
+        }
+    }
+}
+
+/// A linear answer may miss its target by this many ulps (of the target, or of the
+/// command times the slope).
+const ROUNDING: f64 = 4.0;
+
+/// The states the walk over linear pieces ends in.
+enum Walk {
+    /// The plant has no pieces.
+    Unsupported,
+    /// The target is met at the last input.
+    Done(Root),
+    /// The linear answer on the piece that holds the target, after `steps` pieces.
+    Linear { x: f64, slope: f64, steps: u32 },
+    /// Out of reach, too many pieces, or a piece not usable: the bracketing solver's case.
+    Failed,
 }
 
 impl<M: Monotone> Hysteresis for Solved<M> {
@@ -532,9 +678,34 @@ impl<M: Monotone> Hysteresis for Solved<M> {
         self.plant.zero_state()
     }
 
+    /// The linear answer of the walk is checked by advancing the plant with it (the
+    /// output is `peek`'s), on a copy of the state kept to return to should it miss: the
+    /// check costs no evaluation of its own.
     #[inline]
     fn advance(&self, state: &mut [f64], y: f64) -> f64 {
-        let x = self.command(state, y).x;
+        match self.walk(state, y) {
+            Walk::Done(root) => {
+                self.plant.advance(state, root.x);
+                return root.x;
+            }
+            Walk::Linear { x, slope, .. } => {
+                const KEEP: usize = 32;
+                let n = state.len();
+                if n <= KEEP {
+                    let mut kept = [0.0; KEEP];
+                    kept[..n].copy_from_slice(state);
+                    if self.meets(x, self.plant.advance(state, x), y, slope) {
+                        return x;
+                    }
+                    state.copy_from_slice(&kept[..n]);
+                } else if self.meets(x, self.plant.peek(state, x), y, slope) {
+                    self.plant.advance(state, x);
+                    return x;
+                }
+            }
+            Walk::Unsupported | Walk::Failed => {}
+        }
+        let x = self.command_bracketed(state, y).x;
         self.plant.advance(state, x);
         x
     }
