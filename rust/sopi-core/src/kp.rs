@@ -23,7 +23,11 @@ use crate::check;
 use crate::error::{Error, Result};
 use crate::model::Hysteresis;
 use crate::play::play;
-use crate::solve::{Monotone, Solved};
+use crate::solve::{Monotone, Piece, Solved};
+
+/// Distances to a breakpoint below this many ulps of the input count as 0 (the walk of
+/// the solver then crosses a breakpoint in one step).
+const SNAP: f64 = 4.0;
 
 /// The ramp delta of (1.4), width a.
 #[inline(always)]
@@ -269,6 +273,15 @@ impl Kp {
     #[inline(always)]
     fn phi(&self, p: usize, z: f64) -> f64 {
         let t = &self.tables[p];
+        let s = self.locate(t, z);
+        // SAFETY: s <= m (`locate`) indexes one of the m + 1 segments.
+        let [origin, value, slope] = unsafe { *self.segments.get_unchecked(t.segments + s) };
+        value + slope * (z - origin)
+    }
+
+    /// The segment of table `t` that holds z: #{breakpoints <= z}, in 0..=m.
+    #[inline(always)]
+    fn locate(&self, t: &Table, z: f64) -> usize {
         let f = t.bucket_float(z);
         // SAFETY: f is in [0, top] and not NaN (`bucket_float`), so the cast is exact and
         // b < buckets; bucket_start[..] <= m; the walk stops at the +inf after the m
@@ -280,9 +293,31 @@ impl Kp {
             for _ in 0..t.walk {
                 s += (*self.points.get_unchecked(t.points + s) <= z) as usize;
             }
-            let [origin, value, slope] = *self.segments.get_unchecked(t.segments + s);
-            value + slope * (z - origin)
+            s
         }
+    }
+
+    /// Play p's kernel sum at z (`phi`'s value), with the table's slope just beyond z in
+    /// the direction `rising` and the distance to the table's next breakpoint that way.
+    #[inline(always)]
+    fn phi_piece(&self, p: usize, z: f64, rising: bool) -> (f64, f64, f64) {
+        let t = &self.tables[p];
+        let s = self.locate(t, z);
+        let point = |i: usize| self.points[t.points + i];
+        let [origin, value, slope] = self.segments[t.segments + s];
+        let y = value + slope * (z - origin);
+        if rising {
+            // segment s spans [points[s - 1], points[s]) (points[m] = +inf)
+            return (y, slope, point(s) - z);
+        }
+        // falling: at a breakpoint, the segment below it
+        let s = if s > 0 && point(s - 1) == z { s - 1 } else { s };
+        let below = if s > 0 {
+            z - point(s - 1)
+        } else {
+            f64::INFINITY
+        };
+        (y, self.segments[t.segments + s][2], below)
     }
 
     /// The output for input x with the play outputs z already advanced to x. Four
@@ -431,6 +466,44 @@ impl Monotone for Kp {
                 acc[p & 3] += if zn != zp { self.phi(p, zn) } else { cached };
             }
             self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]))
+        })
+    }
+
+    /// Each play moves with slope 1 once the input drags it (and then its table is linear
+    /// between knots), and stands still until then: the pieces end where a play starts
+    /// to move or a moving one reaches a knot of its table. The output is `peek`'s, bit
+    /// for bit.
+    #[inline]
+    fn segment(&self, state: &[f64], x: f64, rising: bool) -> Option<Piece> {
+        let nr = self.r.len();
+        let sign = if rising { 1.0 } else { -1.0 };
+        let snap = SNAP * f64::EPSILON * x.abs();
+        let mut acc = [0.0; 4];
+        let (mut slope, mut reach) = (0.0, f64::INFINITY);
+        for (p, (&zp, &r)) in state[..nr].iter().zip(&self.r).enumerate() {
+            let zn = play(x, r, zp);
+            // the stored output ahead of x (> 0) or behind it, in the walk's direction
+            let d = sign * (zp - x);
+            let (ahead, past) = (d + r, d - r);
+            if ahead <= snap || past > snap {
+                // dragged by the input (or by the band's far edge, in a state no input
+                // leaves, until that edge passes it)
+                let (y, s, mut dist) = self.phi_piece(p, zn, rising);
+                if past > snap {
+                    dist = dist.min(past);
+                }
+                acc[p & 3] += y;
+                slope += s;
+                reach = reach.min(dist);
+            } else {
+                acc[p & 3] += self.phi(p, zn);
+                reach = reach.min(ahead);
+            }
+        }
+        Some(Piece {
+            y: self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3])),
+            slope: self.q + slope,
+            reach,
         })
     }
 
