@@ -677,6 +677,77 @@ mod tests {
     }
 
     #[test]
+    fn segments_agree_with_peek() {
+        let mut rng = Lcg::new(21);
+        for (seed, levels, uniform) in [(22, 1, true), (23, 6, false), (24, 20, true)] {
+            let m = random_kp(seed, levels, uniform, true);
+            let mut st = m.zero_state();
+            for &x in &random_input(seed + 1, 3000, 12.0) {
+                let x = x + 0.5 * (rng.uniform() - 0.5);
+                m.advance(&mut st, x);
+                for rising in [true, false] {
+                    let sign = if rising { 1.0 } else { -1.0 };
+                    for x in [x, x + 6.0 * (rng.uniform() - 0.5)] {
+                        let piece = m.segment(&st, x, rising).unwrap();
+                        assert_eq!(piece.y.to_bits(), m.peek(&st, x).to_bits());
+                        assert!(piece.slope >= m.q() && piece.reach >= 0.0);
+                        let t = if piece.reach.is_finite() {
+                            0.5 * piece.reach
+                        } else {
+                            1.0
+                        };
+                        let want = piece.y + sign * piece.slope * t;
+                        let got = m.peek(&st, x + sign * t);
+                        assert!(
+                            (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                            "{got} {want}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn walk_equals_the_bracketing_solver() {
+        for (seed, q) in [(25, 0.0), (26, 0.2)] {
+            let m = random_kp(seed, 20, true, true);
+            let m = Kp::new(m.grid.clone(), m.weights.clone(), m.a, q).unwrap();
+            let inv = KpInverse::new(m.clone(), Tolerance::default()).unwrap();
+            let mut rng = Lcg::new(seed);
+            let v: Vec<f64> = random_input(seed + 1, 5000, 12.0)
+                .iter()
+                .map(|x| x + 0.5 * (rng.uniform() - 0.5))
+                .collect();
+            let target = m.simulate(&v).unwrap();
+            let total: f64 = m.weights().iter().sum();
+            let (mut si, mut sp) = (m.zero_state(), m.zero_state());
+            let mut evaluations = 0;
+            for &t in &target {
+                let root = inv.command(&si, t);
+                let old = inv.command_bracketed(&si, t);
+                // equal outputs (where q = 0 a flat piece leaves the command free)
+                let (y_new, y_old) = (m.peek(&si, root.x), m.peek(&si, old.x));
+                assert!(
+                    (y_new - y_old).abs() <= 1e-12 * (1.0 + total),
+                    "{root:?} {old:?}"
+                );
+                if q > 0.0 {
+                    assert!((root.x - old.x).abs() <= 1e-12 * (1.0 + old.x.abs()));
+                }
+                evaluations += root.evaluations;
+                let u = inv.advance(&mut si, t);
+                assert_eq!(u.to_bits(), root.x.to_bits());
+                let y = m.advance(&mut sp, u);
+                assert!((y - t).abs() <= 1e-12 * (1.0 + total), "{y} vs {t}");
+            }
+            assert_eq!(si, sp);
+            // (large steps here: many pieces per sample)
+            assert!(evaluations < 4 * target.len() as u32, "{evaluations}");
+        }
+    }
+
+    #[test]
     fn rejects_bad_parameters_and_states() {
         let w = vec![1.0; 3];
         assert!(Kp::new(vec![0.0, 1.0], w.clone(), 0.0, 0.0).is_err());

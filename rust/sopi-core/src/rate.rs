@@ -439,6 +439,75 @@ mod tests {
         }
     }
 
+    /// Noisy samples around a random walk: reversals, and fast steps that leave
+    /// operators beyond their trailing band edge.
+    fn noisy(seed: u64, len: usize, amplitude: f64) -> Vec<f64> {
+        let mut rng = crate::testing::Lcg::new(seed);
+        random_input(seed, len, amplitude)
+            .iter()
+            .map(|x| x + 0.3 * amplitude * (rng.uniform() - 0.5).powi(3))
+            .collect()
+    }
+
+    #[test]
+    fn segments_agree_with_peek() {
+        let mut rng = crate::testing::Lcg::new(5);
+        for (n, gain) in [(1, 0.0), (4, 3e-4), (10, 5e-4), (13, 9e-4)] {
+            let (r, p) = random_model(70 + n as u64, n);
+            let m = RatePlay::new(r, p, 0.4, gain, 1e3).unwrap();
+            let mut st = m.zero_state();
+            for &x in &noisy(71, 3000, 8.0) {
+                m.advance(&mut st, x);
+                let v = m.last_input(&st);
+                for rising in [true, false] {
+                    let sign = if rising { 1.0 } else { -1.0 };
+                    for x in [v, v + 4.0 * (rng.uniform() - 0.5)] {
+                        let piece = m.segment(&st, x, rising).unwrap();
+                        assert_eq!(piece.y.to_bits(), m.peek(&st, x).to_bits());
+                        assert!(piece.slope >= m.q() && piece.reach >= 0.0);
+                        let t = if piece.reach.is_finite() {
+                            0.5 * piece.reach
+                        } else {
+                            1.0
+                        };
+                        let want = piece.y + sign * piece.slope * t;
+                        let got = m.peek(&st, x + sign * t);
+                        assert!(
+                            (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                            "{got} {want}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn walk_equals_the_bracketing_solver_and_cancels_the_plant() {
+        let (r, p) = random_model(72, 10);
+        let m = RatePlay::new(r, p, 0.5, 5e-4, 1e3).unwrap();
+        let inv = RatePlayInverse::new(m.clone(), Tolerance::default()).unwrap();
+        let target = m.simulate(&noisy(73, 20_000, 8.0)).unwrap();
+        let (mut si, mut sp) = (m.zero_state(), m.zero_state());
+        let mut evaluations = 0;
+        for &t in &target {
+            let root = inv.command(&si, t);
+            let old = inv.command_bracketed(&si, t);
+            assert!(
+                (root.x - old.x).abs() <= 1e-13 * (1.0 + old.x.abs()),
+                "{root:?} {old:?}"
+            );
+            evaluations += root.evaluations;
+            let u = inv.advance(&mut si, t);
+            assert_eq!(u.to_bits(), root.x.to_bits());
+            let y = m.advance(&mut sp, u);
+            assert!((y - t).abs() <= 1e-13 * (1.0 + t.abs()), "{y} vs {t}");
+        }
+        assert_eq!(si, sp);
+        // the walk: about two evaluations per sample, not the bracket's four
+        assert!(evaluations < 3 * target.len() as u32, "{evaluations}");
+    }
+
     #[test]
     fn rejects_bad_parameters_and_non_invertible_plants() {
         let (r, p) = random_model(86, 4);
