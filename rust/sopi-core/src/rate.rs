@@ -166,6 +166,49 @@ impl RatePlay {
         self.k * (x - state[self.r.len()]).abs()
     }
 
+    /// The slope of the one-step map just beyond x in the direction `rising`, and the
+    /// distance to its next breakpoint that way (see `segment`).
+    #[inline(always)]
+    fn slope_reach(&self, state: &[f64], x: f64, extra: f64, rising: bool) -> (f64, f64) {
+        let n = self.r.len();
+        let (z, v) = (&state[..n], state[n]);
+        let sign = if rising { 1.0 } else { -1.0 };
+        let away = sign * (x - v) >= -SNAP * f64::EPSILON * x.abs();
+        let (lead, trail, inv_lead, inv_trail) = if away {
+            (1.0 - self.k, 1.0 + self.k, self.inv_slow, self.inv_fast)
+        } else {
+            (1.0 + self.k, 1.0 - self.k, self.inv_fast, self.inv_slow)
+        };
+        let mut reach = if away { f64::INFINITY } else { sign * (v - x) };
+        // Distances within rounding of 0 count as reached: the walk then crosses a
+        // breakpoint in one step, not in one more of an ulp.
+        let snap = SNAP * f64::EPSILON * x.abs();
+        let mut slope = 0.0;
+        for ((&r, &p), &zj) in self.r.iter().zip(&self.p).zip(z) {
+            let rk = r + extra;
+            // the stored output ahead of x (> 0) or behind it, in the walk's direction
+            let d = sign * (zj - x);
+            let (ahead, past) = (d + rk, d - rk);
+            let dragged = ahead <= snap;
+            let behind = past > snap;
+            slope += p * if dragged {
+                lead
+            } else if behind {
+                trail
+            } else {
+                0.0
+            };
+            let dist = if behind {
+                past * inv_trail
+            } else {
+                ahead * inv_lead
+            };
+            let dist = if dragged { f64::INFINITY } else { dist };
+            reach = if dist < reach { dist } else { reach };
+        }
+        (self.q + slope, reach)
+    }
+
     /// The batch loop; `inline(always)` so the AVX2 copy below compiles the same
     /// arithmetic (no fused multiply-add) with wider registers.
     #[inline(always)]
@@ -267,48 +310,35 @@ impl Monotone for RatePlay {
             return None;
         }
         let n = self.r.len();
-        let (z, v) = (&state[..n], state[n]);
         let extra = self.extra(state, x);
-        let sign = if rising { 1.0 } else { -1.0 };
-        let away = sign * (x - v) >= -SNAP * f64::EPSILON * x.abs();
-        let (lead, trail, inv_lead, inv_trail) = if away {
-            (1.0 - self.k, 1.0 + self.k, self.inv_slow, self.inv_fast)
-        } else {
-            (1.0 + self.k, 1.0 - self.k, self.inv_fast, self.inv_slow)
-        };
-        let mut reach = if away { f64::INFINITY } else { sign * (v - x) };
-        // Distances within rounding of 0 count as reached: the walk then crosses a
-        // breakpoint in one step, not in one more of an ulp.
-        let snap = SNAP * f64::EPSILON * x.abs();
-        let y = self.q * x + sweep(&self.r, &self.p, z, x, extra) + 0.0;
-        let mut slope = 0.0;
-        for ((&r, &p), &zj) in self.r.iter().zip(&self.p).zip(z) {
-            let rk = r + extra;
-            // the stored output ahead of x (> 0) or behind it, in the walk's direction
-            let d = sign * (zj - x);
-            let (ahead, past) = (d + rk, d - rk);
-            let dragged = ahead <= snap;
-            let behind = past > snap;
-            slope += p * if dragged {
-                lead
-            } else if behind {
-                trail
-            } else {
-                0.0
-            };
-            let dist = if behind {
-                past * inv_trail
-            } else {
-                ahead * inv_lead
-            };
-            let dist = if dragged { f64::INFINITY } else { dist };
-            reach = if dist < reach { dist } else { reach };
+        let y = self.q * x + sweep(&self.r, &self.p, &state[..n], x, extra) + 0.0;
+        let (slope, reach) = self.slope_reach(state, x, extra, rising);
+        Some(Piece { y, slope, reach })
+    }
+
+    /// Both pieces from one sweep of the outputs.
+    #[inline]
+    fn segments(&self, state: &[f64], x: f64) -> Option<[Piece; 2]> {
+        if self.k >= 1.0 {
+            return None;
         }
-        Some(Piece {
-            y,
-            slope: self.q + slope,
-            reach,
-        })
+        let n = self.r.len();
+        let extra = self.extra(state, x);
+        let y = self.q * x + sweep(&self.r, &self.p, &state[..n], x, extra) + 0.0;
+        let (down, below) = self.slope_reach(state, x, extra, false);
+        let (up, above) = self.slope_reach(state, x, extra, true);
+        Some([
+            Piece {
+                y,
+                slope: down,
+                reach: below,
+            },
+            Piece {
+                y,
+                slope: up,
+                reach: above,
+            },
+        ])
     }
 
     fn check_monotone(&self) -> Result<()> {

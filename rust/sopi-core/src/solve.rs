@@ -14,6 +14,8 @@
 //! solved by Halley steps instead (`solve_smooth`), which stop on a proven error bound
 //! of the Newton step: usually one evaluation per sample.
 
+use std::mem::MaybeUninit;
+
 use crate::check;
 use crate::error::{Error, Result};
 use crate::model::Hysteresis;
@@ -120,6 +122,13 @@ pub trait Monotone: Hysteresis {
     /// walks from piece to piece and solves the last one linearly, checking the answer
     /// with one evaluation. `None` (the default): no such pieces.
     fn segment(&self, _state: &[f64], _x: f64, _rising: bool) -> Option<Piece> {
+        None
+    }
+
+    /// Both pieces from `x`, falling then rising, where the model computes them together
+    /// for less than two calls of `segment` (the walk's first step, before it knows its
+    /// direction). `None` (the default): the walk calls `segment`.
+    fn segments(&self, _state: &[f64], _x: f64) -> Option<[Piece; 2]> {
         None
     }
 
@@ -581,7 +590,11 @@ impl<M: Monotone> Solved<M> {
     fn walk(&self, state: &[f64], target: f64) -> Walk {
         let p = &self.plant;
         let x0 = p.last_input(state);
-        let Some(up) = p.segment(state, x0, true) else {
+        let pair = p.segments(state, x0);
+        let Some(up) = pair
+            .map(|[_, up]| up)
+            .or_else(|| p.segment(state, x0, true))
+        else {
             return Walk::Unsupported;
         };
         if (target - up.y).abs() <= self.tol.abs {
@@ -597,6 +610,8 @@ impl<M: Monotone> Solved<M> {
         let rising = target > up.y;
         let mut piece = if rising {
             up
+        } else if let Some([down, _]) = pair {
+            down
         } else {
             match p.segment(state, x0, false) {
                 Some(piece) => piece,
@@ -692,12 +707,18 @@ impl<M: Monotone> Hysteresis for Solved<M> {
                 const KEEP: usize = 32;
                 let n = state.len();
                 if n <= KEEP {
-                    let mut kept = [0.0; KEEP];
-                    kept[..n].copy_from_slice(state);
+                    // (not zeroed: a memset per sample would cost more than the copy)
+                    let mut kept = [MaybeUninit::<f64>::uninit(); KEEP];
+                    for (k, &s) in kept.iter_mut().zip(state.iter()) {
+                        k.write(s);
+                    }
                     if self.meets(x, self.plant.advance(state, x), y, slope) {
                         return x;
                     }
-                    state.copy_from_slice(&kept[..n]);
+                    for (s, k) in state.iter_mut().zip(&kept) {
+                        // SAFETY: the first n slots were written just above
+                        *s = unsafe { k.assume_init() };
+                    }
                 } else if self.meets(x, self.plant.peek(state, x), y, slope) {
                     self.plant.advance(state, x);
                     return x;
