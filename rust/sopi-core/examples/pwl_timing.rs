@@ -36,7 +36,7 @@ fn wave(len: usize, fs: f64, rng: &mut Rng) -> Vec<f64> {
 /// Best of a few runs, in Msamples/s.
 fn rate_of(len: usize, mut f: impl FnMut()) -> f64 {
     let mut best = f64::INFINITY;
-    for _ in 0..3 {
+    for _ in 0..7 {
         let t0 = Instant::now();
         f();
         best = best.min(t0.elapsed().as_secs_f64());
