@@ -507,6 +507,55 @@ impl Monotone for Kp {
         })
     }
 
+    /// Both pieces with one table look-up per play.
+    #[inline]
+    fn segments(&self, state: &[f64], x: f64) -> Option<[Piece; 2]> {
+        let nr = self.r.len();
+        let snap = SNAP * f64::EPSILON * x.abs();
+        let mut acc = [0.0; 4];
+        let (mut up, mut above) = (0.0, f64::INFINITY);
+        let (mut down, mut below) = (0.0, f64::INFINITY);
+        for (p, (&zp, &r)) in state[..nr].iter().zip(&self.r).enumerate() {
+            let zn = play(x, r, zp);
+            let t = &self.tables[p];
+            let s = self.locate(t, zn);
+            let point = |i: usize| self.points[t.points + i];
+            let [origin, value, slope] = self.segments[t.segments + s];
+            acc[p & 3] += value + slope * (zn - origin);
+            // rising, then falling: as in `segment`
+            let (ahead, past) = (zp - x + r, zp - x - r);
+            if ahead <= snap || past > snap {
+                up += slope;
+                let dist = point(s) - zn;
+                above = above.min(if past > snap { dist.min(past) } else { dist });
+            } else {
+                above = above.min(ahead);
+            }
+            let (ahead, past) = (x - zp + r, x - zp - r);
+            if ahead <= snap || past > snap {
+                let s = if s > 0 && point(s - 1) == zn {
+                    s - 1
+                } else {
+                    s
+                };
+                down += self.segments[t.segments + s][2];
+                let dist = if s > 0 {
+                    zn - point(s - 1)
+                } else {
+                    f64::INFINITY
+                };
+                below = below.min(if past > snap { dist.min(past) } else { dist });
+            } else {
+                below = below.min(ahead);
+            }
+        }
+        let y = self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
+        Some([
+            Piece::new(y, self.q + down, below),
+            Piece::new(y, self.q + up, above),
+        ])
+    }
+
     fn check_monotone(&self) -> Result<()> {
         if self.q < 0.0 || self.weights.iter().any(|&w| w < 0.0) {
             return Err(Error::NotInvertible {
@@ -690,6 +739,8 @@ mod tests {
                     for x in [x, x + 6.0 * (rng.uniform() - 0.5)] {
                         let piece = m.segment(&st, x, rising).unwrap();
                         assert_eq!(piece.y.to_bits(), m.peek(&st, x).to_bits());
+                        let both = m.segments(&st, x).unwrap();
+                        assert_eq!(both[rising as usize], piece);
                         assert!(piece.slope >= m.q() && piece.reach >= 0.0);
                         let t = if piece.reach.is_finite() {
                             0.5 * piece.reach

@@ -494,6 +494,8 @@ mod tests {
                     for x in [v, v + 4.0 * (rng.uniform() - 0.5)] {
                         let piece = m.segment(&st, x, rising).unwrap();
                         assert_eq!(piece.y.to_bits(), m.peek(&st, x).to_bits());
+                        let both = m.segments(&st, x).unwrap();
+                        assert_eq!(both[rising as usize], piece);
                         assert!(piece.slope >= m.q() && piece.reach >= 0.0);
                         let t = if piece.reach.is_finite() {
                             0.5 * piece.reach

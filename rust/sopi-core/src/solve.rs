@@ -156,6 +156,12 @@ pub struct Piece {
     pub reach: f64,
 }
 
+impl Piece {
+    pub fn new(y: f64, slope: f64, reach: f64) -> Self {
+        Self { y, slope, reach }
+    }
+}
+
 /// A root found by [`solve`]: the command, its output, and the evaluations it took.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Root {
