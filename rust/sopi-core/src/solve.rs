@@ -13,6 +13,14 @@
 //! A plant that gives the map's derivatives (`Monotone::peek_derivatives`, Bouc-Wen) is
 //! solved by Halley steps instead (`solve_smooth`), which stop on a proven error bound
 //! of the Newton step: usually one evaluation per sample.
+//!
+//! A plant whose one-step map is piecewise linear with breakpoints computable from the
+//! state (`Monotone::segment`: the rate-dependent PI model, KP) is solved by a walk over
+//! its pieces: from the last input, on to the end of each piece while the target lies
+//! beyond it, then the linear answer on the piece that holds the target, checked by one
+//! evaluation (in `advance`, the plant's own step on a kept copy of the state) and handed
+//! to the bracketing solver should it miss by more than rounding. Unreachable targets,
+//! flat pieces and walks longer than `max_iter` pieces go to that solver too.
 
 use std::mem::MaybeUninit;
 
