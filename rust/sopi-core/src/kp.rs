@@ -23,7 +23,11 @@ use crate::check;
 use crate::error::{Error, Result};
 use crate::model::Hysteresis;
 use crate::play::play;
-use crate::solve::{Monotone, Solved};
+use crate::solve::{Monotone, Piece, Solved};
+
+/// Distances to a breakpoint below this many ulps of the input count as 0 (the walk of
+/// the solver then crosses a breakpoint in one step).
+const SNAP: f64 = 4.0;
 
 /// The ramp delta of (1.4), width a.
 #[inline(always)]
@@ -251,6 +255,15 @@ impl Kp {
     #[inline(always)]
     fn phi(&self, p: usize, z: f64) -> f64 {
         let t = &self.tables[p];
+        let s = self.locate(t, z);
+        // SAFETY: s <= m (`locate`) indexes one of the m + 1 segments.
+        let [origin, value, slope] = unsafe { *self.segments.get_unchecked(t.segments + s) };
+        value + slope * (z - origin)
+    }
+
+    /// The segment of table `t` that holds z: #{breakpoints <= z}, in 0..=m.
+    #[inline(always)]
+    fn locate(&self, t: &Table, z: f64) -> usize {
         let f = t.bucket_float(z);
         // SAFETY: f is in [0, top] and not NaN (`bucket_float`), so the cast is exact and
         // b < buckets; bucket_start[..] <= m; the walk stops at the +inf after the m
@@ -262,9 +275,31 @@ impl Kp {
             for _ in 0..t.walk {
                 s += (*self.points.get_unchecked(t.points + s) <= z) as usize;
             }
-            let [origin, value, slope] = *self.segments.get_unchecked(t.segments + s);
-            value + slope * (z - origin)
+            s
         }
+    }
+
+    /// Play p's kernel sum at z (`phi`'s value), with the table's slope just beyond z in
+    /// the direction `rising` and the distance to the table's next breakpoint that way.
+    #[inline(always)]
+    fn phi_piece(&self, p: usize, z: f64, rising: bool) -> (f64, f64, f64) {
+        let t = &self.tables[p];
+        let s = self.locate(t, z);
+        let point = |i: usize| self.points[t.points + i];
+        let [origin, value, slope] = self.segments[t.segments + s];
+        let y = value + slope * (z - origin);
+        if rising {
+            // segment s spans [points[s - 1], points[s]) (points[m] = +inf)
+            return (y, slope, point(s) - z);
+        }
+        // falling: at a breakpoint, the segment below it
+        let s = if s > 0 && point(s - 1) == z { s - 1 } else { s };
+        let below = if s > 0 {
+            z - point(s - 1)
+        } else {
+            f64::INFINITY
+        };
+        (y, self.segments[t.segments + s][2], below)
     }
 
     /// The output for input x with the play outputs z already advanced to x. Four
@@ -414,6 +449,93 @@ impl Monotone for Kp {
             }
             self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]))
         })
+    }
+
+    /// Each play moves with slope 1 once the input drags it (and then its table is linear
+    /// between knots), and stands still until then: the pieces end where a play starts
+    /// to move or a moving one reaches a knot of its table. The output is `peek`'s, bit
+    /// for bit.
+    #[inline]
+    fn segment(&self, state: &[f64], x: f64, rising: bool) -> Option<Piece> {
+        let nr = self.r.len();
+        let sign = if rising { 1.0 } else { -1.0 };
+        let snap = SNAP * f64::EPSILON * x.abs();
+        let mut acc = [0.0; 4];
+        let (mut slope, mut reach) = (0.0, f64::INFINITY);
+        for (p, (&zp, &r)) in state[..nr].iter().zip(&self.r).enumerate() {
+            let zn = play(x, r, zp);
+            // the stored output ahead of x (> 0) or behind it, in the walk's direction
+            let d = sign * (zp - x);
+            let (ahead, past) = (d + r, d - r);
+            if ahead <= snap || past > snap {
+                // dragged by the input (or by the band's far edge, in a state no input
+                // leaves, until that edge passes it)
+                let (y, s, mut dist) = self.phi_piece(p, zn, rising);
+                if past > snap {
+                    dist = dist.min(past);
+                }
+                acc[p & 3] += y;
+                slope += s;
+                reach = reach.min(dist);
+            } else {
+                acc[p & 3] += self.phi(p, zn);
+                reach = reach.min(ahead);
+            }
+        }
+        Some(Piece {
+            y: self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3])),
+            slope: self.q + slope,
+            reach,
+        })
+    }
+
+    /// Both pieces with one table look-up per play.
+    #[inline]
+    fn segments(&self, state: &[f64], x: f64) -> Option<[Piece; 2]> {
+        let nr = self.r.len();
+        let snap = SNAP * f64::EPSILON * x.abs();
+        let mut acc = [0.0; 4];
+        let (mut up, mut above) = (0.0, f64::INFINITY);
+        let (mut down, mut below) = (0.0, f64::INFINITY);
+        for (p, (&zp, &r)) in state[..nr].iter().zip(&self.r).enumerate() {
+            let zn = play(x, r, zp);
+            let t = &self.tables[p];
+            let s = self.locate(t, zn);
+            let point = |i: usize| self.points[t.points + i];
+            let [origin, value, slope] = self.segments[t.segments + s];
+            acc[p & 3] += value + slope * (zn - origin);
+            // rising, then falling: as in `segment`
+            let (ahead, past) = (zp - x + r, zp - x - r);
+            if ahead <= snap || past > snap {
+                up += slope;
+                let dist = point(s) - zn;
+                above = above.min(if past > snap { dist.min(past) } else { dist });
+            } else {
+                above = above.min(ahead);
+            }
+            let (ahead, past) = (x - zp + r, x - zp - r);
+            if ahead <= snap || past > snap {
+                let s = if s > 0 && point(s - 1) == zn {
+                    s - 1
+                } else {
+                    s
+                };
+                down += self.segments[t.segments + s][2];
+                let dist = if s > 0 {
+                    zn - point(s - 1)
+                } else {
+                    f64::INFINITY
+                };
+                below = below.min(if past > snap { dist.min(past) } else { dist });
+            } else {
+                below = below.min(ahead);
+            }
+        }
+        let y = self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
+        Some([
+            Piece::new(y, self.q + down, below),
+            Piece::new(y, self.q + up, above),
+        ])
     }
 
     fn check_monotone(&self) -> Result<()> {
@@ -583,6 +705,79 @@ mod tests {
             KpInverse::new(m, Tolerance::default()),
             Err(Error::NotInvertible { .. })
         ));
+    }
+
+    #[test]
+    fn segments_agree_with_peek() {
+        let mut rng = Lcg::new(21);
+        for (seed, levels, uniform) in [(22, 1, true), (23, 6, false), (24, 20, true)] {
+            let m = random_kp(seed, levels, uniform, true);
+            let mut st = m.zero_state();
+            for &x in &random_input(seed + 1, 3000, 12.0) {
+                let x = x + 0.5 * (rng.uniform() - 0.5);
+                m.advance(&mut st, x);
+                for rising in [true, false] {
+                    let sign = if rising { 1.0 } else { -1.0 };
+                    for x in [x, x + 6.0 * (rng.uniform() - 0.5)] {
+                        let piece = m.segment(&st, x, rising).unwrap();
+                        assert_eq!(piece.y.to_bits(), m.peek(&st, x).to_bits());
+                        let both = m.segments(&st, x).unwrap();
+                        assert_eq!(both[rising as usize], piece);
+                        assert!(piece.slope >= m.q() && piece.reach >= 0.0);
+                        let t = if piece.reach.is_finite() {
+                            0.5 * piece.reach
+                        } else {
+                            1.0
+                        };
+                        let want = piece.y + sign * piece.slope * t;
+                        let got = m.peek(&st, x + sign * t);
+                        assert!(
+                            (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                            "{got} {want}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn walk_equals_the_bracketing_solver() {
+        for (seed, q) in [(25, 0.0), (26, 0.2)] {
+            let m = random_kp(seed, 20, true, true);
+            let m = Kp::new(m.grid.clone(), m.weights.clone(), m.a, q).unwrap();
+            let inv = KpInverse::new(m.clone(), Tolerance::default()).unwrap();
+            let mut rng = Lcg::new(seed);
+            let v: Vec<f64> = random_input(seed + 1, 5000, 12.0)
+                .iter()
+                .map(|x| x + 0.5 * (rng.uniform() - 0.5))
+                .collect();
+            let target = m.simulate(&v).unwrap();
+            let total: f64 = m.weights().iter().sum();
+            let (mut si, mut sp) = (m.zero_state(), m.zero_state());
+            let mut evaluations = 0;
+            for &t in &target {
+                let root = inv.command(&si, t);
+                let old = inv.command_bracketed(&si, t);
+                // equal outputs (where q = 0 a flat piece leaves the command free)
+                let (y_new, y_old) = (m.peek(&si, root.x), m.peek(&si, old.x));
+                assert!(
+                    (y_new - y_old).abs() <= 1e-12 * (1.0 + total),
+                    "{root:?} {old:?}"
+                );
+                if q > 0.0 {
+                    assert!((root.x - old.x).abs() <= 1e-12 * (1.0 + old.x.abs()));
+                }
+                evaluations += root.evaluations;
+                let u = inv.advance(&mut si, t);
+                assert_eq!(u.to_bits(), root.x.to_bits());
+                let y = m.advance(&mut sp, u);
+                assert!((y - t).abs() <= 1e-12 * (1.0 + total), "{y} vs {t}");
+            }
+            assert_eq!(si, sp);
+            // (large steps here: many pieces per sample)
+            assert!(evaluations < 4 * target.len() as u32, "{evaluations}");
+        }
     }
 
     #[test]

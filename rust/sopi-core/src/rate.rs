@@ -16,7 +16,7 @@ use crate::check;
 use crate::error::{Error, Result};
 use crate::kernel::{max, min};
 use crate::model::Hysteresis;
-use crate::solve::{Monotone, Solved};
+use crate::solve::{Monotone, Piece, Solved};
 
 /// Operators, weights, linear term, rate gain and sample rate.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,12 +28,19 @@ pub struct RatePlay {
     fs: f64,
     /// gain * fs: the threshold growth per unit of input change in one sample.
     k: f64,
+    /// 1 / (1 - k) and 1 / (1 + k): the inverse slopes of the band edges, for the
+    /// distances to the one-step map's breakpoints.
+    inv_slow: f64,
+    inv_fast: f64,
 }
 
 // The weighted sum of one sample over every operator, in a fixed order: operator j adds
 // into lane j % 4, the lanes combined as (0 + 2) + (1 + 3), so `run`, `advance` and
 // `peek` agree bit for bit. Blocks of four without bounds checks let the compiler
 // vectorise across operators.
+
+/// Distances to a breakpoint below this many ulps of the input count as 0.
+const SNAP: f64 = 4.0;
 
 /// One operator's next output: z clamped to the band [x - rk, x + rk].
 #[inline(always)]
@@ -119,6 +126,8 @@ impl RatePlay {
             gain,
             fs,
             k,
+            inv_slow: 1.0 / (1.0 - k),
+            inv_fast: 1.0 / (1.0 + k),
         })
     }
 
@@ -155,6 +164,49 @@ impl RatePlay {
     #[inline(always)]
     fn extra(&self, state: &[f64], x: f64) -> f64 {
         self.k * (x - state[self.r.len()]).abs()
+    }
+
+    /// The slope of the one-step map just beyond x in the direction `rising`, and the
+    /// distance to its next breakpoint that way (see `segment`).
+    #[inline(always)]
+    fn slope_reach(&self, state: &[f64], x: f64, extra: f64, rising: bool) -> (f64, f64) {
+        let n = self.r.len();
+        let (z, v) = (&state[..n], state[n]);
+        let sign = if rising { 1.0 } else { -1.0 };
+        let away = sign * (x - v) >= -SNAP * f64::EPSILON * x.abs();
+        let (lead, trail, inv_lead, inv_trail) = if away {
+            (1.0 - self.k, 1.0 + self.k, self.inv_slow, self.inv_fast)
+        } else {
+            (1.0 + self.k, 1.0 - self.k, self.inv_fast, self.inv_slow)
+        };
+        let mut reach = if away { f64::INFINITY } else { sign * (v - x) };
+        // Distances within rounding of 0 count as reached: the walk then crosses a
+        // breakpoint in one step, not in one more of an ulp.
+        let snap = SNAP * f64::EPSILON * x.abs();
+        let mut slope = 0.0;
+        for ((&r, &p), &zj) in self.r.iter().zip(&self.p).zip(z) {
+            let rk = r + extra;
+            // the stored output ahead of x (> 0) or behind it, in the walk's direction
+            let d = sign * (zj - x);
+            let (ahead, past) = (d + rk, d - rk);
+            let dragged = ahead <= snap;
+            let behind = past > snap;
+            slope += p * if dragged {
+                lead
+            } else if behind {
+                trail
+            } else {
+                0.0
+            };
+            let dist = if behind {
+                past * inv_trail
+            } else {
+                ahead * inv_lead
+            };
+            let dist = if dragged { f64::INFINITY } else { dist };
+            reach = if dist < reach { dist } else { reach };
+        }
+        (self.q + slope, reach)
     }
 
     /// The batch loop; `inline(always)` so the AVX2 copy below compiles the same
@@ -242,6 +294,51 @@ impl Monotone for RatePlay {
 
     fn input_scale(&self) -> f64 {
         self.r.last().copied().filter(|&r| r > 0.0).unwrap_or(1.0)
+    }
+
+    /// From x, each operator's output is its band edge or its stored value: in the
+    /// direction of the walk the leading edge (the one that drags the output along) moves
+    /// with slope 1 - e and the trailing one with 1 + e, where e = k while the input moves
+    /// away from the last input and -k while it moves back toward it (the band widens,
+    /// then narrows). An operator on its leading edge moves for good; one on its trailing
+    /// edge (a state left by a fast sample) until the edge passes its value; one inside
+    /// the band until the leading edge reaches it; and at the last input itself the
+    /// slopes change. The output is `peek`'s, bit for bit.
+    #[inline]
+    fn segment(&self, state: &[f64], x: f64, rising: bool) -> Option<Piece> {
+        if self.k >= 1.0 {
+            return None;
+        }
+        let n = self.r.len();
+        let extra = self.extra(state, x);
+        let y = self.q * x + sweep(&self.r, &self.p, &state[..n], x, extra) + 0.0;
+        let (slope, reach) = self.slope_reach(state, x, extra, rising);
+        Some(Piece { y, slope, reach })
+    }
+
+    /// Both pieces from one sweep of the outputs.
+    #[inline]
+    fn segments(&self, state: &[f64], x: f64) -> Option<[Piece; 2]> {
+        if self.k >= 1.0 {
+            return None;
+        }
+        let n = self.r.len();
+        let extra = self.extra(state, x);
+        let y = self.q * x + sweep(&self.r, &self.p, &state[..n], x, extra) + 0.0;
+        let (down, below) = self.slope_reach(state, x, extra, false);
+        let (up, above) = self.slope_reach(state, x, extra, true);
+        Some([
+            Piece {
+                y,
+                slope: down,
+                reach: below,
+            },
+            Piece {
+                y,
+                slope: up,
+                reach: above,
+            },
+        ])
     }
 
     fn check_monotone(&self) -> Result<()> {
@@ -370,6 +467,77 @@ mod tests {
             let root = inv.command(&st, target);
             assert!(root.x.is_finite() && root.x != 0.0);
         }
+    }
+
+    /// Noisy samples around a random walk: reversals, and fast steps that leave
+    /// operators beyond their trailing band edge.
+    fn noisy(seed: u64, len: usize, amplitude: f64) -> Vec<f64> {
+        let mut rng = crate::testing::Lcg::new(seed);
+        random_input(seed, len, amplitude)
+            .iter()
+            .map(|x| x + 0.3 * amplitude * (rng.uniform() - 0.5).powi(3))
+            .collect()
+    }
+
+    #[test]
+    fn segments_agree_with_peek() {
+        let mut rng = crate::testing::Lcg::new(5);
+        for (n, gain) in [(1, 0.0), (4, 3e-4), (10, 5e-4), (13, 9e-4)] {
+            let (r, p) = random_model(70 + n as u64, n);
+            let m = RatePlay::new(r, p, 0.4, gain, 1e3).unwrap();
+            let mut st = m.zero_state();
+            for &x in &noisy(71, 3000, 8.0) {
+                m.advance(&mut st, x);
+                let v = m.last_input(&st);
+                for rising in [true, false] {
+                    let sign = if rising { 1.0 } else { -1.0 };
+                    for x in [v, v + 4.0 * (rng.uniform() - 0.5)] {
+                        let piece = m.segment(&st, x, rising).unwrap();
+                        assert_eq!(piece.y.to_bits(), m.peek(&st, x).to_bits());
+                        let both = m.segments(&st, x).unwrap();
+                        assert_eq!(both[rising as usize], piece);
+                        assert!(piece.slope >= m.q() && piece.reach >= 0.0);
+                        let t = if piece.reach.is_finite() {
+                            0.5 * piece.reach
+                        } else {
+                            1.0
+                        };
+                        let want = piece.y + sign * piece.slope * t;
+                        let got = m.peek(&st, x + sign * t);
+                        assert!(
+                            (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                            "{got} {want}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn walk_equals_the_bracketing_solver_and_cancels_the_plant() {
+        let (r, p) = random_model(72, 10);
+        let m = RatePlay::new(r, p, 0.5, 5e-4, 1e3).unwrap();
+        let inv = RatePlayInverse::new(m.clone(), Tolerance::default()).unwrap();
+        let target = m.simulate(&noisy(73, 20_000, 8.0)).unwrap();
+        let (mut si, mut sp) = (m.zero_state(), m.zero_state());
+        let mut evaluations = 0;
+        for &t in &target {
+            let root = inv.command(&si, t);
+            let old = inv.command_bracketed(&si, t);
+            assert!(
+                (root.x - old.x).abs() <= 1e-13 * (1.0 + old.x.abs()),
+                "{root:?} {old:?}"
+            );
+            evaluations += root.evaluations;
+            let u = inv.advance(&mut si, t);
+            assert_eq!(u.to_bits(), root.x.to_bits());
+            let y = m.advance(&mut sp, u);
+            assert!((y - t).abs() <= 1e-13 * (1.0 + t.abs()), "{y} vs {t}");
+        }
+        assert_eq!(si, sp);
+        // the walk: about two evaluations per sample, not the bracket's four
+        assert!(evaluations < 3 * target.len() as u32, "{evaluations}");
     }
 
     #[test]
