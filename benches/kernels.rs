@@ -6,7 +6,10 @@
 
 use criterion::measurement::WallTime;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use sopi_core::{Hysteresis, Model, PlayModel, Series, StopModel, Stream};
+use sopi_core::{
+    BoucWen, Hysteresis, Kp, Model, PlayModel, Preisach, RatePlay, Series, Solved, StopModel,
+    Stream, Tolerance,
+};
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -135,5 +138,72 @@ fn operator_matrices(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, models, operator_matrices);
+/// The families whose compensator is the core's generic solver: model and compensator on
+/// the same noisy input (the compensator's targets are the model's own outputs).
+fn solved_families(c: &mut Criterion) {
+    let v = input(SAMPLES);
+    let p = plant(10);
+    let levels = |k: usize| -> (Vec<f64>, Vec<f64>) {
+        let grid: Vec<f64> = (0..k)
+            .map(|i| -40.0 + 80.0 * i as f64 / (k - 1) as f64)
+            .collect();
+        let w = (0..k * (k + 1) / 2)
+            .map(|i| (1.0 + (i % 7) as f64) / (k * k) as f64)
+            .collect();
+        (grid, w)
+    };
+    let (g20, w20) = levels(20);
+    let (g40, w40) = levels(40);
+    let models: Vec<(&str, Model, Model)> = vec![
+        {
+            let m = RatePlay::new(
+                p.thresholds().to_vec(),
+                p.weights().to_vec(),
+                0.65,
+                5e-5,
+                1e4,
+            )
+            .unwrap();
+            let inv = Solved::new(m.clone(), Tolerance::default()).unwrap();
+            (
+                "rate_dependent_n10",
+                Model::RateDependent(m),
+                Model::RateDependentInverse(inv),
+            )
+        },
+        {
+            let m = Kp::new(g20, w20, 80.0 / 19.0, 0.2).unwrap();
+            let inv = Solved::new(m.clone(), Tolerance::default()).unwrap();
+            ("kp_20_levels", Model::Kp(m), Model::KpInverse(inv))
+        },
+        {
+            let m = Preisach::new(&g40, &w40, 0.2).unwrap();
+            let inv = Solved::new(m.clone(), Tolerance::default()).unwrap();
+            (
+                "preisach_40_levels",
+                Model::Preisach(m),
+                Model::PreisachInverse(inv),
+            )
+        },
+        {
+            let m = BoucWen::new(1.0, 0.35, 0.02, 0.006).unwrap();
+            let inv = Solved::new(m.clone(), Tolerance::default()).unwrap();
+            ("bouc_wen", Model::BoucWen(m), Model::BoucWenInverse(inv))
+        },
+    ];
+    let mut group = configure(c, "families");
+    group.throughput(Throughput::Elements(SAMPLES as u64));
+    for (name, model, comp) in &models {
+        let target = model.simulate(&v).unwrap();
+        group.bench_with_input(BenchmarkId::new("model", name), model, |b, m| {
+            run_model(b, m, &v)
+        });
+        group.bench_with_input(BenchmarkId::new("compensator", name), comp, |b, m| {
+            run_model(b, m, &target)
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, models, operator_matrices, solved_families);
 criterion_main!(benches);
