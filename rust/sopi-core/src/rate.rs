@@ -489,26 +489,8 @@ mod tests {
             for &x in &noisy(71, 3000, 8.0) {
                 m.advance(&mut st, x);
                 let v = m.last_input(&st);
-                for rising in [true, false] {
-                    let sign = if rising { 1.0 } else { -1.0 };
-                    for x in [v, v + 4.0 * (rng.uniform() - 0.5)] {
-                        let piece = m.segment(&st, x, rising).unwrap();
-                        assert_eq!(piece.y.to_bits(), m.peek(&st, x).to_bits());
-                        let both = m.segments(&st, x).unwrap();
-                        assert_eq!(both[rising as usize], piece);
-                        assert!(piece.slope >= m.q() && piece.reach >= 0.0);
-                        let t = if piece.reach.is_finite() {
-                            0.5 * piece.reach
-                        } else {
-                            1.0
-                        };
-                        let want = piece.y + sign * piece.slope * t;
-                        let got = m.peek(&st, x + sign * t);
-                        assert!(
-                            (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
-                            "{got} {want}"
-                        );
-                    }
+                for x in [v, v + 4.0 * (rng.uniform() - 0.5)] {
+                    crate::testing::check_pieces(&m, &st, x);
                 }
             }
         }

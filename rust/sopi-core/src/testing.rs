@@ -56,3 +56,27 @@ pub fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f64::max)
 }
+
+/// The linear pieces a model reports (`Monotone::segment(s)`) agree with its one-step map
+/// from `state`: at x (bit for bit), from both directions, and half way along each piece.
+pub fn check_pieces<M: crate::solve::Monotone>(m: &M, state: &[f64], x: f64) {
+    for rising in [true, false] {
+        let sign = if rising { 1.0 } else { -1.0 };
+        let piece = m.segment(state, x, rising).unwrap();
+        assert_eq!(piece.y.to_bits(), m.peek(state, x).to_bits());
+        let both = m.segments(state, x).unwrap();
+        assert_eq!(both[rising as usize], piece);
+        assert!(piece.slope >= m.min_slope() && piece.reach >= 0.0);
+        let t = if piece.reach.is_finite() {
+            0.5 * piece.reach
+        } else {
+            1.0
+        };
+        let want = piece.y + sign * piece.slope * t;
+        let got = m.peek(state, x + sign * t);
+        assert!(
+            (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
+            "{got} {want}"
+        );
+    }
+}
