@@ -137,3 +137,23 @@ def test_python_models_are_refused_by_series_and_bank():
         sopi.series(gen, sopi.PlayModel([1.0], [0.5], 1.0))(v),
         sopi.PlayModel([1.0], [0.5], 1.0)(gen(v)),
     )
+
+
+@pytest.mark.parametrize("family", sorted(sopi.select.FAMILIES))
+@pytest.mark.parametrize("data", ["stage", "noise"])
+def test_every_fit_gives_a_model_with_a_compensator(family, data):
+    """Whatever the data, a fitted model of every family has a compensator: on a simulated
+    stage's record and on a sensor that sees only noise, `fit.compensate` runs and gives
+    finite commands (each fit searches only invertible models, with a margin)."""
+    fs = 2_000.0
+    t = np.arange(0, 2, 1 / fs)
+    v = 50 + 30 * np.sin(2 * np.pi * t) + 8 * np.sin(2 * np.pi * 7 * t)
+    if data == "stage":
+        y = sopi.SimulatedActuator(seed=2).measure(v, fs)
+    else:
+        y = 0.003 * np.random.default_rng(3).standard_normal(len(t))
+    f = sopi.fit(v, y, model=family, fs=fs if family == "rate-dependent" else None)
+    command = f.compensate(f.predict(v))
+    assert np.all(np.isfinite(command))
+    comp = f.model.compensator()
+    assert comp.accuracy >= 0.0
