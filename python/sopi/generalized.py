@@ -374,7 +374,11 @@ def fit_generalized(
         if offset:
             lower[-1] = -np.inf
         a = _slope_solve(gram, rhs, lower, np.full(B.shape[1], np.inf))
-        return float(yy - 2 * a @ rhs + a @ gram @ a), a, r, g
+        # the residual itself, not yy - 2 a.rhs + a.G.a: with nearly collinear columns
+        # (an envelope that saturates over most of the record) that expansion cancels to
+        # noise, even below 0, and the search took such a model for the best one
+        e = B @ a - yw
+        return float(e @ e), a, r, g
 
     def cost(x: np.ndarray) -> float:
         try:

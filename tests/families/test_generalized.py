@@ -279,3 +279,16 @@ def test_fit_of_a_pi_plant_is_well_conditioned():
     w = 30 * np.sin(np.linspace(0, 7, 500)) * np.linspace(1, 0.3, 500)
     target = f.model(w)
     assert np.max(np.abs(f.model(f.model.compensator()(target)) - target)) < 1e-9
+
+
+def test_fit_search_scores_the_true_residual():
+    """The search scored trials by yy - 2 a.rhs + a.G.a; with an envelope that saturates
+    over most of the record the columns are nearly collinear, the expansion cancelled to
+    noise and a model with an output offset of -7e13 won (found on a simulated stage)."""
+    fs = 2000.0
+    t = np.arange(0, 3, 1 / fs)
+    v = 50 + 30 * np.sin(2 * np.pi * t) + 8 * np.sin(2 * np.pi * 5 * t)
+    y = sopi.SimulatedActuator(seed=1).measure(v, fs)
+    f = sopi.fit(v, y, model="generalized", warmup=1000)
+    assert abs(f.output_offset - np.mean(y)) < np.ptp(y)
+    assert f.peak_percent_error < 2.0
