@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._arrays import as_real, as_vector, frozen
+from .errors import NonFiniteError
 
 
 class _State:
@@ -154,3 +155,45 @@ class SeriesState(_State):
 
     def __repr__(self) -> str:
         return f"SeriesState(states={self._states!r})"
+
+
+class _PlayMemoryState(_State):
+    """A state of play outputs `z` and the previous input `v_prev`, laid out by the core as
+    [z..., v_prev] (the KP and rate-dependent families)."""
+
+    __slots__ = ("_flat_values",)
+    _flat_values: np.ndarray
+
+    def __init__(self, z: Any, v_prev: Any = 0.0) -> None:
+        z = as_vector(z, "z")
+        flat = np.append(z, as_real(v_prev, "v_prev"))
+        bad = np.flatnonzero(~np.isfinite(flat))
+        if bad.size:
+            what = "v_prev" if bad[0] == len(z) else f"z[{bad[0]}]"
+            raise NonFiniteError(f"{what} must be finite, got {flat[bad[0]]}")
+        object.__setattr__(self, "_flat_values", frozen(flat))
+
+    @classmethod
+    def _from_flat(cls, flat: np.ndarray) -> Any:
+        obj = cls.__new__(cls)
+        object.__setattr__(obj, "_flat_values", frozen(np.array(flat, dtype=np.float64)))
+        return obj
+
+    @property
+    def z(self) -> np.ndarray:
+        """The play outputs after the last sample (a read-only view)."""
+        return self._flat_values[:-1]
+
+    @property
+    def v_prev(self) -> float:
+        """The last input."""
+        return float(self._flat_values[-1])
+
+    def _flat(self) -> np.ndarray:
+        return self._flat_values
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.z.copy(), self.v_prev))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(z={self.z.tolist()!r}, v_prev={self.v_prev!r})"

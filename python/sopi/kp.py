@@ -50,11 +50,10 @@ from ._grid import (
     check_weights,
     density,
     finite_real,
-    finite_vector,
     fit_arguments,
     fit_nonneg,
 )
-from ._state import _State
+from ._state import _PlayMemoryState
 from .errors import NotInvertibleError, ParameterError
 from .models import CORE_KINDS, READERS, Model
 
@@ -63,43 +62,12 @@ _MIN_RANGE = 0.02  # kernels that a fit's data move by less are left out (weight
 _DIRECT = 200_000  # kernel-matrix entries up to which NNLS runs on the matrix (else Gram)
 
 
-class KPState(_State):
+class KPState(_PlayMemoryState):
     """State of a KP model (or of its compensator): `z`, the play outputs F_r[v] for the
     model's `half_widths` r after the last sample, and `v_prev`, that sample. The zero
     state has z = 0 and v_prev = 0. The core's layout (`to_array`) is [z..., v_prev]."""
 
-    __slots__ = ("_flat_values",)
-    _flat_values: np.ndarray
-
-    def __init__(self, z: ArrayLike, v_prev: Any = 0.0) -> None:
-        z = finite_vector(z, "z")
-        flat = np.append(z, finite_real(v_prev, "v_prev"))
-        object.__setattr__(self, "_flat_values", frozen(flat))
-
-    @classmethod
-    def _from_flat(cls, flat: np.ndarray) -> KPState:
-        obj = cls.__new__(cls)
-        object.__setattr__(obj, "_flat_values", frozen(np.array(flat, dtype=np.float64)))
-        return obj
-
-    @property
-    def z(self) -> np.ndarray:
-        """The play outputs (a read-only view)."""
-        return self._flat_values[:-1]
-
-    @property
-    def v_prev(self) -> float:
-        """The last input."""
-        return float(self._flat_values[-1])
-
-    def _flat(self) -> np.ndarray:
-        return self._flat_values
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (KPState, (self.z.copy(), self.v_prev))
-
-    def __repr__(self) -> str:
-        return f"KPState(z={self.z.tolist()!r}, v_prev={self.v_prev!r})"
+    __slots__ = ()
 
 
 class _KPBase(Model):

@@ -24,40 +24,16 @@ from numpy.typing import ArrayLike
 from . import _core
 from ._arrays import as_real, as_vector, frozen
 from ._family import Family, operator_unknowns
-from ._state import _State
+from ._state import _PlayMemoryState
 from .errors import LengthMismatchError, ParameterError
 from .models import CORE_KINDS, READERS, Model, Stream
 
 
-class RateState(_State):
+class RateState(_PlayMemoryState):
     """State of a rate-dependent model (or of its compensator): the play outputs `z` and
-    the previous input `v_prev` of the plant. Zero initially."""
+    the previous input `v_prev` of the plant, laid out as [z..., v_prev]. Zero initially."""
 
-    __slots__ = ("_flat_values",)
-    _flat_values: np.ndarray
-
-    def __init__(self, z: ArrayLike, v_prev: Any = 0.0) -> None:
-        flat = np.append(as_vector(z, "z"), as_real(v_prev, "v_prev"))
-        object.__setattr__(self, "_flat_values", frozen(flat))
-
-    @property
-    def z(self) -> np.ndarray:
-        """Each play operator's output after the last sample (read-only)."""
-        return self._flat_values[:-1]
-
-    @property
-    def v_prev(self) -> float:
-        """The plant's previous input."""
-        return float(self._flat_values[-1])
-
-    def _flat(self) -> np.ndarray:
-        return self._flat_values
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (RateState, (np.array(self.z), self.v_prev))
-
-    def __repr__(self) -> str:
-        return f"RateState(z={self.z.tolist()!r}, v_prev={self.v_prev!r})"
+    __slots__ = ()
 
 
 class MissingSampleRateError(ParameterError, TypeError):
