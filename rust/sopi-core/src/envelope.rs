@@ -369,26 +369,28 @@ fn inverse_block(g: &Envelope, w: &[f64], out: &mut [f64]) {
     }
 }
 
+/// The parameters [a0, a1, a2, a3] of two Tanh envelopes, or None unless both are Tanh.
+#[inline(always)]
+fn tanh_pair(a: &Envelope, b: &Envelope) -> Option<([f64; 4], [f64; 4])> {
+    match (a, b) {
+        (
+            &Envelope::Tanh { a0, a1, a2, a3 },
+            &Envelope::Tanh {
+                a0: b0,
+                a1: b1,
+                a2: b2,
+                a3: b3,
+            },
+        ) => Some(([a0, a1, a2, a3], [b0, b1, b2, b3])),
+        _ => None,
+    }
+}
+
 #[inline(always)]
 fn directed_block(up: &Envelope, down: &Envelope, w: f64, u: &[f64], out: &mut [f64]) {
-    let (
-        Envelope::Tanh {
-            a0: p0,
-            a1: p1,
-            a2: p2,
-            a3: p3,
-        },
-        Envelope::Tanh {
-            a0: q0,
-            a1: q1,
-            a2: q2,
-            a3: q3,
-        },
-    ) = (up, down)
-    else {
+    let Some(([p0, p1, p2, p3], [q0, q1, q2, q3])) = tanh_pair(up, down) else {
         return;
     };
-    let (p0, p1, p2, p3, q0, q1, q2, q3) = (*p0, *p1, *p2, *p3, *q0, *q1, *q2, *q3);
     let prev = std::iter::once(w).chain(u.iter().copied());
     for ((o, &y), p) in out.iter_mut().zip(u).zip(prev) {
         let rising = y > p;
@@ -467,22 +469,12 @@ pub fn check_band(lo: &Envelope, hi: &Envelope) -> Result<()> {
             Ok(())
         }
         (None, None) => {
-            let (
-                Envelope::Tanh {
-                    a0: p0,
-                    a1: p1,
-                    a2: p2,
-                    a3: p3,
-                },
-                Envelope::Tanh {
-                    a0: q0,
-                    a1: q1,
-                    a2: q2,
-                    a3: q3,
-                },
-            ) = (lo, hi)
-            else {
-                unreachable!("both envelopes are Tanh")
+            // only Tanh envelopes lack a piecewise-linear form; refuse rather than guess
+            let Some(([p0, p1, p2, p3], [q0, q1, q2, q3])) = tanh_pair(lo, hi) else {
+                return Err(Error::InvalidParameter {
+                    what: "envelopes",
+                    reason: "this pair of envelopes cannot be checked for crossing".into(),
+                });
             };
             // the limits at +-inf
             if p3 + p0 > q3 + q0 {
