@@ -6,7 +6,9 @@ use crate::check;
 use crate::error::{Error, Result};
 use crate::generalized::{GeneralizedInverse, GeneralizedPlay, GeneralizedStop};
 use crate::kp::Kp;
+use crate::limits::Limits;
 use crate::modified::{ModifiedInverse, ModifiedPlay};
+use crate::offset::Offset;
 use crate::play::PlayModel;
 use crate::preisach::Preisach;
 use crate::rate::RatePlay;
@@ -164,6 +166,10 @@ models! {
     GeneralizedStop(GeneralizedStop) = "generalized-stop",
     /// The generalized PI model's exact compensator.
     GeneralizedInverse(GeneralizedInverse) = "generalized-inverse",
+    /// Rails and a slew limit on a command.
+    Limits(Limits) = "limits",
+    /// A constant shift y = x + c.
+    Offset(Offset) = "offset",
 }
 
 impl Model {
@@ -188,6 +194,12 @@ impl Model {
             Model::Generalized(m) => Ok(Model::GeneralizedInverse(m.compensator()?)),
             Model::GeneralizedStop(m) => Ok(Model::GeneralizedInverse(m.as_play().compensator()?)),
             Model::GeneralizedInverse(m) => Ok(Model::Generalized(m.plant().clone())),
+            Model::Offset(m) => Ok(Model::Offset(m.inverse())),
+            Model::Limits(_) => Err(Error::NotInvertible {
+                reason: "command limits have no compensator: a clamped command cannot be \
+                         recovered"
+                    .into(),
+            }),
             Model::Series(s) => {
                 let stages = s
                     .stages()
@@ -212,6 +224,18 @@ impl Model {
             Model::KpInverse(m) => m.accuracy(),
             Model::PreisachInverse(m) => m.accuracy(),
             Model::Series(s) => s.stages().iter().map(Model::accuracy).fold(0.0, f64::max),
+            _ => 0.0,
+        }
+    }
+
+    /// Samples clipped so far by the command limits in this model (a `Limits` stage, or
+    /// every one of a series), read from a state of this model; 0 for models without limits.
+    pub fn clipped(&self, state: &[f64]) -> f64 {
+        match self {
+            Model::Limits(_) => Limits::clipped(state),
+            Model::Series(s) => (0..s.stages().len())
+                .map(|i| s.stages()[i].clipped(s.stage_state(state, i)))
+                .sum(),
             _ => 0.0,
         }
     }

@@ -14,6 +14,7 @@ mod bank;
 mod errors;
 mod generalized;
 mod kp;
+mod limits;
 mod model;
 mod modified;
 #[cfg(feature = "bench")]
@@ -71,6 +72,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(modified::dead_zone_inverse, m)?)?;
     m.add_function(wrap_pyfunction!(modified::dead_zone_slopes, m)?)?;
     m.add_function(wrap_pyfunction!(modified::dead_zone_design, m)?)?;
+    m.add_function(wrap_pyfunction!(limits::limits_new, m)?)?;
+    m.add_function(wrap_pyfunction!(limits::limits_parameters, m)?)?;
+    m.add_function(wrap_pyfunction!(limits::limits_state_at, m)?)?;
+    m.add_function(wrap_pyfunction!(limits::offset_new, m)?)?;
+    m.add_function(wrap_pyfunction!(limits::offset_value, m)?)?;
+    m.add_function(wrap_pyfunction!(limits::clipped, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<stream::PyStream>()?;
     m.add_class::<bank::PyBank>()?;

@@ -36,6 +36,13 @@ impl PyStream {
         PyArray1::from_slice(py, self.inner.state())
     }
 
+    /// Samples clipped so far by the command limits in the stream's model.
+    #[getter]
+    fn clipped(&mut self) -> u64 {
+        let state = self.inner.state().to_vec();
+        self.inner.model().clipped(&state) as u64
+    }
+
     fn set_state(&mut self, state: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
         self.inner
             .set_state(slice(&state, "state")?)
