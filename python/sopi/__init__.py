@@ -23,6 +23,7 @@ from .errors import (
     NonFiniteError,
     NotInvertibleError,
     ParameterError,
+    RangeWarning,
 )
 from .files import load
 from .generalized import (
@@ -33,6 +34,7 @@ from .generalized import (
 )
 from .identify import Fit, LoadedFit, Relations, fit_compensator, fit_play, relations
 from .kp import KPCompensator, KPModel, KPState
+from .limits import Limits, LimitsState, Offset, OffsetState
 from .models import (
     Bank,
     HysteresisModel,
@@ -55,7 +57,12 @@ __all__ = [
     "NonFiniteError",
     "NotInvertibleError",
     "ParameterError",
+    "RangeWarning",
     "errors",
+    "Limits",
+    "LimitsState",
+    "Offset",
+    "OffsetState",
     "ActuatorOptions",
     "ActuatorStream",
     "Bank",

@@ -28,6 +28,12 @@ class _State:
     def _flat(self) -> np.ndarray:  # the core's layout
         raise NotImplementedError
 
+    @property
+    def clipped(self) -> int:
+        """Samples clipped so far by the command limits (`sopi.Limits`) in the model this
+        state belongs to; 0 for models without limits."""
+        return 0
+
     def to_array(self) -> np.ndarray:
         """The state as a flat float64 vector in the core's layout (a new, writable copy);
         `model.state_from_array(a)` gives the state back bit for bit."""
@@ -144,6 +150,10 @@ class SeriesState(_State):
     @property
     def states(self) -> tuple[_State, ...]:
         return self._states
+
+    @property
+    def clipped(self) -> int:
+        return sum(s.clipped for s in self._states)
 
     def _flat(self) -> np.ndarray:
         if not self._states:

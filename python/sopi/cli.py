@@ -13,6 +13,7 @@ from typing import Any
 from . import io
 from .files import load
 from .identify import LoadedFit
+from .limits import Limits, Offset
 from .models import PlayModel, StopModel
 
 
@@ -85,21 +86,41 @@ def cmd_fit(args: argparse.Namespace) -> None:
     print(f"{result}\nwrote {args.output}")
 
 
+def _limits(args: argparse.Namespace) -> Any:
+    if args.no_limits:
+        if args.limits is not None:
+            raise CliError("--limits and --no-limits exclude each other")
+        return None
+    return "fitted" if args.limits is None else tuple(args.limits)
+
+
 def cmd_compensate(args: argparse.Namespace) -> None:
     fit = _load_fit(args.model)
     if fit.kind != "plant":
         raise CliError(f"{args.model}: holds a compensator already, not a plant")
-    comp = fit.model.compensator()
-    # The compensator maps desired output to command: it acts on deviations from the
-    # plant's output offset and adds the plant's input offset.
-    out = LoadedFit(comp, fit.output_offset, fit.input_offset, "compensator", 0.0, 0.0)
-    out.save(args.output)
+    limits = _limits(args)
+    if limits == "fitted" and fit.input_range is None:
+        raise CliError(
+            f"{args.model}: the file does not say which input range it was fitted on (written "
+            "by an older sopi?): give the rails with --limits LO HI, or --no-limits"
+        )
+    # The whole command path: output offset off, inverse, input offset on, limits.
+    path = fit.compensator(limits, args.slew)
+    # (a rate-dependent model in the path carries its own sample rate)
+    LoadedFit(path, kind="compensator").save(args.output)
+    comp = next(m for m in path.models if not isinstance(m, (Offset, Limits)))
     if isinstance(comp, StopModel):
         what = f"exact compensator: {comp.n} stop operators + linear term {comp.q:.6g}"
     elif comp.accuracy == 0.0:
         what = f"compensator: {type(comp).__name__}, exact to rounding"
     else:
         what = f"compensator: {type(comp).__name__}, accurate to {comp.accuracy:.3g}"
+    rails = path.models[-1]
+    if isinstance(rails, Limits):
+        slew = "" if rails.slew is None else f", at most {rails.slew:g} per sample"
+        what += f"\ncommands limited to [{rails.lo:.6g}, {rails.hi:.6g}]{slew}"
+    else:
+        what += "\ncommands not limited (--no-limits)"
     print(f"{what}\nwrote {args.output}")
 
 
@@ -108,7 +129,8 @@ def cmd_apply(args: argparse.Namespace) -> None:
     column = args.column or ("y" if fit.kind == "compensator" else "v")
     m = _read(args.data, column)
     x = getattr(m, column)
-    out = fit.output_offset + fit.model(x - fit.input_offset)
+    y, state = fit.model.simulate(x - fit.input_offset, **fit._rate())
+    out = fit.output_offset + y
     result = (
         io.Measurement(v=out, y=x, fs=m.fs, t=m.t)
         if fit.kind == "compensator"
@@ -116,7 +138,8 @@ def cmd_apply(args: argparse.Namespace) -> None:
     )
     io.write(args.output, result)
     what = "command v for the desired y" if fit.kind == "compensator" else "predicted y"
-    print(f"{what}: {len(x)} samples, wrote {args.output}")
+    clipped = f", {state.clipped} clipped to the limits" if fit.kind == "compensator" else ""
+    print(f"{what}: {len(x)} samples{clipped}, wrote {args.output}")
 
 
 def cmd_compare(args: argparse.Namespace) -> None:
@@ -220,6 +243,15 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compensate", help="the exact compensator of a fitted model")
     c.add_argument("model", help="a model file written by 'sopi fit'")
     c.add_argument("-o", "--output", required=True, help="compensator file to write (JSON)")
+    c.add_argument(
+        "--limits",
+        nargs=2,
+        type=float,
+        metavar=("LO", "HI"),
+        help="rails of the command (default: the input range the fit saw, widened by 5 %%)",
+    )
+    c.add_argument("--no-limits", action="store_true", help="do not clamp the command")
+    c.add_argument("--slew", type=float, help="largest change of the command per sample")
     c.set_defaults(func=cmd_compensate)
 
     a = sub.add_parser("apply", help="run a model or compensator file on a measurement file")

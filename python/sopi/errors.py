@@ -10,6 +10,9 @@ working, with a subclass per kind of problem for code that wants to tell them ap
   increasing or negative, a negative rate gain, a sample rate <= 0, ...).
 - `IdentificationError`: measurement data that cannot determine the model.
 
+One warning, `RangeWarning` (a `UserWarning`): a trajectory leaves the range a fit saw, or a
+command was clipped to its limits.
+
 The core raises them (their home is `sopi._core`); the Python layer raises the same classes.
 """
 
@@ -23,7 +26,14 @@ from ._core import (
     ParameterError,
 )
 
+
+class RangeWarning(UserWarning):
+    """A desired trajectory leaves the output range the fit saw (the model is extrapolated
+    there), or commands were clipped to the command limits."""
+
+
 __all__ = [
+    "RangeWarning",
     "IdentificationError",
     "LengthMismatchError",
     "NonFiniteError",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Generic, Literal, TypeVar
 
@@ -20,10 +21,16 @@ from scipy.optimize import least_squares, lsq_linear
 from . import metrics
 from ._arrays import as_count, as_real, as_vector
 from ._family import Family, operator_unknowns
-from .errors import LengthMismatchError, NonFiniteError
+from .errors import IdentificationError, LengthMismatchError, NonFiniteError, RangeWarning
+from .limits import Limits, Offset
 from .models import SCHEMA_VERSION, Model, PlayModel, Series, StopModel, from_dict, series
 
 FIT_SCHEMA = "sopi-fit"
+#: The fitted ranges are widened by this fraction of their span for the default command
+#: limits and the range warning.
+RANGE_MARGIN = 0.05
+# rails of a slew-only limit: the largest finite doubles
+_HUGE = float(np.finfo(np.float64).max)
 
 
 # -- data checks ------------------------------------------------------------------------
@@ -47,8 +54,49 @@ def _measurement(v: Any, y: Any, warmup: Any, unknowns: int) -> tuple[np.ndarray
             f"{unknowns} unknowns (need at least {unknowns + 2})"
         )
     if np.ptp(v) == 0:
-        raise ValueError("v is constant: a constant input excites no hysteresis")
+        raise IdentificationError("v is constant: a constant input excites no hysteresis")
+    _determinable(v[warmup:], y[warmup:])
     return v, y, warmup
+
+
+#: Below this correlation between input and output, the output does not follow the input.
+MIN_CORRELATION = 0.3
+#: An input whose span is below this fraction of its size barely moves.
+MIN_RELATIVE_SPAN = 1e-6
+
+
+def _determinable(v: np.ndarray, y: np.ndarray) -> None:
+    """IdentificationError when the measurement cannot determine a hysteresis model: a
+    constant output (a stuck sensor), an input that barely moves, an output that does not
+    follow the input (a sensor reading only noise) or falls as it rises (sign-inverted
+    wiring). Every hysteresis model sopi fits is monotone, rising with its input, so its
+    output correlates strongly and positively with the input: a piezo loop's about 0.99."""
+    span_v, span_y = float(np.ptp(v)), float(np.ptp(y))
+    if span_y == 0:
+        raise IdentificationError(
+            f"y is constant ({y[0]:g}) while v moves: a stuck or disconnected sensor?"
+        )
+    if span_v <= MIN_RELATIVE_SPAN * float(np.max(np.abs(v))):
+        raise IdentificationError(
+            f"v barely moves (span {span_v:.3g} at a level of {float(np.max(np.abs(v))):.3g}): "
+            "the data cannot determine a model over the range it will be used on"
+        )
+    dv, dy = v - np.mean(v), y - np.mean(y)
+    corr = float(np.dot(dv, dy) / (np.linalg.norm(dv) * np.linalg.norm(dy)))
+    if corr <= -MIN_CORRELATION:
+        raise IdentificationError(
+            f"y falls as v rises (correlation {corr:.2f}): sign-inverted wiring or sensor? "
+            "The models rise with their input; negate y (or v) to fit"
+        )
+    if corr < MIN_CORRELATION:
+        raise IdentificationError(
+            f"y does not follow v (correlation {corr:.2f}, below {MIN_CORRELATION}): a sensor "
+            "reading only noise, or the wrong columns?"
+        )
+
+
+def _seen_range(x: np.ndarray) -> tuple[float, float]:
+    return float(np.min(x)), float(np.max(x))
 
 
 # -- the result ---------------------------------------------------------------------------
@@ -74,6 +122,8 @@ class _OffsetModel(Generic[M]):
         def norm_percent_error(self) -> float: ...
 
     fs: float | None
+    input_range: tuple[float, float] | None
+    output_range: tuple[float, float] | None
 
     def _rate(self) -> dict[str, Any]:
         # rate-dependent models take the sample rate the fit was made at
@@ -84,14 +134,100 @@ class _OffsetModel(Generic[M]):
         u = as_vector(v, "v") - self.input_offset
         return self.output_offset + self.model(u, **self._rate())
 
-    def compensate(self, y_desired: ArrayLike) -> np.ndarray:
-        """The input that makes the fitted plant follow `y_desired`:
-        input_offset + model.compensator()(y_desired - output_offset) (exact inverse)."""
+    def _plant_model(self) -> Model:
+        # a rate-dependent model fitted at fs runs at fs inside a command path
+        if self.fs is not None and getattr(self.model, "fs", 0.0) is None:
+            return self.model.at(self.fs)  # type: ignore[attr-defined]
+        return self.model
+
+    def _fitted(self, which: str) -> tuple[float, float]:
+        seen = self.input_range if which == "input" else self.output_range
+        if seen is None:
+            raise ValueError(
+                f"this fit does not know the {which} range it was fitted on (a file written "
+                "by an older sopi, or a fit assembled by hand): pass limits=(lo, hi), or "
+                "limits=None for none"
+            )
+        lo, hi = seen
+        pad = RANGE_MARGIN * (hi - lo)
+        return lo - pad, hi + pad
+
+    def limits(self, limits: Any = "fitted", slew: Any = None) -> Limits | None:
+        """The command limits of `compensator()`: the fitted input range widened by
+        `RANGE_MARGIN` (5 %) of its span on each side ("fitted"), given rails (lo, hi), or
+        None; `slew` the largest change of the command per sample (None: unlimited)."""
+        if isinstance(limits, str):
+            if limits != "fitted":
+                raise ValueError(f"limits must be 'fitted', (lo, hi) or None, got {limits!r}")
+            lo, hi = self._fitted("input")
+        elif limits is None:
+            if slew is None:
+                return None
+            lo, hi = -_HUGE, _HUGE
+        else:
+            try:
+                lo, hi = limits
+            except (TypeError, ValueError):
+                raise TypeError(
+                    f"limits must be 'fitted', (lo, hi) or None, got {limits!r}"
+                ) from None
+        return Limits(lo, hi, slew)
+
+    def compensator(self, limits: Any = "fitted", slew: Any = None) -> Series:
+        """The whole command path of a fitted plant as one streamable model: desired output
+        in, command out. It subtracts `output_offset`, inverts the model (its exact inverse
+        where the family has one), adds `input_offset` and clamps the command to `limits`
+        (see `limits()`): by default the range of inputs the fit saw, widened by 5 % of its
+        span, so that no target, reachable or not, commands the stage outside what was
+        measured. Save it, stream it (`.stream().step(y_desired)`, `.clipped`) or put it in
+        `sopi.series`."""
         if self.kind != "plant":
-            raise TypeError("compensate() needs a fitted plant (from fit_play or sopi.fit)")
-        comp = self.model.compensator()
-        target = as_vector(y_desired, "y_desired") - self.output_offset
-        return self.input_offset + comp(target, **self._rate())
+            raise TypeError("compensator() needs a fitted plant (from fit_play or sopi.fit)")
+        rails = self.limits(limits, slew)
+        stages: list[Model] = []
+        if self.output_offset != 0.0:
+            stages.append(Offset(-self.output_offset))
+        stages.append(self._plant_model().compensator())
+        if self.input_offset != 0.0:
+            stages.append(Offset(self.input_offset))
+        if rails is not None:
+            stages.append(rails)
+        return series(*stages)
+
+    def compensate(
+        self, y_desired: ArrayLike, limits: Any = "fitted", slew: Any = None
+    ) -> np.ndarray:
+        """The command that makes the fitted plant follow `y_desired`: `compensator(limits,
+        slew)` run on it from the zero state, i.e. input_offset +
+        model.compensator()(y_desired - output_offset), clamped to the limits.
+
+        Warns with `sopi.RangeWarning` when `y_desired` leaves the output range the fit saw
+        (widened by 5 % of its span: beyond it the model is extrapolated) and when commands
+        were clipped to the limits."""
+        path = self.compensator(limits, slew)
+        target = as_vector(y_desired, "y_desired")
+        if self.output_range is not None and len(target):
+            lo, hi = self._fitted("output")
+            below, above = int(np.sum(target < lo)), int(np.sum(target > hi))
+            if below or above:
+                warnings.warn(
+                    f"{below + above} of {len(target)} targets leave the output range the fit "
+                    f"saw, [{lo:.6g}, {hi:.6g}] (with a 5 % margin): the model is extrapolated "
+                    "there",
+                    RangeWarning,
+                    stacklevel=2,
+                )
+        command, state = path.simulate(target)
+        if state.clipped:
+            rails = path.models[-1]
+            assert isinstance(rails, Limits)
+            warnings.warn(
+                f"{state.clipped} of {len(target)} commands were clipped to the limits "
+                f"[{rails.lo:.6g}, {rails.hi:.6g}]",
+                RangeWarning,
+                stacklevel=2,
+            )
+        return command
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict: the model, the offsets and the error figures."""
@@ -103,6 +239,8 @@ class _OffsetModel(Generic[M]):
             "input_offset": float(self.input_offset),
             "output_offset": float(self.output_offset),
             "fs": self.fs,
+            "input_range": None if self.input_range is None else list(self.input_range),
+            "output_range": None if self.output_range is None else list(self.output_range),
             "peak_percent_error": _json_number(self.peak_percent_error),
             "norm_percent_error": _json_number(self.norm_percent_error),
         }
@@ -132,6 +270,8 @@ class Fit(_OffsetModel[M]):
     kind: Literal["plant", "compensator"] = "plant"
     cost: float = 0.0
     fs: float | None = None
+    input_range: tuple[float, float] | None = None
+    output_range: tuple[float, float] | None = None
 
     @property
     def peak_percent_error(self) -> float:
@@ -166,6 +306,16 @@ def _describe(model: Any) -> str:
     return name if n is None else f"{name} n={n}"
 
 
+def _range(r: Any, name: str) -> tuple[float, float] | None:
+    """(lo, hi) with lo <= hi, finite, or None."""
+    if r is None:
+        return None
+    a = as_vector(r, name)
+    if len(a) != 2 or not np.all(np.isfinite(a)) or a[0] > a[1]:
+        raise ValueError(f"{name} must be two finite numbers lo <= hi, got {r!r}")
+    return float(a[0]), float(a[1])
+
+
 def _json_number(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
@@ -193,6 +343,8 @@ class LoadedFit(_OffsetModel[Model]):
         peak_percent_error: float = float("nan"),
         norm_percent_error: float = float("nan"),
         fs: float | None = None,
+        input_range: Any = None,
+        output_range: Any = None,
     ) -> None:
         if kind not in ("plant", "compensator"):
             raise ValueError(f"kind must be 'plant' or 'compensator', got {kind!r}")
@@ -203,6 +355,8 @@ class LoadedFit(_OffsetModel[Model]):
         self.peak_percent_error = float(peak_percent_error)
         self.norm_percent_error = float(norm_percent_error)
         self.fs = None if fs is None else as_real(fs, "fs")
+        self.input_range = _range(input_range, "input_range")
+        self.output_range = _range(output_range, "output_range")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LoadedFit:
@@ -213,8 +367,8 @@ class LoadedFit(_OffsetModel[Model]):
             raise ValueError(f"unsupported sopi fit version {d.get('version')!r}")
         try:
             model = from_dict(d["model"])
-            if isinstance(model, Series):
-                raise ValueError("a fit holds a single model, not a series")
+            if isinstance(model, Series) and d.get("kind", "plant") == "plant":
+                raise ValueError("a fitted plant is a single model, not a series")
             return cls(
                 model,
                 d["input_offset"],
@@ -223,6 +377,8 @@ class LoadedFit(_OffsetModel[Model]):
                 _number_or_nan(d.get("peak_percent_error")),
                 _number_or_nan(d.get("norm_percent_error")),
                 d.get("fs"),
+                d.get("input_range"),
+                d.get("output_range"),
             )
         except KeyError as e:
             raise ValueError(f"fit file lacks the field {e.args[0]!r}") from None
@@ -304,7 +460,19 @@ def fit_play(
         model, c = _fit_exponential(u, y, n, offset, warmup)
     prediction = c + model(u)
     cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
-    return Fit(model, x0, c, prediction, y, warmup, "plant", cost)
+    return Fit(
+        model,
+        x0,
+        c,
+        prediction,
+        y,
+        warmup,
+        "plant",
+        cost,
+        None,
+        _seen_range(v),
+        _seen_range(y[warmup:]),
+    )
 
 
 def slope_design(u: np.ndarray, r: np.ndarray) -> np.ndarray:

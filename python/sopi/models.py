@@ -553,6 +553,13 @@ class Stream:
         self._core.set_state(self._model._checked_flat(state))
 
     @property
+    def clipped(self) -> int:
+        """Samples clipped so far by the command limits (`sopi.Limits`) in the stream's
+        model (0 for a model without limits); `reset()` and setting the state restore the
+        count with the state."""
+        return self._core.clipped
+
+    @property
     def model(self) -> Model:
         return self._model
 

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike
 from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_dependent
 from ._arrays import as_real
 from ._family import Family
-from .identify import Fit, _measurement
+from .identify import Fit, _measurement, _seen_range
 from .models import Model
 
 #: The families `fit` knows, by name: each module declares its own entry.
@@ -74,7 +74,19 @@ def fit(
     m, c = family.fit(u, y, offset=offset, warmup=warmup, **rate, **options)
     prediction = c + m(u, **rate)
     cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
-    return Fit(m, x0, c, prediction, y, warmup, "plant", cost, rate.get("fs"))
+    return Fit(
+        m,
+        x0,
+        c,
+        prediction,
+        y,
+        warmup,
+        "plant",
+        cost,
+        rate.get("fs"),
+        _seen_range(v),
+        _seen_range(y[warmup:]),
+    )
 
 
 #: What `compare` fits: label, family, options.

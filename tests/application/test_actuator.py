@@ -7,6 +7,7 @@ written out here, or from comparing two sopi paths that must agree (measure vs s
 """
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -383,7 +384,10 @@ def test_exact_compensation_cuts_the_peak_error_at_least_four_times(identified, 
     s = CHAPTER_3[name](t)
     desired = OFFSET + s
     plain = stage.measure(desired, fs)
-    command = fit.compensate(desired)
+    # the sine at 40 leaves the range the fit saw: take the inverse beyond it, unclamped
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", sopi.RangeWarning)
+        command = fit.compensate(desired, limits=None)
     assert np.all(np.isfinite(command))
     compensated = stage.measure(command, fs)
     before = peak_percent(plain[warmup:], s[warmup:])

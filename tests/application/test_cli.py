@@ -63,7 +63,8 @@ def pipeline(tmp_path_factory):
     """Measure the stage, then `sopi fit` and `sopi compensate` on the files."""
     d = tmp_path_factory.mktemp("cli")
     t = times()
-    v = OFFSET + 5.0 * np.sin(np.pi * t) + 35.0 * np.sin(2 * np.pi * t)
+    # excite the range the compensator will be used on: its commands stay within it
+    v = OFFSET + 5.0 * np.sin(np.pi * t) + 42.0 * np.sin(2 * np.pi * t)
     y = stage().measure(v, FS)
     data = write_csv(d / "measured.csv", {"t": t, "v": v, "y": y})
     fit_args = ["fit", data, "-o", d / "fit.json", "-n", N_OPS, "--warmup", WARMUP]
@@ -112,13 +113,26 @@ def test_compensate_writes_the_exact_compensator(pipeline):
     comp = sopi.load(pipeline["dir"] / "comp.json")
     assert isinstance(comp, sopi.LoadedFit)
     assert comp.kind == "compensator"
-    assert isinstance(comp.model, sopi.StopModel)
-    # maps desired output (about the plant's output offset) to command (about its input)
-    assert comp.input_offset == plant.output_offset
-    assert comp.output_offset == plant.input_offset
+    # the whole command path: output offset off, exact inverse, input offset on, limits
+    path = comp.model
+    assert isinstance(path, sopi.Series)
+    off_out, inverse, off_in, rails = path.models
+    assert off_out == sopi.Offset(-plant.output_offset) and off_in == sopi.Offset(
+        plant.input_offset
+    )
+    assert isinstance(inverse, sopi.StopModel) and inverse == plant.model.compensator()
+    lo, hi = plant.input_range
+    assert (rails.lo, rails.hi) == (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+    assert comp.input_offset == 0.0 and comp.output_offset == 0.0
     u = 30.0 * np.sin(2 * np.pi * np.arange(2000) / 1000.0)
-    assert np.allclose(comp.model(u), plant.model.compensator()(u), rtol=0, atol=1e-12)
-    assert np.allclose(plant.model(comp.model(u)), u, rtol=0, atol=1e-9)
+    command = path(plant.output_offset + u)
+    np.testing.assert_array_equal(
+        command,
+        plant.input_offset
+        + plant.model.compensator()(plant.output_offset + u - plant.output_offset),
+    )
+    assert np.allclose(plant.model(command - plant.input_offset), u, rtol=0, atol=1e-9)
+    assert "commands limited to" in out
 
 
 def test_apply_compensator_to_a_desired_trajectory_tracks_it(pipeline, tmp_path):

@@ -1,6 +1,7 @@
 """The rate-dependent PI model: thresholds r_j + c |dv/dt|, its exact inverse, its fit."""
 
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -252,7 +253,9 @@ def check_invertible_fit(f, v, y_d):
     m = f.model
     assert isinstance(m, sopi.RateDependentPlayModel) and m.fs == f.fs
     assert m.rate_gain * m.fs <= 0.9 and m.q > 0 and np.all(m.weights >= 0)
-    u = f.compensate(y_d)
+    with warnings.catch_warnings():  # the inverse itself, also beyond the fitted range
+        warnings.simplefilter("ignore", sopi.RangeWarning)
+        u = f.compensate(y_d, limits=None)
     assert np.all(np.isfinite(u))
     assert np.max(np.abs(f.predict(u) - y_d)) < 1e-8 * (1 + np.max(np.abs(y_d)))
     assert np.all(np.isfinite(f.predict(v)))
@@ -278,7 +281,8 @@ def test_fit_on_a_simulated_actuator_and_on_noise_is_invertible():
         check_invertible_fit(f, v, y)
     rng = np.random.default_rng(6)
     v = rng.normal(0, 1, 4000)
-    f = sopi.fit(v, rng.normal(0, 1, 4000), model="rate-dependent", fs=FS)
+    # noise that follows the input only weakly
+    f = sopi.fit(v, 0.5 * v + rng.normal(0, 1, 4000), model="rate-dependent", fs=FS)
     check_invertible_fit(f, v, 0.1 * v)
     # pure noise on an increasing plant, at a high sample rate
     v = 10 * np.sin(np.linspace(0, 20, 5000)) + rng.normal(0, 0.5, 5000)

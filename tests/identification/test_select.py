@@ -32,7 +32,9 @@ def test_fitted_bouc_wen_compensates():
     v, y = record(bw, 3)
     f = sopi.fit(v, y, model="bouc-wen")
     y_d = 7.0 + 30 * np.sin(np.linspace(0, 12, 2000))
-    command = f.compensate(y_d)
+    # beyond the range the fit saw: the exact inverse extrapolates when asked to
+    with pytest.warns(sopi.RangeWarning, match="leave the output range"):
+        command = f.compensate(y_d, limits=None)
     achieved = 7.0 + bw(command - 50.0)
     assert np.max(np.abs(achieved - y_d)) < 1e-4
 
@@ -140,20 +142,25 @@ def test_python_models_are_refused_by_series_and_bank():
 
 
 @pytest.mark.parametrize("family", sorted(sopi.select.FAMILIES))
-@pytest.mark.parametrize("data", ["stage", "noise"])
+@pytest.mark.parametrize("data", ["stage", "noisy"])
 def test_every_fit_gives_a_model_with_a_compensator(family, data):
-    """Whatever the data, a fitted model of every family has a compensator: on a simulated
-    stage's record and on a sensor that sees only noise, `fit.compensate` runs and gives
-    finite commands (each fit searches only invertible models, with a margin)."""
+    """Whatever the data the fit accepts, a fitted model of every family has a
+    compensator: on a simulated stage's record and on a sensor whose noise is as large as
+    the signal, `fit.compensate` runs and gives finite commands within the fitted input
+    range (each fit searches only invertible models, with a margin; the command path
+    clamps to what the fit saw)."""
     fs = 2_000.0
     t = np.arange(0, 2, 1 / fs)
     v = 50 + 30 * np.sin(2 * np.pi * t) + 8 * np.sin(2 * np.pi * 7 * t)
     if data == "stage":
         y = sopi.SimulatedActuator(seed=2).measure(v, fs)
     else:
-        y = 0.003 * np.random.default_rng(3).standard_normal(len(t))
+        y = 0.01 * (v - 50) + 0.3 * np.random.default_rng(3).standard_normal(len(t))
     f = sopi.fit(v, y, model=family, fs=fs if family == "rate-dependent" else None)
     command = f.compensate(f.predict(v))
     assert np.all(np.isfinite(command))
+    lo, hi = np.min(v), np.max(v)
+    margin = 0.05 * (hi - lo)
+    assert np.all((command >= lo - margin) & (command <= hi + margin))
     comp = f.model.compensator()
     assert comp.accuracy >= 0.0

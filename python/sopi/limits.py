@@ -1,0 +1,162 @@
+"""Command limits and offsets: the stages of a command path around a compensator.
+
+A compensator's output goes to an amplifier and a stage. `Limits` is the last stage of
+such a path: it clamps every command to the rails [lo, hi] and, optionally, limits its
+change per sample, so that no target and no model can drive the stage outside its range.
+`Offset` shifts a signal by a constant (a stage's input offset, a sensor's zero). Both
+are core models: they stream, save and go into `sopi.series` like every model.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from ._arrays import as_real, frozen
+from ._state import _State
+from .models import CORE_KINDS, READERS, Model
+
+
+class LimitsState(_State):
+    """State of `Limits`: the previous command (`previous`, None before the first sample)
+    and the number of samples clipped so far (`clipped`)."""
+
+    __slots__ = ("_flat_values",)
+    _flat_values: np.ndarray
+
+    @classmethod
+    def _from_flat(cls, flat: np.ndarray) -> LimitsState:
+        obj = cls.__new__(cls)
+        object.__setattr__(obj, "_flat_values", frozen(np.array(flat, dtype=np.float64)))
+        return obj
+
+    @property
+    def previous(self) -> float | None:
+        """The last command, None before the first sample."""
+        return float(self._flat_values[0]) if self._flat_values[1] else None
+
+    @property
+    def clipped(self) -> int:
+        return int(self._flat_values[2])
+
+    def _flat(self) -> np.ndarray:
+        return self._flat_values
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (LimitsState._from_flat, (self._flat_values.copy(),))
+
+    def __repr__(self) -> str:
+        return f"LimitsState(previous={self.previous!r}, clipped={self.clipped})"
+
+
+class OffsetState(_State):
+    """State of `Offset`: empty (the shift has no memory)."""
+
+    __slots__ = ()
+
+    def _flat(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (OffsetState, ())
+
+    def __repr__(self) -> str:
+        return "OffsetState()"
+
+
+class Limits(Model):
+    """Rails and a slew limit on a command: y = clamp(x, lo, hi), and with `slew` the change
+    from the previous command is at most `slew` (in input units per sample).
+
+    Before the first sample there is no previous command, so the first sample is only
+    clamped to the rails; `state_at(command)` gives a state that ramps from a known
+    command. The stream's `.clipped` (and a state's) counts the samples the limits changed.
+    Limits have no compensator (a clamped command cannot be recovered)."""
+
+    __slots__ = ()
+    _state_type = LimitsState
+
+    def __init__(self, lo: Any, hi: Any, slew: Any = None) -> None:
+        slew = None if slew is None else as_real(slew, "slew")
+        self._set_core(_core.limits_new(as_real(lo, "lo"), as_real(hi, "hi"), slew))
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> Limits:
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        return obj
+
+    @property
+    def lo(self) -> float:
+        return _core.limits_parameters(self._core)[0]
+
+    @property
+    def hi(self) -> float:
+        return _core.limits_parameters(self._core)[1]
+
+    @property
+    def slew(self) -> float | None:
+        """The largest change per sample, None when unlimited."""
+        return _core.limits_parameters(self._core)[2]
+
+    def state_at(self, command: Any) -> LimitsState:
+        """A state whose previous command is `command` (clamped to the rails): the next
+        samples move from it at most `slew` per sample."""
+        return LimitsState._from_flat(
+            _core.limits_state_at(self._core, as_real(command, "command"))
+        )
+
+    def _state_from_flat(self, flat: np.ndarray) -> LimitsState:
+        return LimitsState._from_flat(flat)
+
+    def _params(self) -> dict[str, Any]:
+        return {"type": "Limits", "lo": self.lo, "hi": self.hi, "slew": self.slew}
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Limits, (self.lo, self.hi, self.slew))
+
+    def __repr__(self) -> str:
+        slew = "" if self.slew is None else f", slew={self.slew!r}"
+        return f"Limits({self.lo!r}, {self.hi!r}{slew})"
+
+
+class Offset(Model):
+    """A constant shift y = x + c (an input offset, a sensor's zero), as a model for
+    command paths; its compensator is `Offset(-c)`."""
+
+    __slots__ = ()
+    _state_type = OffsetState
+
+    def __init__(self, c: Any) -> None:
+        self._set_core(_core.offset_new(as_real(c, "c")))
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> Offset:
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        return obj
+
+    @property
+    def c(self) -> float:
+        return _core.offset_value(self._core)
+
+    def _state_from_flat(self, flat: np.ndarray) -> OffsetState:
+        return OffsetState()
+
+    def _params(self) -> dict[str, Any]:
+        return {"type": "Offset", "c": self.c}
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Offset, (self.c,))
+
+    def __repr__(self) -> str:
+        return f"Offset({self.c!r})"
+
+
+CORE_KINDS.update(limits=Limits._wrap, offset=Offset._wrap)
+READERS.update(
+    Limits=lambda d: Limits(d["lo"], d["hi"], d.get("slew")),
+    Offset=lambda d: Offset(d["c"]),
+)
