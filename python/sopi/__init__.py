@@ -34,7 +34,6 @@ from .generalized import (
 )
 from .identify import Fit, LoadedFit, Relations, fit_compensator, fit_play, relations
 from .kp import KPCompensator, KPModel, KPState
-from .limits import Limits, LimitsState, Offset, OffsetState
 from .models import (
     Bank,
     HysteresisModel,
@@ -50,6 +49,7 @@ from .modified import ModifiedCompensator, ModifiedPlayModel
 from .preisach import PreisachCompensator, PreisachModel, PreisachState
 from .rate_dependent import RateDependentCompensator, RateDependentPlayModel, RateState
 from .select import Comparison, compare, fit
+from .stages import Delay, DelayState, Limits, LimitsState, Offset, OffsetState
 
 __all__ = [
     "IdentificationError",
@@ -59,6 +59,8 @@ __all__ = [
     "ParameterError",
     "RangeWarning",
     "errors",
+    "Delay",
+    "DelayState",
     "Limits",
     "LimitsState",
     "Offset",

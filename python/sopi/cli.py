@@ -13,8 +13,8 @@ from typing import Any
 from . import io
 from .files import load
 from .identify import LoadedFit
-from .limits import Limits, Offset
 from .models import PlayModel, StopModel
+from .stages import Limits, Offset
 
 
 class CliError(Exception):
@@ -29,6 +29,32 @@ def _read(path: str, *columns: str) -> io.Measurement:
     m = io.read(path)
     m.require(*columns)
     return m
+
+
+def _warmup(text: str) -> tuple[int, float | None]:
+    """--warmup N (samples) or --warmup 1s / 0.5 s / 200ms (seconds): (samples, seconds)."""
+    t = text.strip().lower().replace(" ", "")
+    try:
+        if t.endswith("ms"):
+            return 0, float(t[:-2]) / 1000.0
+        if t.endswith("s"):
+            return 0, float(t[:-1])
+        return int(t), None
+    except ValueError:
+        raise CliError(
+            f"--warmup {text!r}: give samples (--warmup 2000) or seconds (--warmup 0.5s)"
+        ) from None
+
+
+def _lag(text: str | None) -> int | str:
+    if text is None:
+        return 0
+    if text == "auto":
+        return "auto"
+    try:
+        return int(text)
+    except ValueError:
+        raise CliError(f"--lag {text!r}: give samples (--lag 2) or --lag auto") from None
 
 
 def _load_fit(path: str) -> LoadedFit:
@@ -81,9 +107,24 @@ def cmd_fit(args: argparse.Namespace) -> None:
             f"{args.data}: the {args.model} fit needs the sample rate: a t column, a "
             "'# fs = ...' line or --fs HZ"
         )
-    result = fit(m.v, m.y, model=args.model, fs=fs, warmup=args.warmup, **options)
+    warmup, warmup_s = _warmup(args.warmup)
+    if warmup_s is not None and fs is None:
+        raise CliError(f"--warmup {args.warmup}: seconds need the sample rate (a t column or --fs)")
+    result = fit(
+        m.v,
+        m.y,
+        model=args.model,
+        fs=fs,
+        warmup=warmup,
+        warmup_s=warmup_s,
+        lag=_lag(args.lag),
+        **options,
+    )
     result.save(args.output)
     print(f"{result}\nwrote {args.output}")
+    note = result.transient_note()
+    if note:
+        print(f"note: {note} (--warmup {result.suggested_warmup()})")
 
 
 def _limits(args: argparse.Namespace) -> Any:
@@ -153,10 +194,19 @@ def cmd_compare(args: argparse.Namespace) -> None:
         train.v,
         train.y,
         None if holdout is None else (holdout.v, holdout.y),
-        warmup=args.warmup,
+        warmup=_warmup(args.warmup)[0],
+        warmup_s=_warmup(args.warmup)[1],
+        lag=_lag(args.lag),
         fs=train.sample_rate if (train.fs or train.t is not None) else None,
     )
     print(result.table())
+    notes = {f.transient_note() is not None for _, f, _, _ in result.rows}
+    if True in notes:
+        k = max(f.suggested_warmup() or 0 for _, f, _, _ in result.rows)
+        print(
+            f"\nnote: the start of the record dominates the errors (a start-up transient?): "
+            f"try --warmup {k}"
+        )
     print(f"\nbest: {result.best} (lowest {'holdout' if holdout else 'training'} RMS error)")
     if args.output:
         from . import plot
@@ -236,7 +286,15 @@ def build_parser() -> argparse.ArgumentParser:
         default="free",
         help="weights of the play model: free (default) or the paper's exponential",
     )
-    f.add_argument("--warmup", type=int, default=0, help="start-up samples left out of the fit")
+    f.add_argument(
+        "--warmup",
+        default="0",
+        help="start-up transient left out of the fit: samples (2000) or seconds (0.5s)",
+    )
+    f.add_argument(
+        "--lag",
+        help="sensor delay in samples, or 'auto' to estimate it (0-20 samples) from the record",
+    )
     f.add_argument("--fs", type=float, help="sample rate in Hz (default: from the file)")
     f.set_defaults(func=cmd_fit)
 
@@ -268,7 +326,10 @@ def build_parser() -> argparse.ArgumentParser:
     cp = sub.add_parser("compare", help="fit every model family and compare their errors")
     cp.add_argument("data", help="training measurement (v, y)")
     cp.add_argument("--holdout", help="validation measurement of the same device")
-    cp.add_argument("--warmup", type=int, default=0, help="start-up samples left out")
+    cp.add_argument(
+        "--warmup", default="0", help="start-up transient left out: samples or seconds (0.5s)"
+    )
+    cp.add_argument("--lag", help="sensor delay in samples for every family, or 'auto'")
     cp.add_argument(
         "-o",
         "--output",

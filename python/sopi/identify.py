@@ -22,8 +22,9 @@ from . import metrics
 from ._arrays import as_count, as_real, as_vector
 from ._family import Family, operator_unknowns
 from .errors import IdentificationError, LengthMismatchError, NonFiniteError, RangeWarning
-from .limits import Limits, Offset
+from .lag import delayed, estimate_lag, led
 from .models import SCHEMA_VERSION, Model, PlayModel, Series, StopModel, from_dict, series
+from .stages import Delay, Limits, Offset
 
 FIT_SCHEMA = "sopi-fit"
 #: The fitted ranges are widened by this fraction of their span for the default command
@@ -95,6 +96,32 @@ def _determinable(v: np.ndarray, y: np.ndarray) -> None:
         )
 
 
+def _warmup(warmup: Any, warmup_s: Any, fs: Any) -> Any:
+    """The warmup in samples, from `warmup` (samples) or `warmup_s` (seconds, needs fs)."""
+    if warmup_s is None:
+        return warmup
+    if warmup:
+        raise ValueError("give the warmup in samples (warmup=) or in seconds (warmup_s=), not both")
+    if fs is None:
+        raise TypeError("warmup_s= needs the sample rate: pass fs= (Hz)")
+    seconds, rate = as_real(warmup_s, "warmup_s"), as_real(fs, "fs")
+    if seconds < 0 or rate <= 0:
+        raise ValueError(f"warmup_s must be >= 0 and fs > 0, got {warmup_s} s at {fs} Hz")
+    return int(round(seconds * rate))
+
+
+def _lag(lag: Any, v: np.ndarray, y: np.ndarray, warmup: int) -> int:
+    """The lag in samples: given, or estimated from the record ("auto", see `sopi.lag`)."""
+    if isinstance(lag, str):
+        if lag != "auto":
+            raise ValueError(f"lag must be a number of samples or 'auto', got {lag!r}")
+        return estimate_lag(v, y, warmup=warmup)
+    k = as_count(lag, "lag", minimum=0)
+    if k >= len(v) // 2:
+        raise ValueError(f"lag = {k} samples leaves too little of a {len(v)}-sample record")
+    return k
+
+
 def _seen_range(x: np.ndarray) -> tuple[float, float]:
     return float(np.min(x)), float(np.max(x))
 
@@ -124,15 +151,32 @@ class _OffsetModel(Generic[M]):
     fs: float | None
     input_range: tuple[float, float] | None
     output_range: tuple[float, float] | None
+    lag: int
 
     def _rate(self) -> dict[str, Any]:
         # rate-dependent models take the sample rate the fit was made at
         return {} if self.fs is None else {"fs": self.fs}
 
-    def predict(self, v: ArrayLike) -> np.ndarray:
-        """output_offset + model(v - input_offset), from the zero state."""
-        u = as_vector(v, "v") - self.input_offset
-        return self.output_offset + self.model(u, **self._rate())
+    def predict(self, v: ArrayLike, state: Any = None) -> np.ndarray:
+        """output_offset + model(v - input_offset), the input delayed by `lag` samples, from
+        the zero state or from `state`, a state of `plant()` (`plant().simulate(v, state)`
+        also returns the final state): `predict(v)[k]` predicts the measured y[k]."""
+        return self.plant().simulate(as_vector(v, "v"), state)[0]
+
+    def plant(self) -> Series:
+        """The fitted plant as one streamable model, measured units in and out:
+        `series(Offset(-input_offset), Delay(lag), model, Offset(output_offset))` (stages
+        that do nothing left out). Simulate it, stream it per sample, save it, or put it
+        after `compensator()` in `sopi.series` to simulate the compensated stage."""
+        stages: list[Model] = []
+        if self.input_offset != 0.0:
+            stages.append(Offset(-self.input_offset))
+        if self.lag:
+            stages.append(Delay(self.lag))
+        stages.append(self._plant_model())
+        if self.output_offset != 0.0:
+            stages.append(Offset(self.output_offset))
+        return series(*stages)
 
     def _plant_model(self) -> Model:
         # a rate-dependent model fitted at fs runs at fs inside a command path
@@ -199,7 +243,11 @@ class _OffsetModel(Generic[M]):
     ) -> np.ndarray:
         """The command that makes the fitted plant follow `y_desired`: `compensator(limits,
         slew)` run on it from the zero state, i.e. input_offset +
-        model.compensator()(y_desired - output_offset), clamped to the limits.
+        model.compensator()(y_desired - output_offset), clamped to the limits. With a lag the
+        command leads the trajectory by `lag` samples (command[k] aims at y_desired[k + lag],
+        the last samples hold the final target), so the measured output follows
+        `y_desired` itself; a stream of `compensator()` cannot look ahead: feed it the target
+        `lag` samples early.
 
         Warns with `sopi.RangeWarning` when `y_desired` leaves the output range the fit saw
         (widened by 5 % of its span: beyond it the model is extrapolated) and when commands
@@ -217,7 +265,8 @@ class _OffsetModel(Generic[M]):
                     RangeWarning,
                     stacklevel=2,
                 )
-        command, state = path.simulate(target)
+        # with a lag the output follows the command `lag` samples late: lead the trajectory
+        command, state = path.simulate(led(target, self.lag))
         if state.clipped:
             rails = path.models[-1]
             assert isinstance(rails, Limits)
@@ -241,6 +290,7 @@ class _OffsetModel(Generic[M]):
             "fs": self.fs,
             "input_range": None if self.input_range is None else list(self.input_range),
             "output_range": None if self.output_range is None else list(self.output_range),
+            "lag": int(self.lag),
             "peak_percent_error": _json_number(self.peak_percent_error),
             "norm_percent_error": _json_number(self.norm_percent_error),
         }
@@ -272,6 +322,7 @@ class Fit(_OffsetModel[M]):
     fs: float | None = None
     input_range: tuple[float, float] | None = None
     output_range: tuple[float, float] | None = None
+    lag: int = 0
 
     @property
     def peak_percent_error(self) -> float:
@@ -291,11 +342,41 @@ class Fit(_OffsetModel[M]):
         w = self.warmup
         return metrics.peak_error(self.prediction[w:], self.target[w:])
 
+    def suggested_warmup(self) -> int | None:
+        """A warmup (in samples) to try when a start-up transient dominates the error, else
+        None: when the first tenth of the scored samples holds an error over three times
+        the largest of the rest, the samples up to the last one whose error exceeds 1.5
+        times that largest (a record that starts with the stage settling, an amplifier
+        switching on, a sensor zeroing)."""
+        e = np.abs(self.prediction - self.target)[self.warmup :]
+        head = len(e) // 10
+        if head < 1:
+            return None
+        rest = float(np.max(e[head:]))
+        if not float(np.max(e[:head])) > 3.0 * rest:
+            return None
+        last = int(np.flatnonzero(e[:head] > 1.5 * rest)[-1])
+        return self.warmup + last + 1
+
+    def transient_note(self) -> str | None:
+        """One line naming the start-up transient and the warmup to try, or None."""
+        k = self.suggested_warmup()
+        if k is None:
+            return None
+        e = np.abs(self.prediction - self.target)
+        seconds = f" ({k / self.fs:.3g} s)" if self.fs else ""
+        return (
+            f"the largest errors are in the first samples ({float(np.max(e[self.warmup : k])):.4g} "
+            f"against {float(np.max(e[k:])):.4g} after sample {k}): a start-up transient? "
+            f"Leave it out with warmup={k}{seconds}"
+        )
+
     def __repr__(self) -> str:
         return (
             f"Fit({self.kind}: {_describe(self.model)}, "
             f"input_offset={self.input_offset:g}, output_offset={self.output_offset:g}, "
-            f"peak {self.peak_percent_error:.3g} %, norm {self.norm_percent_error:.3g} %)"
+            + (f"lag={self.lag}, " if self.lag else "")
+            + f"peak {self.peak_percent_error:.3g} %, norm {self.norm_percent_error:.3g} %)"
         )
 
 
@@ -345,6 +426,7 @@ class LoadedFit(_OffsetModel[Model]):
         fs: float | None = None,
         input_range: Any = None,
         output_range: Any = None,
+        lag: Any = 0,
     ) -> None:
         if kind not in ("plant", "compensator"):
             raise ValueError(f"kind must be 'plant' or 'compensator', got {kind!r}")
@@ -357,6 +439,7 @@ class LoadedFit(_OffsetModel[Model]):
         self.fs = None if fs is None else as_real(fs, "fs")
         self.input_range = _range(input_range, "input_range")
         self.output_range = _range(output_range, "output_range")
+        self.lag = as_count(lag, "lag", minimum=0)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LoadedFit:
@@ -379,6 +462,7 @@ class LoadedFit(_OffsetModel[Model]):
                 d.get("fs"),
                 d.get("input_range"),
                 d.get("output_range"),
+                d.get("lag", 0),
             )
         except KeyError as e:
             raise ValueError(f"fit file lacks the field {e.args[0]!r}") from None
@@ -430,6 +514,9 @@ def fit_play(
     offset: bool = True,
     warmup: int = 0,
     input_offset: float | None = None,
+    lag: int | str = 0,
+    warmup_s: float | None = None,
+    fs: float | None = None,
 ) -> Fit[PlayModel]:
     """Identify a POPI model y = output_offset + q u + sum p_j F_{r_j}[u], u = v - input_offset,
     from measured input v and output y, minimising the squared error (3.3).
@@ -443,15 +530,21 @@ def fit_play(
 
     input_offset: where the operators start from the zero state (default: the first input
     sample). offset=True fits an output offset too. The first `warmup` samples drive the
-    model but are left out of the error (a start-up transient).
+    model but are left out of the error (a start-up transient); `warmup_s` gives it in
+    seconds instead (with fs=, Hz).
+
+    lag: the sensor delay in samples (the measured y[k] responds to v[k - lag]), or "auto"
+    to estimate it from the turning points of the record (`sopi.lag.estimate_lag`, 0 to 20
+    samples); the fit then predicts the measured y, and `compensate` leads the command.
     """
     n = as_count(n, "n")
     if family not in ("free", "exponential"):
         raise ValueError(f"family must be 'free' or 'exponential', got {family!r}")
     unknowns = (n + 1 if family == "free" else 4) + bool(offset)
-    v, y, warmup = _measurement(v, y, warmup, unknowns)
+    v, y, warmup = _measurement(v, y, _warmup(warmup, warmup_s, fs), unknowns)
+    lag = _lag(lag, v, y, warmup)
     x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
-    u = v - x0
+    u = delayed(v - x0, lag)
     if family == "free":
         model, c = _fit_free(u, y, n, thresholds, offset, warmup)
     else:
@@ -472,6 +565,7 @@ def fit_play(
         None,
         _seen_range(v),
         _seen_range(y[warmup:]),
+        lag,
     )
 
 

@@ -12,9 +12,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_dependent
-from ._arrays import as_real
+from ._arrays import as_count, as_real
 from ._family import Family
-from .identify import Fit, _measurement, _seen_range
+from .identify import Fit, _lag, _measurement, _seen_range, _warmup
+from .lag import delayed
 from .models import Model
 
 #: The families `fit` knows, by name: each module declares its own entry.
@@ -41,6 +42,8 @@ def fit(
     offset: bool = True,
     warmup: int = 0,
     input_offset: float | None = None,
+    lag: int | str = 0,
+    warmup_s: float | None = None,
     **options: Any,
 ) -> Fit[Model]:
     """Identify a model of the given family from input v and output y, with the offsets
@@ -64,12 +67,24 @@ def fit(
     if unknown:
         raise TypeError(f"unknown options for the {model} fit: {sorted(unknown)}")
     if family.measured:
-        return family.fit(v, y, offset=offset, warmup=warmup, input_offset=input_offset, **options)
+        return family.fit(
+            v,
+            y,
+            offset=offset,
+            warmup=warmup,
+            input_offset=input_offset,
+            lag=lag,
+            warmup_s=warmup_s,
+            fs=fs,
+            **options,
+        )
     if family.needs_fs and fs is None:
         raise TypeError(f"the {model} fit needs the sample rate: pass fs= (Hz)")
+    warmup = _warmup(warmup, warmup_s, fs)
     v, y, warmup = _measurement(v, y, warmup, family.unknowns(options) + offset)
+    lag = _lag(lag, v, y, warmup)
     x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
-    u = v - x0
+    u = delayed(v - x0, lag)
     rate = {"fs": as_real(fs, "fs")} if family.needs_fs else {}
     m, c = family.fit(u, y, offset=offset, warmup=warmup, **rate, **options)
     prediction = c + m(u, **rate)
@@ -86,6 +101,7 @@ def fit(
         rate.get("fs"),
         _seen_range(v),
         _seen_range(y[warmup:]),
+        lag,
     )
 
 
@@ -157,15 +173,26 @@ def compare(
     warmup: int = 0,
     candidates: Sequence[tuple[str, str, dict[str, Any]]] = CANDIDATES,
     fs: float | None = None,
+    lag: int | str | None = None,
+    warmup_s: float | None = None,
 ) -> Comparison:
     """Fit every candidate family to (v, y) and score each on the training data and,
     if given, on a holdout record (v2, y2) measured on the same device. With the sample
-    rate fs (Hz) the rate-dependent family joins in."""
+    rate fs (Hz) the rate-dependent family joins in. `warmup` (samples) or `warmup_s`
+    (seconds, with fs) leaves a start-up transient out of the fits and the scores; `lag`
+    is the sensor delay in samples for every family (None: 0), or "auto", estimated once
+    from the training record."""
     rows = []
+    warmup = _warmup(warmup, warmup_s, fs)
+    if lag is None:
+        lag = 0
+    elif lag == "auto":
+        va, ya = np.asarray(v, dtype=float), np.asarray(y, dtype=float)
+        lag = _lag(lag, va, ya, as_count(warmup, "warmup", minimum=0))
     if fs is not None:
         candidates = (*candidates, ("rate-dependent PI, n = 10", "rate-dependent", {"n": 10}))
     for label, family, options in candidates:
-        f = fit(v, y, model=family, warmup=warmup, fs=fs, **options)
+        f = fit(v, y, model=family, warmup=warmup, fs=fs, lag=lag, **options)
         train = Score.of(f.prediction, f.target, f.output_offset, warmup)
         test = None
         if holdout is not None:

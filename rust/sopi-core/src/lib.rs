@@ -18,6 +18,7 @@
 pub mod bouc_wen;
 pub mod channels;
 pub mod check;
+pub mod delay;
 pub mod envelope;
 pub mod error;
 pub mod generalized;
@@ -40,6 +41,7 @@ pub mod stream;
 mod testing;
 
 pub use bouc_wen::{BoucWen, BoucWenInverse};
+pub use delay::Delay;
 pub use envelope::Envelope;
 pub use error::{Error, Result};
 pub use generalized::{Generalized, GeneralizedInverse, GeneralizedPlay, GeneralizedStop};

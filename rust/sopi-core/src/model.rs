@@ -3,6 +3,7 @@
 
 use crate::bouc_wen::BoucWen;
 use crate::check;
+use crate::delay::Delay;
 use crate::error::{Error, Result};
 use crate::generalized::{GeneralizedInverse, GeneralizedPlay, GeneralizedStop};
 use crate::kp::Kp;
@@ -170,6 +171,8 @@ models! {
     Limits(Limits) = "limits",
     /// A constant shift y = x + c.
     Offset(Offset) = "offset",
+    /// A delay of k samples.
+    Delay(Delay) = "delay",
 }
 
 impl Model {
@@ -195,6 +198,14 @@ impl Model {
             Model::GeneralizedStop(m) => Ok(Model::GeneralizedInverse(m.as_play().compensator()?)),
             Model::GeneralizedInverse(m) => Ok(Model::Generalized(m.plant().clone())),
             Model::Offset(m) => Ok(Model::Offset(m.inverse())),
+            Model::Delay(d) if d.samples() == 0 => Ok(Model::Delay(d.clone())),
+            Model::Delay(d) => Err(Error::NotInvertible {
+                reason: format!(
+                    "a delay of {} samples has no causal compensator: lead the trajectory by \
+                     that many samples instead",
+                    d.samples()
+                ),
+            }),
             Model::Limits(_) => Err(Error::NotInvertible {
                 reason: "command limits have no compensator: a clamped command cannot be \
                          recovered"

@@ -78,6 +78,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(limits::offset_new, m)?)?;
     m.add_function(wrap_pyfunction!(limits::offset_value, m)?)?;
     m.add_function(wrap_pyfunction!(limits::clipped, m)?)?;
+    m.add_function(wrap_pyfunction!(limits::delay_new, m)?)?;
+    m.add_function(wrap_pyfunction!(limits::delay_samples, m)?)?;
     m.add_class::<PyModel>()?;
     m.add_class::<stream::PyStream>()?;
     m.add_class::<bank::PyBank>()?;

@@ -1,10 +1,10 @@
-//! The binding of the command limits and the offset (sopi-core's `limits.rs`,
-//! `offset.rs`), and the clip count of any model's state.
+//! The binding of the command-path stages: limits, offset and delay (sopi-core's
+//! `limits.rs`, `offset.rs`, `delay.rs`), and the clip count of any model's state.
 
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
-use sopi_core::{Limits, Model, Offset};
+use sopi_core::{Delay, Limits, Model, Offset};
 
 use crate::{slice, value_error, PyModel};
 
@@ -64,4 +64,21 @@ pub(crate) fn clipped(model: &PyModel, state: PyReadonlyArray1<'_, f64>) -> PyRe
     let state = slice(&state, "state")?;
     sopi_core::Hysteresis::check_state(&model.inner, state).map_err(value_error)?;
     Ok(model.inner.clipped(state) as u64)
+}
+
+/// y[n] = x[n - k].
+#[pyfunction]
+pub(crate) fn delay_new(k: usize) -> PyResult<PyModel> {
+    Ok(PyModel::wrap(Model::Delay(
+        Delay::new(k).map_err(value_error)?,
+    )))
+}
+
+/// The delay of a delay model, in samples.
+#[pyfunction]
+pub(crate) fn delay_samples(model: &PyModel) -> PyResult<usize> {
+    match &model.inner {
+        Model::Delay(m) => Ok(m.samples()),
+        _ => Err(PyTypeError::new_err("not a Delay model")),
+    }
 }

@@ -1,10 +1,12 @@
-"""Command limits and offsets: the stages of a command path around a compensator.
+"""The simple stages of a command path or a measured plant around a hysteresis model:
+command limits, offsets and a sensor delay.
 
 A compensator's output goes to an amplifier and a stage. `Limits` is the last stage of
 such a path: it clamps every command to the rails [lo, hi] and, optionally, limits its
 change per sample, so that no target and no model can drive the stage outside its range.
-`Offset` shifts a signal by a constant (a stage's input offset, a sensor's zero). Both
-are core models: they stream, save and go into `sopi.series` like every model.
+`Offset` shifts a signal by a constant (a stage's input offset, a sensor's zero), `Delay`
+holds it back a number of samples (a sensor that reports late). All are core models: they
+stream, save and go into `sopi.series` like every model.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._arrays import as_real, frozen
+from ._arrays import as_count, as_real, frozen
 from ._state import _State
 from .models import CORE_KINDS, READERS, Model
 
@@ -155,8 +157,72 @@ class Offset(Model):
         return f"Offset({self.c!r})"
 
 
-CORE_KINDS.update(limits=Limits._wrap, offset=Offset._wrap)
+class DelayState(_State):
+    """State of `Delay`: the last `k` inputs, oldest first (`line`; zeros initially)."""
+
+    __slots__ = ("_flat_values",)
+    _flat_values: np.ndarray
+
+    @classmethod
+    def _from_flat(cls, flat: np.ndarray) -> DelayState:
+        obj = cls.__new__(cls)
+        object.__setattr__(obj, "_flat_values", frozen(np.array(flat, dtype=np.float64)))
+        return obj
+
+    @property
+    def line(self) -> np.ndarray:
+        """The inputs still to come out, the next output first."""
+        ring, head = self._flat_values[:-1], int(self._flat_values[-1])
+        return frozen(np.concatenate([ring[head:], ring[:head]]))
+
+    def _flat(self) -> np.ndarray:
+        return self._flat_values
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (DelayState._from_flat, (self._flat_values.copy(),))
+
+    def __repr__(self) -> str:
+        return f"DelayState(line={self.line.tolist()!r})"
+
+
+class Delay(Model):
+    """y[n] = x[n - k]: a sensor that reports the displacement k samples late. The delay
+    line starts with zeros. No causal compensator undoes a delay (k > 0): lead the
+    trajectory by k samples instead (`fit.compensate` does this for a fit with a lag)."""
+
+    __slots__ = ()
+    _state_type = DelayState
+
+    def __init__(self, k: Any) -> None:
+        self._set_core(_core.delay_new(as_count(k, "k", minimum=0)))
+
+    @classmethod
+    def _wrap(cls, core: _core.Model) -> Delay:
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        return obj
+
+    @property
+    def k(self) -> int:
+        """The delay in samples."""
+        return _core.delay_samples(self._core)
+
+    def _state_from_flat(self, flat: np.ndarray) -> DelayState:
+        return DelayState._from_flat(flat)
+
+    def _params(self) -> dict[str, Any]:
+        return {"type": "Delay", "k": self.k}
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Delay, (self.k,))
+
+    def __repr__(self) -> str:
+        return f"Delay({self.k})"
+
+
+CORE_KINDS.update(limits=Limits._wrap, offset=Offset._wrap, delay=Delay._wrap)
 READERS.update(
     Limits=lambda d: Limits(d["lo"], d["hi"], d.get("slew")),
     Offset=lambda d: Offset(d["c"]),
+    Delay=lambda d: Delay(d["k"]),
 )
