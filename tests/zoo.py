@@ -62,6 +62,14 @@ def _kp() -> sopi.KPModel:
     return sopi.KPModel(grid, w, 64.0 / 7, 0.2)
 
 
+def _creep() -> sopi.CreepModel:
+    return sopi.CreepModel(_play(), [0.02, 0.03], [0.01, 0.2], 1e3)
+
+
+def _creep_stack() -> sopi.CreepModel:
+    return sopi.CreepModel(_play_stack(), [0.05], [0.05], 1e3)
+
+
 #: name -> a factory of a model; each family's compensator is its own entry.
 MODELS = {
     "play": _play,
@@ -82,6 +90,15 @@ MODELS = {
     "preisach-compensator": lambda: _preisach().compensator(),
     "kp": _kp,
     "kp-compensator": lambda: _kp().compensator(),
+    "creep": _creep,
+    "creep-stack": _creep_stack,
+    "creep-compensator": lambda: _creep().compensator(),
+    "limits": lambda: sopi.Limits(-25.0, 20.0, slew=0.5),
+    "offset": lambda: sopi.Offset(3.25),
+    "delay": lambda: sopi.Delay(3),
+    "command path": lambda: sopi.series(
+        sopi.Offset(-1.0), _play().compensator(), sopi.Offset(50.0), sopi.Limits(20.0, 80.0, 2.0)
+    ),
 }
 
 #: name -> a factory of a plant with a compensator (`plant.compensator()`).
@@ -95,5 +112,8 @@ PLANTS = {
     "modified": _modified,
     "preisach": _preisach,
     "kp": _kp,
+    "creep": _creep,
+    "creep-stack": _creep_stack,
+    "offset": lambda: sopi.Offset(-2.0),
     "everything": lambda: sopi.series(_modified(), _bouc_wen(), _kp()),
 }

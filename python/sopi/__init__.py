@@ -17,6 +17,7 @@ from ._core import __version__
 from ._state import PlayState, SeriesState, StopState
 from .actuator import ActuatorOptions, ActuatorStream, SimulatedActuator, Stage
 from .bouc_wen import BoucWenCompensator, BoucWenModel, BoucWenState
+from .creep import CreepCompensator, CreepModel, CreepState
 from .errors import (
     IdentificationError,
     LengthMismatchError,
@@ -72,6 +73,9 @@ __all__ = [
     "BoucWenModel",
     "BoucWenState",
     "Comparison",
+    "CreepCompensator",
+    "CreepModel",
+    "CreepState",
     "GeneralizedCompensator",
     "GeneralizedPlayModel",
     "GeneralizedState",

@@ -118,6 +118,7 @@ def cmd_fit(args: argparse.Namespace) -> None:
         warmup=warmup,
         warmup_s=warmup_s,
         lag=_lag(args.lag),
+        **({"creep": args.creep} if args.creep else {}),
         **options,
     )
     result.save(args.output)
@@ -294,6 +295,12 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument(
         "--lag",
         help="sensor delay in samples, or 'auto' to estimate it (0-20 samples) from the record",
+    )
+    f.add_argument(
+        "--creep",
+        type=int,
+        metavar="K",
+        help="fit K creep lags with the play model (needs the sample rate)",
     )
     f.add_argument("--fs", type=float, help="sample rate in Hz (default: from the file)")
     f.set_defaults(func=cmd_fit)

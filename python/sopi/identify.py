@@ -585,8 +585,28 @@ def slope_design(u: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 
 def _fit_free(
-    u: np.ndarray, y: np.ndarray, n: int, thresholds: Any, offset: bool, warmup: int
+    u: np.ndarray,
+    y: np.ndarray,
+    n: int,
+    thresholds: Any,
+    offset: bool,
+    warmup: int,
+    extra: np.ndarray | None = None,
 ) -> tuple[PlayModel, float]:
+    model, c, _ = _fit_free_with(u, y, n, thresholds, offset, warmup, extra)
+    return model, c
+
+
+def _fit_free_with(
+    u: np.ndarray,
+    y: np.ndarray,
+    n: int,
+    thresholds: Any,
+    offset: bool,
+    warmup: int,
+    extra: np.ndarray | None = None,
+) -> tuple[PlayModel, float, np.ndarray]:
+    """The free PI fit, with optional `extra` columns (weights >= 0, e.g. creep lags)."""
     if thresholds is None:
         r = _auto_thresholds(u, n)
     else:
@@ -594,15 +614,19 @@ def _fit_free(
         r = r[r > 0] if r.size and r[0] == 0 else r  # r = 0 is the linear term already
     m = len(r)
     F = PlayModel(r, np.zeros(m)).operators(u)[warmup:]
+    if extra is not None:
+        F = np.hstack([F, extra[warmup:]])
+    k = 0 if extra is None else extra.shape[1]
     uw, yw = u[warmup:], y[warmup:]
-    # The Gram matrix of X = [u, F_1..F_n, 1], built without copying the tall matrix.
-    cols = m + 1 + bool(offset)
+    # The Gram matrix of X = [u, F_1..F_n, E_1..E_k, 1], without copying the tall matrix.
+    mk = m + k
+    cols = mk + 1 + bool(offset)
     gram = np.empty((cols, cols))
     gram[0, 0] = uw @ uw
-    gram[1 : m + 1, 1 : m + 1] = F.T @ F
-    gram[0, 1 : m + 1] = gram[1 : m + 1, 0] = uw @ F
+    gram[1 : mk + 1, 1 : mk + 1] = F.T @ F
+    gram[0, 1 : mk + 1] = gram[1 : mk + 1, 0] = uw @ F
     rhs = np.empty(cols)
-    rhs[0], rhs[1 : m + 1] = uw @ yw, yw @ F
+    rhs[0], rhs[1 : mk + 1] = uw @ yw, yw @ F
     if offset:
         gram[-1, :-1] = gram[:-1, -1] = np.concatenate([[uw.sum()], F.sum(axis=0)])
         gram[-1, -1] = len(uw)
@@ -615,13 +639,14 @@ def _fit_free(
     gain = np.ptp(y) / np.ptp(u)
     floor = 1e-6 * gain if gain > 0 else 1e-12
     lower = np.full(cols, floor)
+    lower[m + 1 : mk + 1] = 0.0
     upper = np.full(cols, np.inf)
     if offset:
         lower[-1] = -np.inf
     x = _bounded_lstsq(T.T @ gram @ T, T.T @ rhs, lower, upper)
-    slopes = x[: len(r) + 1]
+    slopes = x[: m + 1]
     c = float(x[-1]) if offset else 0.0
-    return PlayModel(r, np.diff(slopes), slopes[0]), c
+    return PlayModel(r, np.diff(slopes), slopes[0]), c, np.maximum(x[m + 1 : mk + 1], 0.0)
 
 
 def _fit_exponential(

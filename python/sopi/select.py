@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_dependent
+from . import creep as creep_module
 from ._arrays import as_count, as_real
 from ._family import Family
 from .identify import Fit, _lag, _measurement, _seen_range, _warmup
@@ -44,6 +45,7 @@ def fit(
     input_offset: float | None = None,
     lag: int | str = 0,
     warmup_s: float | None = None,
+    creep: bool | int = False,
     **options: Any,
 ) -> Fit[Model]:
     """Identify a model of the given family from input v and output y, with the offsets
@@ -63,6 +65,10 @@ def fit(
     family = FAMILIES.get(model) if isinstance(model, str) else None
     if family is None:
         raise ValueError(f"unknown model family {model!r}; available: {', '.join(AVAILABLE)}")
+    if creep is not False and creep is not None and creep != 0:
+        return _fit_with_creep(
+            v, y, model, fs, offset, warmup, input_offset, lag, warmup_s, creep, options
+        )
     unknown = set(options) - family.options
     if unknown:
         raise TypeError(f"unknown options for the {model} fit: {sorted(unknown)}")
@@ -99,6 +105,57 @@ def fit(
         "plant",
         cost,
         rate.get("fs"),
+        _seen_range(v),
+        _seen_range(y[warmup:]),
+        lag,
+    )
+
+
+def _fit_with_creep(
+    v: ArrayLike,
+    y: ArrayLike,
+    model: str,
+    fs: Any,
+    offset: bool,
+    warmup: int,
+    input_offset: Any,
+    lag: Any,
+    warmup_s: Any,
+    creep: Any,
+    options: dict[str, Any],
+) -> Fit[Model]:
+    """`sopi.fit(..., creep=True | K)`: a play model and K creep lags, fitted together."""
+    if model != "play" or options.get("family", "free") != "free":
+        raise TypeError("creep= is fitted with the play model's free weights (model='play')")
+    unknown = set(options) - {"n", "family", "thresholds", "time_constants"}
+    if unknown:
+        raise TypeError(f"unknown options for the play fit with creep: {sorted(unknown)}")
+    if fs is None:
+        raise TypeError("creep= needs the sample rate: pass fs= (Hz)")
+    fs = as_real(fs, "fs")
+    n = as_count(options.get("n", 10), "n")
+    tau = options.get("time_constants")
+    k = len(np.atleast_1d(tau)) if tau is not None else (3 if creep is True else creep)
+    warmup = _warmup(warmup, warmup_s, fs)
+    v, y, warmup = _measurement(v, y, warmup, n + 1 + as_count(k, "creep") + offset)
+    lag = _lag(lag, v, y, warmup)
+    x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
+    u = delayed(v - x0, lag)
+    m, c = creep_module.fit_creep(
+        u, y, offset, warmup, fs, creep, n, options.get("thresholds"), tau
+    )
+    prediction = c + m(u)
+    cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
+    return Fit(
+        m,
+        x0,
+        c,
+        prediction,
+        y,
+        warmup,
+        "plant",
+        cost,
+        None,
         _seen_range(v),
         _seen_range(y[warmup:]),
         lag,

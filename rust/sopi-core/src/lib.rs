@@ -18,6 +18,7 @@
 pub mod bouc_wen;
 pub mod channels;
 pub mod check;
+pub mod creep;
 pub mod delay;
 pub mod envelope;
 pub mod error;
@@ -41,6 +42,7 @@ pub mod stream;
 mod testing;
 
 pub use bouc_wen::{BoucWen, BoucWenInverse};
+pub use creep::{Creep, CreepInverse};
 pub use delay::Delay;
 pub use envelope::Envelope;
 pub use error::{Error, Result};

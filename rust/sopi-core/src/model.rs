@@ -3,6 +3,7 @@
 
 use crate::bouc_wen::BoucWen;
 use crate::check;
+use crate::creep::{Creep, CreepInverse};
 use crate::delay::Delay;
 use crate::error::{Error, Result};
 use crate::generalized::{GeneralizedInverse, GeneralizedPlay, GeneralizedStop};
@@ -173,6 +174,10 @@ models! {
     Offset(Offset) = "offset",
     /// A delay of k samples.
     Delay(Delay) = "delay",
+    /// A play model with creep (first-order lags of the input).
+    Creep(Creep) = "creep",
+    /// The creep model's exact compensator.
+    CreepInverse(CreepInverse) = "creep-inverse",
 }
 
 impl Model {
@@ -198,6 +203,8 @@ impl Model {
             Model::GeneralizedStop(m) => Ok(Model::GeneralizedInverse(m.as_play().compensator()?)),
             Model::GeneralizedInverse(m) => Ok(Model::Generalized(m.plant().clone())),
             Model::Offset(m) => Ok(Model::Offset(m.inverse())),
+            Model::Creep(m) => Ok(Model::CreepInverse(m.compensator()?)),
+            Model::CreepInverse(m) => Ok(Model::Creep(m.plant().clone())),
             Model::Delay(d) if d.samples() == 0 => Ok(Model::Delay(d.clone())),
             Model::Delay(d) => Err(Error::NotInvertible {
                 reason: format!(

@@ -11,6 +11,7 @@ pub(crate) use errors::value_error;
 pub(crate) use model::PyModel;
 
 mod bank;
+mod creep;
 mod errors;
 mod generalized;
 mod kp;
@@ -78,6 +79,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(limits::offset_new, m)?)?;
     m.add_function(wrap_pyfunction!(limits::offset_value, m)?)?;
     m.add_function(wrap_pyfunction!(limits::clipped, m)?)?;
+    m.add_function(wrap_pyfunction!(creep::creep_new, m)?)?;
+    m.add_function(wrap_pyfunction!(creep::creep_parts, m)?)?;
     m.add_function(wrap_pyfunction!(limits::delay_new, m)?)?;
     m.add_function(wrap_pyfunction!(limits::delay_samples, m)?)?;
     m.add_class::<PyModel>()?;

@@ -1,0 +1,279 @@
+//! Hysteresis with creep: a POPI model plus a linear creep operator, after Kuhnen's
+//! creep model for piezo stacks: after a step of the input the displacement keeps drifting,
+//! slowly and in the direction of the step, for seconds.
+//!
+//!     y_k = H[v]_k + sum_i c_i x_{i,k},   x_{i,k} = a_i x_{i,k-1} + (1 - a_i) v_k
+//!
+//! with H a play model, the x_i first-order lags of the input with time constants tau_i
+//! (a_i = exp(-1 / (tau_i fs)) at the sample rate fs) and creep weights c_i >= 0. A step of
+//! the input moves y at once by H's step plus sum c_i (1 - a_i), then creeps on towards
+//! sum c_i more.
+//!
+//! The compensator is exact and closed-form: the sample's output is
+//! (H[v]_k + b v_k) + sum_i c_i a_i x_{i,k-1} with b = sum c_i (1 - a_i), and H + b v is the
+//! play model with linear term q + b, whose exact inverse (4.10-4.14) is a stop model. So
+//! per sample the compensator subtracts the creep's memory from the target and runs the
+//! stop model on the rest; the play operators of H and of H + b v move alike.
+//!
+//! State layout: the play model's state, then x_1..x_K. Zero initially.
+
+use crate::check;
+use crate::error::{Error, Result};
+use crate::model::Hysteresis;
+use crate::play::PlayModel;
+use crate::stop::StopModel;
+
+/// The creep lags: weights c_i >= 0, time constants tau_i > 0 (seconds), sample rate fs.
+#[derive(Debug, Clone, PartialEq)]
+struct Lags {
+    c: Vec<f64>,
+    tau: Vec<f64>,
+    fs: f64,
+    // a_i = exp(-1 / (tau_i fs)), the lags' poles
+    a: Vec<f64>,
+}
+
+impl Lags {
+    fn new(c: Vec<f64>, tau: Vec<f64>, fs: f64) -> Result<Self> {
+        check::length("creep time constants", c.len(), tau.len())?;
+        check::finite("creep weights", &c)?;
+        check::finite("creep time constants", &tau)?;
+        check::finite_scalar("fs", fs)?;
+        let bad = |what: &'static str, reason: String| Error::InvalidParameter { what, reason };
+        if fs <= 0.0 {
+            return Err(bad(
+                "fs",
+                format!("the sample rate must be > 0 Hz, got {fs}"),
+            ));
+        }
+        if let Some((i, w)) = c.iter().enumerate().find(|(_, w)| **w < 0.0) {
+            return Err(bad(
+                "creep weights",
+                format!("must be >= 0 (creep follows the input), but element {i} is {w}"),
+            ));
+        }
+        if let Some((i, t)) = tau.iter().enumerate().find(|(_, t)| **t <= 0.0) {
+            return Err(bad(
+                "creep time constants",
+                format!("must be > 0 s, but element {i} is {t}"),
+            ));
+        }
+        let a = tau.iter().map(|t| (-1.0 / (t * fs)).exp()).collect();
+        Ok(Self { c, tau, fs, a })
+    }
+
+    /// The immediate gain b = sum c_i (1 - a_i) of the creep's response to this sample.
+    fn immediate(&self) -> f64 {
+        self.c.iter().zip(&self.a).map(|(c, a)| c * (1.0 - a)).sum()
+    }
+
+    /// sum c_i a_i x_i: what the creep contributes before the sample's input.
+    #[inline]
+    fn memory(&self, x: &[f64]) -> f64 {
+        let mut m = 0.0;
+        for ((c, a), x) in self.c.iter().zip(&self.a).zip(x) {
+            m += c * a * x;
+        }
+        m
+    }
+
+    /// Advance the lags with input v; returns sum c_i x_i.
+    #[inline]
+    fn advance(&self, x: &mut [f64], v: f64) -> f64 {
+        let mut y = 0.0;
+        for ((c, a), x) in self.c.iter().zip(&self.a).zip(x.iter_mut()) {
+            *x = a * *x + (1.0 - a) * v;
+            y += c * *x;
+        }
+        y
+    }
+}
+
+/// A play model with creep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Creep {
+    play: PlayModel,
+    lags: Lags,
+}
+
+impl Creep {
+    /// H = `play`, creep weights c_i >= 0 with time constants tau_i > 0 (s), at fs (Hz).
+    pub fn new(
+        play: PlayModel,
+        weights: Vec<f64>,
+        time_constants: Vec<f64>,
+        fs: f64,
+    ) -> Result<Self> {
+        Ok(Self {
+            play,
+            lags: Lags::new(weights, time_constants, fs)?,
+        })
+    }
+
+    pub fn play(&self) -> &PlayModel {
+        &self.play
+    }
+
+    pub fn weights(&self) -> &[f64] {
+        &self.lags.c
+    }
+
+    pub fn time_constants(&self) -> &[f64] {
+        &self.lags.tau
+    }
+
+    pub fn fs(&self) -> f64 {
+        self.lags.fs
+    }
+
+    /// The exact compensator (module docs); `NotInvertible` when H + b v is not invertible.
+    pub fn compensator(&self) -> Result<CreepInverse> {
+        let fast = PlayModel::new(
+            self.play.thresholds().to_vec(),
+            self.play.weights().to_vec(),
+            self.play.q() + self.lags.immediate(),
+        )?;
+        Ok(CreepInverse {
+            plant: self.clone(),
+            inverse: fast.compensator()?,
+        })
+    }
+
+    fn split<'a>(&self, state: &'a mut [f64]) -> (&'a mut [f64], &'a mut [f64]) {
+        let n = self.play.state_len();
+        state.split_at_mut(n)
+    }
+}
+
+impl Hysteresis for Creep {
+    fn state_len(&self) -> usize {
+        self.play.state_len() + self.lags.c.len()
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        check::length("creep state", self.state_len(), state.len())?;
+        check::finite("creep state", state)?;
+        self.play.check_state(&state[..self.play.state_len()])
+    }
+
+    #[inline]
+    fn advance(&self, state: &mut [f64], x: f64) -> f64 {
+        let (p, lags) = self.split(state);
+        let y = self.play.advance(p, x);
+        y + self.lags.advance(lags, x)
+    }
+
+    fn sync_state(&self, state: &mut [f64]) {
+        let n = self.play.state_len();
+        self.play.sync_state(&mut state[..n]);
+    }
+}
+
+/// The exact compensator of a `Creep` model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CreepInverse {
+    plant: Creep,
+    // the exact inverse of H + b v
+    inverse: StopModel,
+}
+
+impl CreepInverse {
+    pub fn plant(&self) -> &Creep {
+        &self.plant
+    }
+}
+
+impl Hysteresis for CreepInverse {
+    fn state_len(&self) -> usize {
+        self.inverse.state_len() + self.plant.lags.c.len()
+    }
+
+    fn check_state(&self, state: &[f64]) -> Result<()> {
+        check::length("creep compensator state", self.state_len(), state.len())?;
+        check::finite("creep compensator state", state)?;
+        self.inverse.check_state(&state[..self.inverse.state_len()])
+    }
+
+    #[inline]
+    fn advance(&self, state: &mut [f64], target: f64) -> f64 {
+        let (s, lags) = state.split_at_mut(self.inverse.state_len());
+        let v = self
+            .inverse
+            .advance(s, target - self.plant.lags.memory(lags));
+        self.plant.lags.advance(lags, v);
+        v
+    }
+
+    fn sync_state(&self, state: &mut [f64]) {
+        let n = self.inverse.state_len();
+        self.inverse.sync_state(&mut state[..n]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::random_input;
+
+    fn model() -> Creep {
+        let play = PlayModel::exponential(3.548, 0.097, 0.034, 0.65, 10).unwrap();
+        Creep::new(play, vec![0.02, 0.03], vec![0.05, 1.5], 1000.0).unwrap()
+    }
+
+    #[test]
+    fn is_the_play_model_plus_first_order_lags() {
+        let m = model();
+        let v = random_input(1, 3000, 40.0);
+        let y = m.simulate(&v).unwrap();
+        let h = m.play().simulate(&v).unwrap();
+        let (mut x1, mut x2) = (0.0, 0.0);
+        let (a1, a2) = ((-1.0f64 / 50.0).exp(), (-1.0f64 / 1500.0).exp());
+        for k in 0..v.len() {
+            x1 = a1 * x1 + (1.0 - a1) * v[k];
+            x2 = a2 * x2 + (1.0 - a2) * v[k];
+            let want = h[k] + 0.02 * x1 + 0.03 * x2;
+            assert!((y[k] - want).abs() <= 1e-12 * (1.0 + want.abs()), "{k}");
+        }
+    }
+
+    #[test]
+    fn creeps_after_a_step_towards_the_full_gain() {
+        let m = model();
+        let mut v = vec![0.0; 10];
+        v.extend(std::iter::repeat_n(10.0, 20_000));
+        let y = m.simulate(&v).unwrap();
+        assert!(y[11] < y[1000] && y[1000] < y[19_999]);
+        let h = m.play().simulate(&v).unwrap();
+        assert!((y[20_009] - h[20_009] - 0.05 * 10.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn compensator_is_exact_chunked_and_streamed() {
+        let m = model();
+        let c = m.compensator().unwrap();
+        let target = random_input(2, 5000, 30.0);
+        let v = c.simulate(&target).unwrap();
+        let y = m.simulate(&v).unwrap();
+        for (a, b) in y.iter().zip(&target) {
+            assert!((a - b).abs() <= 1e-10 * (1.0 + b.abs()));
+        }
+        let mut s = c.zero_state();
+        let mut again = Vec::new();
+        for chunk in target.chunks(333) {
+            let mut out = vec![0.0; chunk.len()];
+            c.simulate_into(chunk, &mut s, &mut out).unwrap();
+            again.extend(out);
+        }
+        assert_eq!(again, v);
+    }
+
+    #[test]
+    fn rejects_bad_parameters() {
+        let play = PlayModel::new(vec![1.0], vec![0.5], 1.0).unwrap();
+        assert!(Creep::new(play.clone(), vec![-0.1], vec![1.0], 100.0).is_err());
+        assert!(Creep::new(play.clone(), vec![0.1], vec![0.0], 100.0).is_err());
+        assert!(Creep::new(play.clone(), vec![0.1], vec![1.0], 0.0).is_err());
+        assert!(Creep::new(play.clone(), vec![0.1], vec![1.0, 2.0], 100.0).is_err());
+        assert!(Creep::new(play, vec![f64::NAN], vec![1.0], 100.0).is_err());
+    }
+}

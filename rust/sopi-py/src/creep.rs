@@ -1,0 +1,51 @@
+//! The binding of the creep model (sopi-core's `creep.rs`).
+
+use numpy::{PyArray1, PyReadonlyArray1};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+use sopi_core::{Creep, Model};
+
+use crate::{slice, value_error, PyModel};
+
+/// The play model, creep weights, time constants and sample rate.
+type Parts<'py> = (
+    PyModel,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    f64,
+);
+
+/// A play model with creep lags c_i >= 0 of time constants tau_i > 0 s at fs Hz.
+#[pyfunction]
+pub(crate) fn creep_new(
+    play: &PyModel,
+    weights: PyReadonlyArray1<'_, f64>,
+    time_constants: PyReadonlyArray1<'_, f64>,
+    fs: f64,
+) -> PyResult<PyModel> {
+    let Model::Play(p) = &play.inner else {
+        return Err(PyTypeError::new_err(
+            "the hysteresis of a creep model is a play model",
+        ));
+    };
+    let c = slice(&weights, "weights")?.to_vec();
+    let tau = slice(&time_constants, "time_constants")?.to_vec();
+    let m = Creep::new(p.clone(), c, tau, fs).map_err(value_error)?;
+    Ok(PyModel::wrap(Model::Creep(m)))
+}
+
+/// (play model, weights, time constants, fs) of a creep model or of its compensator.
+#[pyfunction]
+pub(crate) fn creep_parts<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Parts<'py>> {
+    let m = match &model.inner {
+        Model::Creep(m) => m,
+        Model::CreepInverse(m) => m.plant(),
+        _ => return Err(PyTypeError::new_err("not a creep model")),
+    };
+    Ok((
+        PyModel::wrap(Model::Play(m.play().clone())),
+        PyArray1::from_slice(py, m.weights()),
+        PyArray1::from_slice(py, m.time_constants()),
+        m.fs(),
+    ))
+}
