@@ -199,6 +199,9 @@ def cmd_compare(args: argparse.Namespace) -> None:
         warmup_s=_warmup(args.warmup)[1],
         lag=_lag(args.lag),
         fs=train.sample_rate if (train.fs or train.t is not None) else None,
+        segments=args.segments,
+        detrend=args.detrend,
+        units=args.units,
     )
     print(result.table())
     notes = {f.transient_note() is not None for _, f, _, _ in result.rows}
@@ -208,7 +211,11 @@ def cmd_compare(args: argparse.Namespace) -> None:
             f"\nnote: the start of the record dominates the errors (a start-up transient?): "
             f"try --warmup {k}"
         )
-    print(f"\nbest: {result.best} (lowest {'holdout' if holdout else 'training'} RMS error)")
+    what = "segment-detrended " if args.detrend else ""
+    print(
+        f"\nbest: {result.best} (lowest {'holdout' if holdout else 'training'} "
+        f"{what}RMS error, among the families with a compensator)"
+    )
     if args.output:
         from . import plot
 
@@ -228,7 +235,19 @@ def cmd_compare(args: argparse.Namespace) -> None:
                     [(label, f.predict(holdout.v) - holdout.y) for label, f, _, _ in result.rows],
                 )
             )
-        plot.errors(panels, args.output, ylabel="model error (output units)")
+        w = result.rows[0][1].warmup
+        starts = [float(train.time[w]) if 0 < w < len(train.time) else None]
+        if holdout is not None:
+            w2 = min(w, len(holdout.time) // 2)
+            starts.append(float(holdout.time[w2]) if w2 > 0 else None)
+        timed = train.t is not None or train.fs is not None
+        plot.errors(
+            panels,
+            args.output,
+            ylabel=f"model error: predicted - measured ({args.units})",
+            scored_from=starts,
+            xlabel="time t (s)" if timed else "sample",
+        )
         print(f"wrote {args.output}")
 
 
@@ -238,11 +257,21 @@ def cmd_plot(args: argparse.Namespace) -> None:
     m = _read(args.data, "v", "y")
     assert m.v is not None and m.y is not None  # required above
     prediction = None
+    title = Path(args.data).name
     if args.model:
         fit = _load_fit(args.model)
-        prediction = fit.output_offset + fit.model(m.v - fit.input_offset)
+        prediction = fit.predict(m.v)
+        title = f"{type(fit.model).__name__} ({Path(args.model).name}) on {title}"
     t = m.time if (m.t is not None or m.fs) else None
-    plot.measurement(m.v, m.y, prediction, args.output, t)
+    warmup, warmup_s = _warmup(args.warmup)
+    start: float | None = None
+    if warmup_s is not None:
+        start = float(t[0]) + warmup_s if t is not None else warmup_s * (m.sample_rate or 0.0)
+    elif warmup:
+        start = float(t[warmup]) if t is not None and warmup < len(t) else float(warmup)
+    plot.measurement(
+        m.v, m.y, prediction, args.output, t, title, start, (args.input_units, args.units)
+    )
     print(f"wrote {args.output}")
 
 
@@ -338,6 +367,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cp.add_argument("--lag", help="sensor delay in samples for every family, or 'auto'")
     cp.add_argument(
+        "--segments", type=int, help="score each of this many equal blocks (with --detrend)"
+    )
+    cp.add_argument(
+        "--detrend",
+        choices=["mean", "linear"],
+        help="remove each block's mean error (a wandering sensor zero) or its linear drift",
+    )
+    cp.add_argument("--units", default="um", help="units of the output y (default um)")
+    cp.add_argument(
         "-o",
         "--output",
         default="sopi-compare.png",
@@ -349,6 +387,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("data")
     pl.add_argument("model", nargs="?", help="optional model file")
     pl.add_argument("-o", "--output", required=True, help="PNG file to write")
+    pl.add_argument("--warmup", default="0", help="start-up part to shade: samples or 0.5s")
+    pl.add_argument("--units", default="um", help="units of the output y (default um)")
+    pl.add_argument("--input-units", default="V", help="units of the input v (default V)")
     pl.set_defaults(func=cmd_plot)
     return p
 

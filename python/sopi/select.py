@@ -174,43 +174,117 @@ CANDIDATES: tuple[tuple[str, str, dict[str, Any]], ...] = (
 )
 
 
+def _segments(n: int, warmup: int, segments: Any) -> list[tuple[int, int]]:
+    """The scored blocks of a record of n samples: past the warmup in one block (None), in
+    `segments` equal blocks (an int), or the given (start, stop) sample ranges."""
+    if segments is None:
+        return [(warmup, n)]
+    if isinstance(segments, (int, np.integer)) and not isinstance(segments, bool):
+        k = as_count(segments, "segments")
+        edges = np.linspace(warmup, n, k + 1).astype(int)
+        return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+    out = []
+    for item in segments:
+        try:
+            a, b = (as_count(x, "segment bound", minimum=0) for x in item)
+        except (TypeError, ValueError):
+            raise TypeError(
+                f"segments must be a count or (start, stop) sample pairs, got {item!r}"
+            ) from None
+        if not a < b <= n:
+            raise ValueError(f"segment ({a}, {b}) is not within the {n}-sample record")
+        out.append((max(a, warmup), b) if b > warmup else (a, b))
+    if not out:
+        raise ValueError("segments is empty")
+    return out
+
+
+def _detrended(e: np.ndarray, detrend: Any) -> np.ndarray:
+    if detrend is None:
+        return e
+    if detrend == "mean":
+        return e - np.mean(e)
+    if detrend == "linear":
+        k = np.arange(len(e), dtype=float)
+        return e - np.polyval(np.polyfit(k, e, 1), k) if len(e) > 1 else e - np.mean(e)
+    raise ValueError(f"detrend must be None, 'mean' or 'linear', got {detrend!r}")
+
+
 @dataclass(frozen=True)
 class Score:
     """Errors of a fit on one record, past the warmup: peak and RMS, in the output's
-    units and in % of the output's peak and RMS deviation from the fitted offset."""
+    units and in % of the output's peak and RMS deviation from the fitted offset, over
+    the scored segments (each detrended as asked); `value`, what `compare` ranks by (the
+    RMS, or the user's score)."""
 
     peak: float
     peak_percent: float
     rms: float
     rms_percent: float
+    value: float
 
     @classmethod
-    def of(cls, prediction: np.ndarray, y: np.ndarray, offset: float, warmup: int) -> Score:
-        e = (prediction - y)[warmup:]
-        dev = (y - offset)[warmup:]
+    def of(
+        cls,
+        prediction: np.ndarray,
+        y: np.ndarray,
+        offset: float,
+        warmup: int,
+        segments: Any = None,
+        detrend: Any = None,
+        score: Any = None,
+    ) -> Score:
+        blocks = _segments(len(y), warmup, segments)
+        e = np.concatenate([_detrended((prediction - y)[a:b], detrend) for a, b in blocks])
+        dev = np.concatenate([(y - offset)[a:b] for a, b in blocks])
         peak, rms = float(np.max(np.abs(e))), float(np.sqrt(np.mean(e**2)))
         peak_ref = float(np.max(np.abs(dev))) or 1.0
         rms_ref = float(np.sqrt(np.mean(dev**2))) or 1.0
-        return cls(peak, 100 * peak / peak_ref, rms, 100 * rms / rms_ref)
+        if score is None or score == "rms":
+            value = rms
+        elif score == "peak":
+            value = peak
+        elif callable(score):
+            value = float(
+                score(
+                    np.concatenate([prediction[a:b] for a, b in blocks]),
+                    np.concatenate([y[a:b] for a, b in blocks]),
+                )
+            )
+        else:
+            raise ValueError(f"score must be None, 'rms', 'peak' or a callable, got {score!r}")
+        return cls(peak, 100 * peak / peak_ref, rms, 100 * rms / rms_ref, value)
 
 
 @dataclass(frozen=True)
 class Comparison:
     """One row per family: its fit, its training score and (with a holdout) its
-    validation score; `best` is the label of the winner (lowest validation RMS, or
-    training RMS without a holdout)."""
+    validation score; `best` is the label of the winner among the families whose fit has
+    a compensator (lowest validation score, or training score without a holdout; the
+    score is the RMS error unless `compare` was given another)."""
 
     rows: tuple[tuple[str, Fit, Score, Score | None], ...]
     best: str
+    units: str = "um"
+    without_compensator: tuple[str, ...] = ()
 
     def table(self) -> str:
-        head = ["model", "train peak", "train peak %", "train RMS", "train RMS %"]
+        u = self.units
+        head = ["model", f"train peak ({u})", "train peak %", f"train RMS ({u})", "train RMS %"]
         holdout = self.rows[0][3] is not None
         if holdout:
-            head += ["holdout peak", "holdout peak %", "holdout RMS", "holdout RMS %"]
+            head += [
+                f"holdout peak ({u})",
+                "holdout peak %",
+                f"holdout RMS ({u})",
+                "holdout RMS %",
+            ]
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for label, _, train, test in self.rows:
-            cells = [label + (" (best)" if label == self.best else "")]
+            mark = " (best)" if label == self.best else ""
+            if label in self.without_compensator:
+                mark = " (no compensator)"
+            cells = [label + mark]
             for s in (train, test) if holdout else (train,):
                 assert s is not None
                 cells += [
@@ -232,14 +306,25 @@ def compare(
     fs: float | None = None,
     lag: int | str | None = None,
     warmup_s: float | None = None,
+    segments: Any = None,
+    detrend: str | None = None,
+    score: Any = None,
+    units: str = "um",
 ) -> Comparison:
     """Fit every candidate family to (v, y) and score each on the training data and,
     if given, on a holdout record (v2, y2) measured on the same device. With the sample
     rate fs (Hz) the rate-dependent family joins in. `warmup` (samples) or `warmup_s`
     (seconds, with fs) leaves a start-up transient out of the fits and the scores; `lag`
     is the sensor delay in samples for every family (None: 0), or "auto", estimated once
-    from the training record."""
-    rows = []
+    from the training record.
+
+    Scores: `segments` splits the scored samples of each record into that many equal
+    blocks, or takes (start, stop) sample ranges (of the training record; a holdout is
+    split into as many equal blocks); `detrend="mean"` removes each block's mean error (a
+    sensor whose zero wanders between blocks), "linear" its linear drift; `score` ranks by
+    "rms" (default), "peak" or a callable(prediction, measured) -> float (lower is better)
+    on the scored samples. `best` is a family whose fit has a compensator. `units` labels
+    the table."""
     warmup = _warmup(warmup, warmup_s, fs)
     if lag is None:
         lag = 0
@@ -248,16 +333,32 @@ def compare(
         lag = _lag(lag, va, ya, as_count(warmup, "warmup", minimum=0))
     if fs is not None:
         candidates = (*candidates, ("rate-dependent PI, n = 10", "rate-dependent", {"n": 10}))
+    held = None
+    if holdout is not None:
+        v2, y2 = np.asarray(holdout[0], dtype=float), np.asarray(holdout[1], dtype=float)
+        if len(v2) != len(y2):
+            raise ValueError(f"length mismatch in the holdout: {len(v2)} and {len(y2)}")
+        held = (v2, y2, min(as_count(warmup, "warmup", minimum=0), len(v2) // 2))
+    held_segments = (
+        segments if segments is None or isinstance(segments, (int, np.integer)) else len(segments)
+    )
+    rows: list[tuple[str, Fit, Score, Score | None]] = []
+    lacking: list[str] = []
     for label, family, options in candidates:
         f = fit(v, y, model=family, warmup=warmup, fs=fs, lag=lag, **options)
-        train = Score.of(f.prediction, f.target, f.output_offset, warmup)
+        train = Score.of(
+            f.prediction, f.target, f.output_offset, f.warmup, segments, detrend, score
+        )
         test = None
-        if holdout is not None:
-            v2, y2 = np.asarray(holdout[0], dtype=float), np.asarray(holdout[1], dtype=float)
-            if len(v2) != len(y2):
-                raise ValueError(f"length mismatch in the holdout: {len(v2)} and {len(y2)}")
-            test = Score.of(f.predict(v2), y2, f.output_offset, min(warmup, len(v2) // 2))
+        if held is not None:
+            v2, y2, w2 = held
+            test = Score.of(f.predict(v2), y2, f.output_offset, w2, held_segments, detrend, score)
+        try:
+            f.model.compensator()
+        except ValueError:
+            lacking.append(label)
         rows.append((label, f, train, test))
-    key = (lambda r: r[3].rms) if holdout is not None else (lambda r: r[2].rms)
-    best = min(rows, key=key)[0]
-    return Comparison(tuple(rows), best)
+    usable = [r for r in rows if r[0] not in lacking] or rows
+    key = (lambda r: r[3].value) if held is not None else (lambda r: r[2].value)
+    best = min(usable, key=key)[0]
+    return Comparison(tuple(rows), best, units, tuple(lacking))
