@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _core
+from . import _core, _json
 from ._arrays import as_real, as_vector, frozen
 from ._family import Family
 from ._state import _State
@@ -134,7 +134,7 @@ class BoucWenCompensator(_BoucWenBase):
 
 
 def _read(d: dict[str, Any]) -> Model:
-    plant = BoucWenModel(d["d"], d["alpha"], d["beta"], d["gamma"])
+    plant = BoucWenModel(*(_json.number(d, k) for k in ("d", "alpha", "beta", "gamma")))
     return plant if d["type"] == "BoucWenModel" else plant.compensator()
 
 

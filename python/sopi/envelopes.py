@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, _json
 from ._arrays import as_real, as_vector, frozen
 from .errors import ParameterError
 
@@ -225,11 +225,17 @@ def from_spec(kind: str, params: list[float]) -> Envelope:
 
 
 def from_dict(d: dict[str, Any]) -> Envelope:
+    """An envelope from `to_dict()` output; TypeError or ValueError naming the field."""
+    if not isinstance(d, dict):
+        raise TypeError(f"an envelope must be an object, got {_json.describe(d)}")
     kind = d.get("type")
-    if kind == "Linear":
-        return Linear(d["k"], d["c"])
-    if kind == "Tanh":
-        return Tanh(d["a0"], d["a1"], d["a2"], d["a3"])
-    if kind == "Table":
-        return Table(d["x"], d["y"])
+    try:
+        if kind == "Linear":
+            return Linear(_json.number(d, "k"), _json.number(d, "c"))
+        if kind == "Tanh":
+            return Tanh(*(_json.number(d, k) for k in ("a0", "a1", "a2", "a3")))
+        if kind == "Table":
+            return Table(_json.vector(d, "x"), _json.vector(d, "y"))
+    except KeyError as e:
+        raise ValueError(f"envelope of type {kind!r} lacks the field {e.args[0]!r}") from None
     raise ValueError(f"unknown envelope type {kind!r}")

@@ -6,17 +6,37 @@ from __future__ import annotations
 import json
 import os
 
+from ._json import prefixed
 from .identify import LoadedFit
 from .models import Model, from_dict
 
+#: Model and fit files are small (a model of a million operators takes about 40 MB); a
+#: larger file is refused before it is parsed, which would take several times its size.
+MAX_BYTES = 64 * 2**20
+
 
 def load(path: str | os.PathLike[str]) -> Model | LoadedFit:
-    """Read a model written by `Model.save` (or a fit written by `Fit.save`)."""
-    with open(path, encoding="utf-8") as f:
-        try:
-            d = json.load(f)
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{os.fspath(path)} is not valid JSON: {e}") from None
-    if isinstance(d, dict) and d.get("schema") == "sopi-fit":
-        return LoadedFit.from_dict(d)
-    return from_dict(d)
+    """Read a model written by `Model.save` (or a fit written by `Fit.save`).
+
+    ValueError or TypeError naming the file, and the field where there is one, for a
+    file that is not such a model or fit: not JSON, nested too deeply, too large, or
+    with a field of the wrong type or value. OSError when the file cannot be opened."""
+    name = os.fspath(path)
+    with open(path, "rb") as f:
+        raw = f.read(MAX_BYTES + 1)
+    if len(raw) > MAX_BYTES:
+        raise ValueError(f"{name}: larger than {MAX_BYTES // 2**20} MB, not a sopi model file")
+    try:
+        d = json.loads(raw.decode("utf-8-sig"))
+    except RecursionError:
+        raise ValueError(f"{name} is not a sopi model: its JSON is nested too deeply") from None
+    except ValueError as e:  # JSONDecodeError, UnicodeDecodeError, integers of > 4300 digits
+        raise ValueError(f"{name} is not valid JSON: {e}") from None
+    try:
+        if isinstance(d, dict) and d.get("schema") == "sopi-fit":
+            return LoadedFit.from_dict(d)
+        return from_dict(d)
+    except RecursionError:
+        raise ValueError(f"{name}: the model is nested too deeply") from None
+    except (ValueError, TypeError) as e:
+        raise prefixed(e, f"{name}: ") from None

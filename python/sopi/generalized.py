@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, _json
 from ._arrays import as_real, as_vector
 from ._family import Family, operator_unknowns
 from ._state import PlayState, StopState, _State
@@ -277,20 +277,21 @@ class GeneralizedCompensator(_GeneralizedBase):
 
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "GeneralizedCompensator":
-        return GeneralizedPlayModel(*_parts(d["plant"])).compensator()
+        plant = _json.obj(d, "plant", "GeneralizedPlayModel")
+        return _json.within("plant", lambda: GeneralizedPlayModel(*_parts(plant))).compensator()
     cls = GeneralizedPlayModel if d["type"] == "GeneralizedPlayModel" else GeneralizedStopModel
     return cls(*_parts(d))
 
 
+def _operators(d: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, float]:
+    return _json.vector(d, "thresholds"), _json.vector(d, "weights"), _json.number(d, "q")
+
+
 def _parts(d: dict[str, Any]) -> tuple[Any, ...]:
-    inner = d["inner"]
-    return (
-        inner["thresholds"],
-        inner["weights"],
-        envelope_from_dict(d["rising"]),
-        envelope_from_dict(d["falling"]),
-        inner["q"],
-    )
+    r, p, q = _json.within("inner", _operators, _json.obj(d, "inner"))
+    rising = _json.within("rising", envelope_from_dict, _json.obj(d, "rising"))
+    falling = _json.within("falling", envelope_from_dict, _json.obj(d, "falling"))
+    return r, p, rising, falling, q
 
 
 CORE_KINDS.update(

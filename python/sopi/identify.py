@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import least_squares, lsq_linear
 
-from . import metrics
+from . import _json, metrics
 from ._arrays import as_count, as_real, as_vector
 from ._family import Family, operator_unknowns
 from .errors import LengthMismatchError, NonFiniteError
@@ -206,23 +206,33 @@ class LoadedFit(_OffsetModel[Model]):
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LoadedFit:
-        """Read `Fit.to_dict()` output."""
+        """Read `Fit.to_dict()` output; TypeError or ValueError naming the field for
+        anything else."""
+        if not isinstance(d, dict):
+            raise TypeError(f"expected a dict, got {type(d).__name__}")
         if d.get("schema") != FIT_SCHEMA:
             raise ValueError(f"not a sopi fit: schema is {d.get('schema')!r}")
-        if d.get("version") != SCHEMA_VERSION:
-            raise ValueError(f"unsupported sopi fit version {d.get('version')!r}")
+        version = d.get("version")
+        if type(version) is not int or version != SCHEMA_VERSION:  # not true, which == 1
+            raise ValueError(f"unsupported sopi fit version {version!r}")
         try:
-            model = from_dict(d["model"])
+            model = _json.within("model", from_dict, _json.obj(d, "model"))
             if isinstance(model, Series):
                 raise ValueError("a fit holds a single model, not a series")
+            kind = d.get("kind", "plant")
+            if not isinstance(kind, str):
+                raise TypeError(f"field 'kind' must be a string, got {_json.describe(kind)}")
+            fs = _json.optional_number(d, "fs")
+            if fs is not None and not (np.isfinite(fs) and fs > 0):
+                raise ValueError(f"field 'fs' must be a positive sample rate, got {fs}")
             return cls(
                 model,
-                d["input_offset"],
-                d["output_offset"],
-                d.get("kind", "plant"),
-                _number_or_nan(d.get("peak_percent_error")),
-                _number_or_nan(d.get("norm_percent_error")),
-                d.get("fs"),
+                _json.number(d, "input_offset"),
+                _json.number(d, "output_offset"),
+                kind,
+                _number_or_nan(_json.optional_number(d, "peak_percent_error")),
+                _number_or_nan(_json.optional_number(d, "norm_percent_error")),
+                fs,
             )
         except KeyError as e:
             raise ValueError(f"fit file lacks the field {e.args[0]!r}") from None

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, _json
 from ._arrays import as_count, as_vector, frozen
 from ._family import Family, grid_unknowns
 from ._grid import (
@@ -248,9 +248,14 @@ class KPCompensator(_KPBase):
 
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "KPCompensator":
-        plant = _read(d["plant"])
-        return plant.compensator(d.get("tol", 0.0), d.get("max_iter", 100))
-    return KPModel(d["grid"], d["weights"], d["a"], d["q"])
+        plant = _json.within("plant", _read_plant, _json.obj(d, "plant", "KPModel"))
+        return plant.compensator(_json.number(d, "tol", 0.0), _json.count(d, "max_iter", 100))
+    return _read_plant(d)
+
+
+def _read_plant(d: dict[str, Any]) -> KPModel:
+    grid, weights = _json.vector(d, "grid"), _json.vector(d, "weights")
+    return KPModel(grid, weights, _json.number(d, "a"), _json.number(d, "q"))
 
 
 CORE_KINDS.update({"kp": KPModel._wrap, "kp-inverse": KPCompensator._wrap})

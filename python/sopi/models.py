@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, _json
 from ._arrays import as_count, as_real, as_signals, as_vector, frozen
 from ._core import Model as _CoreModel
 from ._state import PlayState, SeriesState, StopState, _State
@@ -562,20 +562,27 @@ class Stream:
 
 
 def from_dict(d: dict[str, Any]) -> Model:
-    """A model from `Model.to_dict()` output (schema "sopi-model", version 1)."""
+    """A model from `Model.to_dict()` output (schema "sopi-model", version 1). TypeError
+    or ValueError naming the field for anything else (a boolean or a string where a
+    number belongs, a number too large for a float, a missing field)."""
     if not isinstance(d, dict):
         raise TypeError(f"expected a dict, got {type(d).__name__}")
     if d.get("schema") != SCHEMA:
         raise ValueError(f"not a sopi model: schema is {d.get('schema')!r}, expected {SCHEMA!r}")
-    if d.get("version") != SCHEMA_VERSION:
+    version = d.get("version")
+    if type(version) is not int or version != SCHEMA_VERSION:  # not true, which == 1
         raise ValueError(
-            f"unsupported sopi model version {d.get('version')!r} (this sopi reads version "
-            f"{SCHEMA_VERSION})"
+            f"unsupported sopi model version {version!r} (this sopi reads version {SCHEMA_VERSION})"
         )
-    return _from_params(d)
+    try:
+        return _from_params(d)
+    except RecursionError:
+        raise ValueError("the model is nested too deeply") from None
 
 
-def _from_params(d: dict[str, Any]) -> Model:
+def _from_params(d: Any) -> Model:
+    if not isinstance(d, dict):
+        raise TypeError(f"a model must be an object, got {_json.describe(d)}")
     kind = d.get("type")
     reader = READERS.get(kind) if isinstance(kind, str) else None
     if reader is None:
@@ -586,9 +593,15 @@ def _from_params(d: dict[str, Any]) -> Model:
         raise ValueError(f"model dict of type {kind!r} lacks the field {e.args[0]!r}") from None
 
 
+def _read_operators(d: dict[str, Any]) -> Model:
+    cls = PlayModel if d["type"] == "PlayModel" else StopModel
+    return cls(_json.vector(d, "thresholds"), _json.vector(d, "weights"), _json.number(d, "q"))
+
+
+def _read_series(d: dict[str, Any]) -> Model:
+    models = _json.items(d, "models")
+    return Series([_json.within(f"models[{i}]", _from_params, m) for i, m in enumerate(models)])
+
+
 CORE_KINDS.update(play=PlayModel._wrap, stop=StopModel._wrap, series=Series._wrap)
-READERS.update(
-    PlayModel=lambda d: PlayModel(d["thresholds"], d["weights"], d["q"]),
-    StopModel=lambda d: StopModel(d["thresholds"], d["weights"], d["q"]),
-    Series=lambda d: Series([_from_params(m) for m in d["models"]]),
-)
+READERS.update(PlayModel=_read_operators, StopModel=_read_operators, Series=_read_series)

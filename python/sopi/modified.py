@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, _json
 from ._arrays import as_count, as_vector, frozen
 from ._family import Family, operator_unknowns
 from ._state import PlayState, StopState
@@ -222,10 +222,19 @@ class ModifiedCompensator(Model):
 
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "ModifiedCompensator":
-        return _read(d["model"]).compensator()
-    p = d["plant"]
-    return ModifiedPlayModel(
-        PlayModel(p["thresholds"], p["weights"], p["q"]), d["thresholds"], d["weights"]
+        model = _json.obj(d, "model", "ModifiedPlayModel")
+        return _json.within("model", _read_plant, model).compensator()
+    return _read_plant(d)
+
+
+def _read_plant(d: dict[str, Any]) -> ModifiedPlayModel:
+    plant = _json.within("plant", _read_play, _json.obj(d, "plant", "PlayModel"))
+    return ModifiedPlayModel(plant, _json.vector(d, "thresholds"), _json.vector(d, "weights"))
+
+
+def _read_play(d: dict[str, Any]) -> PlayModel:
+    return PlayModel(
+        _json.vector(d, "thresholds"), _json.vector(d, "weights"), _json.number(d, "q")
     )
 
 

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, _json
 from ._arrays import as_count, as_vector, frozen
 from ._family import Family, grid_unknowns
 from ._grid import (
@@ -305,9 +305,14 @@ class PreisachCompensator(_PreisachBase):
 
 def _read(d: dict[str, Any]) -> Model:
     if d["type"] == "PreisachCompensator":
-        plant = _read(d["plant"])
-        return plant.compensator(d.get("tol", 0.0), d.get("max_iter", 100))
-    return PreisachModel(d["grid"], d["weights"], d["q"])
+        plant = _json.within("plant", _read_plant, _json.obj(d, "plant", "PreisachModel"))
+        return plant.compensator(_json.number(d, "tol", 0.0), _json.count(d, "max_iter", 100))
+    return _read_plant(d)
+
+
+def _read_plant(d: dict[str, Any]) -> PreisachModel:
+    grid, weights = _json.vector(d, "grid"), _json.vector(d, "weights")
+    return PreisachModel(grid, weights, _json.number(d, "q"))
 
 
 READERS.update(PreisachModel=_read, PreisachCompensator=_read)

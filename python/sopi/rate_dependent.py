@@ -21,7 +21,7 @@ from typing import Any, Self
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, _json
 from ._arrays import as_real, as_vector, frozen
 from ._family import Family, operator_unknowns
 from ._state import _PlayMemoryState
@@ -280,7 +280,13 @@ def _read(d: dict[str, Any]) -> Model:
         else RateDependentCompensator
     )
     # files written before the model carried its sample rate have no "fs"
-    return cls(d["thresholds"], d["weights"], d["q"], d["rate_gain"], fs=d.get("fs"))
+    return cls(
+        _json.vector(d, "thresholds"),
+        _json.vector(d, "weights"),
+        _json.number(d, "q"),
+        _json.number(d, "rate_gain"),
+        fs=_json.optional_number(d, "fs"),
+    )
 
 
 CORE_KINDS.update(
