@@ -18,7 +18,8 @@ def data():
     rng = np.random.default_rng(2024)
     v = 50.0 + 40.0 * rng.standard_normal(N) / 3.0  # full-precision floats
     y = 1.0e-3 * rng.standard_normal(N) + v * 1.06
-    t = np.cumsum(rng.uniform(0.9e-4, 1.1e-4, N))
+    # a 10 kHz clock with full-precision times a little off the grid (a DAQ's jitter)
+    t = 0.25 + (np.arange(N) + rng.uniform(-0.01, 0.01, N)) * 1e-4
     return v, y, t
 
 
@@ -34,11 +35,15 @@ def assert_same(a, b):
         if x is not None:
             assert x.dtype == np.float64
             assert np.array_equal(x, z), name
-    assert a.fs == b.fs
+    if b.fs is None and b.t is not None:
+        # read back, the rate is the t column's: the line through its end points
+        assert a.fs == (len(b.t) - 1) / (b.t[-1] - b.t[0])
+    else:
+        assert a.fs == b.fs
 
 
 # -- round trips ------------------------------------------------------------------------
-@pytest.mark.parametrize("suffix", [".csv", ".txt", ".npz", ".mat"])
+@pytest.mark.parametrize("suffix", [".csv", ".txt", ".tsv", ".dat", ".npz", ".mat"])
 @pytest.mark.parametrize("columns", ["v,y,t", "v,y,fs", "y", "y,fs", "v"])
 def test_round_trip_keeps_the_data_exactly(tmp_path, data, suffix, columns):
     v, y, t = data
@@ -185,7 +190,7 @@ def test_unknown_suffix(tmp_path):
     "text, match",
     [
         ("a,b\n1,2\n", "header"),
-        ("v;y\n1;2\n", "header"),
+        ("a;b\n1;2\n", "header"),
         ("", "empty"),
         ("# fs = 1000\n", "empty"),
         ("v,y\n1,2\n3,nan\n", "finite"),
