@@ -24,8 +24,36 @@ def _say(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _read(path: str, *columns: str) -> io.Measurement:
-    m = io.read(path)
+# -- reading DATA files: the same column options wherever a measurement is read ----------
+def _column(text: str) -> int | str | bool:
+    """An integer is a 0-based index, "none" leaves the column out, else a name."""
+    if text.strip().lower() == "none":
+        return False
+    return int(text) if text.strip().lstrip("+-").isdigit() else text
+
+
+def _read_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("reading the measurement file")
+    for role, what in (("v", "input"), ("y", "output"), ("t", "time")):
+        g.add_argument(
+            f"--{role}",
+            type=_column,
+            metavar="COL",
+            help=f"the {what} column: a header name or a 0-based index ('none': leave it "
+            "out; default: found by name, see sopi.io.NAMES)",
+        )
+    g.add_argument(
+        "--fs", type=float, metavar="HZ", help="sample rate in Hz (default: from the file)"
+    )
+    g.add_argument(
+        "--delimiter",
+        metavar="D",
+        help="text delimiter: ',', ';', tab or whitespace (default: detected)",
+    )
+
+
+def _read(args: argparse.Namespace, path: str, *columns: str) -> io.Measurement:
+    m = io.read(path, args.v, args.y, args.t, args.fs, args.delimiter)
     m.require(*columns)
     return m
 
@@ -66,7 +94,7 @@ def _families() -> dict:
 def cmd_fit(args: argparse.Namespace) -> None:
     from .select import FAMILIES, fit
 
-    m = _read(args.data, "v", "y")
+    m = _read(args, args.data, "v", "y")
     assert m.v is not None and m.y is not None  # required above
     family = FAMILIES[args.model]
     options: dict[str, Any] = {}
@@ -106,7 +134,7 @@ def cmd_compensate(args: argparse.Namespace) -> None:
 def cmd_apply(args: argparse.Namespace) -> None:
     fit = _load_fit(args.model)
     column = args.column or ("y" if fit.kind == "compensator" else "v")
-    m = _read(args.data, column)
+    m = _read(args, args.data, column)
     x = getattr(m, column)
     out = fit.output_offset + fit.model(x - fit.input_offset)
     result = (
@@ -122,8 +150,8 @@ def cmd_apply(args: argparse.Namespace) -> None:
 def cmd_compare(args: argparse.Namespace) -> None:
     from .select import CANDIDATES, compare
 
-    train = _read(args.data, "v", "y")
-    holdout = _read(args.holdout, "v", "y") if args.holdout else None
+    train = _read(args, args.data, "v", "y")
+    holdout = _read(args, args.holdout, "v", "y") if args.holdout else None
     assert train.v is not None and train.y is not None  # required above
     _say(f"fitting {', '.join(label for label, _, _ in CANDIDATES)}")
     result = compare(
@@ -161,7 +189,7 @@ def cmd_compare(args: argparse.Namespace) -> None:
 def cmd_plot(args: argparse.Namespace) -> None:
     from . import plot
 
-    m = _read(args.data, "v", "y")
+    m = _read(args, args.data, "v", "y")
     assert m.v is not None and m.y is not None  # required above
     prediction = None
     if args.model:
@@ -214,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="weights of the play model: free (default) or the paper's exponential",
     )
     f.add_argument("--warmup", type=int, default=0, help="start-up samples left out of the fit")
-    f.add_argument("--fs", type=float, help="sample rate in Hz (default: from the file)")
+    _read_options(f)
     f.set_defaults(func=cmd_fit)
 
     c = sub.add_parser("compensate", help="the exact compensator of a fitted model")
@@ -231,6 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["v", "y"],
         help="input column (default: y for a compensator, v for a plant)",
     )
+    _read_options(a)
     a.set_defaults(func=cmd_apply)
 
     cp = sub.add_parser("compare", help="fit every model family and compare their errors")
@@ -243,12 +272,14 @@ def build_parser() -> argparse.ArgumentParser:
         default="sopi-compare.png",
         help="PNG figure of each fit's error (default: ./sopi-compare.png)",
     )
+    _read_options(cp)
     cp.set_defaults(func=cmd_compare)
 
     pl = sub.add_parser("plot", help="plot a measurement, with a model's prediction")
     pl.add_argument("data")
     pl.add_argument("model", nargs="?", help="optional model file")
     pl.add_argument("-o", "--output", required=True, help="PNG file to write")
+    _read_options(pl)
     pl.set_defaults(func=cmd_plot)
     return p
 
