@@ -288,7 +288,8 @@ def _operators(d: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 def _parts(d: dict[str, Any]) -> tuple[Any, ...]:
-    r, p, q = _json.within("inner", _operators, _json.obj(d, "inner"))
+    inner = "StopModel" if d.get("type") == "GeneralizedStopModel" else "PlayModel"
+    r, p, q = _json.within("inner", _operators, _json.obj(d, "inner", inner))
     rising = _json.within("rising", envelope_from_dict, _json.obj(d, "rising"))
     falling = _json.within("falling", envelope_from_dict, _json.obj(d, "falling"))
     return r, p, rising, falling, q

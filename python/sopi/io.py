@@ -241,22 +241,29 @@ def _uniform_rate(path: Path, t: np.ndarray) -> float:
     """The rate of a uniform clock through t's first and last samples; ValueError when
     a sample lies further than UNIFORM_TOLERANCE periods from it."""
     n = len(t)
-    step = (t[-1] - t[0]) / (n - 1)
-    worst, where = 0.0, 0
-    for start in range(0, n, 1 << 18):  # bounded temporaries for long records
-        k = np.arange(start, min(n, start + (1 << 18)), dtype=float)
-        off = np.abs(t[start : start + len(k)] - (t[0] + k * step))
-        i = int(np.argmax(off))
-        if off[i] > worst:
-            worst, where = float(off[i]), start + i
+    with np.errstate(all="ignore"):  # spans beyond a float's range are refused below
+        step = (t[-1] - t[0]) / (n - 1)
+        rate = (n - 1) / (t[-1] - t[0])
+        worst, where = 0.0, 0
+        for start in range(0, n, 1 << 18):  # bounded temporaries for long records
+            k = np.arange(start, min(n, start + (1 << 18)), dtype=float)
+            off = np.abs(t[start : start + len(k)] - (t[0] + k * step))
+            i = int(np.argmax(off))
+            if off[i] > worst:
+                worst, where = float(off[i]), start + i
+    if not (np.isfinite(step) and np.isfinite(rate) and rate > 0):
+        raise ValueError(
+            f"{path}: the sample times (column 't') from {t[0]:g} to {t[-1]:g} s give no "
+            "representable sample rate"
+        )
     if not worst <= UNIFORM_TOLERANCE * step:
         raise ValueError(
             f"{path}: the sample times (column 't') are not uniform: sample {where} (t = "
-            f"{t[where]:g} s) is {worst / step:.3g} sample periods off a uniform clock (tolerance "
-            f"{UNIFORM_TOLERANCE}); sopi's models need a fixed sample rate: resample the "
-            "record, or leave out the t column and give fs"
+            f"{t[where]:g} s) is {worst / step:.3g} sample periods off a uniform clock "
+            f"(tolerance {UNIFORM_TOLERANCE}); sopi's models need a fixed sample rate: "
+            "resample the record, or leave out the t column and give fs"
         )
-    return float((n - 1) / (t[-1] - t[0]))
+    return float(rate)
 
 
 def _column_arg(path: Path, name: str, c: Any) -> Column:
@@ -578,7 +585,7 @@ class _TextReader:
             if s.startswith("#"):
                 self.lineno = k
                 self.comment(s)
-                if lines:
+                if any(line.strip() for line in lines):
                     self.parse(lines, row_start)
                 lines = []
                 row_start = k + 1
@@ -602,10 +609,11 @@ class _TextReader:
                     f"knows ({', '.join(sorted(_TIME_UNITS))})"
                 )
             mul, div = scale
-            if div != 1:
-                data["t"] = data["t"] / div
-            elif mul != 1:
-                data["t"] = data["t"] * mul
+            with np.errstate(over="ignore"):  # an overflow is refused as non-finite
+                if div != 1:
+                    data["t"] = data["t"] / div
+                elif mul != 1:
+                    data["t"] = data["t"] * mul
             self.units["t"] = "s"
         return data
 
