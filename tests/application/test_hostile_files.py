@@ -150,6 +150,7 @@ def test_fit_files_with_wrong_values(tmp_path, capsys):
         (fit_dict(model=None) | {"model": [1, 2]}, "'model'"),
         (fit_dict() | {"model": {**PLAY.to_dict(), "q": False}}, "model: field 'q'"),
         (fit_dict(version=True), "version"),
+        (fit_dict() | {"model": {**zoo.MODELS["rate-dependent"]().to_dict(), "fs": -1}}, "fs"),
     ]
     for d, fragment in cases:
         path = write_json(tmp_path / "fit.json", d)
