@@ -63,7 +63,7 @@ def _kp() -> sopi.KPModel:
 
 
 def _creep() -> sopi.CreepModel:
-    return sopi.CreepModel(_play(), [0.02, 0.03], [0.01, 0.2], 1e3)
+    return sopi.CreepModel(_play(), [0.02, 0.03, 0.01], [0.01, 0.2, 1.0], 1e3)
 
 
 def _creep_stack() -> sopi.CreepModel:

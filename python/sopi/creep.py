@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _core
+from . import _core, _json
 from ._arrays import as_real, as_vector, frozen
 from ._state import _State
 from .models import CORE_KINDS, READERS, Model, PlayModel
@@ -156,10 +156,12 @@ class CreepCompensator(_CreepBase):
 def _read(d: dict[str, Any]) -> Model:
     from .models import _from_params
 
-    play = _from_params(d["hysteresis"])
+    play = _json.within("hysteresis", _from_params, _json.obj(d, "hysteresis", "PlayModel"))
     if not isinstance(play, PlayModel):
-        raise ValueError("the hysteresis of a creep model must be a PlayModel")
-    m = CreepModel(play, d["weights"], d["time_constants"], d["fs"])
+        raise ValueError("field 'hysteresis' must hold a PlayModel")
+    m = CreepModel(
+        play, _json.vector(d, "weights"), _json.vector(d, "time_constants"), _json.number(d, "fs")
+    )
     return m if d["type"] == "CreepModel" else m.compensator()
 
 

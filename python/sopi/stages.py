@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _core
+from . import _core, _json
 from ._arrays import as_count, as_real, frozen
 from ._state import _State
 from .models import CORE_KINDS, READERS, Model
@@ -222,7 +222,9 @@ class Delay(Model):
 
 CORE_KINDS.update(limits=Limits._wrap, offset=Offset._wrap, delay=Delay._wrap)
 READERS.update(
-    Limits=lambda d: Limits(d["lo"], d["hi"], d.get("slew")),
-    Offset=lambda d: Offset(d["c"]),
-    Delay=lambda d: Delay(d["k"]),
+    Limits=lambda d: Limits(
+        _json.number(d, "lo"), _json.number(d, "hi"), _json.optional_number(d, "slew")
+    ),
+    Offset=lambda d: Offset(_json.number(d, "c")),
+    Delay=lambda d: Delay(_json.count(d, "k", 0) if "k" in d else _json.get(d, "k")),
 )
