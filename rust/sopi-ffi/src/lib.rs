@@ -10,10 +10,13 @@
 //!   NULL.
 //! - A model is immutable once built and may be shared by threads; a stream is used by
 //!   one thread at a time. The only global is the thread-local last error.
-//! - `sopi_stream_step` and `sopi_stream_process` do not allocate: `Stream::step` is a
-//!   finiteness check and the model's `advance`, which works in the stream's own state
-//!   (series run in fixed tiles on the stack, the solvers of numerical compensators on
-//!   fixed-size arrays), and errors are written into the fixed thread-local buffer.
+//! - The stream's real-time calls (step, process, reset, get/set state, clip count) do
+//!   not allocate. `Stream::step` is a finiteness check and the model's `advance`, which
+//!   works in the stream's own state (series pass samples on the stack, the solvers of
+//!   numerical compensators work on fixed-size arrays). A block runs through the core's
+//!   batch kernel where that kernel is allocation-free, else sample by sample
+//!   (`batch_allocates`; the same bits either way). Errors are written into the fixed
+//!   thread-local buffer.
 //!   `tests/no_alloc.rs` counts the allocations of every family's step to hold this.
 
 // The C names are the public contract.
@@ -46,6 +49,8 @@ pub struct sopi_stream {
     zero: Vec<f64>,
     // room for a copy of the state, to read the clip count without allocating
     scratch: Vec<f64>,
+    // blocks sample by sample: the model's batch kernel would allocate
+    per_sample: bool,
 }
 
 type Result<T> = std::result::Result<T, FfiError>;
@@ -399,10 +404,12 @@ pub unsafe extern "C" fn sopi_stream_new(m: *const sopi_model) -> *mut sopi_stre
         let zero = model.zero_state();
         let stream = Stream::new(model, Some(zero.clone()))?;
         let scratch = zero.clone();
+        let per_sample = batch_allocates(stream.model());
         Ok(Box::into_raw(Box::new(sopi_stream {
             stream,
             zero,
             scratch,
+            per_sample,
         })))
     })
 }
@@ -429,6 +436,46 @@ pub unsafe extern "C" fn sopi_stream_step(s: *mut sopi_stream, x: f64, y: *mut f
 
 /// Samples the in-place path copies at a time (on the stack).
 const IN_PLACE_BLOCK: usize = 256;
+
+/// Whether the core's batch kernel for `m` allocates a working copy per call (the
+/// memory-stack kernel of models with many operators, the Preisach and KP kernels); the
+/// stream then processes a block sample by sample, which gives the same bits (the core
+/// keeps its batch kernels equal to its per-sample step) without allocating. Kinds not
+/// listed as allocation-free take the per-sample path.
+fn batch_allocates(m: &Model) -> bool {
+    match m {
+        Model::Play(p) => p.uses_stack(),
+        Model::Stop(s) => s.uses_stack(),
+        Model::Series(s) => s.stages().iter().any(batch_allocates),
+        Model::Modified(p) => p.plant().uses_stack(),
+        Model::ModifiedInverse(c) => c.stop().uses_stack(),
+        Model::Generalized(g) => g.inner().uses_stack(),
+        Model::GeneralizedStop(g) => g.inner().uses_stack(),
+        Model::GeneralizedInverse(c) => c.inner().uses_stack(),
+        Model::Offset(_)
+        | Model::Limits(_)
+        | Model::BoucWen(_)
+        | Model::BoucWenInverse(_)
+        | Model::RateDependent(_)
+        | Model::RateDependentInverse(_)
+        | Model::KpInverse(_)
+        | Model::PreisachInverse(_) => false,
+        _ => true,
+    }
+}
+
+/// `input` through the stream into `output` (same lengths), without allocating.
+fn run_block(s: &mut sopi_stream, input: &[f64], output: &mut [f64]) -> Result<()> {
+    if s.per_sample {
+        sopi_core::check::finite("input", input)?;
+        for (&x, y) in input.iter().zip(output.iter_mut()) {
+            *y = s.stream.step(x)?;
+        }
+    } else {
+        s.stream.process(input, output)?;
+    }
+    Ok(())
+}
 
 /// `n` samples: y[k] is the output for x[k]. `y` may be `x` itself (in place) but must
 /// not overlap it otherwise. Every sample is checked before any is applied: on error the
@@ -459,7 +506,7 @@ pub unsafe extern "C" fn sopi_stream_process(
             for chunk in y.chunks_mut(IN_PLACE_BLOCK) {
                 let input = &mut block[..chunk.len()];
                 input.copy_from_slice(chunk);
-                s.stream.process(input, chunk)?;
+                run_block(s, input, chunk)?;
             }
             return Ok(());
         }
@@ -474,8 +521,7 @@ pub unsafe extern "C" fn sopi_stream_process(
         // SAFETY: the caller guarantees n doubles at each, and they do not overlap
         let input = unsafe { doubles(x, n, "the input x is NULL")? };
         let output = unsafe { doubles_mut(y, n, "the output y is NULL")? };
-        s.stream.process(input, output)?;
-        Ok(())
+        run_block(s, input, output)
     })
 }
 
