@@ -195,6 +195,37 @@ def cmd_plot(args: argparse.Namespace) -> None:
     print(f"wrote {args.output}")
 
 
+# -- sopi export: a model as code for a controller ---------------------------------------
+def cmd_export(args: argparse.Namespace) -> None:
+    from .export import c_header, describe_source
+
+    obj = load(args.model)
+    text = c_header(obj, args.name)
+    with open(args.output, "w", encoding="utf-8") as f:
+        f.write(text)
+    print(
+        f"{describe_source(obj)}: C header with {args.name}_state, {args.name}_reset and "
+        f"{args.name}_step ({len(text.encode())} bytes), wrote {args.output}"
+    )
+
+
+def _add_export(sub: Any) -> None:
+    e = sub.add_parser(
+        "export", help="a model or fit file as a self-contained C header (no library needed)"
+    )
+    e.add_argument("model", help="a model or fit file (sopi fit, sopi compensate, model.save)")
+    e.add_argument(
+        "--c", action="store_true", required=True, help="write C99 (the one target so far)"
+    )
+    e.add_argument("-o", "--output", required=True, help="header file to write (.h)")
+    e.add_argument(
+        "--name",
+        default="sopi_model",
+        help="prefix of the C names: NAME_state, NAME_reset, NAME_step (default sopi_model)",
+    )
+    e.set_defaults(func=cmd_export)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sopi",
@@ -282,6 +313,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("model", nargs="?", help="optional model file")
     pl.add_argument("-o", "--output", required=True, help="PNG file to write")
     pl.set_defaults(func=cmd_plot)
+
+    _add_export(sub)
     return p
 
 
