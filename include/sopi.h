@@ -3,7 +3,8 @@
  * stage controller's loop (libsopi.a / libsopi.so, built by
  * `cargo build -p sopi-ffi --release` into target/release/).
  *
- * Link the static library with:  -lsopi -lpthread -ldl -lm   (Linux)
+ * Link the static library by its path (-lsopi would pick libsopi.so next to it):
+ *     cc prog.c -Iinclude target/release/libsopi.a -lpthread -ldl -lm   (Linux)
  *
  * Objects and ownership
  *   sopi_model   an immutable model: a plant, a compensator, limits, offsets, a series.

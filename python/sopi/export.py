@@ -13,9 +13,9 @@ The step function is the core's recurrence written out: the same operations in t
 order (the play operators' weighted sums in sixteen lanes combined as the core combines
 them, a stop operator as E = v - F from its play form, the core's own tanh), so compiled
 without contraction of multiplies and adds into fused ones (`-ffp-contract=off` with GCC
-and Clang; the default of MSVC and of x86-64 builds without FMA) its outputs equal
-sopi's bit for bit. Two exceptions, which agree to rounding: models with 64 or more
-operators, which sopi runs with its memory-stack kernel (about 1e-13 relative), and a
+and Clang; x86-64 builds for CPUs without FMA never contract) its outputs equal sopi's
+bit for bit. Two exceptions, which agree to rounding: models with 64 or more
+operators, which sopi runs with its memory-stack kernel (a few ulps of the output), and a
 platform whose C compiler contracts anyway (a few ulps).
 
 What exports: play and stop models, series, Offset, Limits, the modified PI model and its
@@ -141,7 +141,7 @@ class _Writer:
         if n >= STACK_OPERATORS:
             self.notes.append(
                 f"{key}: {n} operators: sopi runs its memory-stack kernel here, so the "
-                "outputs agree with sopi to rounding (about 1e-13 relative), not bit for bit"
+                "outputs agree with sopi to rounding (a few ulps), not bit for bit"
             )
         if n == 0:
             r = w = z = "0"
