@@ -240,6 +240,9 @@ fn blocks_and_steps_give_the_cores_batch_bits() {
         }
         for (core, model) in pairs {
             let want = bits(&core.simulate(&v).unwrap());
+            // every kind has its C string
+            let kind = unsafe { std::ffi::CStr::from_ptr(sopi_model_kind(model)) };
+            assert_eq!(kind.to_str().unwrap(), core.kind(), "{name}");
             unsafe {
                 let s = sopi_stream_new(model);
                 let mut y = vec![0.0; v.len()];
