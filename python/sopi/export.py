@@ -37,9 +37,9 @@ from ._core import __version__
 from .envelopes import Envelope, Linear, Tanh
 from .generalized import GeneralizedCompensator, GeneralizedPlayModel, GeneralizedStopModel
 from .identify import _OffsetModel
-from .limits import Limits, Offset
 from .models import Model, PlayModel, Series, StopModel
 from .modified import ModifiedCompensator, ModifiedPlayModel
+from .stages import Limits, Offset
 
 #: The models sopi runs with its memory-stack kernel from this many operators on; the
 #: exported dense recurrence then agrees with sopi to rounding, not bit for bit.

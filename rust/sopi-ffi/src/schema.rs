@@ -7,8 +7,8 @@ use std::borrow::Cow;
 
 use sopi_core::envelope::Envelope;
 use sopi_core::{
-    BoucWen, DeadZone, Generalized, Kp, Limits, Model, ModifiedPlay, Offset, PlayModel, Preisach,
-    RatePlay, Series, StopModel, Tolerance,
+    BoucWen, Creep, DeadZone, Delay, Generalized, Kp, Limits, Model, ModifiedPlay, Offset,
+    PlayModel, Preisach, RatePlay, Series, StopModel, Tolerance,
 };
 
 use crate::error::{FfiError, SOPI_ERR_UNSUPPORTED};
@@ -19,7 +19,8 @@ const FIT_SCHEMA: &str = "sopi-fit";
 const VERSION: f64 = 1.0;
 
 /// Every model type this reader knows (all that Python writes).
-const TYPES: &str = "PlayModel, StopModel, Series, Limits, Offset, BoucWenModel, \
+const TYPES: &str = "PlayModel, StopModel, Series, Limits, Offset, Delay, CreepModel, \
+                     CreepCompensator, BoucWenModel, \
                      BoucWenCompensator, GeneralizedPlayModel, GeneralizedStopModel, \
                      GeneralizedCompensator, ModifiedPlayModel, ModifiedCompensator, \
                      RateDependentPlayModel, RateDependentCompensator, PreisachModel, \
@@ -71,9 +72,16 @@ fn fit(obj: &Obj<'_>) -> Result<Model> {
         return Err(inner.bad("a fitted plant is a single model, not a series".into()));
     }
     let (input, output) = (obj.number("input_offset")?, obj.number("output_offset")?);
-    let mut stages = Vec::with_capacity(3);
+    let lag = match obj.get("lag") {
+        None => 0,
+        Some(_) => obj.count("lag")?,
+    };
+    let mut stages = Vec::with_capacity(4);
     if input != 0.0 {
         stages.push(Model::Offset(Offset::new(-input)?));
+    }
+    if lag > 0 {
+        stages.push(Model::Delay(Delay::new(lag)?));
     }
     stages.push(m);
     if output != 0.0 {
@@ -113,6 +121,20 @@ fn model(obj: &Obj<'_>, fs: Option<f64>) -> Result<Model> {
             obj.opt_number("slew")?,
         )?),
         "Offset" => Model::Offset(Offset::new(obj.number("c")?)?),
+        "Delay" => Model::Delay(Delay::new(obj.count("k")?)?),
+        "CreepModel" | "CreepCompensator" => {
+            let play = play(&obj.object("hysteresis")?)?;
+            let creep = Creep::new(
+                play,
+                obj.numbers("weights")?,
+                obj.numbers("time_constants")?,
+                obj.number("fs")?,
+            )?;
+            match ty {
+                "CreepModel" => Model::Creep(creep),
+                _ => Model::CreepInverse(creep.compensator()?),
+            }
+        }
         "BoucWenModel" | "BoucWenCompensator" => {
             let plant = BoucWen::new(
                 obj.number("d")?,
@@ -326,6 +348,15 @@ impl<'a> Obj<'a> {
     }
 
     /// A number, or `None` when the field is missing or null.
+    /// A non-negative integer field (a count of samples).
+    fn count(&self, key: &str) -> Result<usize> {
+        let x = self.number(key)?;
+        if !(x >= 0.0 && x.fract() == 0.0 && x <= 1e15) {
+            return Err(self.bad(format!("field {key:?} must be a count, got {x}")));
+        }
+        Ok(x as usize)
+    }
+
     fn opt_number(&self, key: &str) -> Result<Option<f64>> {
         match self.get(key) {
             None | Some(Value::Null) => Ok(None),
