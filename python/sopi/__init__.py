@@ -47,12 +47,15 @@ from .models import (
     series,
 )
 from .modified import ModifiedCompensator, ModifiedPlayModel
+from .online import AdaptiveStream, OnlineFit
 from .preisach import PreisachCompensator, PreisachModel, PreisachState
 from .rate_dependent import RateDependentCompensator, RateDependentPlayModel, RateState
 from .select import Comparison, compare, fit
 from .stages import Delay, DelayState, Limits, LimitsState, Offset, OffsetState
 
 __all__ = [
+    "AdaptiveStream",
+    "OnlineFit",
     "IdentificationError",
     "LengthMismatchError",
     "NonFiniteError",

@@ -5,6 +5,8 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "AdaptiveInverse",
+    "OnlineFit",
     "Bank",
     "IdentificationError",
     "LengthMismatchError",
@@ -148,6 +150,47 @@ class Bank:
     def __new__(cls, models: list[Model]) -> Bank: ...
     def zero_states(self) -> list[_F64]: ...
     def simulate(self, v: _F64, states: list[_F64]) -> tuple[_F64, list[_F64]]: ...
+
+@final
+class OnlineFit:
+    def __new__(
+        cls,
+        thresholds: _F64,
+        forgetting: float,
+        offset: bool,
+        slopes: _F64,
+        output_offset: float,
+        covariance: float,
+        min_slope: float,
+        input_offset: float | None = None,
+    ) -> OnlineFit: ...
+    def update(self, v: float, y: float) -> float: ...
+    def update_block(self, v: _F64, y: _F64) -> _F64: ...
+    def model(self) -> Model: ...
+    def slopes(self) -> _F64: ...
+    @property
+    def output_offset(self) -> float: ...
+    @property
+    def input_offset(self) -> float | None: ...
+    @property
+    def samples(self) -> int: ...
+    @property
+    def covariance_trace(self) -> float: ...
+
+@final
+class AdaptiveInverse:
+    def __new__(
+        cls,
+        thresholds: _F64,
+        slopes: _F64,
+        input_offset: float,
+        output_offset: float,
+        lo: float,
+        hi: float,
+    ) -> AdaptiveInverse: ...
+    def set_model(self, slopes: _F64, output_offset: float) -> None: ...
+    def step(self, target: float) -> float: ...
+    def process(self, targets: _F64) -> _F64: ...
 
 @final
 class Stream:

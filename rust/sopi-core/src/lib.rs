@@ -15,6 +15,7 @@
 //! assert!(v.iter().zip(&y).all(|(a, b)| (a - b).abs() < 1e-9));
 //! ```
 
+pub mod adaptive;
 pub mod bouc_wen;
 pub mod channels;
 pub mod check;
@@ -42,6 +43,7 @@ pub mod stream;
 #[cfg(test)]
 mod testing;
 
+pub use adaptive::AdaptiveInverse;
 pub use bouc_wen::{BoucWen, BoucWenInverse};
 pub use creep::{Creep, CreepInverse};
 pub use delay::Delay;

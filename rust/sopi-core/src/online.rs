@@ -5,18 +5,26 @@
 //! In the slopes a_0 = q, a_j = q + p_1 + ... + p_j (2.26) the model is linear,
 //! y = a_0 (u - F_1) + a_1 (F_1 - F_2) + ... + a_n F_n (+ c), with F_j the play outputs of
 //! the input seen so far (fixed thresholds, so the regressor does not depend on the
-//! weights), and it is invertible (4.10-4.14) exactly when every a_j > 0. Each update is the
-//! textbook exponentially weighted recursive least squares,
+//! weights), and it is invertible (4.10-4.14) exactly when every a_j > 0.
 //!
-//!     k = P phi / (lambda + phi' P phi),  theta += k (y - phi' theta),
-//!     P = (P - k phi' P) / lambda,
+//! The estimate after sample k minimises the exponentially weighted squared error with a
+//! fixed prior,
 //!
-//! with P kept as U D U' (U unit upper triangular, D diagonal > 0: Bierman's U-D update),
-//! since the plain update loses positive definiteness in long runs, after which forgetting
-//! amplifies the negative direction without bound (seen: slopes of 1e20 after 4000 samples).
-//! Each update is followed by a projection onto the invertible models: every slope is kept
-//! at or above a floor. Forgetting is suspended while the covariance's trace exceeds its
-//! starting value (no wind-up while the input does not excite the model, e.g. at rest).
+//!     sum_i lambda^(k-i) (y_i - phi_i' theta)^2 + (theta - theta_0)' R_0 (theta - theta_0),
+//!
+//! kept recursively in information form: R_k = lambda R_{k-1} + phi phi' + (1 - lambda) R_0,
+//! b_k = lambda b_{k-1} + phi y + (1 - lambda) R_0 theta_0 (which add up to R_0 + sum
+//! lambda^(k-i) phi_i phi_i', and likewise b), theta = R^-1 b by a Cholesky factorisation
+//! per sample. Forgetting with the prior ("stabilised forgetting") forgets only what the
+//! data keep telling: a direction the input does not excite (a threshold it never
+//! reaches, the rest at standstill) relaxes to the prior instead of winding up, which the
+//! covariance form of exponential forgetting does without bound (and, after it loses
+//! definiteness, with slopes of 1e20). R stays positive definite, R >= R_0.
+//!
+//! The model in use is that estimate projected onto the invertible models, a_j >= a floor,
+//! in the metric of R (what the data determine least moves most), which for one active
+//! slope is the constrained least-squares solution itself; the projection is recomputed
+//! from R and b at every sample, so it never feeds back into the estimate.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -31,27 +39,29 @@ pub struct OnlineFit {
     lambda: f64,
     offset: bool,
     floor: f64,
+    // the prior: R_0 = I / covariance, theta_0
+    prior: f64,
+    theta0: DVector<f64>,
+    info: DMatrix<f64>,
+    b: DVector<f64>,
+    // the estimate in use (projected), its Cholesky factor's scratch
     theta: DVector<f64>,
-    // P = U D U'
-    u: DMatrix<f64>,
-    d: DVector<f64>,
-    trace_max: f64,
+    // the lower Cholesky factor of R, row-major (rows contiguous for the inner products)
+    chol: Vec<f64>,
     // the play outputs of the input seen so far (deviations from the input offset)
     z: Vec<f64>,
     input_offset: Option<f64>,
     samples: u64,
     phi: DVector<f64>,
-    f: DVector<f64>,
-    g: DVector<f64>,
     col: DVector<f64>,
 }
 
 impl OnlineFit {
     /// Thresholds r (finite, strictly increasing, > 0), forgetting factor 0 < lambda <= 1,
-    /// an output offset fitted too (`offset`), the initial slopes (one more than the
-    /// thresholds, each >= `min_slope`) and output offset, the initial covariance
-    /// `covariance` I (large: little trust in the start), the slope floor `min_slope` > 0,
-    /// and the input offset (None: the first input sample).
+    /// an output offset fitted too (`offset`), the prior slopes (one more than the
+    /// thresholds) and output offset, the prior's covariance `covariance` I (large: little
+    /// trust in it), the slope floor `min_slope` > 0, and the input offset (None: the first
+    /// input sample).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         thresholds: Vec<f64>,
@@ -90,28 +100,29 @@ impl OnlineFit {
             check::finite_scalar("input offset", x0)?;
         }
         let dim = n + 1 + usize::from(offset);
-        let mut theta = DVector::zeros(dim);
+        let mut theta0 = DVector::zeros(dim);
         for (i, a) in slopes.iter().enumerate() {
-            theta[i] = a.max(min_slope);
+            theta0[i] = a.max(min_slope);
         }
         if offset {
-            theta[n + 1] = output_offset;
+            theta0[n + 1] = output_offset;
         }
+        let prior = 1.0 / covariance;
         Ok(Self {
             r: thresholds,
             lambda,
             offset,
             floor: min_slope,
-            theta,
-            u: DMatrix::identity(dim, dim),
-            d: DVector::from_element(dim, covariance),
-            trace_max: covariance * dim as f64,
+            prior,
+            info: DMatrix::identity(dim, dim) * prior,
+            b: &theta0 * prior,
+            theta: theta0.clone(),
+            theta0,
+            chol: vec![0.0; dim * dim],
             z: vec![0.0; n],
             input_offset,
             samples: 0,
             phi: DVector::zeros(dim),
-            f: DVector::zeros(dim),
-            g: DVector::zeros(dim),
             col: DVector::zeros(dim),
         })
     }
@@ -156,6 +167,19 @@ impl OnlineFit {
         PlayModel::from_parts_unchecked(self.r.clone(), p, a[0])
     }
 
+    /// trace(R^-1), the estimate's covariance (up to the noise level).
+    pub fn covariance_trace(&self) -> f64 {
+        let mut m = self.clone();
+        m.factor();
+        let dim = m.theta.len();
+        (0..dim)
+            .map(|j| {
+                m.solve_unit(j);
+                m.col[j]
+            })
+            .sum()
+    }
+
     /// One sample: the model's prediction error before the update (a priori).
     pub fn update(&mut self, v: f64, y: f64) -> Result<f64> {
         check::finite_scalar("v", v)?;
@@ -176,21 +200,71 @@ impl OnlineFit {
         Ok(())
     }
 
-    /// The projection onto the invertible models, in the metric of P^-1 (what the least
-    /// squares trust least moves most): for each slope below the floor, in turn, the
-    /// smallest such move that puts it on the floor, a few rounds; then a hard clamp for
-    /// what rounding leaves. Clamping alone lets the other slopes run away (to 1e24 on a
-    /// sign-inverted record) to make up for the pinned one.
-    fn project(&mut self, slopes: usize) {
+    /// The lower Cholesky factor of R into `chol` (R is positive definite: R >= R_0).
+    fn factor(&mut self) {
+        let dim = self.theta.len();
+        let info = self.info.as_slice(); // column-major; symmetric, so row i = column i
+        let l = &mut self.chol;
+        for j in 0..dim {
+            let (done, rest) = l.split_at_mut(j * dim);
+            let row_j = &mut rest[..dim];
+            // the off-diagonal entries of row j: L_jk = (R_jk - L_j. . L_k.) / L_kk
+            for k in 0..j {
+                let row_k = &done[k * dim..k * dim + k];
+                let dot: f64 = row_j[..k].iter().zip(row_k).map(|(a, b)| a * b).sum();
+                row_j[k] = (info[j * dim + k] - dot) / done[k * dim + k];
+            }
+            let dot: f64 = row_j[..j].iter().map(|a| a * a).sum();
+            // rounding cannot take it below the prior's share, which R always holds
+            row_j[j] = (info[j * dim + j] - dot).max(self.prior * 1e-3).sqrt();
+        }
+    }
+
+    /// x = R^-1 x in place (`chol` holds the factor).
+    fn solve(&self, x: &mut DVector<f64>) {
+        let dim = x.len();
+        let l = &self.chol;
+        let x = x.as_mut_slice();
+        for i in 0..dim {
+            let row = &l[i * dim..i * dim + i];
+            let dot: f64 = row.iter().zip(&x[..i]).map(|(a, b)| a * b).sum();
+            x[i] = (x[i] - dot) / l[i * dim + i];
+        }
+        for i in (0..dim).rev() {
+            let mut s = x[i];
+            for k in i + 1..dim {
+                s -= l[k * dim + i] * x[k];
+            }
+            x[i] = s / l[i * dim + i];
+        }
+    }
+
+    /// `col` = R^-1 e_j.
+    fn solve_unit(&mut self, j: usize) {
+        let mut col = std::mem::take(&mut self.col);
+        col.fill(0.0);
+        col[j] = 1.0;
+        self.solve(&mut col);
+        self.col = col;
+    }
+
+    /// theta = R^-1 b, projected onto the invertible models in the metric of R: for each
+    /// slope below the floor, in turn, the smallest such move that puts it on the floor,
+    /// a few rounds; then a hard clamp for what rounding leaves.
+    fn estimate(&mut self) {
+        let slopes = self.r.len() + 1;
+        self.factor();
+        let mut theta = std::mem::take(&mut self.theta);
+        theta.copy_from(&self.b);
+        self.solve(&mut theta);
         for _ in 0..3 {
             let mut moved = false;
             for j in 0..slopes {
-                let gap = self.floor - self.theta[j];
+                let gap = self.floor - theta[j];
                 if gap > 0.0 {
-                    self.p_column(j);
-                    let pjj = self.col[j];
-                    if pjj > 0.0 {
-                        self.theta.axpy(gap / pjj, &self.col, 1.0);
+                    self.solve_unit(j);
+                    if self.col[j] > 0.0 {
+                        theta.axpy(gap / self.col[j], &self.col, 1.0);
                         moved = true;
                     }
                 }
@@ -199,66 +273,10 @@ impl OnlineFit {
                 break;
             }
         }
-        for a in self.theta.as_mut_slice()[..slopes].iter_mut() {
+        for a in theta.as_mut_slice()[..slopes].iter_mut() {
             *a = a.max(self.floor);
         }
-    }
-
-    /// Column j of P = U D U' into `col`.
-    fn p_column(&mut self, j: usize) {
-        let dim = self.d.len();
-        // w = D U' e_j: w_k = d_k U_jk for k >= j (U is unit upper triangular)
-        for k in 0..dim {
-            self.g[k] = if k < j {
-                0.0
-            } else {
-                self.d[k] * self.u[(j, k)]
-            };
-        }
-        for i in 0..dim {
-            let mut s = 0.0;
-            for k in i.max(j)..dim {
-                s += self.u[(i, k)] * self.g[k];
-            }
-            self.col[i] = s;
-        }
-    }
-
-    /// trace(P) = sum_k d_k sum_i U_ik^2.
-    pub fn covariance_trace(&self) -> f64 {
-        let dim = self.d.len();
-        (0..dim)
-            .map(|k| self.d[k] * (0..=k).map(|i| self.u[(i, k)].powi(2)).sum::<f64>())
-            .sum()
-    }
-
-    /// Bierman's U-D measurement update with forgetting `lambda`: updates U and D and
-    /// returns the gain P phi / (lambda + phi' P phi) in `g`, scaled: g / beta is the gain.
-    fn ud_update(&mut self, lambda: f64) -> f64 {
-        let dim = self.d.len();
-        // f = U' phi, g = D f
-        for j in 0..dim {
-            let mut s = self.phi[j];
-            for i in 0..j {
-                s += self.u[(i, j)] * self.phi[i];
-            }
-            self.f[j] = s;
-            self.g[j] = self.d[j] * s;
-        }
-        let mut beta = lambda;
-        for j in 0..dim {
-            let previous = beta;
-            beta += self.f[j] * self.g[j];
-            self.d[j] *= previous / (beta * lambda);
-            let mu = -self.f[j] / previous;
-            let gj = self.g[j];
-            for i in 0..j {
-                let t = self.u[(i, j)];
-                self.u[(i, j)] = t + self.g[i] * mu;
-                self.g[i] += t * gj;
-            }
-        }
-        beta
+        self.theta = theta;
     }
 
     fn advance(&mut self, v: f64, y: f64) -> f64 {
@@ -283,16 +301,17 @@ impl OnlineFit {
             phi[n + 1] = 1.0;
         }
         let error = y - phi.dot(&self.theta);
-        let lambda = if self.covariance_trace() <= self.trace_max {
-            self.lambda
-        } else {
-            1.0
-        };
-        let beta = self.ud_update(lambda);
-        if beta.is_finite() && beta > 0.0 {
-            self.theta.axpy(error / beta, &self.g, 1.0);
-            self.project(n + 1);
+        // R = lambda R + phi phi' + (1 - lambda) R_0, b likewise
+        let (lambda, leak) = (self.lambda, (1.0 - self.lambda) * self.prior);
+        self.info *= lambda;
+        self.info.ger(1.0, &self.phi, &self.phi, 1.0);
+        for j in 0..self.theta.len() {
+            self.info[(j, j)] += leak;
         }
+        self.b *= lambda;
+        self.b.axpy(y, &self.phi, 1.0);
+        self.b.axpy(leak, &self.theta0, 1.0);
+        self.estimate();
         self.samples += 1;
         error
     }
@@ -386,40 +405,47 @@ mod tests {
     }
 
     #[test]
-    fn the_u_d_update_is_recursive_least_squares() {
-        // a few samples, where the plain update is still exact: the same estimates
-        let v = random_input(3, 40, 5.0);
+    fn is_the_weighted_least_squares_with_a_prior() {
+        // theta_k = argmin sum lambda^(k-i) (y_i - phi_i' theta)^2 + |theta - theta_0|^2 / c
+        let v = random_input(3, 300, 5.0);
         let plant = PlayModel::new(vec![0.5, 1.5], vec![0.3, 0.2], 0.7).unwrap();
         let y = plant.simulate(&v).unwrap();
+        let (lambda, c) = (0.97, 10.0);
+        let theta0 = DVector::from_vec(vec![0.5, 0.5, 0.5, 0.1]);
         let mut of = OnlineFit::new(
             vec![0.5, 1.5],
-            0.97,
+            lambda,
             true,
             vec![0.5; 3],
             0.1,
-            10.0,
+            c,
             1e-9,
             Some(0.0),
         )
         .unwrap();
-        let dim = 4;
-        let mut p = DMatrix::<f64>::identity(dim, dim) * 10.0;
-        let mut theta = DVector::from_vec(vec![0.5, 0.5, 0.5, 0.1]);
+        let mut rows = Vec::new();
         let mut z = [0.0; 2];
-        for (&x, &t) in v.iter().zip(&y) {
+        for (k, (&x, &t)) in v.iter().zip(&y).enumerate() {
             of.update(x, t).unwrap();
             z = [play(x, 0.5, z[0]), play(x, 1.5, z[1])];
-            let phi = DVector::from_vec(vec![x - z[0], z[0] - z[1], z[1], 1.0]);
-            // forgetting suspended while the trace exceeds its start, 40
-            let lambda = if p.trace() <= 40.0 { 0.97 } else { 1.0 };
-            let pphi = &p * &phi;
-            let den = lambda + phi.dot(&pphi);
-            theta += &pphi * ((t - phi.dot(&theta)) / den);
-            p = (&p - &pphi * pphi.transpose() / den) / lambda;
-            for k in 0..dim {
-                assert!((of.theta[k] - theta[k]).abs() < 1e-9 * (1.0 + theta[k].abs()));
+            rows.push((DVector::from_vec(vec![x - z[0], z[0] - z[1], z[1], 1.0]), t));
+            if k % 50 != 49 {
+                continue;
             }
-            assert!((of.covariance_trace() - p.trace()).abs() < 1e-9 * p.trace());
+            let mut info = DMatrix::<f64>::identity(4, 4) / c;
+            let mut b = &theta0 / c;
+            for (i, (phi, t)) in rows.iter().enumerate() {
+                let w = lambda.powi((k - i) as i32);
+                info += phi * phi.transpose() * w;
+                b += phi * (t * w);
+            }
+            let want = info.lu().solve(&b).unwrap();
+            for j in 0..4 {
+                assert!(
+                    (of.theta[j] - want[j]).abs() < 1e-8 * (1.0 + want[j].abs()),
+                    "{k}"
+                );
+            }
         }
     }
 
@@ -439,9 +465,9 @@ mod tests {
         for _ in 0..100_000 {
             of.update(5.0, 5.0).unwrap();
         }
-        // it may overshoot the cap by one division by lambda, never more
+        // the directions the rest does not excite stay at the prior's covariance
         let trace = of.covariance_trace();
-        assert!(trace.is_finite() && trace <= of.trace_max / 0.95 * 1.0001);
+        assert!(trace.is_finite() && trace <= 10.0 * 4.0 * 1.0001, "{trace}");
         assert!(of.theta.iter().all(|t| t.is_finite()));
     }
 }

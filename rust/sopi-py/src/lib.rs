@@ -18,6 +18,7 @@ mod kp;
 mod limits;
 mod model;
 mod modified;
+mod online;
 #[cfg(feature = "bench")]
 mod portable;
 mod preisach;
@@ -83,6 +84,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(creep::creep_parts, m)?)?;
     m.add_function(wrap_pyfunction!(limits::delay_new, m)?)?;
     m.add_function(wrap_pyfunction!(limits::delay_samples, m)?)?;
+    m.add_class::<online::PyOnlineFit>()?;
+    m.add_class::<online::PyAdaptive>()?;
     m.add_class::<PyModel>()?;
     m.add_class::<stream::PyStream>()?;
     m.add_class::<bank::PyBank>()?;

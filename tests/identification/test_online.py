@@ -1,0 +1,110 @@
+"""Online identification (`sopi.OnlineFit`) and the adaptive compensator
+(`of.adaptive()`): recursive least squares in the core, constrained to invertible models,
+on a stage that drifts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from reference import piecewise_monotone
+
+import sopi
+
+BASE = sopi.PlayModel.exponential(3.548, 0.097, 0.034, 0.65, 10)
+R = BASE.thresholds
+
+
+def test_learns_a_fixed_stage_exactly_sample_by_sample_or_in_blocks():
+    u = piecewise_monotone(np.random.default_rng(0), n_samples=20_000, scale=40.0, start=0.0)
+    v, y = 50 + u, 3 + BASE(u)
+    block = sopi.OnlineFit(R, forgetting=1.0, input_offset=50.0)
+    errors = block.update(v, y)
+    # (the prior, of covariance 1e4, pulls the least excited weight by 2e-6 of itself)
+    np.testing.assert_allclose(block.model.weights, BASE.weights, rtol=1e-5, atol=1e-9)
+    assert block.model.q == pytest.approx(BASE.q, rel=1e-6)
+    assert block.output_offset == pytest.approx(3.0, abs=1e-6)
+    assert abs(errors[-1]) < 1e-6 and block.samples == len(v)
+    single = sopi.OnlineFit(R, forgetting=1.0, input_offset=50.0)
+    e1 = [single.update(a, b) for a, b in zip(v[:500], y[:500], strict=True)]
+    np.testing.assert_array_equal(e1, errors[:500])
+    np.testing.assert_allclose(block.predict(v), y, atol=1e-5)
+    # the model always has an exact inverse
+    assert isinstance(block.compensator(), sopi.StopModel)
+
+
+def test_the_model_stays_invertible_whatever_the_data():
+    v = 50 + 10 * np.sin(np.linspace(0, 60, 6000))
+    for y in (-2 * v, np.zeros_like(v), np.random.default_rng(1).normal(size=len(v))):
+        of = sopi.OnlineFit(R[:4], forgetting=0.99, min_slope=1e-3)
+        of.update(v, y)
+        slopes = of.model.q + np.concatenate([[0], np.cumsum(of.model.weights)])
+        assert np.all(slopes >= 1e-3 * (1 - 1e-12)) and np.all(np.isfinite(slopes))
+        of.model.compensator()
+
+
+def test_bad_settings():
+    with pytest.raises(sopi.ParameterError, match="forgetting"):
+        sopi.OnlineFit(R, forgetting=1.5)
+    with pytest.raises(ValueError, match="thresholds"):
+        sopi.OnlineFit([2.0, 1.0])
+    with pytest.raises(ValueError, match="same thresholds"):
+        sopi.OnlineFit(R[:3], initial=BASE)
+    of = sopi.OnlineFit(R)
+    with pytest.raises(ValueError, match="input offset"):
+        of.adaptive()
+    with pytest.raises(sopi.NonFiniteError):
+        of.update(np.nan, 1.0)
+    with pytest.raises(sopi.LengthMismatchError):
+        of.update([1.0, 2.0], [1.0])
+
+
+def drifting_stage(k, n):
+    """The stage after k of n samples: its gain and its hysteresis grow by 20 % each."""
+    g = 1 + 0.2 * k / n
+    return sopi.PlayModel(R, BASE.weights * g * g, BASE.q * g)
+
+
+@pytest.mark.parametrize("mode", ["adaptive", "fixed"])
+def test_the_adaptive_compensator_follows_a_drifting_stage(mode):
+    """A minute at 1 kHz; the stage's gain and hysteresis drift by 20 %. The compensator
+    fixed at the start degrades (about 27 % peak error at the end); the adaptive one stays
+    within 1.5 % of the amplitude."""
+    fs, n, block = 1000.0, 60_000, 50
+    t = np.arange(n) / fs
+    desired = 50 + 35 * np.sin(2 * np.pi * t)
+    of = sopi.OnlineFit(R, input_offset=50.0, initial=BASE, output_offset=50.0)
+    comp = of.adaptive(refresh=100, limits=(0.0, 100.0))
+    fixed, fixed_state, state = BASE.compensator(), None, None
+    error = np.empty(n)
+    for k in range(0, n, block):
+        target = desired[k : k + block]
+        if mode == "adaptive":
+            command = comp.process(target)
+        else:
+            u, fixed_state = fixed.simulate(target - 50.0, fixed_state)
+            command = 50.0 + u
+        y, state = drifting_stage(k, n).simulate(command - 50.0, state)
+        if mode == "adaptive":
+            of.update(command, 50.0 + y)
+        error[k : k + block] = 50.0 + y - target
+    peak = 100 * np.max(np.abs(error[n // 10 :])) / 35
+    if mode == "adaptive":
+        assert peak < 1.5, peak
+        assert comp.refreshes == n // 100 - 1
+    else:
+        assert peak > 15.0, peak
+
+
+def test_adaptive_step_equals_process_and_respects_limits():
+    of = sopi.OnlineFit(R, input_offset=50.0, initial=BASE)
+    a, b = of.adaptive(refresh=7), of.adaptive(refresh=7)
+    target = 20 * np.sin(np.linspace(0, 20, 300))
+    steps = [a.step(x) for x in target]
+    np.testing.assert_array_equal(
+        steps, np.concatenate([b.process(target[:100]), b.process(target[100:])])
+    )
+    # the exact inverse of the model it holds
+    np.testing.assert_allclose(BASE(np.array(steps) - 50.0), target, atol=1e-9)
+    c = of.adaptive(limits=(40.0, 60.0))
+    out = c.process(10 * target)
+    assert out.min() >= 40.0 and out.max() <= 60.0
