@@ -12,7 +12,11 @@ from typing import Any
 
 import numpy as np
 
-_REAL_KINDS = "biuf"
+# booleans are not numbers here: q=True would be read as 1
+_REAL_KINDS = "iuf"
+#: The largest count (operators, samples, iterations) the core takes: the limit of exact
+#: integers in a float, far beyond any memory.
+MAX_COUNT = 2**53
 
 
 def as_vector(x: Any, name: str) -> np.ndarray:
@@ -50,19 +54,26 @@ def as_real(x: Any, name: str) -> float:
     """`x` as a float; TypeError for anything that is not a real number."""
     if isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in _REAL_KINDS:
         return float(x)
-    if not isinstance(x, numbers.Real):
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real):
         raise TypeError(f"{name} must be a real number, got {type(x).__name__}")
-    return float(x)
+    try:
+        return float(x)
+    except OverflowError:
+        raise ValueError(f"{name} is an integer too large for a float") from None
 
 
 def as_count(n: Any, name: str, minimum: int = 1) -> int:
     """`n` as an int >= minimum; TypeError for non-integers."""
+    if isinstance(n, (bool, np.bool_)):
+        raise TypeError(f"{name} must be an integer, got bool")
     try:
         k = operator.index(n)
     except TypeError:
         raise TypeError(f"{name} must be an integer, got {type(n).__name__}") from None
     if k < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {k}")
+    if k > MAX_COUNT:
+        raise ValueError(f"{name} = {k} is too large (at most 2**53)")
     return k
 
 

@@ -23,7 +23,6 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import signal
 
 from . import _core
 from ._arrays import as_real, as_vector
@@ -94,6 +93,8 @@ class ActuatorOptions:
 
 
 def _zoh(num: Sequence[float], den: Sequence[float], fs: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy import signal  # here, not at import: scipy.signal takes seconds to load
+
     b, a, _ = signal.cont2discrete((num, den), 1.0 / fs, method="zoh")
     return np.atleast_1d(np.squeeze(b)), np.atleast_1d(a)
 
@@ -157,6 +158,8 @@ class SimulatedActuator:
 
     def measure(self, v: ArrayLike, fs: float) -> np.ndarray:
         """Displacement (um) for the voltage samples v (V) at fs Hz, from rest."""
+        from scipy import signal
+
         v = as_vector(v, "v")
         if not np.all(np.isfinite(v)):
             raise NonFiniteError("v must be finite, but holds NaN or inf")
@@ -197,6 +200,8 @@ class ActuatorStream:
 
     @staticmethod
     def _run(filters: list, x: np.ndarray) -> np.ndarray:
+        from scipy import signal
+
         for i, (b, a, zi) in enumerate(filters):
             x, zf = signal.lfilter(b, a, x, zi=zi)
             filters[i] = (b, a, zf)
@@ -204,6 +209,8 @@ class ActuatorStream:
 
     def process(self, block: ArrayLike) -> np.ndarray:
         """The displacement for a block of voltage samples, continuing the stream."""
+        from scipy import signal
+
         v = as_vector(block, "block")
         if not np.all(np.isfinite(v)):
             raise NonFiniteError("block must be finite, but holds NaN or inf")

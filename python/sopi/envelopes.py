@@ -139,8 +139,10 @@ class Table(Envelope):
         if not callable(f):
             raise TypeError("Table.sample takes a callable")
         lo, hi = as_real(lo, "lo"), as_real(hi, "hi")
-        if not hi > lo or int(n) != n or n < 2:
-            raise ParameterError(f"Table.sample needs lo < hi and n >= 2, got {lo}, {hi}, {n}")
+        if not hi > lo or int(n) != n or not 2 <= n <= 10**7:
+            raise ParameterError(
+                f"Table.sample needs lo < hi and 2 <= n <= 10**7 points, got {lo}, {hi}, {n}"
+            )
         x = np.linspace(lo, hi, int(n))
         y = np.asarray(f(x), dtype=np.float64)
         if y.shape != x.shape:

@@ -16,12 +16,17 @@ from typing import TYPE_CHECKING, Any, Generic, Literal, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import least_squares, lsq_linear
 
 from . import _json, metrics
 from ._arrays import as_count, as_real, as_vector
 from ._family import Family, operator_unknowns
-from .errors import IdentificationError, LengthMismatchError, NonFiniteError, RangeWarning
+from .errors import (
+    IdentificationError,
+    LengthMismatchError,
+    NonFiniteError,
+    ParameterError,
+    RangeWarning,
+)
 from .lag import delayed, estimate_lag, led
 from .models import SCHEMA_VERSION, Model, PlayModel, Series, StopModel, from_dict, series
 from .stages import Delay, Limits, Offset
@@ -437,6 +442,8 @@ class LoadedFit(_OffsetModel[Model]):
         self.peak_percent_error = float(peak_percent_error)
         self.norm_percent_error = float(norm_percent_error)
         self.fs = None if fs is None else as_real(fs, "fs")
+        if self.fs is not None and not (np.isfinite(self.fs) and self.fs > 0):
+            raise ParameterError(f"fs must be a positive sample rate in Hz, got {fs}")
         self.input_range = _range(input_range, "input_range")
         self.output_range = _range(output_range, "output_range")
         self.lag = as_count(lag, "lag", minimum=0)
@@ -505,6 +512,8 @@ def _bounded_lstsq(
     root = np.sqrt(d[keep])
     A_small = root[:, None] * V[:, keep].T
     b_small = (V[:, keep].T @ (rhs / scale)) / root
+    from scipy.optimize import lsq_linear  # here: scipy.optimize takes a second to import
+
     res = lsq_linear(A_small, b_small, bounds=(lower * scale, upper * scale), method="bvls")
     return res.x / scale
 
@@ -665,6 +674,8 @@ def _fit_free_with(
 def _fit_exponential(
     u: np.ndarray, y: np.ndarray, n: int, offset: bool, warmup: int
 ) -> tuple[PlayModel, float]:
+    from scipy.optimize import least_squares
+
     j = np.arange(1, n + 1)
     span = float(np.max(np.abs(u)))
     yw = y[warmup:]
@@ -777,6 +788,8 @@ def _initial_slope_target(plant: PlayModel) -> float:
 def _fit_comp_exponential(
     plant: PlayModel, v: np.ndarray, n: int, linear: bool
 ) -> tuple[StopModel, Any]:
+    from scipy.optimize import least_squares
+
     j = np.arange(1, n + 1)
     span = float(np.max(np.abs(v)))
 
@@ -808,6 +821,8 @@ def _fit_comp_exponential(
 def _fit_comp_free(
     plant: PlayModel, v: np.ndarray, n: int, linear: bool, thresholds: Any
 ) -> tuple[StopModel, Any]:
+    from scipy.optimize import least_squares
+
     if thresholds is None:
         # Without a linear term the largest thresholds must carry the slope, so they
         # reach past the excitation's half span, as in the paper's Table 4.2.

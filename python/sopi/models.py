@@ -115,9 +115,10 @@ class Model:
         is within `tol` of the target or after `max_iter` steps (`.accuracy` states the
         bound). A series is inverted stage by stage in reverse order. NotInvertibleError
         when the model has none."""
-        return _wrap_core(
-            self._core.compensator(as_real(tol, "tol"), as_count(max_iter, "max_iter"))
-        )
+        iterations = as_count(max_iter, "max_iter")
+        if iterations > 2**31 - 1:
+            raise ValueError(f"max_iter = {iterations} is too large (at most 2**31 - 1)")
+        return _wrap_core(self._core.compensator(as_real(tol, "tol"), iterations))
 
     @property
     def accuracy(self) -> float:

@@ -1,0 +1,36 @@
+"""Numbers that are not numbers: booleans, integers too large for a float or a count."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sopi
+
+
+def test_booleans_are_not_numbers():
+    with pytest.raises(TypeError, match="q must be a real number"):
+        sopi.PlayModel([1.0], [0.5], q=True)
+    with pytest.raises(TypeError, match="real numbers"):
+        sopi.PlayModel(np.array([True]), [0.5])
+    with pytest.raises(TypeError, match="integer"):
+        sopi.PlayModel.exponential(1.0, 0.1, 0.0, 0.5, True)
+
+
+def test_huge_integers_raise_value_errors_naming_them():
+    with pytest.raises(ValueError, match="q is an integer too large"):
+        sopi.PlayModel([1.0], [0.5], q=10**400)
+    with pytest.raises(ValueError, match="too large"):
+        sopi.PlayModel.exponential(1.0, 0.1, 0.0, 0.5, 2**70)
+    m = sopi.PlayModel([1.0], [0.5], 1.0)
+    with pytest.raises(ValueError, match="too large"):
+        sopi.BoucWenModel(1.0, 0.3, 0.02, 0.005).compensator(max_iter=2**40)
+    with pytest.raises(ValueError, match="x is an integer too large"):
+        m.step(None, 10**400)
+
+
+def test_a_loaded_fit_needs_a_positive_sample_rate():
+    with pytest.raises(sopi.ParameterError, match="fs"):
+        sopi.LoadedFit(sopi.PlayModel([1.0], [0.5], 1.0), fs=-1)
+    with pytest.raises(sopi.ParameterError, match="10\\*\\*7"):
+        sopi.envelopes.Table.sample(np.tanh, -1.0, 1.0, n=10**12)
