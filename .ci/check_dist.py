@@ -8,7 +8,8 @@ checked without editing this script:
   the extension sopi/_core.abi3.so stripped of its symbol table and debug sections, and the
   LICENSE in its dist-info; nothing else (no tests, benches, Rust sources or data).
 - sdist: everything a build needs (pyproject.toml, the Cargo workspace with Cargo.lock, every
-  tracked Rust source, the Python package), the LICENSE, and data/ with the recording's own
+  tracked Rust source of the crates the extension builds from, the Python package), the
+  LICENSE, and data/ with the recording's own
   licence and attribution.
 
 Prints the sizes; exits non-zero with every problem found.
@@ -114,7 +115,13 @@ def check_sdist(path: Path) -> None:
         members = {m.name.removeprefix(top + "/"): m for m in t.getmembers() if m.isfile()}
         needed = ["pyproject.toml", "Cargo.toml", "Cargo.lock", "README.md", "LICENSE", "PKG-INFO"]
         needed += tracked("python/sopi", "data")
-        needed += [p for p in tracked("rust") if p.endswith((".rs", "Cargo.toml"))]
+        # the crates the extension builds from (sopi-ffi, the C library, is not one)
+        needed += [
+            p
+            for crate in ("rust/sopi-core", "rust/sopi-py")
+            for p in tracked(crate)
+            if p.endswith((".rs", "Cargo.toml"))
+        ]
         for n in needed:
             check(n in members, f"sdist lacks {n}")
         for n in ("Cargo.lock", "LICENSE", "data/piezo_150V/LICENSE"):
