@@ -382,7 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     f.add_argument(
         "--lag",
-        help="sensor delay in samples, or 'auto' to estimate it (0-20 samples) from the record",
+        help="sensor delay in samples, or 'auto' to estimate it (0-99 samples) from the record",
     )
     f.add_argument(
         "--creep",

@@ -349,13 +349,18 @@ class Fit(_OffsetModel[M]):
 
     def suggested_warmup(self) -> int | None:
         """A warmup (in samples) to try when a start-up transient dominates the error, else
-        None: when the first tenth of the scored samples holds an error over three times
-        the largest of the rest, the samples up to the last one whose error exceeds 1.5
-        times that largest (a record that starts with the stage settling, an amplifier
-        switching on, a sensor zeroing)."""
-        e = np.abs(self.prediction - self.target)[self.warmup :]
-        head = len(e) // 10
-        if head < 1:
+        None. The start is where the record starts moving (a record may begin at rest: the
+        model's output stays within 1 % of its span until then); when the first tenth of the
+        samples from there holds an error over three times the largest of the rest, the
+        suggestion is the samples up to the last one whose error exceeds 1.5 times that
+        largest (a stage settling, an amplifier switching on, a sensor zeroing)."""
+        p = self.prediction[self.warmup :]
+        e = np.abs(p - self.target[self.warmup :])
+        span = float(np.ptp(p))
+        moving = np.flatnonzero(np.abs(p - p[0]) > 0.01 * span) if span > 0 else []
+        start = int(moving[0]) if len(moving) else 0
+        head = start + (len(e) - start) // 10
+        if head <= start or head >= len(e):
             return None
         rest = float(np.max(e[head:]))
         if not float(np.max(e[:head])) > 3.0 * rest:
@@ -556,7 +561,7 @@ def fit_play(
     seconds instead (with fs=, Hz).
 
     lag: the sensor delay in samples (the measured y[k] responds to v[k - lag]), or "auto"
-    to estimate it from the turning points of the record (`sopi.lag.estimate_lag`, 0 to 20
+    to estimate it from the turning points of the record (`sopi.lag.estimate_lag`, 0 to 99
     samples); the fit then predicts the measured y, and `compensate` leads the command.
     """
     n = as_count(n, "n")

@@ -21,7 +21,7 @@ from ._arrays import as_count, as_vector
 from .errors import IdentificationError
 
 #: The delays `estimate_lag` considers by default: 0 to this many samples.
-MAX_LAG = 20
+MAX_LAG = 100
 #: The window around a turning point: samples whose input is within this fraction of the
 #: input's span from the turning value.
 WINDOW = 0.02
@@ -85,11 +85,12 @@ def turning_points(v: np.ndarray, reversal: float = REVERSAL) -> list[int]:
 
 
 def estimate_lag(v: ArrayLike, y: ArrayLike, max_lag: Any = MAX_LAG, warmup: Any = 0) -> int:
-    """The sensor delay, in samples from 0 to `max_lag`, by which the output `y` follows
+    """The sensor delay, in samples from 0 to `max_lag` - 1, by which the output `y` follows
     the input `v`: the shift that best fits, around every clean turning point of the input
     past the warmup, the output as a line in the input with a kink where the input turns
     (see the module's docstring). IdentificationError when the record has no clean turning
-    point (the input never reverses, or only through plateaus)."""
+    point (the input never reverses, or only through plateaus), or when the best shift is
+    the end of the range (`max_lag`): no delay within it explains the turns."""
     v, y = as_vector(v, "v"), as_vector(y, "y")
     if len(v) != len(y):
         raise ValueError(f"length mismatch: v has {len(v)} samples, y has {len(y)}")
@@ -124,4 +125,11 @@ def estimate_lag(v: ArrayLike, y: ArrayLike, max_lag: Any = MAX_LAG, warmup: Any
             "lag='auto' found no clean turning point of the input (it must reverse, not "
             "through a plateau, with a few samples on each side): give the lag in samples"
         )
-    return int(np.argmin(cost))
+    best = int(np.argmin(cost))
+    if best == max_lag and max_lag > 0:
+        raise IdentificationError(
+            f"lag='auto': the output turns {max_lag} or more samples after the input, the end "
+            "of the range searched: more than a sensor delay (slow dynamics?); give the lag "
+            "in samples, or a larger max_lag"
+        )
+    return best
