@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from . import io
+from ._core import __version__
 from .files import load
 from .identify import LoadedFit
 from .models import PlayModel, StopModel
@@ -230,6 +231,7 @@ def cmd_compare(args: argparse.Namespace) -> None:
         segments=args.segments,
         detrend=args.detrend,
         units=args.units,
+        progress=_say,
     )
     print(result.table())
     notes = {f.transient_note() is not None for _, f, _, _ in result.rows}
@@ -288,6 +290,11 @@ def cmd_plot(args: argparse.Namespace) -> None:
     title = Path(args.data).name
     if args.model:
         fit = _load_fit(args.model)
+        if fit.kind != "plant":
+            raise CliError(
+                f"{args.model}: holds a compensator; sopi plot compares a plant's prediction "
+                "with the measurement: give the file written by 'sopi fit'"
+            )
         prediction = fit.predict(m.v)
         title = f"{type(fit.model).__name__} ({Path(args.model).name}) on {title}"
     t = m.time if (m.t is not None or m.fs) else None
@@ -340,6 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Hysteresis modelling and compensation for piezo stages "
         "(play/stop operator Prandtl-Ishlinskii models).",
     )
+    p.add_argument("--version", action="version", version=f"sopi {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     d = sub.add_parser("demo", help="the whole pipeline on the simulated stage, with figures")
@@ -438,8 +446,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument(
         "-o",
         "--output",
-        default="sopi-compare.png",
-        help="PNG figure of each fit's error (default: ./sopi-compare.png)",
+        default=None,
+        help="write a PNG figure of each fit's error (default: no figure)",
     )
     _read_options(cp)
     cp.set_defaults(func=cmd_compare)
@@ -459,7 +467,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:
+        parser.print_help()
+        return 0
+    args = parser.parse_args(argv)
     try:
         args.func(args)
     except (CliError, ValueError, TypeError, OSError) as e:

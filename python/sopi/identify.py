@@ -357,7 +357,7 @@ class Fit(_OffsetModel[M]):
         p = self.prediction[self.warmup :]
         e = np.abs(p - self.target[self.warmup :])
         span = float(np.ptp(p))
-        moving = np.flatnonzero(np.abs(p - p[0]) > 0.01 * span) if span > 0 else []
+        moving = np.flatnonzero(np.abs(p - p[0]) > 0.01 * span) if span > 0 else np.zeros(0, int)
         start = int(moving[0]) if len(moving) else 0
         head = start + (len(e) - start) // 10
         if head <= start or head >= len(e):

@@ -4,8 +4,9 @@ validation errors (the `sopi compare` command)."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -256,6 +257,17 @@ class Score:
         return cls(peak, 100 * peak / peak_ref, rms, 100 * rms / rms_ref, value)
 
 
+def _speed(comp: Model, targets: np.ndarray) -> float:
+    """The compensator's speed on (up to 20 000 of) the record's own outputs, in Msamples/s
+    (one batch run: a rough figure, for choosing, not a benchmark)."""
+    t = np.ascontiguousarray(targets[:20_000])
+    if len(t) == 0:
+        return float("nan")
+    started = time.perf_counter()
+    comp(t)
+    return len(t) / max(time.perf_counter() - started, 1e-9) / 1e6
+
+
 @dataclass(frozen=True)
 class Comparison:
     """One row per family: its fit, its training score and (with a holdout) its
@@ -267,6 +279,8 @@ class Comparison:
     best: str
     units: str = "um"
     without_compensator: tuple[str, ...] = ()
+    #: each family's compensator speed (Msamples/s, a rough figure)
+    compensator_speed: dict[str, float] = field(default_factory=dict)
 
     def table(self) -> str:
         u = self.units
@@ -279,11 +293,10 @@ class Comparison:
                 f"holdout RMS ({u})",
                 "holdout RMS %",
             ]
+        head += ["compensator (Msamples/s)"]
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for label, _, train, test in self.rows:
             mark = " (best)" if label == self.best else ""
-            if label in self.without_compensator:
-                mark = " (no compensator)"
             cells = [label + mark]
             for s in (train, test) if holdout else (train,):
                 assert s is not None
@@ -293,6 +306,10 @@ class Comparison:
                     f"{s.rms:.4g}",
                     f"{s.rms_percent:.3f}",
                 ]
+            speed = self.compensator_speed.get(label)
+            cells.append(
+                "none" if label in self.without_compensator or speed is None else f"{speed:.3g}"
+            )
             lines.append("| " + " | ".join(cells) + " |")
         return "\n".join(lines)
 
@@ -310,6 +327,7 @@ def compare(
     detrend: str | None = None,
     score: Any = None,
     units: str = "um",
+    progress: Any = None,
 ) -> Comparison:
     """Fit every candidate family to (v, y) and score each on the training data and,
     if given, on a holdout record (v2, y2) measured on the same device. With the sample
@@ -324,7 +342,8 @@ def compare(
     sensor whose zero wanders between blocks), "linear" its linear drift; `score` ranks by
     "rms" (default), "peak" or a callable(prediction, measured) -> float (lower is better)
     on the scored samples. `best` is a family whose fit has a compensator. `units` labels
-    the table."""
+    the table. `progress`: a callable taking one line of text, told which family is being
+    fitted, how far along and how long it took (the CLI prints it)."""
     warmup = _warmup(warmup, warmup_s, fs)
     if lag is None:
         lag = 0
@@ -344,7 +363,11 @@ def compare(
     )
     rows: list[tuple[str, Fit, Score, Score | None]] = []
     lacking: list[str] = []
-    for label, family, options in candidates:
+    speeds: dict[str, float] = {}
+    for i, (label, family, options) in enumerate(candidates):
+        started = time.perf_counter()
+        if progress is not None:
+            progress(f"[{i + 1}/{len(candidates)}] fitting {label} ...")
         f = fit(v, y, model=family, warmup=warmup, fs=fs, lag=lag, **options)
         train = Score.of(
             f.prediction, f.target, f.output_offset, f.warmup, segments, detrend, score
@@ -354,11 +377,18 @@ def compare(
             v2, y2, w2 = held
             test = Score.of(f.predict(v2), y2, f.output_offset, w2, held_segments, detrend, score)
         try:
-            f.model.compensator()
+            comp = f.model.compensator()
         except ValueError:
             lacking.append(label)
+        else:
+            speeds[label] = _speed(comp, f.target[f.warmup :] - f.output_offset)
         rows.append((label, f, train, test))
+        if progress is not None:
+            progress(
+                f"[{i + 1}/{len(candidates)}] {label}: RMS {train.rms:.4g} {units}, "
+                f"{time.perf_counter() - started:.1f} s"
+            )
     usable = [r for r in rows if r[0] not in lacking] or rows
     key = (lambda r: r[3].value) if held is not None else (lambda r: r[2].value)
     best = min(usable, key=key)[0]
-    return Comparison(tuple(rows), best, units, tuple(lacking))
+    return Comparison(tuple(rows), best, units, tuple(lacking), speeds)
