@@ -331,10 +331,10 @@ def compare(
 ) -> Comparison:
     """Fit every candidate family to (v, y) and score each on the training data and,
     if given, on a holdout record (v2, y2) measured on the same device. With the sample
-    rate fs (Hz) the rate-dependent family joins in. `warmup` (samples) or `warmup_s`
-    (seconds, with fs) leaves a start-up transient out of the fits and the scores; `lag`
-    is the sensor delay in samples for every family (None: 0), or "auto", estimated once
-    from the training record.
+    rate fs (Hz) the rate-dependent family and the PI model with creep join in. `warmup`
+    (samples) or `warmup_s` (seconds, with fs) leaves a start-up transient out of the fits
+    and the scores; `lag` is the sensor delay in samples for every family (None: 0), or
+    "auto", estimated once from the training record.
 
     Scores: `segments` splits the scored samples of each record into that many equal
     blocks, or takes (start, stop) sample ranges (of the training record; a holdout is
@@ -351,7 +351,11 @@ def compare(
         va, ya = np.asarray(v, dtype=float), np.asarray(y, dtype=float)
         lag = _lag(lag, va, ya, as_count(warmup, "warmup", minimum=0))
     if fs is not None:
-        candidates = (*candidates, ("rate-dependent PI, n = 10", "rate-dependent", {"n": 10}))
+        candidates = (
+            *candidates,
+            ("rate-dependent PI, n = 10", "rate-dependent", {"n": 10}),
+            ("PI + creep (3 lags), n = 20", "play", {"n": 20, "creep": 3}),
+        )
     held = None
     if holdout is not None:
         v2, y2 = np.asarray(holdout[0], dtype=float), np.asarray(holdout[1], dtype=float)
