@@ -311,8 +311,9 @@ def fit_rate_dependent(
     weights inner (linear least squares on the rate-dependent operator matrix).
 
     Only invertible models with a margin are searched, so the fit always has a
-    compensator: rate_gain * fs <= 0.9, weights >= 0 and q >= 1e-3 times the data's
-    overall slope. Use data at several rates (frequencies), or the gain is not
+    compensator: rate_gain * fs <= 0.9 and within 0.9 of 1/2 + q / (2 sum p), where its
+    inverse stays stable, weights >= 0 and q >= 1e-3 times the data's overall slope. Use
+    data at several rates (frequencies), or the gain is not
     identifiable (data from a rate-independent plant give a small or zero gain)."""
     from scipy.optimize import minimize_scalar
 
@@ -353,6 +354,22 @@ def fit_rate_dependent(
     cost0, x0 = solve(0.0)
     if cost0 <= cost:
         gain, x = 0.0, x0
+    # The inverse amplifies a command's rounding from sample to sample once
+    # rate_gain * fs > 1/2 + q / (2 sum p) (property tests found errors growing 7.7 times a
+    # sample): keep the gain within 0.9 of that bound too, refitting the weights.
+    for _ in range(3):
+        q = max(float(x[0]), q_min)
+        total = float(np.sum(np.maximum(x[1 : len(r) + 1], 0.0)))
+        stable = 0.9 * (0.5 + q / (2 * total)) / fs if total > 0 else top
+        if gain <= stable:
+            break
+        gain = stable
+        cost, x = solve(gain)
+    else:
+        # the weights moved the bound again: 0.45 is within 0.9 of it whatever they are
+        if gain > 0.45 / fs:
+            gain = 0.45 / fs
+            cost, x = solve(gain)
     q = max(float(x[0]), q_min)
     p = np.maximum(x[1 : len(r) + 1], 0.0)
     c = float(x[-1]) if offset else 0.0

@@ -322,3 +322,21 @@ def test_old_keywords_still_work():
     assert np.array_equal(u, comp(y, fs=FS)) and isinstance(s, sopi.RateState)
     v, _ = m.simulate(v=u, fs=FS)
     assert np.allclose(v, y, rtol=0, atol=1e-12)
+
+
+def test_fit_keeps_the_inverse_stable():
+    """rate_gain * fs within 0.9 of 1/2 + q / (2 sum p): beyond it the inverse amplifies
+    rounding from sample to sample (property tests found errors growing 7.7 times a
+    sample); data from such a plant still give a fit inside the bound."""
+    fs = 1000.0
+    r = np.array([0.05, 0.1, 0.15]) * 20
+    plant = sopi.RateDependentPlayModel(r, [1.38, 0.0, 1.65], 0.05, 0.9 / fs, fs=fs)
+    t = np.arange(0, 2, 1 / fs)
+    u = 3 * np.sin(2 * np.pi * 2 * t) + 2 * np.sin(2 * np.pi * 9 * t)
+    f = sopi.fit(50 + u, plant(u), model="rate-dependent", fs=fs, thresholds=r)
+    m = f.model
+    assert m.rate_gain * fs <= 0.9 * (0.5 + m.q / (2 * np.sum(m.weights))) * (1 + 1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", sopi.RangeWarning)
+        command = f.compensate(f.predict(50 + u))
+    assert np.max(np.abs(f.predict(command) - f.predict(50 + u))) < 1e-8
