@@ -2,7 +2,9 @@
 //! creep model for piezo stacks: after a step of the input the displacement keeps drifting,
 //! slowly and in the direction of the step, for seconds.
 //!
-//!     y_k = H[v]_k + sum_i c_i x_{i,k},   x_{i,k} = a_i x_{i,k-1} + (1 - a_i) v_k
+//! ```text
+//! y_k = H[v]_k + sum_i c_i x_{i,k},   x_{i,k} = a_i x_{i,k-1} + (1 - a_i) v_k
+//! ```
 //!
 //! with H a play model, the x_i first-order lags of the input with time constants tau_i
 //! (a_i = exp(-1 / (tau_i fs)) at the sample rate fs) and creep weights c_i >= 0. A step of

@@ -10,7 +10,9 @@
 //! The estimate after sample k minimises the exponentially weighted squared error with a
 //! fixed prior,
 //!
-//!     sum_i lambda^(k-i) (y_i - phi_i' theta)^2 + (theta - theta_0)' R_0 (theta - theta_0),
+//! ```text
+//! sum_i lambda^(k-i) (y_i - phi_i' theta)^2 + (theta - theta_0)' R_0 (theta - theta_0),
+//! ```
 //!
 //! kept recursively in information form: R_k = lambda R_{k-1} + phi phi' + (1 - lambda) R_0,
 //! b_k = lambda b_{k-1} + phi y + (1 - lambda) R_0 theta_0 (which add up to R_0 + sum
