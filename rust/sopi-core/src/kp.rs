@@ -19,15 +19,20 @@
 //! half-widths r_1 < ... < r_R, then the last input. The zero state is all zero: every
 //! kernel at delta(-(alpha + beta) / 2), the demagnetised relays averaged over the ramp.
 
+use std::mem::MaybeUninit;
+
 use crate::check;
 use crate::error::{Error, Result};
 use crate::model::Hysteresis;
-use crate::play::play;
-use crate::solve::{Monotone, Piece, Solved};
+use crate::solve::{next_float, Monotone, Piece, Solved, Tolerance};
 
 /// Distances to a breakpoint below this many ulps of the input count as 0 (the walk of
 /// the solver then crosses a breakpoint in one step).
 const SNAP: f64 = 4.0;
+
+/// The most plays whose table segments the compensator's step keeps (on the stack); a
+/// model with more takes the generic walk.
+const WALK_PLAYS: usize = 256;
 
 /// The ramp delta of (1.4), width a.
 #[inline(always)]
@@ -46,7 +51,8 @@ struct Table {
     /// The last bucket's index, as a float.
     top: f64,
     buckets: usize,
-    /// Offsets of this table's breakpoints (m of them, then +inf), segments (m + 1) and
+    /// Offsets of this table's breakpoints (m of them, after a -inf and before a +inf,
+    /// so that the neighbours of every segment are breakpoints), segments (m + 1) and
     /// buckets.
     points: usize,
     count: usize,
@@ -159,8 +165,17 @@ impl Kp {
                 .flat_map(|&k| [self.centre[k], self.centre[k] + a])
                 .collect();
             t.sort_by(f64::total_cmp);
-            t.dedup();
+            // Breakpoints equal but for rounding (c + a of one kernel and the next one's
+            // centre c on a grid of spacing a) are one: the segment between them, a few
+            // ulps long, would only cost the solver's walk a step (its slope is the
+            // rounding of two sums divided by a few ulps, of any sign) and a look-up a
+            // second comparison.
+            let tol = 16.0 * f64::EPSILON * t[0].abs().max(t[t.len() - 1].abs());
+            t.dedup_by(|later, kept| *later - *kept <= tol);
             let (first, last) = (t[0], t[t.len() - 1]);
+            if self.points.is_empty() {
+                self.points.push(f64::NEG_INFINITY);
+            }
             let points = self.points.len();
             let segments = self.segments.len();
             let low: f64 = kernels.iter().map(|&k| -self.weights[k]).sum();
@@ -217,6 +232,7 @@ impl Kp {
             self.bucket_start.extend(start);
             self.points.extend(t);
             self.points.push(f64::INFINITY);
+            self.points.push(f64::NEG_INFINITY);
             self.tables.push(table);
         }
     }
@@ -254,52 +270,223 @@ impl Kp {
     /// walks past every breakpoint to segment m.
     #[inline(always)]
     fn phi(&self, p: usize, z: f64) -> f64 {
-        let t = &self.tables[p];
-        let s = self.locate(t, z);
-        // SAFETY: s <= m (`locate`) indexes one of the m + 1 segments.
-        let [origin, value, slope] = unsafe { *self.segments.get_unchecked(t.segments + s) };
-        value + slope * (z - origin)
+        self.value_at(p, self.locate(self.table(p), z), z)
     }
 
     /// The segment of table `t` that holds z: #{breakpoints <= z}, in 0..=m.
     #[inline(always)]
     fn locate(&self, t: &Table, z: f64) -> usize {
         let f = t.bucket_float(z);
+        // the walk compares with z short of +inf, which then counts every breakpoint but
+        // not the +inf after them (computed beside the bucket, not after it)
+        let z = least(z, f64::MAX);
         // SAFETY: f is in [0, top] and not NaN (`bucket_float`), so the cast is exact and
         // b < buckets; bucket_start[..] <= m; the walk stops at the +inf after the m
-        // breakpoints, so s <= m indexes a breakpoint (or that +inf) and one of the m + 1
-        // segments (`tabulate` lays them out so).
+        // breakpoints, so s <= m indexes a breakpoint or that +inf (`tabulate` lays them
+        // out so).
         unsafe {
             let b = f.to_int_unchecked::<u32>() as usize;
             let mut s = *self.bucket_start.get_unchecked(t.bucket + b) as usize;
-            for _ in 0..t.walk {
+            // (every table walks at least one step: the first without a loop around it)
+            s += (*self.points.get_unchecked(t.points + s) <= z) as usize;
+            for _ in 1..t.walk {
                 s += (*self.points.get_unchecked(t.points + s) <= z) as usize;
             }
             s
         }
     }
 
-    /// Play p's kernel sum at z (`phi`'s value), with the table's slope just beyond z in
-    /// the direction `rising` and the distance to the table's next breakpoint that way.
+    // The accessors of the tables below index without bounds checks (a third of the
+    // compensator's instructions were the checks). Their arguments are in range by
+    // construction: p < the number of plays (the loops over the state), and a segment
+    // index s of table t in 0..=m (m = t.count), as `locate` and `seek` give it.
+
+    /// Play p's table.
     #[inline(always)]
-    fn phi_piece(&self, p: usize, z: f64, rising: bool) -> (f64, f64, f64) {
-        let t = &self.tables[p];
-        let s = self.locate(t, z);
-        let point = |i: usize| self.points[t.points + i];
-        let [origin, value, slope] = self.segments[t.segments + s];
-        let y = value + slope * (z - origin);
-        if rising {
-            // segment s spans [points[s - 1], points[s]) (points[m] = +inf)
-            return (y, slope, point(s) - z);
+    fn table(&self, p: usize) -> &Table {
+        debug_assert!(p < self.tables.len());
+        // SAFETY: p < the number of plays (above)
+        unsafe { self.tables.get_unchecked(p) }
+    }
+
+    /// Segment s of table t: origin, value, slope.
+    #[inline(always)]
+    fn segment_of(&self, t: &Table, s: usize) -> [f64; 3] {
+        debug_assert!(s <= t.count);
+        // SAFETY: s <= m, and `tabulate` lays out m + 1 segments from t.segments
+        unsafe { *self.segments.get_unchecked(t.segments + s) }
+    }
+
+    /// Play p's kernel sum at z on its table's segment s (`phi`'s value where s is
+    /// `locate`'s).
+    #[inline(always)]
+    fn value_at(&self, p: usize, s: usize, z: f64) -> f64 {
+        let [origin, value, slope] = self.segment_of(self.table(p), s);
+        value + slope * (z - origin)
+    }
+
+    /// The ends of segment s of table t: the breakpoints below and above it (-inf below
+    /// segment 0, +inf above segment m).
+    #[inline(always)]
+    fn below(&self, t: &Table, s: usize) -> f64 {
+        debug_assert!(s <= t.count && t.points >= 1);
+        // SAFETY: s <= m, and `tabulate` puts a -inf before the m breakpoints at t.points
+        unsafe { *self.points.get_unchecked(t.points + s - 1) }
+    }
+
+    #[inline(always)]
+    fn above(&self, t: &Table, s: usize) -> f64 {
+        debug_assert!(s <= t.count);
+        // SAFETY: s <= m, and `tabulate` puts a +inf after the m breakpoints
+        unsafe { *self.points.get_unchecked(t.points + s) }
+    }
+
+    /// `locate` from a segment s near z: #{breakpoints <= z}, walked to from s (a few
+    /// steps where z has moved little; the infinite ends stop the walk).
+    #[inline(always)]
+    fn seek(&self, t: &Table, mut s: usize, z: f64) -> usize {
+        // (stays in 0..=m: no z is below the -inf, and the count stops an infinite z)
+        while s < t.count && self.above(t, s) <= z {
+            s += 1;
         }
-        // falling: at a breakpoint, the segment below it
-        let s = if s > 0 && point(s - 1) == z { s - 1 } else { s };
-        let below = if s > 0 {
-            z - point(s - 1)
+        while self.below(t, s) > z {
+            s -= 1;
+        }
+        s
+    }
+
+    /// Play p's share of the piece of the one-step map from x in the direction `rising`,
+    /// its output zn at x (from zp before) on its table segment s (`locate`'s): the
+    /// slope it adds (0 while it stands) and how far the piece may reach for it. Selects,
+    /// not branches, on whether the input drags it: that changes from sample to sample.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn share(
+        &self,
+        t: &Table,
+        s: usize,
+        (zp, zn, r): (f64, f64, f64),
+        x: f64,
+        snap: f64,
+        rising: bool,
+    ) -> (f64, f64) {
+        // the stored output ahead of x (> 0) or behind it, in the walk's direction
+        let d = if rising { zp - x } else { x - zp };
+        let (ahead, past) = (d + r, d - r);
+        // dragged by the input (or by the band's far edge, in a state no input leaves,
+        // until that edge passes it), the play moves with slope 1 along its table
+        let dragged = (ahead <= snap) | (past > snap);
+        let far = if past > snap { past } else { f64::INFINITY };
+        let (slope, dist) = if rising {
+            // segment s spans [below, above)
+            (self.segment_of(t, s)[2], self.above(t, s) - zn)
         } else {
-            f64::INFINITY
+            // at a breakpoint, the segment below it (segment 0 for a z at -inf)
+            let s = s - (s > 0 && self.below(t, s) == zn) as usize;
+            (self.segment_of(t, s)[2], zn - self.below(t, s))
         };
-        (y, self.segments[t.segments + s][2], below)
+        if dragged {
+            (slope, least(dist, far))
+        } else {
+            (0.0, ahead)
+        }
+    }
+
+    /// The piece of the one-step map from x in the direction `rising`
+    /// (`Monotone::segment`), with each play's table segment at its output found by
+    /// `find` (as `locate` finds it).
+    #[inline(always)]
+    fn piece(&self, state: &[f64], x: f64, rising: bool, find: &mut impl Find) -> Piece {
+        let nr = self.r.len();
+        let snap = SNAP * f64::EPSILON * x.abs();
+        let mut acc = [0.0; 4];
+        let (mut slope, mut reach) = (0.0, f64::INFINITY);
+        for (p, (&zp, &r)) in state[..nr].iter().zip(&self.r).enumerate() {
+            let zn = play(x, r, zp);
+            let s = find.find(self, p, zn);
+            acc[p & 3] += self.value_at(p, s, zn);
+            let (ds, dr) = self.share(self.table(p), s, (zp, zn, r), x, snap, rising);
+            slope += ds;
+            reach = least(reach, dr);
+        }
+        Piece {
+            y: self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3])),
+            slope: self.q + slope,
+            reach,
+        }
+    }
+
+    /// Both pieces from x, falling then rising (`Monotone::segments`), with one table
+    /// look-up per play.
+    #[inline(always)]
+    fn pair(&self, state: &[f64], x: f64) -> [Piece; 2] {
+        let nr = self.r.len();
+        let snap = SNAP * f64::EPSILON * x.abs();
+        let mut acc = [0.0; 4];
+        let (mut up, mut above) = (0.0, f64::INFINITY);
+        let (mut down, mut below) = (0.0, f64::INFINITY);
+        for (p, (&zp, &r)) in state[..nr].iter().zip(&self.r).enumerate() {
+            let zn = play(x, r, zp);
+            let t = self.table(p);
+            let s = self.locate(t, zn);
+            acc[p & 3] += self.value_at(p, s, zn);
+            let (ds, dr) = self.share(t, s, (zp, zn, r), x, snap, true);
+            up += ds;
+            above = least(above, dr);
+            let (ds, dr) = self.share(t, s, (zp, zn, r), x, snap, false);
+            down += ds;
+            below = least(below, dr);
+        }
+        let y = self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
+        [
+            Piece::new(y, self.q + down, below),
+            Piece::new(y, self.q + up, above),
+        ]
+    }
+
+    /// `Solved::walk` toward `target` from the last input, whose piece that way is
+    /// `first`, on over `piece`'s pieces: the linear answer on the piece that holds the target and
+    /// that piece's slope; `None` where the walk fails (out of reach, too many pieces, a
+    /// piece not usable).
+    #[inline(always)]
+    fn walk(
+        &self,
+        state: &[f64],
+        target: f64,
+        (rising, first): (bool, Piece),
+        tol: Tolerance,
+        find: &mut impl Find,
+    ) -> Option<(f64, f64)> {
+        let sign = if rising { 1.0 } else { -1.0 };
+        let mut piece = first;
+        let (mut x, mut steps) = (state[self.r.len()], 0u32);
+        loop {
+            if !(piece.slope >= 0.0 && piece.slope.is_finite() && piece.reach >= 0.0) {
+                return None;
+            }
+            if piece.slope > 0.0 {
+                let dx = (target - piece.y) / piece.slope;
+                if sign * dx <= piece.reach {
+                    let x = x + dx;
+                    return x.is_finite().then_some((x, piece.slope));
+                }
+            } else if sign * (target - piece.y) <= 0.0 {
+                return Some((x, 0.0));
+            }
+            if !piece.reach.is_finite() || steps >= tol.max_iter {
+                return None;
+            }
+            let mut next = x + sign * piece.reach;
+            if next == x {
+                next = next_float(x, rising);
+            }
+            if !next.is_finite() {
+                return None;
+            }
+            x = next;
+            steps += 1;
+            piece = self.piece(state, x, rising, find);
+        }
     }
 
     /// The output for input x with the play outputs z already advanced to x. Four
@@ -344,10 +531,17 @@ impl Table {
     }
 
     /// The bucket of z as a float in [0, top], never NaN: monotone in z, so a breakpoint
-    /// in a lower bucket is below z (max/min also map a NaN product, 0 * inf, to 0).
+    /// in a lower bucket is below z (the selects, shorter than `max` and `min`, also map
+    /// a NaN product, 0 * inf, to 0).
     #[inline(always)]
     fn bucket_float(&self, z: f64) -> f64 {
-        ((z - self.first) * self.inv_width).max(0.0).min(self.top)
+        let f = (z - self.first) * self.inv_width;
+        let f = if f > 0.0 { f } else { 0.0 };
+        if f < self.top {
+            f
+        } else {
+            self.top
+        }
     }
 }
 
@@ -457,85 +651,98 @@ impl Monotone for Kp {
     /// for bit.
     #[inline]
     fn segment(&self, state: &[f64], x: f64, rising: bool) -> Option<Piece> {
+        Some(self.piece(state, x, rising, &mut Lookup))
+    }
+
+    /// The compensator's step with each play's table segment and kernel sum looked up
+    /// once, at the last input: the walk follows the segments from piece to piece as it
+    /// moves the plays, and the plant's step at the command looks up only the plays that
+    /// the command moves. The pieces are `segments`' and `segment`'s and the walk is
+    /// `Solved::walk`'s, step for step, so the command is the generic walk's bit for bit,
+    /// and the output is `advance`'s. `None` where that walk fails or misses.
+    fn advance_inverse(
+        &self,
+        state: &mut [f64],
+        target: f64,
+        tol: Tolerance,
+    ) -> Option<(f64, f64)> {
         let nr = self.r.len();
-        let sign = if rising { 1.0 } else { -1.0 };
-        let snap = SNAP * f64::EPSILON * x.abs();
-        let mut acc = [0.0; 4];
-        let (mut slope, mut reach) = (0.0, f64::INFINITY);
-        for (p, (&zp, &r)) in state[..nr].iter().zip(&self.r).enumerate() {
-            let zn = play(x, r, zp);
-            // the stored output ahead of x (> 0) or behind it, in the walk's direction
-            let d = sign * (zp - x);
-            let (ahead, past) = (d + r, d - r);
-            if ahead <= snap || past > snap {
-                // dragged by the input (or by the band's far edge, in a state no input
-                // leaves, until that edge passes it)
-                let (y, s, mut dist) = self.phi_piece(p, zn, rising);
-                if past > snap {
-                    dist = dist.min(past);
-                }
-                acc[p & 3] += y;
-                slope += s;
-                reach = reach.min(dist);
-            } else {
-                acc[p & 3] += self.phi(p, zn);
-                reach = reach.min(ahead);
-            }
+        if nr > WALK_PLAYS {
+            return None;
         }
-        Some(Piece {
-            y: self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3])),
-            slope: self.q + slope,
-            reach,
-        })
+        let x0 = state[nr];
+        // Every play where the last input left it (as `advance` leaves them; else a
+        // state that no input leaves, the generic walk's case), so the look-ups need not
+        // wait for the play step.
+        let still = (state[..nr].iter().zip(&self.r)).fold(true, |still, (&z, &r)| {
+            still & (play(x0, r, z).to_bits() == z.to_bits())
+        });
+        if !still {
+            return None;
+        }
+        // (not zeroed, which would cost more than the step: the first nr slots of each
+        // are written before any is read)
+        let mut at = [MaybeUninit::<u32>::uninit(); WALK_PLAYS];
+        let mut sums = [MaybeUninit::<f64>::uninit(); WALK_PLAYS];
+        let mut next = [MaybeUninit::<f64>::uninit(); WALK_PLAYS];
+        let mut acc = [0.0; 4];
+        for (p, ((s, y), &z)) in at.iter_mut().zip(&mut sums).zip(&state[..nr]).enumerate() {
+            let t = self.table(p);
+            let k = self.locate(t, z);
+            s.write(k as u32);
+            acc[p & 3] += *y.write(self.value_at(p, k, z));
+        }
+        // SAFETY: the loop above wrote slots 0..nr
+        let (at, sums) = unsafe { (init(&mut at[..nr]), init(&mut sums[..nr])) };
+        // the output at x0, `segments`' (the same sums in the same order)
+        let y0 = self.q * x0 + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
+        // the command, and the slope of its piece where its output is to be checked
+        let (x, slope) = if (target - y0).abs() <= tol.abs {
+            (x0, None)
+        } else if !target.is_finite() {
+            return None;
+        } else {
+            // the first piece: `segments`' piece that way (its sums and order)
+            let rising = target > y0;
+            let snap = SNAP * f64::EPSILON * x0.abs();
+            let (mut slope, mut reach) = (0.0, f64::INFINITY);
+            for (p, ((&k, &z), &r)) in at.iter().zip(&state[..nr]).zip(&self.r).enumerate() {
+                let t = self.table(p);
+                let (ds, dr) = self.share(t, k as usize, (z, z, r), x0, snap, rising);
+                slope += ds;
+                reach = least(reach, dr);
+            }
+            let first = Piece::new(y0, self.q + slope, reach);
+            let (x, slope) = self.walk(state, target, (rising, first), tol, &mut Follow(at))?;
+            (x, Some(slope))
+        };
+        // the plant's step: a play that the command leaves where it stood keeps its sum
+        let mut acc = [0.0; 4];
+        let z = &state[..nr];
+        for (p, ((slot, &zp), &r)) in next.iter_mut().zip(z).zip(&self.r).enumerate() {
+            let zn = play(x, r, zp);
+            slot.write(zn);
+            acc[p & 3] += if zn.to_bits() == zp.to_bits() {
+                sums[p]
+            } else {
+                let s = Follow(at).find(self, p, zn);
+                self.value_at(p, s, zn)
+            };
+        }
+        let y = self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
+        if slope.is_some_and(|slope| !tol.meets(x, y, target, slope)) {
+            return None;
+        }
+        // SAFETY: slots 0..nr were written in the loop above
+        state[..nr].copy_from_slice(unsafe { init(&mut next[..nr]) });
+        state[nr] = x;
+        Some((x, y))
     }
 
     /// Both pieces with one table look-up per play.
     #[inline]
     fn segments(&self, state: &[f64], x: f64) -> Option<[Piece; 2]> {
-        let nr = self.r.len();
-        let snap = SNAP * f64::EPSILON * x.abs();
-        let mut acc = [0.0; 4];
-        let (mut up, mut above) = (0.0, f64::INFINITY);
-        let (mut down, mut below) = (0.0, f64::INFINITY);
-        for (p, (&zp, &r)) in state[..nr].iter().zip(&self.r).enumerate() {
-            let zn = play(x, r, zp);
-            let t = &self.tables[p];
-            let s = self.locate(t, zn);
-            let point = |i: usize| self.points[t.points + i];
-            let [origin, value, slope] = self.segments[t.segments + s];
-            acc[p & 3] += value + slope * (zn - origin);
-            // rising, then falling: as in `segment`
-            let (ahead, past) = (zp - x + r, zp - x - r);
-            if ahead <= snap || past > snap {
-                up += slope;
-                let dist = point(s) - zn;
-                above = above.min(if past > snap { dist.min(past) } else { dist });
-            } else {
-                above = above.min(ahead);
-            }
-            let (ahead, past) = (x - zp + r, x - zp - r);
-            if ahead <= snap || past > snap {
-                let s = if s > 0 && point(s - 1) == zn {
-                    s - 1
-                } else {
-                    s
-                };
-                down += self.segments[t.segments + s][2];
-                let dist = if s > 0 {
-                    zn - point(s - 1)
-                } else {
-                    f64::INFINITY
-                };
-                below = below.min(if past > snap { dist.min(past) } else { dist });
-            } else {
-                below = below.min(ahead);
-            }
-        }
-        let y = self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
-        Some([
-            Piece::new(y, self.q + down, below),
-            Piece::new(y, self.q + up, above),
-        ])
+        Some(self.pair(state, x))
     }
 
     fn check_monotone(&self) -> Result<()> {
@@ -548,6 +755,75 @@ impl Monotone for Kp {
         }
         Ok(())
     }
+}
+
+/// The play operator's step f_r(v, z) = max(v - r, min(v + r, z)) (2.2), as
+/// `play::play` but with compare-and-select for min and max (none of the arguments is
+/// NaN here): shorter than `f64::min` and `f64::max`, which also handle NaN, on the chain
+/// from a play's output to its table look-up; and on a tie it keeps z, or the min (the
+/// same bits every time, where those leave the sign of a zero open).
+#[inline(always)]
+fn play(v: f64, r: f64, z: f64) -> f64 {
+    most(least(z, v + r), v - r)
+}
+
+/// The larger of a and b, neither NaN (a on a tie).
+#[inline(always)]
+fn most(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+/// The smaller of a and b, neither NaN (a compare and a select, where `f64::min` also
+/// handles NaN).
+#[inline(always)]
+fn least(a: f64, b: f64) -> f64 {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+/// How `Kp::piece` finds a play's table segment at its output.
+trait Find {
+    fn find(&mut self, kp: &Kp, p: usize, z: f64) -> usize;
+}
+
+/// A fresh look-up (`Kp::locate`).
+struct Lookup;
+
+impl Find for Lookup {
+    #[inline(always)]
+    fn find(&mut self, kp: &Kp, p: usize, z: f64) -> usize {
+        kp.locate(&kp.tables[p], z)
+    }
+}
+
+/// From each play's last segment (`Kp::seek`), which it then keeps: a few steps where the
+/// output moved little.
+struct Follow<'a>(&'a mut [u32]);
+
+impl Find for Follow<'_> {
+    #[inline(always)]
+    fn find(&mut self, kp: &Kp, p: usize, z: f64) -> usize {
+        let s = kp.seek(&kp.tables[p], self.0[p] as usize, z);
+        self.0[p] = s as u32;
+        s
+    }
+}
+
+/// The slice of written slots.
+///
+/// # Safety
+/// Every slot of `slots` has been written.
+#[inline(always)]
+unsafe fn init<T: Copy>(slots: &mut [MaybeUninit<T>]) -> &mut [T] {
+    // SAFETY: MaybeUninit<T> has T's layout, and the caller vouches for the values
+    unsafe { &mut *(slots as *mut [MaybeUninit<T>] as *mut [T]) }
 }
 
 #[cfg(test)]

@@ -4,6 +4,12 @@
 //! never a signal-length intermediate array), and the result is bit-identical to
 //! stepping every sample through all stages, which the per-sample `advance` does.
 //!
+//! A numerical compensator followed by its own plant (a closed-loop check, the usual
+//! series) is one step, not two: the compensator's check of its command already is the
+//! plant's step from the same state, so while the two stages' states are equal (bit for
+//! bit, as they stay from equal states) that step's output and state are the plant
+//! stage's, the same bits that stepping the plant would give.
+//!
 //! State layout: the stages' states one after the other.
 
 use crate::error::{Error, Result};
@@ -18,6 +24,40 @@ pub struct Series {
     stages: Vec<Model>,
     // offsets[i]..offsets[i + 1] is stage i's part of the state.
     offsets: Vec<usize>,
+    // paired[i]: stage i is the numerical compensator of stage i + 1, stepped as one
+    // (`compensate`); no stage is in two pairs.
+    paired: Vec<bool>,
+}
+
+/// The step of a numerical compensator with its plant's output there
+/// (`Solved::advance_with_output`); `None` for any other model.
+#[inline]
+fn compensate(m: &Model, state: &mut [f64], y: f64) -> Option<(f64, f64)> {
+    match m {
+        Model::KpInverse(c) => Some(c.advance_with_output(state, y)),
+        Model::BoucWenInverse(c) => Some(c.advance_with_output(state, y)),
+        Model::RateDependentInverse(c) => Some(c.advance_with_output(state, y)),
+        Model::PreisachInverse(c) => Some(c.advance_with_output(state, y)),
+        _ => None,
+    }
+}
+
+/// Whether `plant` is the plant of the numerical compensator `inverse`.
+fn inverts(inverse: &Model, plant: &Model) -> bool {
+    match (inverse, plant) {
+        (Model::KpInverse(c), Model::Kp(m)) => c.plant() == m,
+        (Model::BoucWenInverse(c), Model::BoucWen(m)) => c.plant() == m,
+        (Model::RateDependentInverse(c), Model::RateDependent(m)) => c.plant() == m,
+        (Model::PreisachInverse(c), Model::Preisach(m)) => c.plant() == m,
+        _ => false,
+    }
+}
+
+/// Equal bit for bit (so -0 and 0 differ, and a state with a NaN, which no check lets
+/// in, would equal itself).
+#[inline]
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 impl Series {
@@ -41,9 +81,20 @@ impl Series {
         for stage in &flat {
             offsets.push(offsets[offsets.len() - 1] + stage.state_len());
         }
+        let mut paired = vec![false; flat.len()];
+        let mut i = 0;
+        while i + 1 < flat.len() {
+            if inverts(&flat[i], &flat[i + 1]) {
+                paired[i] = true;
+                i += 2;
+            } else {
+                i += 1;
+            }
+        }
         Ok(Self {
             stages: flat,
             offsets,
+            paired,
         })
     }
 
@@ -83,8 +134,22 @@ impl Hysteresis for Series {
     #[inline]
     fn advance(&self, state: &mut [f64], x: f64) -> f64 {
         let mut u = x;
-        for (stage, bounds) in self.stages.iter().zip(self.offsets.windows(2)) {
-            u = stage.advance(&mut state[bounds[0]..bounds[1]], u);
+        let mut i = 0;
+        while i < self.stages.len() {
+            let (lo, mid) = (self.offsets[i], self.offsets[i + 1]);
+            if self.paired[i] {
+                let (inverse, plant) = state[lo..self.offsets[i + 2]].split_at_mut(mid - lo);
+                if same_bits(inverse, plant) {
+                    if let Some((_, y)) = compensate(&self.stages[i], inverse, u) {
+                        plant.copy_from_slice(inverse);
+                        u = y;
+                        i += 2;
+                        continue;
+                    }
+                }
+            }
+            u = self.stages[i].advance(&mut state[lo..mid], u);
+            i += 1;
         }
         u
     }
@@ -105,16 +170,44 @@ impl Hysteresis for Series {
             // between pass the tile back and forth between two buffers (swapping the
             // references, not the arrays)
             let (mut src, mut dst) = (&mut a, &mut b);
-            for (i, (stage, bounds)) in self.stages.iter().zip(self.offsets.windows(2)).enumerate()
-            {
-                let st = &mut state[bounds[0]..bounds[1]];
-                match (i == 0, i == last) {
-                    (true, true) => stage.run(st, vin, yout),
-                    (true, false) => stage.run(st, vin, &mut dst[..len]),
-                    (false, true) => stage.run(st, &src[..len], yout),
-                    (false, false) => stage.run(st, &src[..len], &mut dst[..len]),
+            let mut i = 0;
+            while i < self.stages.len() {
+                let (lo, mid) = (self.offsets[i], self.offsets[i + 1]);
+                // a pair of compensator and plant takes the tile in one stage: the
+                // compensator's steps with the plant's outputs (as in `advance`)
+                let pair = self.paired[i] && {
+                    let (inverse, plant) = state[lo..self.offsets[i + 2]].split_at(mid - lo);
+                    same_bits(inverse, plant)
+                };
+                let (end, from) = if pair {
+                    (i + 1, self.offsets[i + 2])
+                } else {
+                    (i, mid)
+                };
+                let st = &mut state[lo..from];
+                let stage = &self.stages[i];
+                let input: &[f64] = if i == 0 { vin } else { &src[..len] };
+                let output: &mut [f64] = if end == last {
+                    &mut *yout
+                } else {
+                    &mut dst[..len]
+                };
+                if pair {
+                    let (inverse, plant) = st.split_at_mut(mid - lo);
+                    for (&x, out) in input.iter().zip(output.iter_mut()) {
+                        *out = match compensate(stage, inverse, x) {
+                            Some((_, y)) => y,
+                            // (not a compensator after all: the two steps, which keep
+                            // the two states equal as well)
+                            None => self.stages[i + 1].advance(plant, stage.advance(inverse, x)),
+                        };
+                    }
+                    plant.copy_from_slice(inverse);
+                } else {
+                    stage.run(st, input, output);
                 }
                 std::mem::swap(&mut src, &mut dst);
+                i = end + 1;
             }
         }
     }

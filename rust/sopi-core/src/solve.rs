@@ -48,6 +48,15 @@ impl Default for Tolerance {
 }
 
 impl Tolerance {
+    /// Whether output `y` at the linear answer `x` (on a piece of slope `slope`) meets
+    /// `target`: within the tolerance, or off by no more than a few ulps of the target or
+    /// of what a few ulps of x change (rounding).
+    #[inline(always)]
+    pub fn meets(&self, x: f64, y: f64, target: f64, slope: f64) -> bool {
+        let miss = (y - target).abs();
+        miss <= self.abs || miss <= ROUNDING * f64::EPSILON * (target.abs() + x.abs() * slope)
+    }
+
     /// A tolerance, checked: abs finite and >= 0, max_iter >= 1.
     pub fn new(abs: f64, max_iter: u32) -> Result<Self> {
         check::finite_scalar("tolerance", abs)?;
@@ -143,6 +152,21 @@ pub trait Monotone: Hysteresis {
     /// Whether a compensator exists: the one-step map is nondecreasing everywhere. The
     /// error names the reason.
     fn check_monotone(&self) -> Result<()>;
+
+    /// [`Solved`]'s step done by the plant itself, where it can share work between the
+    /// walk and the plant's own step: the command that the walk over `segments`' and
+    /// `segment`'s pieces gives for `target`, bit for bit, with `state` advanced by it and
+    /// the plant's output there, when the walk ends on the target's piece (not out of
+    /// reach) and that output meets it ([`Tolerance::meets`]). `None` (the default, and
+    /// every other case): `state` is left as it is for the generic walk.
+    fn advance_inverse(
+        &self,
+        _state: &mut [f64],
+        _target: f64,
+        _tol: Tolerance,
+    ) -> Option<(f64, f64)> {
+        None
+    }
 
     /// Calls `f` with the one-step map from `state` (`peek`'s values, bit for bit), for
     /// the solver's many evaluations from one state: a model whose evaluations share work
@@ -398,7 +422,7 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
 }
 
 /// The float next to the finite `x`, above it if `up`, else below.
-fn next_float(x: f64, up: bool) -> f64 {
+pub(crate) fn next_float(x: f64, up: bool) -> f64 {
     if x == 0.0 {
         let tiny = f64::from_bits(1);
         return if up { tiny } else { -tiny };
@@ -552,6 +576,52 @@ impl<M: Monotone> Solved<M> {
         self.command_bracketed(state, target)
     }
 
+    /// One step of the compensator: the command for `target`, with `state` advanced by
+    /// it, and the plant's output there (what the plant itself gives for that command
+    /// from the state before, bit for bit, as a series of compensator and plant uses).
+    /// The linear answer of the walk is checked by advancing the plant with it (the
+    /// output is `peek`'s), on a copy of the state kept to return to should it miss: the
+    /// check costs no evaluation of its own. A plant may take the whole step itself
+    /// ([`Monotone::advance_inverse`]).
+    #[inline]
+    pub fn advance_with_output(&self, state: &mut [f64], target: f64) -> (f64, f64) {
+        if let Some(done) = self.plant.advance_inverse(state, target, self.tol) {
+            return done;
+        }
+        match self.walk(state, target) {
+            Walk::Done(root) => {
+                let out = self.plant.advance(state, root.x);
+                return (root.x, out);
+            }
+            Walk::Linear { x, slope, .. } => {
+                const KEEP: usize = 32;
+                let n = state.len();
+                if n <= KEEP {
+                    // (not zeroed: a memset per sample would cost more than the copy)
+                    let mut kept = [MaybeUninit::<f64>::uninit(); KEEP];
+                    for (k, &s) in kept.iter_mut().zip(state.iter()) {
+                        k.write(s);
+                    }
+                    let out = self.plant.advance(state, x);
+                    if self.meets(x, out, target, slope) {
+                        return (x, out);
+                    }
+                    for (s, k) in state.iter_mut().zip(&kept) {
+                        // SAFETY: the first n slots were written just above
+                        *s = unsafe { k.assume_init() };
+                    }
+                } else if self.meets(x, self.plant.peek(state, x), target, slope) {
+                    let out = self.plant.advance(state, x);
+                    return (x, out);
+                }
+            }
+            Walk::Unsupported | Walk::Failed => {}
+        }
+        let x = self.command_bracketed(state, target).x;
+        let out = self.plant.advance(state, x);
+        (x, out)
+    }
+
     /// The command without the walk over linear pieces: Halley steps for a plant with
     /// derivatives, else the bracket and regula falsi of [`solve_with_jumps`].
     pub fn command_bracketed(&self, state: &[f64], target: f64) -> Root {
@@ -588,13 +658,9 @@ impl<M: Monotone> Solved<M> {
         })
     }
 
-    /// Whether output `y` at the linear answer `x` (on a piece of slope `slope`) meets
-    /// `target`: within the tolerance, or off by no more than a few ulps of the target or
-    /// of what a few ulps of x change (rounding).
     #[inline(always)]
     fn meets(&self, x: f64, y: f64, target: f64, slope: f64) -> bool {
-        let miss = (y - target).abs();
-        miss <= self.tol.abs || miss <= ROUNDING * f64::EPSILON * (target.abs() + x.abs() * slope)
+        self.tol.meets(x, y, target, slope)
     }
 
     /// The walk over the plant's linear pieces from its last input toward `target`: from
@@ -707,42 +773,9 @@ impl<M: Monotone> Hysteresis for Solved<M> {
         self.plant.zero_state()
     }
 
-    /// The linear answer of the walk is checked by advancing the plant with it (the
-    /// output is `peek`'s), on a copy of the state kept to return to should it miss: the
-    /// check costs no evaluation of its own.
     #[inline]
     fn advance(&self, state: &mut [f64], y: f64) -> f64 {
-        match self.walk(state, y) {
-            Walk::Done(root) => {
-                self.plant.advance(state, root.x);
-                return root.x;
-            }
-            Walk::Linear { x, slope, .. } => {
-                const KEEP: usize = 32;
-                let n = state.len();
-                if n <= KEEP {
-                    // (not zeroed: a memset per sample would cost more than the copy)
-                    let mut kept = [MaybeUninit::<f64>::uninit(); KEEP];
-                    for (k, &s) in kept.iter_mut().zip(state.iter()) {
-                        k.write(s);
-                    }
-                    if self.meets(x, self.plant.advance(state, x), y, slope) {
-                        return x;
-                    }
-                    for (s, k) in state.iter_mut().zip(&kept) {
-                        // SAFETY: the first n slots were written just above
-                        *s = unsafe { k.assume_init() };
-                    }
-                } else if self.meets(x, self.plant.peek(state, x), y, slope) {
-                    self.plant.advance(state, x);
-                    return x;
-                }
-            }
-            Walk::Unsupported | Walk::Failed => {}
-        }
-        let x = self.command_bracketed(state, y).x;
-        self.plant.advance(state, x);
-        x
+        self.advance_with_output(state, y).0
     }
 
     fn peek(&self, state: &[f64], y: f64) -> f64 {
