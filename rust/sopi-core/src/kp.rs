@@ -1038,6 +1038,131 @@ mod tests {
         }
     }
 
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    #[test]
+    fn own_step_is_the_generic_walk_bit_for_bit() {
+        for (seed, levels, uniform, q, abs) in [
+            (31, 1, true, 0.0, 0.0),
+            (32, 6, false, 0.1, 0.0),
+            (33, 20, true, 0.0, 0.0),
+            (34, 12, false, 0.0, 0.0),
+            (35, 20, true, 0.3, 0.0),
+            (36, 9, true, 0.0, 1e-3),
+        ] {
+            let m = random_kp(seed, levels, uniform, true);
+            let m = Kp::new(m.grid.clone(), m.weights.clone(), m.a, q).unwrap();
+            let tol = Tolerance::new(abs, 100).unwrap();
+            let inv = KpInverse::new(m.clone(), tol).unwrap();
+            let total: f64 = m.weights().iter().sum();
+            let mut rng = Lcg::new(seed);
+            // reachable targets with noise, some far out of reach (with q = 0), and
+            // repeats of the last output (met where the walk starts)
+            let mut targets = Vec::new();
+            for t in random_input(seed + 1, 4000, 0.95 * total) {
+                let u = rng.uniform();
+                targets.push(match u {
+                    u if u < 0.02 => 3.0 * total * (2.0 * rng.uniform() - 1.0),
+                    u if u < 0.05 => f64::NAN, // the last output, filled in below
+                    _ => t + 0.01 * total * (rng.uniform() - 0.5),
+                });
+            }
+            let (mut st, mut last, mut own) = (m.zero_state(), 0.0, 0);
+            for &t in &targets {
+                let t = if t.is_nan() { last } else { t };
+                let root = inv.command(&st, t); // the generic walk, or the bracketing solver
+                let mut fast = st.clone();
+                match m.advance_inverse(&mut fast, t, tol) {
+                    Some((x, y)) => {
+                        own += 1;
+                        assert_eq!(x.to_bits(), root.x.to_bits(), "{t} from {st:?}");
+                        let mut plant = st.clone();
+                        assert_eq!(y.to_bits(), m.advance(&mut plant, x).to_bits());
+                        assert_eq!(bits(&fast), bits(&plant));
+                    }
+                    None => assert_eq!(bits(&fast), bits(&st)),
+                }
+                let (x, y) = inv.advance_with_output(&mut st, t);
+                assert_eq!(x.to_bits(), root.x.to_bits());
+                last = y;
+            }
+            // the own step takes all but the out-of-reach targets and the rare misses
+            assert!(own > targets.len() * 9 / 10, "{own} of {}", targets.len());
+        }
+    }
+
+    #[test]
+    fn a_state_no_input_leaves_takes_the_generic_walk() {
+        let m = random_kp(41, 6, true, true);
+        let inv = KpInverse::new(m.clone(), Tolerance::default()).unwrap();
+        let nr = m.half_widths().len();
+        // every play far above its band around the last input 0
+        let mut st = vec![0.0; nr + 1];
+        for (z, &r) in st.iter_mut().zip(m.half_widths()) {
+            *z = r + 3.0;
+        }
+        let total: f64 = m.weights().iter().sum();
+        for t in [-0.5 * total, 0.0, 0.3 * total] {
+            let mut fast = st.clone();
+            assert_eq!(m.advance_inverse(&mut fast, t, Tolerance::default()), None);
+            assert_eq!(fast, st);
+            let root = inv.command(&st, t);
+            let mut s = st.clone();
+            assert_eq!(inv.advance(&mut s, t).to_bits(), root.x.to_bits());
+            assert!((m.peek(&st, root.x) - t).abs() <= 1e-12 * (1.0 + total));
+        }
+    }
+
+    #[test]
+    fn look_ups_count_the_breakpoints_below_any_z() {
+        for (seed, levels, uniform) in [(42, 1, true), (43, 7, false), (44, 20, true)] {
+            let m = random_kp(seed, levels, uniform, true);
+            let mut rng = Lcg::new(seed);
+            for t in &m.tables {
+                let pts = &m.points[t.points..t.points + t.count];
+                let mut zs: Vec<f64> = pts.to_vec();
+                zs.extend(pts.iter().map(|&p| p - 1e-9));
+                zs.extend((0..200).map(|_| 30.0 * (rng.uniform() - 0.5)));
+                zs.extend([f64::MAX, -f64::MAX, f64::INFINITY, f64::NEG_INFINITY]);
+                for &z in &zs {
+                    let want = pts.iter().filter(|&&p| p <= z).count();
+                    assert_eq!(m.locate(t, z), want, "{z}");
+                    for from in 0..=t.count {
+                        assert_eq!(m.seek(t, from, z), want);
+                    }
+                }
+                // NaN: some segment, in range
+                assert!(m.locate(t, f64::NAN) <= t.count);
+                assert!(m.seek(t, t.count, f64::NAN) <= t.count);
+            }
+        }
+    }
+
+    #[test]
+    fn breakpoints_equal_but_for_rounding_are_one() {
+        // the grid of a fit: equally spaced, ramp width the spacing, so the end of one
+        // kernel's ramp and the next one's centre differ by rounding only
+        let h = 3.935896043254137;
+        let grid: Vec<f64> = (0..20).map(|k| -47.30606945 + h * k as f64).collect();
+        let n = 20 * 21 / 2;
+        let mut rng = Lcg::new(45);
+        let w: Vec<f64> = (0..n).map(|_| rng.uniform()).collect();
+        let m = Kp::new(grid.clone(), w.clone(), h, 0.0).unwrap();
+        for t in &m.tables {
+            let pts = &m.points[t.points..t.points + t.count];
+            assert!(pts.windows(2).all(|p| p[1] - p[0] > 1e-9), "{pts:?}");
+            assert_eq!(t.walk, 1);
+        }
+        let v = random_input(46, 3000, 60.0);
+        let want = literal(&grid, &w, h, 0.0, &v);
+        let scale = 1.0 + w.iter().sum::<f64>();
+        for (g, w) in m.simulate(&v).unwrap().iter().zip(&want) {
+            assert!((g - w).abs() <= 1e-12 * scale * 30.0, "{g} {w}");
+        }
+    }
+
     #[test]
     fn rejects_bad_parameters_and_states() {
         let w = vec![1.0; 3];

@@ -247,6 +247,89 @@ mod tests {
         assert_eq!(s.simulate(&v).unwrap(), u);
     }
 
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// Stage by stage, each over the whole signal (no pairing).
+    fn by_stages(stages: &[Model], v: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let (mut u, mut state) = (v.to_vec(), Vec::new());
+        for stage in stages {
+            let mut st = stage.zero_state();
+            let mut y = vec![0.0; u.len()];
+            stage.simulate_into(&u, &mut st, &mut y).unwrap();
+            state.extend(st);
+            u = y;
+        }
+        (u, state)
+    }
+
+    #[test]
+    fn a_compensator_and_its_plant_step_as_one() {
+        use crate::bouc_wen::BoucWen;
+        use crate::kp::Kp;
+        use crate::solve::Tolerance;
+        let grid: Vec<f64> = (0..8).map(|k| -4.0 + k as f64).collect();
+        let w: Vec<f64> = (0..36).map(|k| 0.1 + 0.01 * k as f64).collect();
+        let kp = Model::Kp(Kp::new(grid.clone(), w.clone(), 1.0, 0.05).unwrap());
+        let other = Model::Kp(Kp::new(grid, w, 1.0, 0.06).unwrap());
+        let bw = Model::BoucWen(BoucWen::new(1.0, 0.35, 0.02, 0.006).unwrap());
+        let tol = Tolerance::default();
+        let (kc, bc) = (kp.compensator(tol).unwrap(), bw.compensator(tol).unwrap());
+        let play = Model::Play(PlayModel::new(vec![0.5], vec![0.4], 1.1).unwrap());
+        for (stages, paired) in [
+            (vec![kc.clone(), kp.clone()], vec![true, false]),
+            (vec![bc.clone(), bw.clone()], vec![true, false]),
+            (
+                vec![play.clone(), kc.clone(), kp.clone()],
+                vec![false, true, false],
+            ),
+            (
+                vec![kc.clone(), kp.clone(), kc.clone(), kp.clone()],
+                vec![true, false, true, false],
+            ),
+            (vec![kc.clone(), other.clone()], vec![false, false]),
+            (vec![kp.clone(), kc.clone()], vec![false, false]),
+        ] {
+            let s = Series::new(stages.clone()).unwrap();
+            assert_eq!(s.paired, paired);
+            let v = random_input(52, 5000, 3.0);
+            let (want, want_state) = by_stages(&stages, &v);
+            let mut st = s.zero_state();
+            let mut y = vec![0.0; v.len()];
+            s.simulate_into(&v[..777], &mut st, &mut y[..777]).unwrap();
+            s.simulate_into(&v[777..], &mut st, &mut y[777..]).unwrap();
+            assert_eq!(bits(&y), bits(&want));
+            assert_eq!(bits(&st), bits(&want_state));
+            let mut stream = Stream::new(s.clone(), None).unwrap();
+            let stepped: Vec<f64> = v.iter().map(|&x| stream.step(x).unwrap()).collect();
+            assert_eq!(bits(&stepped), bits(&want));
+        }
+        // a pair whose two states differ (set by hand) is stepped stage by stage
+        let s = Series::new(vec![kc.clone(), kp.clone()]).unwrap();
+        let v = random_input(53, 2000, 3.0);
+        let mut start = s.zero_state();
+        let half = start.len() / 2;
+        start[half - 1] = 0.7; // the compensator's last input
+        let mut st = start.clone();
+        let y = {
+            let mut y = vec![0.0; v.len()];
+            s.simulate_into(&v, &mut st, &mut y).unwrap();
+            y
+        };
+        let (mut a, mut b) = (start[..half].to_vec(), start[half..].to_vec());
+        let want: Vec<f64> = v
+            .iter()
+            .map(|&x| kp.advance(&mut b, kc.advance(&mut a, x)))
+            .collect();
+        assert_eq!(bits(&y), bits(&want));
+        assert_eq!(bits(&st[..half]), bits(&a));
+        assert_eq!(bits(&st[half..]), bits(&b));
+        let mut stream = Stream::new(s, Some(start)).unwrap();
+        let stepped: Vec<f64> = v.iter().map(|&x| stream.step(x).unwrap()).collect();
+        assert_eq!(bits(&stepped), bits(&want));
+    }
+
     #[test]
     fn stream_matches_batch_and_rejects_nan_untouched() {
         let s = chain();
