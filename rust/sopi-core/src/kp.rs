@@ -24,7 +24,7 @@ use std::mem::MaybeUninit;
 use crate::check;
 use crate::error::{Error, Result};
 use crate::model::Hysteresis;
-use crate::solve::{next_float, Monotone, Piece, Solved, Tolerance};
+use crate::solve::{next_float, Monotone, OwnStep, Piece, Solved, Tolerance};
 
 /// Distances to a breakpoint below this many ulps of the input count as 0 (the walk of
 /// the solver then crosses a breakpoint in one step).
@@ -78,6 +78,9 @@ pub struct Kp {
     /// Per segment: origin, value, slope.
     segments: Vec<[f64; 3]>,
     bucket_start: Vec<u32>,
+    /// Bounds of the kernels' sum from any state, +-sum |w|, widened by far more than
+    /// the rounding of the sums.
+    outputs: [f64; 2],
 }
 
 /// The numerical inverse of a KP model (the generic solver on its one-step map).
@@ -140,7 +143,11 @@ impl Kp {
             points: Vec::new(),
             segments: Vec::new(),
             bucket_start: Vec::new(),
+            outputs: [0.0; 2],
         };
+        let size: f64 = m.weights.iter().map(|w| w.abs()).sum();
+        let slack = 1e-9 * (1.0 + size);
+        m.outputs = [-size - slack, size + slack];
         m.tabulate();
         Ok(m)
     }
@@ -355,29 +362,27 @@ impl Kp {
         s
     }
 
-    /// Play p's share of the piece of the one-step map from x in the direction `rising`,
-    /// its output zn at x (from zp before) on its table segment s (`locate`'s): the
-    /// slope it adds (0 while it stands) and how far the piece may reach for it. Selects,
-    /// not branches, on whether the input drags it: that changes from sample to sample.
-    #[allow(clippy::too_many_arguments)]
+    /// Play p's share of the piece of the one-step map from x, rising if `RISING`, its
+    /// output zn at x (from zp before) on its table segment s (`locate`'s): the slope it
+    /// adds (0 while it stands) and how far the piece may reach for it. Selects, not
+    /// branches, on whether the input drags it: that changes from sample to sample.
     #[inline(always)]
-    fn share(
+    fn share<const RISING: bool>(
         &self,
         t: &Table,
         s: usize,
         (zp, zn, r): (f64, f64, f64),
         x: f64,
         snap: f64,
-        rising: bool,
     ) -> (f64, f64) {
         // the stored output ahead of x (> 0) or behind it, in the walk's direction
-        let d = if rising { zp - x } else { x - zp };
+        let d = if RISING { zp - x } else { x - zp };
         let (ahead, past) = (d + r, d - r);
         // dragged by the input (or by the band's far edge, in a state no input leaves,
         // until that edge passes it), the play moves with slope 1 along its table
         let dragged = (ahead <= snap) | (past > snap);
         let far = if past > snap { past } else { f64::INFINITY };
-        let (slope, dist) = if rising {
+        let (slope, dist) = if RISING {
             // segment s spans [below, above)
             (self.segment_of(t, s)[2], self.above(t, s) - zn)
         } else {
@@ -385,18 +390,17 @@ impl Kp {
             let s = s - (s > 0 && self.below(t, s) == zn) as usize;
             (self.segment_of(t, s)[2], zn - self.below(t, s))
         };
-        if dragged {
-            (slope, least(dist, far))
-        } else {
-            (0.0, ahead)
-        }
+        (
+            pick(dragged, slope, 0.0),
+            pick(dragged, least(dist, far), ahead),
+        )
     }
 
-    /// The piece of the one-step map from x in the direction `rising`
-    /// (`Monotone::segment`), with each play's table segment at its output found by
-    /// `find` (as `locate` finds it).
+    /// The piece of the one-step map from x, rising if `RISING` (`Monotone::segment`),
+    /// with each play's table segment at its output found by `find` (as `locate` finds
+    /// it).
     #[inline(always)]
-    fn piece(&self, state: &[f64], x: f64, rising: bool, find: &mut impl Find) -> Piece {
+    fn piece<const RISING: bool>(&self, state: &[f64], x: f64, find: &mut impl Find) -> Piece {
         let nr = self.r.len();
         let snap = SNAP * f64::EPSILON * x.abs();
         let mut acc = [0.0; 4];
@@ -405,7 +409,7 @@ impl Kp {
             let zn = play(x, r, zp);
             let s = find.find(self, p, zn);
             acc[p & 3] += self.value_at(p, s, zn);
-            let (ds, dr) = self.share(self.table(p), s, (zp, zn, r), x, snap, rising);
+            let (ds, dr) = self.share::<RISING>(self.table(p), s, (zp, zn, r), x, snap);
             slope += ds;
             reach = least(reach, dr);
         }
@@ -414,6 +418,15 @@ impl Kp {
             slope: self.q + slope,
             reach,
         }
+    }
+
+    /// Whether `target` lies beyond every output of the model from any state, by more
+    /// than the rounding of its sums (q = 0: every kernel is in [-1, 1]): no walk over
+    /// the pieces reaches it.
+    #[inline(always)]
+    fn out_of_reach(&self, target: f64) -> bool {
+        let [lo, hi] = self.outputs;
+        self.q == 0.0 && !(lo..=hi).contains(&target)
     }
 
     /// Both pieces from x, falling then rising (`Monotone::segments`), with one table
@@ -430,10 +443,10 @@ impl Kp {
             let t = self.table(p);
             let s = self.locate(t, zn);
             acc[p & 3] += self.value_at(p, s, zn);
-            let (ds, dr) = self.share(t, s, (zp, zn, r), x, snap, true);
+            let (ds, dr) = self.share::<true>(t, s, (zp, zn, r), x, snap);
             up += ds;
             above = least(above, dr);
-            let (ds, dr) = self.share(t, s, (zp, zn, r), x, snap, false);
+            let (ds, dr) = self.share::<false>(t, s, (zp, zn, r), x, snap);
             down += ds;
             below = least(below, dr);
         }
@@ -444,22 +457,33 @@ impl Kp {
         ]
     }
 
-    /// `Solved::walk` toward `target` from the last input, whose piece that way is
-    /// `first`, on over `piece`'s pieces: the linear answer on the piece that holds the target and
-    /// that piece's slope; `None` where the walk fails (out of reach, too many pieces, a
-    /// piece not usable).
+    /// `Solved::walk` toward `target` from the last input x0 (output y0, the plays' table
+    /// segments there in `at`), rising if `RISING`, over `piece`'s pieces (the first one
+    /// `segments`' that way, its sums in its order): the linear answer on the piece that
+    /// holds the target and that piece's slope; `None` where the walk fails (out of
+    /// reach, too many pieces, a piece not usable).
     #[inline(always)]
-    fn walk(
+    fn walk<const RISING: bool>(
         &self,
         state: &[f64],
-        target: f64,
-        (rising, first): (bool, Piece),
+        (target, y0): (f64, f64),
+        at: &mut [u32],
         tol: Tolerance,
-        find: &mut impl Find,
     ) -> Option<(f64, f64)> {
-        let sign = if rising { 1.0 } else { -1.0 };
-        let mut piece = first;
-        let (mut x, mut steps) = (state[self.r.len()], 0u32);
+        let nr = self.r.len();
+        let x0 = state[nr];
+        // the plays stand where x0 left them, on the segments in `at`
+        let snap = SNAP * f64::EPSILON * x0.abs();
+        let (mut slope, mut reach) = (0.0, f64::INFINITY);
+        for (p, ((&k, &z), &r)) in at.iter().zip(&state[..nr]).zip(&self.r).enumerate() {
+            let (ds, dr) = self.share::<RISING>(self.table(p), k as usize, (z, z, r), x0, snap);
+            slope += ds;
+            reach = least(reach, dr);
+        }
+        let mut piece = Piece::new(y0, self.q + slope, reach);
+        let find = &mut Follow(at);
+        let sign = if RISING { 1.0 } else { -1.0 };
+        let (mut x, mut steps) = (x0, 0u32);
         loop {
             if !(piece.slope >= 0.0 && piece.slope.is_finite() && piece.reach >= 0.0) {
                 return None;
@@ -478,14 +502,14 @@ impl Kp {
             }
             let mut next = x + sign * piece.reach;
             if next == x {
-                next = next_float(x, rising);
+                next = next_float(x, RISING);
             }
             if !next.is_finite() {
                 return None;
             }
             x = next;
             steps += 1;
-            piece = self.piece(state, x, rising, find);
+            piece = self.piece::<RISING>(state, x, find);
         }
     }
 
@@ -651,7 +675,10 @@ impl Monotone for Kp {
     /// for bit.
     #[inline]
     fn segment(&self, state: &[f64], x: f64, rising: bool) -> Option<Piece> {
-        Some(self.piece(state, x, rising, &mut Lookup))
+        Some(match rising {
+            true => self.piece::<true>(state, x, &mut Lookup),
+            false => self.piece::<false>(state, x, &mut Lookup),
+        })
     }
 
     /// The compensator's step with each play's table segment and kernel sum looked up
@@ -659,38 +686,36 @@ impl Monotone for Kp {
     /// moves the plays, and the plant's step at the command looks up only the plays that
     /// the command moves. The pieces are `segments`' and `segment`'s and the walk is
     /// `Solved::walk`'s, step for step, so the command is the generic walk's bit for bit,
-    /// and the output is `advance`'s. `None` where that walk fails or misses.
-    fn advance_inverse(
-        &self,
-        state: &mut [f64],
-        target: f64,
-        tol: Tolerance,
-    ) -> Option<(f64, f64)> {
+    /// and the output is `advance`'s. A target beyond every output the plant reaches
+    /// (q = 0) goes to the bracketing solver at once, without the walk to where the
+    /// kernels saturate that would fail.
+    fn advance_inverse(&self, state: &mut [f64], target: f64, tol: Tolerance) -> OwnStep {
         let nr = self.r.len();
         if nr > WALK_PLAYS {
-            return None;
+            return OwnStep::Generic;
         }
         let x0 = state[nr];
-        // Every play where the last input left it (as `advance` leaves them; else a
-        // state that no input leaves, the generic walk's case), so the look-ups need not
-        // wait for the play step.
-        let still = (state[..nr].iter().zip(&self.r)).fold(true, |still, (&z, &r)| {
-            still & (play(x0, r, z).to_bits() == z.to_bits())
-        });
-        if !still {
-            return None;
-        }
         // (not zeroed, which would cost more than the step: the first nr slots of each
         // are written before any is read)
         let mut at = [MaybeUninit::<u32>::uninit(); WALK_PLAYS];
         let mut sums = [MaybeUninit::<f64>::uninit(); WALK_PLAYS];
         let mut next = [MaybeUninit::<f64>::uninit(); WALK_PLAYS];
+        // Each play's segment and sum where it stands, looked up without waiting for its
+        // step to x0, which leaves it there (play(x0, r, z) is z, bit for bit, exactly
+        // when z is in [x0 - r, x0 + r]): so `advance` leaves the plays, and a state
+        // where one is not (one that no input leaves) takes the generic walk.
         let mut acc = [0.0; 4];
-        for (p, ((s, y), &z)) in at.iter_mut().zip(&mut sums).zip(&state[..nr]).enumerate() {
+        let mut still = true;
+        let plays = at.iter_mut().zip(&mut sums).zip(&state[..nr]).zip(&self.r);
+        for (p, (((s, y), &z), &r)) in plays.enumerate() {
+            still &= (x0 - r <= z) & (z <= x0 + r);
             let t = self.table(p);
             let k = self.locate(t, z);
             s.write(k as u32);
             acc[p & 3] += *y.write(self.value_at(p, k, z));
+        }
+        if !still {
+            return OwnStep::Generic;
         }
         // SAFETY: the loop above wrote slots 0..nr
         let (at, sums) = unsafe { (init(&mut at[..nr]), init(&mut sums[..nr])) };
@@ -699,22 +724,17 @@ impl Monotone for Kp {
         // the command, and the slope of its piece where its output is to be checked
         let (x, slope) = if (target - y0).abs() <= tol.abs {
             (x0, None)
-        } else if !target.is_finite() {
-            return None;
+        } else if !target.is_finite() || self.out_of_reach(target) {
+            return OwnStep::Bracket;
         } else {
-            // the first piece: `segments`' piece that way (its sums and order)
-            let rising = target > y0;
-            let snap = SNAP * f64::EPSILON * x0.abs();
-            let (mut slope, mut reach) = (0.0, f64::INFINITY);
-            for (p, ((&k, &z), &r)) in at.iter().zip(&state[..nr]).zip(&self.r).enumerate() {
-                let t = self.table(p);
-                let (ds, dr) = self.share(t, k as usize, (z, z, r), x0, snap, rising);
-                slope += ds;
-                reach = least(reach, dr);
+            let walk = match target > y0 {
+                true => self.walk::<true>(state, (target, y0), at, tol),
+                false => self.walk::<false>(state, (target, y0), at, tol),
+            };
+            match walk {
+                Some((x, slope)) => (x, Some(slope)),
+                None => return OwnStep::Bracket,
             }
-            let first = Piece::new(y0, self.q + slope, reach);
-            let (x, slope) = self.walk(state, target, (rising, first), tol, &mut Follow(at))?;
-            (x, Some(slope))
         };
         // the plant's step: a play that the command leaves where it stood keeps its sum
         let mut acc = [0.0; 4];
@@ -731,12 +751,12 @@ impl Monotone for Kp {
         }
         let y = self.q * x + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
         if slope.is_some_and(|slope| !tol.meets(x, y, target, slope)) {
-            return None;
+            return OwnStep::Bracket;
         }
         // SAFETY: slots 0..nr were written in the loop above
         state[..nr].copy_from_slice(unsafe { init(&mut next[..nr]) });
         state[nr] = x;
-        Some((x, y))
+        OwnStep::Done(x, y)
     }
 
     /// Both pieces with one table look-up per play.
@@ -765,6 +785,13 @@ impl Monotone for Kp {
 #[inline(always)]
 fn play(v: f64, r: f64, z: f64) -> f64 {
     most(least(z, v + r), v - r)
+}
+
+/// a if c, else b, without a branch (either may be any float).
+#[inline(always)]
+fn pick(c: bool, a: f64, b: f64) -> f64 {
+    let mask = (c as u64).wrapping_neg();
+    f64::from_bits((a.to_bits() & mask) | (b.to_bits() & !mask))
 }
 
 /// The larger of a and b, neither NaN (a on a tie).
@@ -1069,20 +1096,26 @@ mod tests {
                     _ => t + 0.01 * total * (rng.uniform() - 0.5),
                 });
             }
-            let (mut st, mut last, mut own) = (m.zero_state(), 0.0, 0);
+            let (mut st, mut last, mut own, mut bracket) = (m.zero_state(), 0.0, 0, 0);
             for &t in &targets {
                 let t = if t.is_nan() { last } else { t };
                 let root = inv.command(&st, t); // the generic walk, or the bracketing solver
                 let mut fast = st.clone();
                 match m.advance_inverse(&mut fast, t, tol) {
-                    Some((x, y)) => {
+                    OwnStep::Done(x, y) => {
                         own += 1;
                         assert_eq!(x.to_bits(), root.x.to_bits(), "{t} from {st:?}");
                         let mut plant = st.clone();
                         assert_eq!(y.to_bits(), m.advance(&mut plant, x).to_bits());
                         assert_eq!(bits(&fast), bits(&plant));
                     }
-                    None => assert_eq!(bits(&fast), bits(&st)),
+                    OwnStep::Bracket => {
+                        // the generic walk fails or misses there too
+                        assert_eq!(root, inv.command_bracketed(&st, t));
+                        assert_eq!(bits(&fast), bits(&st));
+                        bracket += 1;
+                    }
+                    OwnStep::Generic => panic!("a state that advance leaves"),
                 }
                 let (x, y) = inv.advance_with_output(&mut st, t);
                 assert_eq!(x.to_bits(), root.x.to_bits());
@@ -1090,6 +1123,9 @@ mod tests {
             }
             // the own step takes all but the out-of-reach targets and the rare misses
             assert!(own > targets.len() * 9 / 10, "{own} of {}", targets.len());
+            if q == 0.0 {
+                assert!(bracket > 0);
+            }
         }
     }
 
@@ -1106,7 +1142,8 @@ mod tests {
         let total: f64 = m.weights().iter().sum();
         for t in [-0.5 * total, 0.0, 0.3 * total] {
             let mut fast = st.clone();
-            assert_eq!(m.advance_inverse(&mut fast, t, Tolerance::default()), None);
+            let own = m.advance_inverse(&mut fast, t, Tolerance::default());
+            assert_eq!(own, OwnStep::Generic);
             assert_eq!(fast, st);
             let root = inv.command(&st, t);
             let mut s = st.clone();

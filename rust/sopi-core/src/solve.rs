@@ -156,16 +156,12 @@ pub trait Monotone: Hysteresis {
     /// [`Solved`]'s step done by the plant itself, where it can share work between the
     /// walk and the plant's own step: the command that the walk over `segments`' and
     /// `segment`'s pieces gives for `target`, bit for bit, with `state` advanced by it and
-    /// the plant's output there, when the walk ends on the target's piece (not out of
-    /// reach) and that output meets it ([`Tolerance::meets`]). `None` (the default, and
-    /// every other case): `state` is left as it is for the generic walk.
-    fn advance_inverse(
-        &self,
-        _state: &mut [f64],
-        _target: f64,
-        _tol: Tolerance,
-    ) -> Option<(f64, f64)> {
-        None
+    /// the plant's output there ([`OwnStep::Done`]), when the walk ends on the target's
+    /// piece and that output meets it ([`Tolerance::meets`]); else, with `state` left as
+    /// it is, [`OwnStep::Bracket`] where that walk would fail or miss (out of reach, too
+    /// many pieces) or [`OwnStep::Generic`] (the default) for the generic walk.
+    fn advance_inverse(&self, _state: &mut [f64], _target: f64, _tol: Tolerance) -> OwnStep {
+        OwnStep::Generic
     }
 
     /// Calls `f` with the one-step map from `state` (`peek`'s values, bit for bit), for
@@ -174,6 +170,18 @@ pub trait Monotone: Hysteresis {
     fn with_one_step<R>(&self, state: &[f64], f: impl FnOnce(&dyn Fn(f64) -> f64) -> R) -> R {
         f(&|x| self.peek(state, x))
     }
+}
+
+/// What a plant's own compensator step ([`Monotone::advance_inverse`]) did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OwnStep {
+    /// The command and the plant's output there; the state is advanced by the command.
+    Done(f64, f64),
+    /// Nothing (the state as it was): the walk would fail or miss, so the bracketing
+    /// solver's case.
+    Bracket,
+    /// Nothing (the state as it was): the generic walk's case.
+    Generic,
 }
 
 /// A linear piece of a one-step map ([`Monotone::segment`]): from x, g(x + t) =
@@ -585,10 +593,12 @@ impl<M: Monotone> Solved<M> {
     /// ([`Monotone::advance_inverse`]).
     #[inline]
     pub fn advance_with_output(&self, state: &mut [f64], target: f64) -> (f64, f64) {
-        if let Some(done) = self.plant.advance_inverse(state, target, self.tol) {
-            return done;
-        }
-        match self.walk(state, target) {
+        let walk = match self.plant.advance_inverse(state, target, self.tol) {
+            OwnStep::Done(x, y) => return (x, y),
+            OwnStep::Bracket => Walk::Failed,
+            OwnStep::Generic => self.walk(state, target),
+        };
+        match walk {
             Walk::Done(root) => {
                 let out = self.plant.advance(state, root.x);
                 return (root.x, out);
