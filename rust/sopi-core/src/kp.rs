@@ -43,14 +43,14 @@ pub fn ramp(s: f64, a: f64) -> f64 {
 /// The kernels of one half-width as a piecewise-linear function of the play output:
 /// value[s] + slope[s] (z - origin[s]) on segment s = #{breakpoints <= z}, found through
 /// equal buckets over the breakpoints (a bucket holds few of them).
+/// (One cache line each: a look-up reads most of it.)
 #[derive(Debug, Clone, PartialEq)]
+#[repr(align(64))]
 struct Table {
     first: f64,
-    last: f64,
     inv_width: f64,
     /// The last bucket's index, as a float.
     top: f64,
-    buckets: usize,
     /// Offsets of this table's breakpoints (m of them, after a -inf and before a +inf,
     /// so that the neighbours of every segment are breakpoints), segments (m + 1) and
     /// buckets.
@@ -198,10 +198,8 @@ impl Kp {
             // per breakpoint): the walk of a look-up is then one step.
             let mut table = Table {
                 first,
-                last,
                 inv_width: 0.0,
                 top: 0.0,
-                buckets: 1,
                 points,
                 count: t.len(),
                 segments,
@@ -213,7 +211,6 @@ impl Kp {
                 for per_point in [2, 4, 8, 16] {
                     // (bucket indices fit a u32, which `phi` converts to)
                     let buckets = (per_point * t.len()).min(u32::MAX as usize);
-                    table.buckets = buckets;
                     table.top = (buckets - 1) as f64;
                     table.inv_width = buckets as f64 / (last - first);
                     let mut held = vec![0u32; buckets];
