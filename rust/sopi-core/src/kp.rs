@@ -15,6 +15,12 @@
 //! kernel sums at its breakpoints c and c + a, exactly linear in between): a sample costs
 //! one play update and one table look-up per half-width, whatever the number of kernels.
 //!
+//! The compensator (`KpInverse`) takes its steps itself (`Monotone::advance_inverse`):
+//! each play's table segment is looked up once, at the last input, and then followed as
+//! the solver's walk over the pieces of the one-step map moves the play, and the plant's
+//! step at the command looks up only the plays that it moves. Command and output are the
+//! generic solver's, bit for bit.
+//!
 //! State layout: `[z_1, ..., z_R, v_prev]`, the play outputs for the increasing distinct
 //! half-widths r_1 < ... < r_R, then the last input. The zero state is all zero: every
 //! kernel at delta(-(alpha + beta) / 2), the demagnetised relays averaged over the ramp.
@@ -775,10 +781,11 @@ impl Monotone for Kp {
 }
 
 /// The play operator's step f_r(v, z) = max(v - r, min(v + r, z)) (2.2), as
-/// `play::play` but with compare-and-select for min and max (none of the arguments is
-/// NaN here): shorter than `f64::min` and `f64::max`, which also handle NaN, on the chain
-/// from a play's output to its table look-up; and on a tie it keeps z, or the min (the
-/// same bits every time, where those leave the sign of a zero open).
+/// `play::play` but with compare-and-select for min and max: shorter than `f64::min` and
+/// `f64::max`, which also handle NaN (inputs and states are finite here; a NaN v leaves
+/// z as it is), on the chain from a play's output to its table look-up; and on a tie it
+/// keeps z, or the min (the same bits every time, where those leave the sign of a zero
+/// open). Every KP path steps its plays with it.
 #[inline(always)]
 fn play(v: f64, r: f64, z: f64) -> f64 {
     most(least(z, v + r), v - r)
