@@ -57,15 +57,37 @@ struct Table {
     inv_width: f64,
     /// The last bucket's index, as a float.
     top: f64,
-    /// Offsets of this table's breakpoints (m of them, after a -inf and before a +inf,
-    /// so that the neighbours of every segment are breakpoints), segments (m + 1) and
-    /// buckets.
-    points: usize,
+    /// Offsets of this table's segments (m + 1 for its m breakpoints, after an entry
+    /// whose upper end is -inf, so that every segment's lower end is that of the one
+    /// before) and buckets.
     count: usize,
     /// The most breakpoints in one bucket: the steps of the walk.
     walk: usize,
     segments: usize,
     bucket: usize,
+}
+
+/// A segment of a table: value + slope (z - origin) for z in [the upper end of the
+/// segment before, above). The upper end sits beside the line, so a look-up's comparison
+/// and its value read one cache line (half of one each).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(32))]
+struct Segment {
+    origin: f64,
+    value: f64,
+    slope: f64,
+    above: f64,
+}
+
+impl Segment {
+    fn new(origin: f64, value: f64, slope: f64, above: f64) -> Self {
+        Self {
+            origin,
+            value,
+            slope,
+            above,
+        }
+    }
 }
 
 /// The KP model (1.4-1.6).
@@ -80,9 +102,7 @@ pub struct Kp {
     play_of: Vec<usize>,
     centre: Vec<f64>,
     tables: Vec<Table>,
-    points: Vec<f64>,
-    /// Per segment: origin, value, slope.
-    segments: Vec<[f64; 3]>,
+    segments: Vec<Segment>,
     bucket_start: Vec<u32>,
     /// Bounds of the kernels' sum from any state, +-sum |w|, widened by far more than
     /// the rounding of the sums.
@@ -146,7 +166,6 @@ impl Kp {
             play_of,
             centre,
             tables: Vec::new(),
-            points: Vec::new(),
             segments: Vec::new(),
             bucket_start: Vec::new(),
             outputs: [0.0; 2],
@@ -186,27 +205,26 @@ impl Kp {
             let tol = 16.0 * f64::EPSILON * t[0].abs().max(t[t.len() - 1].abs());
             t.dedup_by(|later, kept| *later - *kept <= tol);
             let (first, last) = (t[0], t[t.len() - 1]);
-            if self.points.is_empty() {
-                self.points.push(f64::NEG_INFINITY);
-            }
-            let points = self.points.len();
+            // the entry before segment 0: its upper end, -inf, is segment 0's lower one
+            let inf = f64::INFINITY;
+            self.segments.push(Segment::new(0.0, 0.0, 0.0, -inf));
             let segments = self.segments.len();
             let low: f64 = kernels.iter().map(|&k| -self.weights[k]).sum();
             let high: f64 = kernels.iter().map(|&k| self.weights[k]).sum();
-            self.segments.push([first, low, 0.0]);
+            self.segments.push(Segment::new(first, low, 0.0, t[0]));
             let at: Vec<f64> = t.iter().map(|&x| direct(x)).collect();
             for s in 1..t.len() {
                 let slope = (at[s] - at[s - 1]) / (t[s] - t[s - 1]);
-                self.segments.push([t[s - 1], at[s - 1], slope]);
+                self.segments
+                    .push(Segment::new(t[s - 1], at[s - 1], slope, t[s]));
             }
-            self.segments.push([last, high, 0.0]);
+            self.segments.push(Segment::new(last, high, 0.0, inf));
             // Equal buckets over the breakpoints, refined until none holds two (or 16
             // per breakpoint): the walk of a look-up is then one step.
             let mut table = Table {
                 first,
                 inv_width: 0.0,
                 top: 0.0,
-                points,
                 count: t.len(),
                 segments,
                 bucket: self.bucket_start.len(),
@@ -240,9 +258,6 @@ impl Kp {
                 }
             }
             self.bucket_start.extend(start);
-            self.points.extend(t);
-            self.points.push(f64::INFINITY);
-            self.points.push(f64::NEG_INFINITY);
             self.tables.push(table);
         }
     }
@@ -291,19 +306,18 @@ impl Kp {
         // not the +inf after them (computed beside the bucket, not after it)
         let z = least(z, f64::MAX);
         // SAFETY: f is in [0, top] and not NaN (`bucket_float`), so the cast is exact and
-        // b < buckets; bucket_start[..] <= m; the walk stops at the +inf after the m
-        // breakpoints, so s <= m indexes a breakpoint or that +inf (`tabulate` lays them
-        // out so).
-        unsafe {
+        // b < buckets (`tabulate` lays out that many from t.bucket); bucket_start[..] <= m
+        let mut s = unsafe {
             let b = f.to_int_unchecked::<u32>() as usize;
-            let mut s = *self.bucket_start.get_unchecked(t.bucket + b) as usize;
-            // (every table walks at least one step: the first without a loop around it)
-            s += (*self.points.get_unchecked(t.points + s) <= z) as usize;
-            for _ in 1..t.walk {
-                s += (*self.points.get_unchecked(t.points + s) <= z) as usize;
-            }
-            s
+            *self.bucket_start.get_unchecked(t.bucket + b) as usize
+        };
+        // the walk stops at segment m, whose upper end is +inf: s stays in 0..=m (every
+        // table walks at least one step, the first without a loop around it)
+        s += (self.above(t, s) <= z) as usize;
+        for _ in 1..t.walk {
+            s += (self.above(t, s) <= z) as usize;
         }
+        s
     }
 
     // The accessors of the tables below index without bounds checks (a third of the
@@ -319,36 +333,40 @@ impl Kp {
         unsafe { self.tables.get_unchecked(p) }
     }
 
-    /// Segment s of table t: origin, value, slope.
+    /// Segment s of table t, for s in -1..=m given as s + 1 (the entry before segment 0
+    /// at 0).
     #[inline(always)]
-    fn segment_of(&self, t: &Table, s: usize) -> [f64; 3] {
-        debug_assert!(s <= t.count);
-        // SAFETY: s <= m, and `tabulate` lays out m + 1 segments from t.segments
-        unsafe { *self.segments.get_unchecked(t.segments + s) }
+    fn entry(&self, t: &Table, s1: usize) -> &Segment {
+        debug_assert!(s1 <= t.count + 1 && t.segments >= 1);
+        // SAFETY: s1 - 1 in -1..=m, and `tabulate` lays out the entry before segment 0
+        // and the m + 1 segments from t.segments - 1
+        unsafe { self.segments.get_unchecked(t.segments + s1 - 1) }
+    }
+
+    /// Segment s of table t.
+    #[inline(always)]
+    fn segment_of(&self, t: &Table, s: usize) -> &Segment {
+        self.entry(t, s + 1)
     }
 
     /// Play p's kernel sum at z on its table's segment s (`phi`'s value where s is
     /// `locate`'s).
     #[inline(always)]
     fn value_at(&self, p: usize, s: usize, z: f64) -> f64 {
-        let [origin, value, slope] = self.segment_of(self.table(p), s);
-        value + slope * (z - origin)
+        let g = self.segment_of(self.table(p), s);
+        g.value + g.slope * (z - g.origin)
     }
 
     /// The ends of segment s of table t: the breakpoints below and above it (-inf below
     /// segment 0, +inf above segment m).
     #[inline(always)]
     fn below(&self, t: &Table, s: usize) -> f64 {
-        debug_assert!(s <= t.count && t.points >= 1);
-        // SAFETY: s <= m, and `tabulate` puts a -inf before the m breakpoints at t.points
-        unsafe { *self.points.get_unchecked(t.points + s - 1) }
+        self.entry(t, s).above
     }
 
     #[inline(always)]
     fn above(&self, t: &Table, s: usize) -> f64 {
-        debug_assert!(s <= t.count);
-        // SAFETY: s <= m, and `tabulate` puts a +inf after the m breakpoints
-        unsafe { *self.points.get_unchecked(t.points + s) }
+        self.segment_of(t, s).above
     }
 
     /// `locate` from a segment s near z: #{breakpoints <= z}, walked to from s (a few
@@ -387,11 +405,11 @@ impl Kp {
         let far = if past > snap { past } else { f64::INFINITY };
         let (slope, dist) = if RISING {
             // segment s spans [below, above)
-            (self.segment_of(t, s)[2], self.above(t, s) - zn)
+            (self.segment_of(t, s).slope, self.above(t, s) - zn)
         } else {
             // at a breakpoint, the segment below it (segment 0 for a z at -inf)
             let s = s - (s > 0 && self.below(t, s) == zn) as usize;
-            (self.segment_of(t, s)[2], zn - self.below(t, s))
+            (self.segment_of(t, s).slope, zn - self.below(t, s))
         };
         (
             pick(dragged, slope, 0.0),
@@ -1162,7 +1180,7 @@ mod tests {
             let m = random_kp(seed, levels, uniform, true);
             let mut rng = Lcg::new(seed);
             for t in &m.tables {
-                let pts = &m.points[t.points..t.points + t.count];
+                let pts: Vec<f64> = (0..t.count).map(|s| m.above(t, s)).collect();
                 let mut zs: Vec<f64> = pts.to_vec();
                 zs.extend(pts.iter().map(|&p| p - 1e-9));
                 zs.extend((0..200).map(|_| 30.0 * (rng.uniform() - 0.5)));
@@ -1192,7 +1210,7 @@ mod tests {
         let w: Vec<f64> = (0..n).map(|_| rng.uniform()).collect();
         let m = Kp::new(grid.clone(), w.clone(), h, 0.0).unwrap();
         for t in &m.tables {
-            let pts = &m.points[t.points..t.points + t.count];
+            let pts: Vec<f64> = (0..t.count).map(|s| m.above(t, s)).collect();
             assert!(pts.windows(2).all(|p| p[1] - p[0] > 1e-9), "{pts:?}");
             assert_eq!(t.walk, 1);
         }

@@ -54,10 +54,15 @@ fn inverts(inverse: &Model, plant: &Model) -> bool {
 }
 
 /// Equal bit for bit (so -0 and 0 differ, and a state with a NaN, which no check lets
-/// in, would equal itself).
+/// in, would equal itself). (No early exit: the states are equal nearly always, and the
+/// comparisons then run side by side.)
 #[inline]
 fn same_bits(a: &[f64], b: &[f64]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+    let same = a
+        .iter()
+        .zip(b)
+        .fold(true, |same, (x, y)| same & (x.to_bits() == y.to_bits()));
+    a.len() == b.len() && same
 }
 
 impl Series {
