@@ -192,10 +192,18 @@ impl Kp {
                     .map(|&k| self.weights[k] * ramp(z - self.centre[k], a))
                     .sum()
             };
+            // The breakpoints of the kernels that weigh: one of weight 0 adds nothing, so
+            // its kinks are not the sum's (a fit leaves most weights 0, and each kink
+            // would cost the solver's walk a piece). A play whose kernels all weigh 0
+            // keeps one breakpoint, its table 0 on both sides.
             let mut t: Vec<f64> = kernels
                 .iter()
+                .filter(|&&k| self.weights[k] != 0.0)
                 .flat_map(|&k| [self.centre[k], self.centre[k] + a])
                 .collect();
+            if t.is_empty() {
+                t.push(self.centre[kernels[0]]);
+            }
             t.sort_by(f64::total_cmp);
             // Breakpoints equal but for rounding (c + a of one kernel and the next one's
             // centre c on a grid of spacing a) are one: the segment between them, a few
