@@ -1231,6 +1231,39 @@ mod tests {
     }
 
     #[test]
+    fn kernels_of_weight_zero_give_no_breakpoints() {
+        let m = random_kp(47, 9, false, true);
+        let mut rng = Lcg::new(47);
+        // most weights 0, as a fit leaves them; the play of half-width 0 all 0
+        let w: Vec<f64> = (0..m.n())
+            .map(|k| match m.play_of[k] {
+                0 => 0.0,
+                _ if rng.uniform() < 0.7 => 0.0,
+                _ => rng.uniform(),
+            })
+            .collect();
+        let m = Kp::new(m.grid.clone(), w.clone(), m.a, 0.1).unwrap();
+        for (p, t) in m.tables.iter().enumerate() {
+            let live = (0..m.n())
+                .filter(|&k| m.play_of[k] == p && w[k] != 0.0)
+                .count();
+            assert!(t.count <= (2 * live).max(1), "{p}: {} {live}", t.count);
+        }
+        assert_eq!(m.tables[0].count, 1);
+        let v = random_input(48, 3000, 14.0);
+        let want = literal(m.grid(), &w, m.a(), m.q(), &v);
+        let scale = 1.0 + w.iter().sum::<f64>();
+        for (g, w) in m.simulate(&v).unwrap().iter().zip(&want) {
+            assert!((g - w).abs() <= 1e-12 * scale * 30.0, "{g} {w}");
+        }
+        let mut st = m.zero_state();
+        for &x in &v {
+            m.advance(&mut st, x);
+            crate::testing::check_pieces(&m, &st, x);
+        }
+    }
+
+    #[test]
     fn rejects_bad_parameters_and_states() {
         let w = vec![1.0; 3];
         assert!(Kp::new(vec![0.0, 1.0], w.clone(), 0.0, 0.0).is_err());
