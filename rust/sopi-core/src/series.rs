@@ -8,7 +8,8 @@
 //! series) is one step, not two: the compensator's check of its command already is the
 //! plant's step from the same state, so while the two stages' states are equal (bit for
 //! bit, as they stay from equal states) that step's output and state are the plant
-//! stage's, the same bits that stepping the plant would give.
+//! stage's, the same bits that stepping the plant would give. (Not for plants with long
+//! states, whose comparison and copy would cost more than the step.)
 //!
 //! State layout: the stages' states one after the other.
 
@@ -28,6 +29,10 @@ pub struct Series {
     // (`compensate`); no stage is in two pairs.
     paired: Vec<bool>,
 }
+
+/// The longest state of a pair stepped as one: comparing and copying a longer one (a
+/// Preisach staircase) each sample costs more than the plant's step that it saves.
+const PAIR_STATE: usize = 64;
 
 /// The step of a numerical compensator with its plant's output there
 /// (`Solved::advance_with_output`); `None` for any other model.
@@ -89,7 +94,7 @@ impl Series {
         let mut paired = vec![false; flat.len()];
         let mut i = 0;
         while i + 1 < flat.len() {
-            if inverts(&flat[i], &flat[i + 1]) {
+            if inverts(&flat[i], &flat[i + 1]) && flat[i + 1].state_len() <= PAIR_STATE {
                 paired[i] = true;
                 i += 2;
             } else {
@@ -279,8 +284,13 @@ mod tests {
         let kp = Model::Kp(Kp::new(grid.clone(), w.clone(), 1.0, 0.05).unwrap());
         let other = Model::Kp(Kp::new(grid, w, 1.0, 0.06).unwrap());
         let bw = Model::BoucWen(BoucWen::new(1.0, 0.35, 0.02, 0.006).unwrap());
+        let levels: Vec<f64> = (0..30).map(|k| -3.0 + 0.2 * k as f64).collect();
+        let mu = vec![0.01; 30 * 31 / 2];
+        let pm = Model::Preisach(crate::preisach::Preisach::new(&levels, &mu, 0.1).unwrap());
+        assert!(pm.state_len() > PAIR_STATE);
         let tol = Tolerance::default();
         let (kc, bc) = (kp.compensator(tol).unwrap(), bw.compensator(tol).unwrap());
+        let pc = pm.compensator(tol).unwrap();
         let play = Model::Play(PlayModel::new(vec![0.5], vec![0.4], 1.1).unwrap());
         for (stages, paired) in [
             (vec![kc.clone(), kp.clone()], vec![true, false]),
@@ -295,6 +305,8 @@ mod tests {
             ),
             (vec![kc.clone(), other.clone()], vec![false, false]),
             (vec![kp.clone(), kc.clone()], vec![false, false]),
+            // a long state: stepped stage by stage
+            (vec![pc.clone(), pm.clone()], vec![false, false]),
         ] {
             let s = Series::new(stages.clone()).unwrap();
             assert_eq!(s.paired, paired);
