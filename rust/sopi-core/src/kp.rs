@@ -733,18 +733,16 @@ impl Monotone for Kp {
         // step to x0, which leaves it there (play(x0, r, z) is z, bit for bit, exactly
         // when z is in [x0 - r, x0 + r]): so `advance` leaves the plays, and a state
         // where one is not (one that no input leaves) takes the generic walk.
+        let band = |still: bool, (&z, &r): (&f64, &f64)| still & (x0 - r <= z) & (z <= x0 + r);
+        if !state[..nr].iter().zip(&self.r).fold(true, band) {
+            return OwnStep::Generic;
+        }
         let mut acc = [0.0; 4];
-        let mut still = true;
-        let plays = at.iter_mut().zip(&mut sums).zip(&state[..nr]).zip(&self.r);
-        for (p, (((s, y), &z), &r)) in plays.enumerate() {
-            still &= (x0 - r <= z) & (z <= x0 + r);
+        for (p, ((s, y), &z)) in at.iter_mut().zip(&mut sums).zip(&state[..nr]).enumerate() {
             let t = self.table(p);
             let k = self.locate(t, z);
             s.write(k as u32);
             acc[p & 3] += *y.write(self.value_at(p, k, z));
-        }
-        if !still {
-            return OwnStep::Generic;
         }
         // SAFETY: the loop above wrote slots 0..nr
         let (at, sums) = unsafe { (init(&mut at[..nr]), init(&mut sums[..nr])) };
@@ -856,7 +854,7 @@ struct Lookup;
 impl Find for Lookup {
     #[inline(always)]
     fn find(&mut self, kp: &Kp, p: usize, z: f64) -> usize {
-        kp.locate(&kp.tables[p], z)
+        kp.locate(kp.table(p), z)
     }
 }
 
@@ -867,7 +865,7 @@ struct Follow<'a>(&'a mut [u32]);
 impl Find for Follow<'_> {
     #[inline(always)]
     fn find(&mut self, kp: &Kp, p: usize, z: f64) -> usize {
-        let s = kp.seek(&kp.tables[p], self.0[p] as usize, z);
+        let s = kp.seek(kp.table(p), self.0[p] as usize, z);
         self.0[p] = s as u32;
         s
     }
