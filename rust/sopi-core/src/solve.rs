@@ -48,6 +48,15 @@ impl Default for Tolerance {
 }
 
 impl Tolerance {
+    /// Whether output `y` at the linear answer `x` (on a piece of slope `slope`) meets
+    /// `target`: within the tolerance, or off by no more than a few ulps of the target or
+    /// of what a few ulps of x change (rounding).
+    #[inline(always)]
+    pub fn meets(&self, x: f64, y: f64, target: f64, slope: f64) -> bool {
+        let miss = (y - target).abs();
+        miss <= self.abs || miss <= ROUNDING * f64::EPSILON * (target.abs() + x.abs() * slope)
+    }
+
     /// A tolerance, checked: abs finite and >= 0, max_iter >= 1.
     pub fn new(abs: f64, max_iter: u32) -> Result<Self> {
         check::finite_scalar("tolerance", abs)?;
@@ -144,12 +153,35 @@ pub trait Monotone: Hysteresis {
     /// error names the reason.
     fn check_monotone(&self) -> Result<()>;
 
+    /// [`Solved`]'s step done by the plant itself, where it can share work between the
+    /// walk and the plant's own step: the command that the walk over `segments`' and
+    /// `segment`'s pieces gives for `target`, bit for bit, with `state` advanced by it and
+    /// the plant's output there ([`OwnStep::Done`]), when the walk ends on the target's
+    /// piece and that output meets it ([`Tolerance::meets`]); else, with `state` left as
+    /// it is, [`OwnStep::Bracket`] where that walk would fail or miss (out of reach, too
+    /// many pieces) or [`OwnStep::Generic`] (the default) for the generic walk.
+    fn advance_inverse(&self, _state: &mut [f64], _target: f64, _tol: Tolerance) -> OwnStep {
+        OwnStep::Generic
+    }
+
     /// Calls `f` with the one-step map from `state` (`peek`'s values, bit for bit), for
     /// the solver's many evaluations from one state: a model whose evaluations share work
     /// (parts that most inputs leave as they are) prepares it once here.
     fn with_one_step<R>(&self, state: &[f64], f: impl FnOnce(&dyn Fn(f64) -> f64) -> R) -> R {
         f(&|x| self.peek(state, x))
     }
+}
+
+/// What a plant's own compensator step ([`Monotone::advance_inverse`]) did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OwnStep {
+    /// The command and the plant's output there; the state is advanced by the command.
+    Done(f64, f64),
+    /// Nothing (the state as it was): the walk would fail or miss, so the bracketing
+    /// solver's case.
+    Bracket,
+    /// Nothing (the state as it was): the generic walk's case.
+    Generic,
 }
 
 /// A linear piece of a one-step map ([`Monotone::segment`]): from x, g(x + t) =
@@ -398,7 +430,7 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
 }
 
 /// The float next to the finite `x`, above it if `up`, else below.
-fn next_float(x: f64, up: bool) -> f64 {
+pub(crate) fn next_float(x: f64, up: bool) -> f64 {
     if x == 0.0 {
         let tiny = f64::from_bits(1);
         return if up { tiny } else { -tiny };
@@ -552,6 +584,54 @@ impl<M: Monotone> Solved<M> {
         self.command_bracketed(state, target)
     }
 
+    /// One step of the compensator: the command for `target`, with `state` advanced by
+    /// it, and the plant's output there (what the plant itself gives for that command
+    /// from the state before, bit for bit, as a series of compensator and plant uses).
+    /// The linear answer of the walk is checked by advancing the plant with it (the
+    /// output is `peek`'s), on a copy of the state kept to return to should it miss: the
+    /// check costs no evaluation of its own. A plant may take the whole step itself
+    /// ([`Monotone::advance_inverse`]).
+    #[inline]
+    pub fn advance_with_output(&self, state: &mut [f64], target: f64) -> (f64, f64) {
+        let walk = match self.plant.advance_inverse(state, target, self.tol) {
+            OwnStep::Done(x, y) => return (x, y),
+            OwnStep::Bracket => Walk::Failed,
+            OwnStep::Generic => self.walk(state, target),
+        };
+        match walk {
+            Walk::Done(root) => {
+                let out = self.plant.advance(state, root.x);
+                return (root.x, out);
+            }
+            Walk::Linear { x, slope, .. } => {
+                const KEEP: usize = 32;
+                let n = state.len();
+                if n <= KEEP {
+                    // (not zeroed: a memset per sample would cost more than the copy)
+                    let mut kept = [MaybeUninit::<f64>::uninit(); KEEP];
+                    for (k, &s) in kept.iter_mut().zip(state.iter()) {
+                        k.write(s);
+                    }
+                    let out = self.plant.advance(state, x);
+                    if self.meets(x, out, target, slope) {
+                        return (x, out);
+                    }
+                    for (s, k) in state.iter_mut().zip(&kept) {
+                        // SAFETY: the first n slots were written just above
+                        *s = unsafe { k.assume_init() };
+                    }
+                } else if self.meets(x, self.plant.peek(state, x), target, slope) {
+                    let out = self.plant.advance(state, x);
+                    return (x, out);
+                }
+            }
+            Walk::Unsupported | Walk::Failed => {}
+        }
+        let x = self.command_bracketed(state, target).x;
+        let out = self.plant.advance(state, x);
+        (x, out)
+    }
+
     /// The command without the walk over linear pieces: Halley steps for a plant with
     /// derivatives, else the bracket and regula falsi of [`solve_with_jumps`].
     pub fn command_bracketed(&self, state: &[f64], target: f64) -> Root {
@@ -588,13 +668,9 @@ impl<M: Monotone> Solved<M> {
         })
     }
 
-    /// Whether output `y` at the linear answer `x` (on a piece of slope `slope`) meets
-    /// `target`: within the tolerance, or off by no more than a few ulps of the target or
-    /// of what a few ulps of x change (rounding).
     #[inline(always)]
     fn meets(&self, x: f64, y: f64, target: f64, slope: f64) -> bool {
-        let miss = (y - target).abs();
-        miss <= self.tol.abs || miss <= ROUNDING * f64::EPSILON * (target.abs() + x.abs() * slope)
+        self.tol.meets(x, y, target, slope)
     }
 
     /// The walk over the plant's linear pieces from its last input toward `target`: from
@@ -707,42 +783,9 @@ impl<M: Monotone> Hysteresis for Solved<M> {
         self.plant.zero_state()
     }
 
-    /// The linear answer of the walk is checked by advancing the plant with it (the
-    /// output is `peek`'s), on a copy of the state kept to return to should it miss: the
-    /// check costs no evaluation of its own.
     #[inline]
     fn advance(&self, state: &mut [f64], y: f64) -> f64 {
-        match self.walk(state, y) {
-            Walk::Done(root) => {
-                self.plant.advance(state, root.x);
-                return root.x;
-            }
-            Walk::Linear { x, slope, .. } => {
-                const KEEP: usize = 32;
-                let n = state.len();
-                if n <= KEEP {
-                    // (not zeroed: a memset per sample would cost more than the copy)
-                    let mut kept = [MaybeUninit::<f64>::uninit(); KEEP];
-                    for (k, &s) in kept.iter_mut().zip(state.iter()) {
-                        k.write(s);
-                    }
-                    if self.meets(x, self.plant.advance(state, x), y, slope) {
-                        return x;
-                    }
-                    for (s, k) in state.iter_mut().zip(&kept) {
-                        // SAFETY: the first n slots were written just above
-                        *s = unsafe { k.assume_init() };
-                    }
-                } else if self.meets(x, self.plant.peek(state, x), y, slope) {
-                    self.plant.advance(state, x);
-                    return x;
-                }
-            }
-            Walk::Unsupported | Walk::Failed => {}
-        }
-        let x = self.command_bracketed(state, y).x;
-        self.plant.advance(state, x);
-        x
+        self.advance_with_output(state, y).0
     }
 
     fn peek(&self, state: &[f64], y: f64) -> f64 {
