@@ -180,7 +180,7 @@ def run_demo(
             fs=fs,
         )
         result.tables[f"Model comparison (sopi compare), best: {comparison.best}"] = (
-            comparison.table()
+            comparison.table(speed=False)
         )
 
     # 5. Figures and report.

@@ -282,7 +282,9 @@ class Comparison:
     #: each family's compensator speed (Msamples/s, a rough figure)
     compensator_speed: dict[str, float] = field(default_factory=dict)
 
-    def table(self) -> str:
+    def table(self, speed: bool = True) -> str:
+        """The comparison as a Markdown table; `speed=False` leaves out the compensators'
+        speed (a timing: it differs from run to run)."""
         u = self.units
         head = ["model", f"train peak ({u})", "train peak %", f"train RMS ({u})", "train RMS %"]
         holdout = self.rows[0][3] is not None
@@ -293,7 +295,8 @@ class Comparison:
                 f"holdout RMS ({u})",
                 "holdout RMS %",
             ]
-        head += ["compensator (Msamples/s)"]
+        if speed:
+            head += ["compensator (Msamples/s)"]
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for label, _, train, test in self.rows:
             mark = " (best)" if label == self.best else ""
@@ -306,10 +309,10 @@ class Comparison:
                     f"{s.rms:.4g}",
                     f"{s.rms_percent:.3f}",
                 ]
-            speed = self.compensator_speed.get(label)
-            cells.append(
-                "none" if label in self.without_compensator or speed is None else f"{speed:.3g}"
-            )
+            if speed:
+                rate = self.compensator_speed.get(label)
+                lacking = label in self.without_compensator or rate is None
+                cells.append("none" if lacking else f"{rate:.3g}")
             lines.append("| " + " | ".join(cells) + " |")
         return "\n".join(lines)
 
