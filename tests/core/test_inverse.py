@@ -169,5 +169,10 @@ def test_a_stop_model_without_linear_term_has_no_compensator():
 
 
 def test_overflowing_slopes_are_refused():
+    # a linear part that overflows is refused with the model
+    with pytest.raises(sopi.ParameterError, match="overflows"):
+        sopi.PlayModel([0.0], [1.7e308], 1.7e308)
+    # a finite linear part whose partial sum q + p_1 overflows has no inverse
+    plant = sopi.PlayModel([1e-10, 2e-10], [1e308, -1e308], 1e308)
     with pytest.raises(sopi.NotInvertibleError, match="overflows"):
-        sopi.PlayModel([0.0], [1.7e308], 1.7e308).compensator()
+        plant.compensator()

@@ -2,6 +2,50 @@
 
 use crate::error::{Error, Result};
 
+/// The most operators a play or stop model may have (2^24): a model holds about a
+/// hundred bytes per operator, so this keeps one below 2 GB; more is a mistake, not a
+/// model, and is refused before anything is allocated.
+pub const MAX_OPERATORS: usize = 1 << 24;
+
+/// The most switching levels of a Preisach or KP grid (2^12): its tables hold
+/// (K + 1)^2 values, 130 MB each at this limit.
+pub const MAX_LEVELS: usize = 1 << 12;
+
+/// The largest sum_j |w_j| r_j of a play or stop model: its hysteretic part
+/// (sum_j w_j F_j, or sum_j g_j E_j) never exceeds it, and the kernels' sums (a few
+/// times it at most) stay below f64::MAX, so they cannot overflow for any finite input.
+pub const REACH: f64 = 1e300;
+
+/// A count of at most `max` (`TooLarge` naming both otherwise).
+pub fn count(what: &'static str, n: usize, max: usize) -> Result<()> {
+    if n <= max {
+        Ok(())
+    } else {
+        Err(Error::TooLarge {
+            what,
+            reason: format!("{n} exceeds the limit of {max}"),
+        })
+    }
+}
+
+/// The hysteretic part of weights `w` on thresholds `r` can be summed:
+/// sum_j |w_j| r_j <= `REACH`.
+pub fn reach(what: &'static str, r: &[f64], w: &[f64]) -> Result<()> {
+    // terms >= 0: an overflowing sum is inf, which is refused too
+    let sum: f64 = r.iter().zip(w).map(|(r, w)| r * w.abs()).sum();
+    if sum <= REACH {
+        Ok(())
+    } else {
+        Err(Error::InvalidParameter {
+            what,
+            reason: format!(
+                "sum_j |w_j| r_j = {sum:e} exceeds {REACH:e}, the largest hysteretic output \
+                 the kernels can sum without overflow (scale the input or the weights)"
+            ),
+        })
+    }
+}
+
 /// Every element of `values` is finite.
 pub fn finite(what: &'static str, values: &[f64]) -> Result<()> {
     // Fast path, branch-free and vectorised: x * 0 is 0 for finite x and NaN for NaN or
@@ -63,6 +107,7 @@ pub fn length(what: &'static str, expected: usize, got: usize) -> Result<()> {
 /// Thresholds: finite, strictly increasing, and `>= 0` (play, r = 0 is a linear term)
 /// or `> 0` (stop, E_0 would be identically zero).
 pub fn thresholds(what: &'static str, values: &[f64], allow_zero: bool) -> Result<()> {
+    count("operator count", values.len(), MAX_OPERATORS)?;
     finite(what, values)?;
     if let Some(&first) = values.first() {
         let ok = if allow_zero {
@@ -96,6 +141,7 @@ pub fn thresholds(what: &'static str, values: &[f64], allow_zero: bool) -> Resul
 /// strictly increasing and at least one; one finite weight per node alpha = grid[i] >=
 /// beta = grid[j], (K+1)(K+2)/2 of them.
 pub fn grid(levels: &[f64], weights: &[f64]) -> Result<()> {
+    count("grid levels", levels.len(), MAX_LEVELS)?;
     finite("grid", levels)?;
     if levels.is_empty() {
         return Err(Error::InvalidParameter {

@@ -36,6 +36,16 @@ pub enum Error {
     NotInvertible { reason: String },
     /// A scalar parameter outside its admissible set.
     InvalidParameter { what: &'static str, reason: String },
+    /// The allocator refused a buffer of `bytes` bytes.
+    OutOfMemory { what: &'static str, bytes: usize },
+    /// A size beyond what the core can hold (an operator count, a grid, a matrix).
+    TooLarge { what: &'static str, reason: String },
+    /// A finite input whose output is not a finite double (it overflows).
+    Overflow {
+        what: &'static str,
+        index: usize,
+        value: f64,
+    },
 }
 
 impl fmt::Display for Error {
@@ -71,6 +81,15 @@ impl fmt::Display for Error {
             ),
             Error::NotInvertible { reason } => write!(f, "{reason}"),
             Error::InvalidParameter { what, reason } => write!(f, "invalid {what}: {reason}"),
+            Error::OutOfMemory { what, bytes } => {
+                write!(f, "out of memory: the {what} need {bytes} bytes")
+            }
+            Error::TooLarge { what, reason } => write!(f, "too large: the {what}: {reason}"),
+            Error::Overflow { what, index, value } => write!(
+                f,
+                "{what} overflows: element {index} is {value} for a finite input (its exact \
+                 value lies beyond the doubles, +-1.8e308)"
+            ),
         }
     }
 }

@@ -111,13 +111,13 @@ impl<M> Generalized<M> {
 
 impl GeneralizedPlay {
     /// The same map with the PI part in stop form (2.17).
-    pub fn as_stop(&self) -> GeneralizedStop {
-        Generalized {
+    pub fn as_stop(&self) -> Result<GeneralizedStop> {
+        Ok(Generalized {
             rising: self.rising.clone(),
             falling: self.falling.clone(),
-            inner: self.inner.as_stop(),
+            inner: self.inner.as_stop()?,
             same: self.same,
-        }
+        })
     }
 
     /// The exact compensator: the PI inverse in stop form, then the envelope inverses.
@@ -132,14 +132,21 @@ impl GeneralizedPlay {
 }
 
 impl GeneralizedStop {
+    /// The exact compensator of the same map in play form.
+    pub fn compensator(&self) -> Result<GeneralizedInverse> {
+        self.as_play()
+            .map_err(crate::inverse::out_of_range)?
+            .compensator()
+    }
+
     /// The same map with the PI part in play form (2.17).
-    pub fn as_play(&self) -> GeneralizedPlay {
-        Generalized {
+    pub fn as_play(&self) -> Result<GeneralizedPlay> {
+        Ok(Generalized {
             rising: self.rising.clone(),
             falling: self.falling.clone(),
-            inner: self.inner.as_play(),
+            inner: self.inner.as_play()?,
             same: self.same,
-        }
+        })
     }
 }
 
@@ -370,7 +377,7 @@ mod tests {
                 for (a, b) in y.iter().zip(&reference) {
                     assert!((a - b).abs() <= 1e-11 * (1.0 + b.abs()), "{a} vs {b}");
                 }
-                let stop = m.as_stop();
+                let stop = m.as_stop().unwrap();
                 let ys = stop.simulate(&v).unwrap();
                 for (a, b) in ys.iter().zip(&y) {
                     assert!((a - b).abs() <= 1e-11 * (1.0 + b.abs()));

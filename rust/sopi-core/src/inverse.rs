@@ -1,6 +1,7 @@
 //! The exact inverse of a POPI model (Krejci and Kuhnen; 4.10-4.14), as a play model and
 //! as a stop model plus a linear term (the exact compensator).
 
+use crate::alloc;
 use crate::error::{Error, Result};
 use crate::play::PlayModel;
 use crate::stop::StopModel;
@@ -23,27 +24,47 @@ fn inverse_parameters(m: &PlayModel) -> Result<Inverse> {
     // A slope within the rounding of the partial sums is zero: a stop model with q = 0
     // has q + sum g - g_1 - ... - g_n = 0 exactly, but computed it may come out 1e-16,
     // whose inverse (1e16) would be a silently wrong compensator.
+    // (each term scaled by epsilon first, so that the bound itself cannot overflow)
     let noise = 4.0
         * (r.len() as f64 + 1.0)
-        * f64::EPSILON
-        * (m.q().abs() + p.iter().map(|x| x.abs()).sum::<f64>());
+        * (m.q().abs() * f64::EPSILON + p.iter().map(|x| x.abs() * f64::EPSILON).sum::<f64>());
     let not_invertible = |reason: String| Error::NotInvertible {
         reason: format!("the play model cannot be inverted: {reason}"),
     };
+    let within_noise = |what: String, value: f64| {
+        let why = if value > 0.0 {
+            format!(
+                "{what} = {value:e} is positive but within the rounding of the weights' \
+                 partial sums ({noise:.1e}) of zero, so the inverse's slopes (its \
+                 reciprocal) would be rounding noise"
+            )
+        } else {
+            format!("{what} = {value:e} must be > 0")
+        };
+        not_invertible(why)
+    };
     if !slope.is_finite() {
-        return Err(not_invertible(format!("its slope {slope} overflows")));
+        return Err(not_invertible(format!("its slope {slope:e} overflows")));
     }
     if slope <= noise {
-        let reason = if skip == 1 {
-            format!("q + p_1 = {slope} (with r_1 = 0) must be > 0")
+        let what = if skip == 1 {
+            "q + p_1 (with r_1 = 0)".to_string()
         } else {
-            format!("q = {slope} must be > 0 (the initial slope of the loading curve)")
+            "q (the initial slope of the loading curve)".to_string()
         };
-        return Err(not_invertible(reason));
+        return Err(within_noise(what, slope));
     }
     let q_inv = 1.0 / slope;
+    if !q_inv.is_finite() {
+        return Err(not_invertible(format!(
+            "the inverse's linear term 1 / q = 1 / {slope:e} overflows"
+        )));
+    }
     let n = r.len() - skip;
-    let (mut h, mut p_inv) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let (mut h, mut p_inv) = (
+        alloc::with_capacity("inverse thresholds", n)?,
+        alloc::with_capacity("inverse weights", n)?,
+    );
     let (mut h_prev, mut r_prev) = (0.0, 0.0);
     for j in skip..r.len() {
         // (4.12) in incremental form: h_j = h_{j-1} + a_{j-1} (r_j - r_{j-1}).
@@ -51,19 +72,30 @@ fn inverse_parameters(m: &PlayModel) -> Result<Inverse> {
         let next = slope + p[j];
         if !next.is_finite() {
             return Err(not_invertible(format!(
-                "the partial sum q + p_1 + ... + p_{} = {next} overflows",
+                "the partial sum q + p_1 + ... + p_{} = {next:e} overflows",
                 j + 1
             )));
         }
         if next <= noise {
+            return Err(within_noise(
+                format!("the partial sum q + p_1 + ... + p_{}", j + 1),
+                next,
+            ));
+        }
+        // (4.13): p'_j = -p_j / (a_j a_{j-1}), divided in turn: the product of two tiny
+        // slopes would underflow to 0 (and give 0 / 0 for p_j = 0)
+        let pj = -(p[j] / next) / slope;
+        if !(pj.is_finite() && hj.is_finite()) {
             return Err(not_invertible(format!(
-                "the partial sum q + p_1 + ... + p_{} = {next} must be > 0 (the loading \
-                 curve would stop rising; values within {noise:.1e} are rounding)",
-                j + 1
+                "the inverse's operator {} overflows (threshold {hj:e}, weight {pj:e}): \
+                 the slopes a_{j0} = {slope:e} and a_{} = {next:e} of the loading curve are \
+                 too small for it in doubles",
+                j + 1 - skip,
+                j + 1,
+                j0 = j,
             )));
         }
-        // (4.13): p'_j = -p_j / (a_j a_{j-1}).
-        p_inv.push(-p[j] / (next * slope));
+        p_inv.push(pj);
         h.push(hj);
         h_prev = hj;
         r_prev = r[j];
@@ -77,16 +109,31 @@ fn inverse_parameters(m: &PlayModel) -> Result<Inverse> {
     })
 }
 
+/// A parameter error of the inverse as the reason the model has no compensator.
+pub(crate) fn out_of_range(e: Error) -> Error {
+    match e {
+        Error::InvalidParameter { reason, .. } | Error::TooLarge { reason, .. } => {
+            Error::NotInvertible {
+                reason: format!(
+                    "the play model cannot be inverted in doubles: its inverse's parameters \
+                     are out of range ({reason})"
+                ),
+            }
+        }
+        other => other,
+    }
+}
+
 impl PlayModel {
     /// The exact inverse Phi^{-1} (4.10-4.14): a play model with thresholds
     /// h_j = q r_j + sum_{i<j} p_i (r_j - r_i), weights
     /// p'_j = -p_j / ((q + sum_{i<=j} p_i)(q + sum_{i<j} p_i)) and linear term 1/q.
     ///
-    /// Fails when a slope q + p_1 + ... + p_j is not positive: the model is then not
-    /// strictly increasing and has no inverse.
+    /// Fails when a slope q + p_1 + ... + p_j is not positive (the model is then not
+    /// strictly increasing and has no inverse) or when the inverse's parameters overflow.
     pub fn inverse(&self) -> Result<PlayModel> {
         let inv = inverse_parameters(self)?;
-        PlayModel::new(inv.h, inv.p, inv.q)
+        PlayModel::new(inv.h, inv.p, inv.q).map_err(out_of_range)
     }
 
     /// The exact inverse written as a stop model plus a linear term, substituting
@@ -94,8 +141,17 @@ impl PlayModel {
     /// weights -p'_j. Fed to this plant, it reproduces its input to rounding.
     pub fn compensator(&self) -> Result<StopModel> {
         let inv = inverse_parameters(self)?;
-        let g = inv.p.iter().map(|p| -p).collect();
-        StopModel::new(inv.h, g, 1.0 / inv.last_slope)
+        let mut g = alloc::with_capacity("compensator weights", inv.p.len())?;
+        g.extend(inv.p.iter().map(|p| -p));
+        StopModel::new(inv.h, g, 1.0 / inv.last_slope).map_err(out_of_range)
+    }
+}
+
+impl StopModel {
+    /// The exact compensator of the same map in play form (`as_play`, then
+    /// `PlayModel::compensator`).
+    pub fn compensator(&self) -> Result<StopModel> {
+        self.as_play().map_err(out_of_range)?.compensator()
     }
 }
 
@@ -181,11 +237,56 @@ mod tests {
     }
 
     #[test]
+    fn tiny_slopes_invert_or_are_refused_naming_the_cause() {
+        // p'_1 = -p_1 / (a_1 a_0) gave 0 / 0 = NaN once a_1 a_0 underflowed to 0 (for
+        // slopes near 1e-300), and "element 0 is NaN" was all the error said; divided in
+        // turn the inverse exists and is exact
+        let v = random_input(43, 3000, 5.0);
+        for (r, p, q) in [
+            (vec![1.0], vec![0.0], 1e-300),
+            (vec![1.0], vec![1e-310], 1e-300),
+            (vec![1.0, 2.0], vec![0.0, 1e-290], 1e-200),
+        ] {
+            let plant = PlayModel::new(r, p, q).unwrap();
+            let comp = plant.compensator().unwrap();
+            let e = identity_error(Model::Stop(comp), Model::Play(plant.clone()), &v);
+            assert!(e < 1e-12, "{e}");
+            let stop = plant.as_stop().unwrap();
+            assert!(stop.compensator().is_ok() && plant.inverse().is_ok());
+        }
+        // a subnormal initial slope: 1/q overflows
+        let plant = PlayModel::new(vec![1.0], vec![1e-300], 1e-310).unwrap();
+        for e in [
+            plant.compensator().unwrap_err(),
+            plant.inverse().unwrap_err(),
+            plant.as_stop().unwrap().compensator().unwrap_err(),
+        ] {
+            assert!(matches!(e, Error::NotInvertible { .. }), "{e}");
+            let msg = e.to_string();
+            let named = msg.contains("1 / q = 1 / 1") && msg.contains("e-310 overflows");
+            assert!(
+                !msg.contains("NaN") && (named || msg.contains("rounding")),
+                "{msg}"
+            );
+        }
+        // a positive q within the rounding of the weights is named as such
+        let e = PlayModel::new(vec![1.0, 2.0], vec![1.0, 1.0], 1e-300)
+            .unwrap()
+            .compensator()
+            .unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("= 1e-300 is positive but within the rounding"),
+            "{msg}"
+        );
+    }
+
+    #[test]
     fn refuses_models_without_inverse() {
         let no_q = PlayModel::new(vec![1.0], vec![1.0], 0.0).unwrap();
         let err = no_q.inverse().unwrap_err();
         assert!(matches!(err, Error::NotInvertible { .. }));
-        assert!(err.to_string().contains("q = 0"));
+        assert!(err.to_string().contains("q (the initial slope"), "{err}");
         let falling = PlayModel::new(vec![1.0, 2.0], vec![-0.5, -0.6], 1.0).unwrap();
         let err = falling.compensator().unwrap_err();
         assert!(err.to_string().contains("p_2"), "{err}");

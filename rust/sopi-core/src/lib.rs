@@ -15,6 +15,7 @@
 //! assert!(v.iter().zip(&y).all(|(a, b)| (a - b).abs() < 1e-9));
 //! ```
 
+pub mod alloc;
 pub mod bouc_wen;
 pub mod channels;
 pub mod check;

@@ -175,7 +175,7 @@ impl Model {
     pub fn compensator(&self, tol: Tolerance) -> Result<Model> {
         match self {
             Model::Play(m) => Ok(Model::Stop(m.compensator()?)),
-            Model::Stop(m) => Ok(Model::Stop(m.as_play().compensator()?)),
+            Model::Stop(m) => Ok(Model::Stop(m.compensator()?)),
             Model::BoucWen(m) => Ok(Model::BoucWenInverse(Solved::new(m.clone(), tol)?)),
             Model::RateDependent(m) => {
                 Ok(Model::RateDependentInverse(Solved::new(m.clone(), tol)?))
@@ -186,7 +186,7 @@ impl Model {
             // the exact inverse is two-sided: the compensator of the compensator is the model
             Model::ModifiedInverse(m) => Ok(Model::Modified(m.model().clone())),
             Model::Generalized(m) => Ok(Model::GeneralizedInverse(m.compensator()?)),
-            Model::GeneralizedStop(m) => Ok(Model::GeneralizedInverse(m.as_play().compensator()?)),
+            Model::GeneralizedStop(m) => Ok(Model::GeneralizedInverse(m.compensator()?)),
             Model::GeneralizedInverse(m) => Ok(Model::Generalized(m.plant().clone())),
             Model::Series(s) => {
                 let stages = s

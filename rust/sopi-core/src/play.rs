@@ -1,11 +1,17 @@
 //! The play operator F_r (2.1, 2.2) and the play operator-based Prandtl-Ishlinskii
 //! (POPI) model y = q v + sum_j p_j F_{r_j}[v] (2.4, 2.5).
 //!
+//! The kernels evaluate it in stop form, y = (q + sum_j p_j) v - sum_j p_j (v - F_j)
+//! (2.17): each v - F_j lies within r_j, so the sum of the terms cannot overflow or
+//! cancel with v (sum_j |p_j| r_j is at most `check::REACH`), and the result overflows
+//! only where the exact output does, |y| > 1.8e308.
+//!
 //! State layout (a flat slice, so a controller can keep it in a fixed buffer):
 //! `[z_1, ..., z_n]`, the operator outputs after the last sample; all zero initially.
 
+use crate::alloc;
 use crate::check;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::kernel;
 use crate::model::Hysteresis;
 use crate::stack::{self, Stack};
@@ -23,19 +29,24 @@ pub struct PlayModel {
     r: Vec<f64>,
     p: Vec<f64>,
     q: f64,
+    // The stop form the kernels run: weights -p_j, linear term q + sum p_j.
+    neg: Vec<f64>,
+    lin: f64,
     // Many operators: the memory-stack kernel, whose stack follows z in the state.
     stack: Option<Stack>,
 }
 
 impl PlayModel {
     /// A POPI model; thresholds finite, strictly increasing and >= 0, weights finite
-    /// (any sign: inverses have negative weights), q finite.
+    /// (any sign: inverses have negative weights), q finite; sum_j |p_j| r_j at most
+    /// `check::REACH` and q + sum_j p_j finite, so that no finite input makes the
+    /// kernels' sums overflow.
     pub fn new(thresholds: Vec<f64>, weights: Vec<f64>, q: f64) -> Result<Self> {
         check::thresholds("thresholds", &thresholds, true)?;
         check::length("weights", thresholds.len(), weights.len())?;
         check::finite("weights", &weights)?;
         check::finite_scalar("q", q)?;
-        Ok(Self::from_parts_unchecked(thresholds, weights, q))
+        Self::from_parts(thresholds, weights, q)
     }
 
     /// The paper's parametrisation: r_j = sigma j, p_j = alpha exp(-beta r_j), j = 1..n
@@ -66,7 +77,8 @@ impl PlayModel {
     pub fn operators_into(&self, v: &[f64], state: &mut [f64], out: &mut [f64]) -> Result<()> {
         self.check_state(state)?;
         check::finite("input", v)?;
-        check::length("operator output buffer", v.len() * self.n(), out.len())?;
+        let len = alloc::product("operator outputs", v.len(), self.n())?;
+        check::length("operator output buffer", len, out.len())?;
         self.sync_state(state);
         let (z, mem) = state.split_at_mut(self.n());
         kernel::operators::<false>(&self.r, z, v, out);
@@ -97,10 +109,14 @@ impl PlayModel {
 
     /// The same map as a stop model, through F_r = v - E_r (2.17):
     /// q v + sum p_j F_{r_j} = (q + sum p_j) v - sum p_j E_{r_j}; an operator with
-    /// r = 0 is the identity and joins the linear term.
-    pub fn as_stop(&self) -> StopModel {
-        let q = self.q + self.p.iter().sum::<f64>();
-        let (mut s, mut g) = (Vec::with_capacity(self.n()), Vec::with_capacity(self.n()));
+    /// r = 0 is the identity and joins the linear term. An error only when memory runs
+    /// out.
+    pub fn as_stop(&self) -> Result<StopModel> {
+        let n = self.n();
+        let (mut s, mut g) = (
+            alloc::with_capacity("stop thresholds", n)?,
+            alloc::with_capacity("stop weights", n)?,
+        );
         for (&r, &p) in self.r.iter().zip(&self.p) {
             if r == 0.0 {
                 // F_0[v] = v exactly, so this weight stays in the linear term only.
@@ -109,14 +125,37 @@ impl PlayModel {
             s.push(r);
             g.push(-p);
         }
-        StopModel::from_parts_unchecked(s, g, q)
+        StopModel::from_parts(s, g, self.lin)
     }
 
-    pub(crate) fn from_parts_unchecked(r: Vec<f64>, p: Vec<f64>, q: f64) -> Self {
-        let stack = (r.len() >= stack::MIN_OPERATORS)
-            .then(|| Stack::new(&r, &p, q))
-            .flatten();
-        Self { r, p, q, stack }
+    /// The model from checked thresholds and weights: the limits on the sums, then the
+    /// stop form and the memory stack.
+    pub(crate) fn from_parts(r: Vec<f64>, p: Vec<f64>, q: f64) -> Result<Self> {
+        check::reach("play weights", &r, &p)?;
+        let lin = q + p.iter().sum::<f64>();
+        if !lin.is_finite() {
+            return Err(Error::InvalidParameter {
+                what: "play weights",
+                reason: format!(
+                    "q + sum_j p_j = {lin} overflows (the slope of the model's linear part)"
+                ),
+            });
+        }
+        let mut neg = alloc::with_capacity("play weights", p.len())?;
+        neg.extend(p.iter().map(|p| -p));
+        let stack = if r.len() >= stack::MIN_OPERATORS {
+            Stack::new(&r, &neg, lin)?
+        } else {
+            None
+        };
+        Ok(Self {
+            r,
+            p,
+            q,
+            neg,
+            lin,
+            stack,
+        })
     }
 
     /// Whether this model runs the memory-stack kernel (cost per sample independent of
@@ -152,9 +191,9 @@ impl Hysteresis for PlayModel {
                 s.step(z, mem, x)
             }
             None => kernel::output(
-                self.q,
+                self.lin,
                 x,
-                kernel::sample::<false>(&self.r, &self.p, state, x),
+                kernel::sample::<true>(&self.r, &self.neg, state, x),
             ),
         }
     }
@@ -165,7 +204,7 @@ impl Hysteresis for PlayModel {
                 let (z, mem) = state.split_at_mut(self.n());
                 s.run(z, mem, v, y);
             }
-            None => kernel::run::<false>(&self.r, &self.p, self.q, state, v, y),
+            None => kernel::run::<true>(&self.r, &self.neg, self.lin, state, v, y),
         }
     }
 
@@ -195,14 +234,19 @@ pub(crate) fn exponential_density(
 ) -> Result<(Vec<f64>, Vec<f64>)> {
     check::finite_scalar("alpha", alpha)?;
     check::finite_scalar("beta", beta)?;
+    check::count("operator count", n, check::MAX_OPERATORS)?;
     if !(sigma.is_finite() && sigma > 0.0) {
         return Err(crate::error::Error::InvalidParameter {
             what: "sigma",
             reason: format!("the threshold spacing must be finite and > 0, got {sigma}"),
         });
     }
-    let r: Vec<f64> = (1..=n).map(|j| sigma * j as f64).collect();
-    let p = r.iter().map(|&rj| alpha * (-beta * rj).exp()).collect();
+    let (mut r, mut p) = (
+        alloc::with_capacity("thresholds", n)?,
+        alloc::with_capacity("weights", n)?,
+    );
+    r.extend((1..=n).map(|j| sigma * j as f64));
+    p.extend(r.iter().map(|&rj| alpha * (-beta * rj).exp()));
     Ok((r, p))
 }
 
@@ -258,9 +302,10 @@ mod tests {
         r[0] = 0.0;
         let m = PlayModel::new(r, p, 0.3).unwrap();
         let v = random_input(4, 2000, 8.0);
-        let d = max_abs_diff(&m.simulate(&v).unwrap(), &m.as_stop().simulate(&v).unwrap());
+        let stop = m.as_stop().unwrap();
+        let d = max_abs_diff(&m.simulate(&v).unwrap(), &stop.simulate(&v).unwrap());
         assert!(d < 1e-12, "{d}");
-        assert_eq!(m.as_stop().n(), 5);
+        assert_eq!(stop.n(), 5);
     }
 
     #[test]

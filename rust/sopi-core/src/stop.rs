@@ -12,9 +12,17 @@
 //! operator, exact by Sterbenz when F is near v): its error follows the outputs, not the
 //! size of v, and |E| <= s holds to within the rounding of F.
 //!
+//! Each term g_j E_j is bounded by |g_j| s_j, and sum_j |g_j| s_j is at most
+//! `check::REACH`, so the sum never overflows; the output overflows only where the exact
+//! one does (|q v| near 1.8e308). E carries the rounding of F, at most half an ulp of |v|
+//! per operator: outputs are exact to rounding while the thresholds are large against
+//! the ulp of the input (2.2e-16 |v|); at |v| = 1e16 an operator of threshold 1 is off by
+//! up to 1, at 1e307 every threshold below 1e291 is lost in the rounding of F.
+//!
 //! State layout: `[z_1, ..., z_n, v_prev]`, the companion play outputs and the previous
 //! input, so w_j = v_prev - z_j. All zero initially (w = 0, v_prev = 0, as in 2.7).
 
+use crate::alloc;
 use crate::check;
 use crate::error::Result;
 use crate::kernel;
@@ -30,8 +38,10 @@ pub fn stop(v: f64, s: f64) -> f64 {
 }
 
 /// The play form of the stop weights (2.17): q v + sum g E_s = (q + sum g) v - sum g F_s.
-fn play_form(g: &[f64], q: f64) -> (Vec<f64>, f64) {
-    (g.iter().map(|g| -g).collect(), q + g.iter().sum::<f64>())
+fn play_form(g: &[f64], q: f64) -> Result<(Vec<f64>, f64)> {
+    let mut neg = alloc::with_capacity("play weights", g.len())?;
+    neg.extend(g.iter().map(|g| -g));
+    Ok((neg, q + g.iter().sum::<f64>()))
 }
 
 /// The SOPI model (2.10, 2.11) with thresholds s_j > 0 and an optional linear term q.
@@ -40,20 +50,20 @@ pub struct StopModel {
     s: Vec<f64>,
     g: Vec<f64>,
     q: f64,
-    // Many operators: the memory-stack kernel on the play form (its error then grows
-    // with |v|, see stack/); its stack follows v_prev in the state.
+    // Many operators: the memory-stack kernel (the same stop form); its stack follows
+    // v_prev in the state.
     stack: Option<Stack>,
 }
 
 impl StopModel {
     /// A SOPI model; thresholds finite, strictly increasing and > 0, weights finite
-    /// (any sign), q finite.
+    /// (any sign), q finite; sum_j |g_j| s_j at most `check::REACH`.
     pub fn new(thresholds: Vec<f64>, weights: Vec<f64>, q: f64) -> Result<Self> {
         check::thresholds("thresholds", &thresholds, false)?;
         check::length("weights", thresholds.len(), weights.len())?;
         check::finite("weights", &weights)?;
         check::finite_scalar("q", q)?;
-        Ok(Self::from_parts_unchecked(thresholds, weights, q))
+        Self::from_parts(thresholds, weights, q)
     }
 
     /// s_j = sigma j, g_j = alpha exp(-beta s_j), j = 1..n (4.5).
@@ -83,7 +93,8 @@ impl StopModel {
     pub fn operators_into(&self, v: &[f64], state: &mut [f64], out: &mut [f64]) -> Result<()> {
         self.check_state(state)?;
         check::finite("input", v)?;
-        check::length("operator output buffer", v.len() * self.n(), out.len())?;
+        let len = alloc::product("operator outputs", v.len(), self.n())?;
+        check::length("operator output buffer", len, out.len())?;
         let n = self.n();
         self.sync_state(state);
         kernel::operators::<true>(&self.s, &mut state[..n], v, out);
@@ -115,10 +126,11 @@ impl StopModel {
     }
 
     /// The same map as a play model, through E_s = v - F_s (2.17):
-    /// q v + sum g_j E_{s_j} = (q + sum g_j) v - sum g_j F_{s_j}.
-    pub fn as_play(&self) -> PlayModel {
-        let (neg, q_play) = play_form(&self.g, self.q);
-        PlayModel::from_parts_unchecked(self.s.clone(), neg, q_play)
+    /// q v + sum g_j E_{s_j} = (q + sum g_j) v - sum g_j F_{s_j}. An error when memory
+    /// runs out or q + sum g_j overflows.
+    pub fn as_play(&self) -> Result<PlayModel> {
+        let (neg, q_play) = play_form(&self.g, self.q)?;
+        PlayModel::from_parts(alloc::copy("thresholds", &self.s)?, neg, q_play)
     }
 
     /// The state after the stop outputs `w` with previous input `v_prev`: z = v_prev - w,
@@ -127,9 +139,11 @@ impl StopModel {
         check::length("stop state w", self.n(), w.len())?;
         check::finite("stop state w", w)?;
         check::finite_scalar("stop state v_prev", v_prev)?;
-        let mut state: Vec<f64> = w.iter().map(|wj| v_prev - wj).collect();
-        state.push(v_prev);
-        state.resize(self.state_len(), 0.0); // no stack yet: rebuilt on the first step
+        let mut state = alloc::zeros("stop state", self.state_len())?;
+        for (z, wj) in state.iter_mut().zip(w) {
+            *z = v_prev - wj;
+        }
+        state[self.n()] = v_prev; // no stack yet (zeros): rebuilt on the first step
         Ok(state)
     }
 
@@ -140,14 +154,16 @@ impl StopModel {
         Ok(state[..n].iter().map(|z| state[n] - z).collect())
     }
 
-    pub(crate) fn from_parts_unchecked(s: Vec<f64>, g: Vec<f64>, q: f64) -> Self {
-        let stack = (s.len() >= stack::MIN_OPERATORS)
-            .then(|| {
-                let (neg, q_play) = play_form(&g, q);
-                Stack::new(&s, &neg, q_play)
-            })
-            .flatten();
-        Self { s, g, q, stack }
+    /// The model from checked thresholds and weights: the limit on the sums, then the
+    /// memory stack.
+    pub(crate) fn from_parts(s: Vec<f64>, g: Vec<f64>, q: f64) -> Result<Self> {
+        check::reach("stop weights", &s, &g)?;
+        let stack = if s.len() >= stack::MIN_OPERATORS {
+            Stack::new(&s, &g, q)?
+        } else {
+            None
+        };
+        Ok(Self { s, g, q, stack })
     }
 
     /// Whether this model runs the memory-stack kernel; its state then carries the
@@ -341,7 +357,10 @@ mod tests {
         let (s, g) = random_model(16, 5);
         let m = StopModel::new(s, g, 0.2).unwrap();
         let v = random_input(17, 2000, 8.0);
-        let d = max_abs_diff(&m.simulate(&v).unwrap(), &m.as_play().simulate(&v).unwrap());
+        let d = max_abs_diff(
+            &m.simulate(&v).unwrap(),
+            &m.as_play().unwrap().simulate(&v).unwrap(),
+        );
         assert!(d < 1e-12, "{d}");
     }
 

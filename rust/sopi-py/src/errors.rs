@@ -1,7 +1,7 @@
 //! The core's error enum as Python exceptions: one class per kind, each a subclass of
 //! `ValueError`, so code catching `ValueError` keeps working.
 
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 
 // The core's error variants as Python exceptions, all subclasses of ValueError (what a
@@ -42,12 +42,14 @@ pub(crate) fn value_error(e: sopi_core::Error) -> PyErr {
     use sopi_core::Error as E;
     let msg = e.to_string();
     match e {
-        E::NonFinite { .. } => NonFiniteError::new_err(msg),
+        E::NonFinite { .. } | E::Overflow { .. } => NonFiniteError::new_err(msg),
         E::LengthMismatch { .. } => LengthMismatchError::new_err(msg),
         E::NotInvertible { .. } => NotInvertibleError::new_err(msg),
-        E::NotIncreasing { .. } | E::ThresholdOutOfRange { .. } | E::InvalidParameter { .. } => {
-            ParameterError::new_err(msg)
-        }
+        E::NotIncreasing { .. }
+        | E::ThresholdOutOfRange { .. }
+        | E::InvalidParameter { .. }
+        | E::TooLarge { .. } => ParameterError::new_err(msg),
+        E::OutOfMemory { .. } => PyMemoryError::new_err(msg),
     }
 }
 

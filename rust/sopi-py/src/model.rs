@@ -296,11 +296,13 @@ impl PyModel {
     }
 
     fn as_stop(&self) -> PyResult<Self> {
-        Ok(Self::wrap(Model::Stop(self.play()?.as_stop())))
+        let m = self.play()?.as_stop().map_err(value_error)?;
+        Ok(Self::wrap(Model::Stop(m)))
     }
 
     fn as_play(&self) -> PyResult<Self> {
-        Ok(Self::wrap(Model::Play(self.stop()?.as_play())))
+        let m = self.stop()?.as_play().map_err(value_error)?;
+        Ok(Self::wrap(Model::Play(m)))
     }
 
     /// A stream from `state` (`None`: the zero state).

@@ -21,9 +21,9 @@ impl<const R: usize> Head for HeadRegs<R> {
         unsafe {
             let xv = _mm256_set1_pd(x);
             // registers folded from the left, then one horizontal sum (`Head::sample`)
-            let mut t = quad::<false>(xv, self.r[0], self.w[0], &mut self.z[0]);
+            let mut t = quad::<true>(xv, self.r[0], self.w[0], &mut self.z[0]);
             for k in 1..R {
-                let c = quad::<false>(xv, self.r[k], self.w[k], &mut self.z[k]);
+                let c = quad::<true>(xv, self.r[k], self.w[k], &mut self.z[k]);
                 t = _mm256_add_pd(t, c);
             }
             horizontal(t)

@@ -1,6 +1,10 @@
 //! The memory-stack kernel: a cost per sample that does not grow with the number of
 //! operators.
 //!
+//! It evaluates a model in stop form, y = q x + sum_j g_j (x - z_j) with z_j the play
+//! outputs (a stop model as it is, a play model after F = v - E, 2.17): every term is
+//! bounded by |g_j| r_j whatever the size of x, so nothing overflows or cancels with x.
+//!
 //! With sorted thresholds the play outputs z_j form a profile over j that is
 //! 1-Lipschitz in r (|z_{j+1} - z_j| <= r_{j+1} - r_j; the zero state has it and every
 //! step keeps it). On a rising input x the operators in contact (x - r_j > z_j) are then
@@ -10,26 +14,34 @@
 //! smallest thresholds. A step pops the segments the input has wiped out, finds the new
 //! boundary inside the next one (a few steps from its start, else from where a table of
 //! the thresholds places it), and pushes one segment: amortised O(1)
-//! pops plus O(log n). Each segment stores the weighted sum of everything below it,
-//! computed once when it was pushed, and its own sum follows from prefix sums of w and
-//! w r, so the output costs O(1) as well.
+//! pops plus O(log n).
+//!
+//! The sums are kept relative to the segments' own inputs, never to 0: entry i stores
+//! `below` = sum over the operators below it of g_j (c' - z_j), c' the input of the entry
+//! beneath it, computed once when the entry was pushed. A segment's own part
+//! sum g_j (c - z_j) is +-(a difference of prefix sums of g r), and moving the anchor
+//! from c' to c adds (c - c') times a suffix sum of g. Consecutive anchors lie within
+//! twice a threshold of each other and of the input, so every term stays below about
+//! 2 sum_j |g_j| r_j, however large x is; the output then costs O(1) as well.
 //!
 //! Most samples need none of that. The first `head_len(n)` operators (8, or 24 for
 //! many operators) run densely in AVX2 registers, so reversals smaller than twice the
 //! next threshold never reach the stack. While the rest (the tail) only follows the input
-//! in the direction of its last move, its sum is affine in the running extremum, a c + b
-//! (`Cache`): a sample then costs two comparisons, a max and a multiply-add. A move that
-//! reaches the next operator extends the top segment inside the cache; the stack itself
-//! is touched only when the input reverses past the head or wipes out a segment.
+//! in the direction of its last move, its sum is affine in the running extremum c and
+//! the input, (u - c) a + (x - c') b + k (`Cache`): a sample then costs two comparisons,
+//! a max and a few multiply-adds. A move that reaches the next operator extends the top
+//! segment inside the cache; the stack itself is touched only when the input reverses
+//! past the head or wipes out a segment.
 //!
 //! Nothing is ever subtracted from a running total, so rounding does not accumulate, and
 //! the z values are the same numbers as the dense kernel's (both take x - r_j or x + r_j
 //! or keep z_j, decided by the same comparisons, rounding ties included: a segment
 //! parallel to the input moves as a whole once the input passes its c, and a rebuilt
-//! stack keeps lines as lines). The sum differs from the dense one by rounding of the
-//! prefix sums, a few ulps of sum |w| (|x| + max r): small against the output's scale,
-//! though not against an output that cancels to near zero. Models whose prefix sums
-//! could overflow (sum |w| max r > 1e300) stay dense.
+//! stack keeps lines as lines). The sum differs from the dense one by the rounding of
+//! the prefix sums, a few ulps of sum |g| max r, and because it takes x - z_j = x - c +- r_j
+//! for a segment where the dense kernel subtracts the rounded z_j: at most half an ulp of
+//! |x| per operator. Models whose sums could overflow (sum |g_j| r_j > 1e300 or sum |g|
+//! not finite) stay dense.
 //!
 //! Memory layout (after the n play outputs in a model's state):
 //! `[x_last, depth, (start, c, kind, below) x (n - h + 1)]` for the tail, entry 0 at the
@@ -37,7 +49,9 @@
 //! of 0 means "no stack": the next step runs densely and rebuilds it from z, which is how
 //! the zero state and user-given states start.
 
+use crate::error::Result;
 use crate::kernel;
+use crate::{alloc, check};
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -75,12 +89,13 @@ pub fn memory_len(n: usize) -> usize {
     MEM_HEAD + ENTRY * (n.saturating_sub(head_len(n)) + 1)
 }
 
-/// The model y = q x + sum w_j F_{r_j}: a dense head of `head_len(n)` operators and the
-/// stack over the others (the tail).
+/// The model y = q x + sum g_j (x - z_j), z_j = F_{r_j}[x] (a stop model, or a play
+/// model in stop form): a dense head of `head_len(n)` operators and the stack over the
+/// others (the tail).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stack {
     r: Vec<f64>,
-    w: Vec<f64>,
+    g: Vec<f64>,
     q: f64,
     head: usize,
     tail: Tail,
@@ -88,8 +103,8 @@ pub struct Stack {
 
 /// The dense head's operators and play outputs, advanced on every sample.
 pub(crate) trait Head {
-    /// Advance the head to x; its weighted sum in the order of four-lane registers
-    /// added from the left, then (t0 + t1) + (t2 + t3).
+    /// Advance the head to x; its sum of g_j (x - z_j) in the order of four-lane
+    /// registers added from the left, then (t0 + t1) + (t2 + t3).
     fn sample(&mut self, x: f64) -> f64;
     fn store(&self, z: &mut [f64]);
 }
@@ -105,7 +120,7 @@ impl<const H: usize> Head for ScalarHead<H> {
     fn sample(&mut self, x: f64) -> f64 {
         let mut h = [0.0; H];
         for (((hj, zj), &rj), &wj) in h.iter_mut().zip(&mut self.z).zip(&self.r).zip(&self.w) {
-            *hj = wj * kernel::op::<false>(x, rj, zj);
+            *hj = wj * kernel::op::<true>(x, rj, zj);
         }
         // lane l folds h_l, h_{4+l}, ... from the left (as AVX2 registers add), then
         // (t0 + t1) + (t2 + t3)
@@ -124,24 +139,27 @@ impl<const H: usize> Head for ScalarHead<H> {
 }
 
 impl Stack {
-    /// More than `head_len(n)` operators (models use it from `MIN_OPERATORS` on).
+    /// y = q x + sum g_j (x - F_{r_j}[x]) with more than `head_len(n)` operators (models
+    /// use it from `MIN_OPERATORS` on).
     ///
-    /// None when sum |w_j| max r_j exceeds 1e300: the prefix sums of w r could then
-    /// overflow where the dense sum does not, so such a model stays dense.
-    pub fn new(r: &[f64], w: &[f64], q: f64) -> Option<Self> {
+    /// Ok(None) when sum |g_j| r_j exceeds `check::REACH` or sum |g| overflows: the sums
+    /// could then overflow where the dense kernel's terms do not, so such a model stays
+    /// dense. An error when memory runs out.
+    pub fn new(r: &[f64], g: &[f64], q: f64) -> Result<Option<Self>> {
         let head = head_len(r.len());
-        assert!(r.len() > head && r.len() == w.len());
-        let reach = w.iter().map(|w| w.abs()).sum::<f64>() * r[r.len() - 1];
-        if reach > 1e300 {
-            return None;
+        assert!(r.len() > head && r.len() == g.len());
+        let reach: f64 = r.iter().zip(g).map(|(r, g)| r * g.abs()).sum();
+        let mass: f64 = g.iter().map(|g| g.abs()).sum();
+        if !(reach <= check::REACH && mass.is_finite()) {
+            return Ok(None);
         }
-        Some(Self {
-            r: r.to_vec(),
-            w: w.to_vec(),
+        Ok(Some(Self {
+            r: alloc::copy("memory-stack thresholds", r)?,
+            g: alloc::copy("memory-stack weights", g)?,
             q,
             head,
-            tail: Tail::new(&r[head..], &w[head..]),
-        })
+            tail: Tail::new(&r[head..], &g[head..])?,
+        }))
     }
 
     /// The memory is consistent: depth in range, segments non-empty and ordered.
@@ -151,7 +169,7 @@ impl Stack {
 
     /// Thresholds and weights of the head.
     pub(crate) fn head_parts(&self) -> (&[f64], &[f64]) {
-        (&self.r[..self.head], &self.w[..self.head])
+        (&self.r[..self.head], &self.g[..self.head])
     }
 
     pub(crate) fn head(&self) -> usize {
@@ -161,7 +179,7 @@ impl Stack {
     fn scalar_head<const H: usize>(&self, z: &[f64]) -> ScalarHead<H> {
         let (mut r, mut w, mut zh) = ([0.0; H], [0.0; H], [0.0; H]);
         r.copy_from_slice(&self.r[..H]);
-        w.copy_from_slice(&self.w[..H]);
+        w.copy_from_slice(&self.g[..H]);
         zh.copy_from_slice(&z[..H]);
         ScalarHead { r, w, z: zh }
     }
@@ -170,7 +188,7 @@ impl Stack {
     /// rebuilt from z (it stays at depth 0 for a state that is not a play profile).
     #[cold]
     fn dense_step<S: Store>(&self, st: &mut S, z: &mut [f64], x: f64) -> f64 {
-        let y = kernel::output(self.q, x, kernel::sample::<false>(&self.r, &self.w, z, x));
+        let y = kernel::output(self.q, x, kernel::sample::<true>(&self.r, &self.g, z, x));
         self.tail.rebuild(&z[self.head..], st, x);
         y
     }
@@ -180,15 +198,15 @@ impl Stack {
     #[inline(never)]
     fn tail_step<S: Store>(&self, st: &mut S, cache: &mut Cache, x: f64) -> f64 {
         if self.tail.extend(cache, x) {
-            return cache.total();
+            return cache.total(x);
         }
         cache.write_back(st);
         self.tail.step_in(st, x);
         *cache = self.tail.cache(st);
-        cache.total()
+        cache.total(x)
     }
 
-    /// One sample: y = q x + sum_j w_j F_{r_j}; `z` holds the head's play outputs, and
+    /// One sample: y = q x + sum_j g_j (x - F_{r_j}); `z` holds the head's play outputs, and
     /// the tail's only while there is no stack (depth 0).
     pub fn step(&self, z: &mut [f64], mem: &mut [f64], x: f64) -> f64 {
         let mut st = Flat(mem);
@@ -220,7 +238,7 @@ impl Stack {
             self.tail_step(st, cache, x)
         } else {
             cache.advance(x);
-            cache.total()
+            cache.total(x)
         }
     }
 
@@ -301,11 +319,15 @@ impl Stack {
 /// "rising"; rounding is symmetric, so mirroring is exact).
 ///
 /// The top segment [0, k) of the tail follows the running extremum c (z_j = c - r_j in
-/// mirrored coordinates); everything from k on is frozen. The tail's sum is then
-/// a c + b. The tail moves when operator 0 is pushed back, fl(u + r_0) < z_0 = fl(c - r_0),
-/// or operator k is reached, fl(u - r_k) > z_k: the same comparisons the dense kernel
-/// makes. Without a following segment (the top is a constant one, after a rebuild),
-/// a = 0 and the same two tests watch operator 0 from both sides.
+/// mirrored coordinates); everything from k on is frozen. The tail's sum of
+/// g_j (x - z_j) is then (u - c) a + (x - anchor) b + k0: the top's operators give
+/// (x - c_real) sum_{j<k} g_j +- sum_{j<k} g_j r_j, the frozen ones their sum relative
+/// to the input of the segment below the top (`anchor`) plus (x - anchor) sum_{j>=k} g_j.
+/// Both differences stay within twice a threshold. The tail moves when operator 0 is
+/// pushed back, fl(u + r_0) < z_0 = fl(c - r_0), or operator k is reached,
+/// fl(u - r_k) > z_k: the same comparisons the dense kernel makes. Without a following
+/// segment (the top is a constant one, after a rebuild), a = 0, the anchor is the top's
+/// value, and the same two tests watch operator 0 from both sides.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Cache {
     d: f64,
@@ -316,11 +338,13 @@ pub(crate) struct Cache {
     rk: f64,
     zk: f64,
     a: f64,
+    anchor: f64,
     b: f64,
-    // The segment S = [k, e) just below the top, (s_c, s_kind, s_below) as stored; `ext`
-    // when a forward move can extend the top into it in place (`Tail::extend`), and
-    // `dirty` once it has: S's start and the top's `below` (t_below) then wait for
-    // `write_back`.
+    k0: f64,
+    // The segment S = [k, e) just below the top, (s_c, s_kind, s_below) as stored, and
+    // s_rest = sum_{j >= e} g_j (s_c - z_j); `ext` when a forward move can extend the top
+    // into it in place (`Tail::extend`), and `dirty` once it has: S's start and the top's
+    // `below` (t_below) then wait for `write_back`.
     ext: bool,
     dirty: bool,
     k: usize,
@@ -328,6 +352,7 @@ pub(crate) struct Cache {
     s_c: f64,
     s_kind: f64,
     s_below: f64,
+    s_rest: f64,
     t_below: f64,
 }
 
@@ -346,9 +371,10 @@ impl Cache {
         self.z0 = kernel::max(self.z0, u - self.r0);
     }
 
+    /// The tail's sum of g_j (x - z_j) at the input x.
     #[inline(always)]
-    fn total(&self) -> f64 {
-        self.a * self.c + self.b
+    fn total(&self, x: f64) -> f64 {
+        (self.d * x - self.c) * self.a + ((x - self.anchor) * self.b + self.k0)
     }
 
     /// Store the running extremum in the top segment, which is where the stack keeps it
@@ -369,12 +395,15 @@ impl Cache {
     }
 }
 
-/// The stack over the tail's operators, with prefix sums of w and w r.
+/// The stack over the tail's operators, with prefix sums of g and g r and suffix sums
+/// of g (each sum that multiplies a difference of inputs is a direct one, not a
+/// difference of two large ones).
 #[derive(Debug, Clone, PartialEq)]
 struct Tail {
     r: Vec<f64>,
-    pw: Vec<f64>,
-    pwr: Vec<f64>,
+    pg: Vec<f64>,
+    sg: Vec<f64>,
+    pgr: Vec<f64>,
     // Where a threshold value falls: bucket i of width 1 / inv_h from r_0 holds the
     // first j with r_j >= r_0 + i / inv_h. A guess for the searches, O(1) for evenly
     // spread thresholds.
@@ -383,16 +412,21 @@ struct Tail {
 }
 
 impl Tail {
-    fn new(r: &[f64], w: &[f64]) -> Self {
-        let (mut pw, mut pwr) = (vec![0.0; r.len() + 1], vec![0.0; r.len() + 1]);
-        for j in 0..r.len() {
-            pw[j + 1] = pw[j] + w[j];
-            pwr[j + 1] = pwr[j] + w[j] * r[j];
-        }
+    fn new(r: &[f64], g: &[f64]) -> Result<Self> {
         let n = r.len();
+        let mut pg = alloc::zeros("memory-stack sums", n + 1)?;
+        let mut sg = alloc::zeros("memory-stack sums", n + 1)?;
+        let mut pgr = alloc::zeros("memory-stack sums", n + 1)?;
+        for j in 0..n {
+            pg[j + 1] = pg[j] + g[j];
+            pgr[j + 1] = pgr[j] + g[j] * r[j];
+        }
+        for j in (0..n).rev() {
+            sg[j] = sg[j + 1] + g[j];
+        }
         let span = r[n - 1] - r[0];
         let inv_h = if span > 0.0 { n as f64 / span } else { 0.0 };
-        let mut bucket = Vec::with_capacity(n);
+        let mut bucket = alloc::with_capacity::<u32>("memory-stack table", n)?;
         let mut j = 0;
         for i in 0..n {
             let edge = r[0] + i as f64 / inv_h.max(f64::MIN_POSITIVE);
@@ -401,13 +435,14 @@ impl Tail {
             }
             bucket.push(j as u32);
         }
-        Self {
-            r: r.to_vec(),
-            pw,
-            pwr,
+        Ok(Self {
+            r: alloc::copy("memory-stack thresholds", r)?,
+            pg,
+            sg,
+            pgr,
             bucket,
             inv_h,
-        }
+        })
     }
 
     /// About the first j with r_j >= theta (a starting point for `partition`).
@@ -435,7 +470,9 @@ impl Tail {
             rk: r0,
             zk: c,
             a: 0.0,
-            b: 0.0,
+            anchor: c,
+            b: self.sg[0],
+            k0: self.rel_total(st, top),
             ext: false,
             dirty: false,
             k,
@@ -443,10 +480,11 @@ impl Tail {
             s_c: 0.0,
             s_kind: CONST,
             s_below: 0.0,
+            s_rest: 0.0,
             t_below: below,
         };
         if kind == CONST {
-            cache.b = below + self.sum(0, k, c, CONST);
+            // nothing follows the input: the whole tail relative to the top's value
             return cache;
         }
         let d = if kind == DOWN { 1.0 } else { -1.0 };
@@ -455,11 +493,16 @@ impl Tail {
         cache.c = d * c;
         // fl(c - r0) mirrored: -(c + r0) for a falling top
         cache.z0 = if kind == DOWN { c - r0 } else { -(c + r0) };
+        cache.anchor = 0.0; // no frozen operators: b = 0
+        cache.b = 0.0;
         // the first frozen operator, from the segment below the top
         if k < n {
             let (_, c2, kind2, below2) = st.get(top - 1);
             cache.e = self.end(st, top - 1);
             (cache.s_c, cache.s_kind, cache.s_below) = (c2, kind2, below2);
+            cache.s_rest = self.rebase(st, top - 1, below2, c2);
+            cache.anchor = c2;
+            cache.b = self.sg[k];
             let opposite = if kind == DOWN { UP } else { DOWN };
             cache.ext = kind2 == CONST || kind2 == opposite;
             if kind2 == kind {
@@ -477,8 +520,8 @@ impl Tail {
             cache.rk = 0.0;
             cache.zk = f64::INFINITY;
         }
-        cache.a = d * self.pw[k];
-        cache.b = below - d * self.pwr[k];
+        cache.a = d * self.pg[k];
+        cache.k0 = d * self.pgr[k] + below;
         cache
     }
 
@@ -501,9 +544,10 @@ impl Tail {
         cache.c = u;
         cache.z0 = u - cache.r0;
         cache.k = k2;
-        cache.t_below = cache.s_below + self.sum(k2, e, c2, kind2);
-        cache.a = d * self.pw[k2];
-        cache.b = cache.t_below - d * self.pwr[k2];
+        cache.t_below = self.own(k2, e, kind2) + cache.s_rest;
+        cache.a = d * self.pg[k2];
+        cache.b = self.sg[k2];
+        cache.k0 = d * self.pgr[k2] + cache.t_below;
         cache.rk = self.r[k2];
         cache.zk = d * self.value(k2, c2, kind2);
         cache.dirty = true;
@@ -526,6 +570,7 @@ impl Tail {
         }
         let mut end = n as f64;
         let mut below = 0.0;
+        let mut c_prev = 0.0;
         for i in 0..depth as usize {
             let e = &mem[MEM_HEAD + ENTRY * i..MEM_HEAD + ENTRY * (i + 1)];
             let ok_kind = e[2] == DOWN || e[2] == UP || e[2] == CONST;
@@ -536,7 +581,9 @@ impl Tail {
             if e[3] != below {
                 return false;
             }
-            below = e[3] + self.sum(e[0] as usize, end as usize, e[1], e[2]);
+            let (start, stop) = (e[0] as usize, end as usize);
+            below = self.own(start, stop, e[2]) + self.moved(below, e[1], c_prev, stop);
+            c_prev = e[1];
             end = e[0];
         }
         if depth > 0.0 {
@@ -561,17 +608,47 @@ impl Tail {
         }
     }
 
-    /// sum_{a <= j < b} w_j z_j for a segment.
+    /// sum_{a <= j < b} g_j (c - z_j) for a segment with input c: +-sum g_j r_j, whatever
+    /// c is.
     #[inline(always)]
-    fn sum(&self, a: usize, b: usize, c: f64, kind: f64) -> f64 {
-        let p = self.pw[b] - self.pw[a];
+    fn own(&self, a: usize, b: usize, kind: f64) -> f64 {
         if kind == DOWN {
-            c * p - (self.pwr[b] - self.pwr[a])
+            self.pgr[b] - self.pgr[a]
         } else if kind == UP {
-            c * p + (self.pwr[b] - self.pwr[a])
+            self.pgr[a] - self.pgr[b]
         } else {
-            c * p
+            0.0
         }
+    }
+
+    /// sum_{j >= end} g_j (c - z_j) from `below`, the same sum relative to c_prev: the
+    /// anchor moves by c - c_prev over the operators from `end` on (none for the bottom
+    /// entry, end = n, whose c_prev does not exist).
+    #[inline(always)]
+    fn moved(&self, below: f64, c: f64, c_prev: f64, end: usize) -> f64 {
+        if end == self.n() {
+            below
+        } else {
+            below + (c - c_prev) * self.sg[end]
+        }
+    }
+
+    /// sum_{j >= end_i} g_j (c_i - z_j) for entry i with `below` and input c_i.
+    #[inline(always)]
+    fn rebase<S: Store>(&self, st: &S, i: usize, below: f64, c: f64) -> f64 {
+        if i == 0 {
+            return below;
+        }
+        let (start_prev, c_prev, _, _) = st.get(i - 1);
+        self.moved(below, c, c_prev, start_prev)
+    }
+
+    /// sum_{j >= start_i} g_j (c_i - z_j): entry i's segment and everything below it,
+    /// relative to its own input (what an entry pushed onto it stores as `below`).
+    #[inline(always)]
+    fn rel_total<S: Store>(&self, st: &S, i: usize) -> f64 {
+        let (a, c, kind, below) = st.get(i);
+        self.own(a, self.end(st, i), kind) + self.rebase(st, i, below, c)
     }
 
     #[inline(always)]
@@ -581,16 +658,6 @@ impl Tail {
         } else {
             st.start(i - 1)
         }
-    }
-
-    /// Weighted sum of the whole profile: the top segment's own sum plus what is below.
-    #[inline(always)]
-    fn total<S: Store>(&self, st: &S, depth: usize) -> f64 {
-        if depth == 0 {
-            return 0.0;
-        }
-        let (a, c, kind, below) = st.get(depth - 1);
-        below + self.sum(a, self.end(st, depth - 1), c, kind)
     }
 
     /// Rebuild the stack from a materialised z (after a dense step to x). Runs that are
@@ -614,10 +681,13 @@ impl Tail {
         }
         let (mut depth, mut end, mut below) = (0, n, 0.0);
         let mut last = x;
+        let mut c_prev = 0.0;
         while end > 0 {
             let (start, c, kind) = self.run_at(z, end, x);
             st.set(depth, start, c, kind, below);
-            below += self.sum(start, end, c, kind);
+            // what the next entry stores: this one's sums relative to its input
+            below = self.own(start, end, kind) + self.moved(below, c, c_prev, end);
+            c_prev = c;
             depth += 1;
             end = start;
             // A line on top stands for the input it follows: `step_in` tells the
@@ -723,7 +793,11 @@ impl Tail {
                 break;
             }
             if m > 0 {
-                let below = self.total(st, depth);
+                let below = if depth == 0 {
+                    0.0
+                } else {
+                    self.rel_total(st, depth - 1)
+                };
                 let kind = if rising { DOWN } else { UP };
                 st.set(depth, 0, x, kind, below);
                 depth += 1;
@@ -975,10 +1049,15 @@ mod tests {
     use super::*;
     use crate::testing::{random_input, random_model, Lcg};
 
-    fn dense(r: &[f64], w: &[f64], q: f64, z: &mut [f64], v: &[f64]) -> Vec<f64> {
+    /// The dense kernel of the same stop form, y = q x + sum g_j (x - z_j).
+    fn dense(r: &[f64], g: &[f64], q: f64, z: &mut [f64], v: &[f64]) -> Vec<f64> {
         v.iter()
-            .map(|&x| q * x + kernel::sample::<false>(r, w, z, x))
+            .map(|&x| q * x + kernel::sample::<true>(r, g, z, x))
             .collect()
+    }
+
+    fn stack(r: &[f64], g: &[f64], q: f64) -> Stack {
+        Stack::new(r, g, q).unwrap().unwrap()
     }
 
     fn lazy(s: &Stack, z: &mut [f64], mem: &mut [f64], v: &[f64]) -> Vec<f64> {
@@ -1011,7 +1090,7 @@ mod tests {
                 }
             }
             let scale = 1.0 + w.iter().map(|x| x.abs()).sum::<f64>() * 40.0;
-            let s = Stack::new(&r, &w, 0.4).unwrap();
+            let s = stack(&r, &w, 0.4);
             let mut v = random_input(seed + 10, 20_000, 0.6 * r[n - 1] + 1.0);
             // then a slow wave under noise that reverses the input most samples, in and
             // beyond the dense head's band
@@ -1034,11 +1113,67 @@ mod tests {
         }
     }
 
+    #[test]
+    fn extreme_inputs_agree_with_the_dense_kernel() {
+        // Far from 0 the sums must neither overflow nor cancel with x: the stack may
+        // differ from the dense kernel only by the rounding of z (half an ulp of |x| per
+        // operator, where the dense kernel subtracts the rounded z) and of its sums.
+        for (seed, n) in [(31, 70), (32, 300), (33, WIDE_FROM + 1)] {
+            let (r, mut g) = random_model(seed, n);
+            g.iter_mut().step_by(3).for_each(|x| *x *= -0.3);
+            let reach: f64 = r.iter().zip(&g).map(|(r, g)| r * g.abs()).sum();
+            let mass: f64 = g.iter().map(|g| g.abs()).sum();
+            let s = stack(&r, &g, 0.25);
+            for centre in [0.0, 1e16, -3e17, 1e300, 1e307, -1.7e308] {
+                let mut v = random_input(seed, 4000, 0.7 * r[n - 1]);
+                let mut noise = Lcg::new(seed + 1);
+                for x in v.iter_mut() {
+                    // rounding of centre + x can move it by an ulp of the centre only
+                    *x = centre + *x * (1.0 + noise.uniform());
+                }
+                let (mut zd, mut zl) = (vec![0.0; n], vec![0.0; n]);
+                let mut mem = vec![0.0; memory_len(n)];
+                let yd = dense(&r, &g, 0.25, &mut zd, &v);
+                let yl = lazy(&s, &mut zl, &mut mem, &v);
+                let vmax = v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+                let tol = f64::EPSILON * (mass * vmax + 16.0 * reach);
+                for (k, (a, b)) in yd.iter().zip(&yl).enumerate() {
+                    assert!(
+                        a.is_finite() && b.is_finite(),
+                        "n = {n}, centre {centre}: {a} vs {b}"
+                    );
+                    let lin = 0.25 * v[k];
+                    let d = (a - b).abs();
+                    assert!(
+                        d <= tol + f64::EPSILON * lin.abs(),
+                        "n = {n}, centre {centre}, k = {k}: {a} vs {b}"
+                    );
+                }
+                assert_eq!(zd, zl, "n = {n}, centre {centre}");
+            }
+        }
+        // the stop form at 1e16: sum g_j (x - z_j) = sum s_j = 5050 up to the head's
+        // rounding of z (one per operator in the dense head), not 4992
+        let r: Vec<f64> = (1..=100).map(f64::from).collect();
+        let s = stack(&r, &[1.0; 100], 0.0);
+        let (mut z, mut mem) = (vec![0.0; 100], vec![0.0; memory_len(100)]);
+        for x in [1e16, 1e16] {
+            let mut y = [0.0];
+            s.run(&mut z, &mut mem, &[x], &mut y);
+            assert!((y[0] - 5050.0).abs() <= HEAD as f64, "{x}: {}", y[0]);
+        }
+        // at 1e307 every threshold is below half an ulp of x: the dense kernel's z_j is x
+        // itself (y = 0), the stack's segment x - r_j gives the exact 5050 but for the
+        // head; both lie within that rounding (and were NaN before)
+        let y = s.step(&mut z, &mut mem, 1e307);
+        assert!((0.0..=5050.0).contains(&y), "{y}");
+    }
+
     /// z after `v` from z0 by the dense recurrence and by the stack (step and run, from
     /// a fresh memory, so the stack is rebuilt from z0): all bit-equal.
     fn assert_same_z(r: &[f64], w: &[f64], z0: &[f64], v: &[f64]) {
         let n = r.len();
-        let s = Stack::new(r, w, 0.0).unwrap();
+        let s = stack(r, w, 0.0);
         let mut zd = z0.to_vec();
         dense(r, w, 0.0, &mut zd, v);
         let (mut z1, mut m1) = (z0.to_vec(), vec![0.0; memory_len(n)]);
@@ -1101,7 +1236,7 @@ mod tests {
     #[test]
     fn edited_stack_memory_is_refused() {
         let (r, w) = random_model(4, 100);
-        let s = Stack::new(&r, &w, 0.0).unwrap();
+        let s = stack(&r, &w, 0.0);
         let (mut z, mut mem) = (vec![0.0; 100], vec![0.0; memory_len(100)]);
         let v = random_input(4, 500, 40.0);
         s.run(&mut z, &mut mem, &v, &mut vec![0.0; v.len()]);
@@ -1119,8 +1254,12 @@ mod tests {
     #[test]
     fn thresholds_too_large_for_prefix_sums_stay_dense() {
         let r: Vec<f64> = (0..100).map(|j| 1e306 * (1.0 + j as f64)).collect();
-        assert!(Stack::new(&r, &[1.0; 100], 0.0).is_none());
-        assert!(Stack::new(&r[..99], &[1e-12; 99], 0.0).is_some());
+        assert!(Stack::new(&r, &[1.0; 100], 0.0).unwrap().is_none());
+        assert!(Stack::new(&r[..99], &[1e-12; 99], 0.0).unwrap().is_some());
+        let mut g = vec![1.0; 100];
+        (g[3], g[4]) = (f64::MAX, f64::MAX);
+        let r: Vec<f64> = (0..100).map(|j| 1e-300 * (1.0 + j as f64)).collect();
+        assert!(Stack::new(&r, &g, 0.0).unwrap().is_none()); // sum |g| overflows
     }
 
     #[test]
@@ -1128,7 +1267,7 @@ mod tests {
         // a noisy wave: extensions, reversals inside and past the head, plateaus
         for (seed, n) in [(21, 70), (22, 700), (23, WIDE_FROM + 10)] {
             let (r, w) = random_model(seed, n);
-            let s = Stack::new(&r, &w, 0.2).unwrap();
+            let s = stack(&r, &w, 0.2);
             let mut noise = Lcg::new(seed);
             let v: Vec<f64> = (0..6000)
                 .map(|k| {
@@ -1158,7 +1297,7 @@ mod tests {
     #[test]
     fn chunked_runs_are_bit_identical() {
         let (r, w) = random_model(9, 200);
-        let s = Stack::new(&r, &w, 0.1).unwrap();
+        let s = stack(&r, &w, 0.1);
         let v = random_input(19, 5000, 120.0);
         let (mut z, mut mem) = (vec![0.0; 200], vec![0.0; memory_len(200)]);
         let whole = lazy(&s, &mut z, &mut mem, &v);
@@ -1183,7 +1322,7 @@ mod tests {
 
     #[test]
     fn locate_guesses_within_the_thresholds() {
-        let t = Tail::new(&[0.5, 0.6, 3.0, 3.1, 9.0], &[1.0; 5]);
+        let t = Tail::new(&[0.5, 0.6, 3.0, 3.1, 9.0], &[1.0; 5]).unwrap();
         for (theta, first) in [
             (-1.0, 0),
             (0.5, 0),
@@ -1198,12 +1337,12 @@ mod tests {
                 "{theta}: {g}"
             );
         }
-        assert_eq!(Tail::new(&[2.0], &[1.0]).locate(7.0), 0);
+        assert_eq!(Tail::new(&[2.0], &[1.0]).unwrap().locate(7.0), 0);
     }
 
     #[test]
     fn non_lipschitz_states_are_refused() {
-        let s = Tail::new(&[1.0, 1.5], &[1.0, 1.0]);
+        let s = Tail::new(&[1.0, 1.5], &[1.0, 1.0]).unwrap();
         let mut mem = vec![0.0; MEM_HEAD + ENTRY * 3];
         assert!(!s.rebuild(&[5.0, -5.0], &mut Flat(&mut mem), 0.0));
         assert!(s.rebuild(&[0.25, 0.5], &mut Flat(&mut mem), 0.0));
