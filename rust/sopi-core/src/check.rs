@@ -78,6 +78,21 @@ pub fn finite(what: &'static str, values: &[f64]) -> Result<()> {
     }
 }
 
+/// Outputs that are all finite, else `Error::Overflow` naming the first that is not
+/// (as element `offset` + its index): for finite input a non-finite output is one whose
+/// exact value lies beyond the doubles.
+pub fn outputs(y: &[f64], offset: usize) -> Result<()> {
+    match finite("output", y) {
+        Ok(()) => Ok(()),
+        Err(Error::NonFinite { index, value, .. }) => Err(Error::Overflow {
+            what: "the output",
+            index: offset + index,
+            value,
+        }),
+        Err(e) => Err(e),
+    }
+}
+
 /// One finite scalar.
 pub fn finite_scalar(what: &'static str, value: f64) -> Result<()> {
     if value.is_finite() {

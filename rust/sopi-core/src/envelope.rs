@@ -116,12 +116,13 @@ fn exp_small(y: f64) -> f64 {
 }
 
 /// tanh(x), odd by construction: 1 - 2 / (exp(2|x|) + 1), with |x| capped at 20 where
-/// tanh is 1 in double precision (so +-inf gives +-1, never NaN).
+/// tanh is 1 in double precision (so +-inf gives +-1); NaN stays NaN.
 #[inline(always)]
 pub fn tanh(x: f64) -> f64 {
     let a = x.abs();
-    // a plain comparison (no NaN rule to honour: x is never NaN here) maps to one min
-    let t = if a < 20.0 { a } else { 20.0 };
+    // one min instruction that keeps a NaN (the comparison is false for it): a NaN that
+    // reached an envelope from an earlier stage must reach the output, not become +-1
+    let t = if a > 20.0 { 20.0 } else { a };
     let e = exp_small(2.0 * t);
     (1.0 - 2.0 / (e + 1.0)).copysign(x)
 }
@@ -148,10 +149,11 @@ fn ln_normal(z: f64) -> f64 {
     e * LN2_HI + (2.0 * s * p + e * LN2_LO)
 }
 
-/// atanh(x) for |x| <= BELOW_ONE: ln((1 + x) / (1 - x)) / 2.
+/// atanh(x) for |x| <= BELOW_ONE: ln((1 + x) / (1 - x)) / 2; NaN stays NaN.
 #[inline(always)]
 pub fn atanh(x: f64) -> f64 {
-    0.5 * ln_normal((1.0 + x) / (1.0 - x))
+    // ln_normal reads a NaN's bits as a number; x * 0 (+-0, or NaN for NaN) keeps it NaN
+    0.5 * ln_normal((1.0 + x) / (1.0 - x)) + x * 0.0
 }
 
 impl Envelope {
@@ -550,6 +552,20 @@ mod tests {
         assert_eq!(tanh(-f64::INFINITY), -1.0);
         assert_eq!(tanh(-1e-300), -tanh(1e-300));
         assert!(atanh(BELOW_ONE).is_finite() && atanh(-BELOW_ONE).is_finite());
+        // a NaN from an earlier stage stays NaN (atanh used to read its bits as 1025 ln 2)
+        assert!(tanh(f64::NAN).is_nan() && atanh(f64::NAN).is_nan());
+        for g in [
+            Envelope::tanh(2.0, 1.0, 0.1, 1.0).unwrap(),
+            Envelope::linear(2.0, 1.0).unwrap(),
+            Envelope::table(vec![0.0, 1.0], vec![0.0, 2.0]).unwrap(),
+        ] {
+            assert!(g.eval(f64::NAN).is_nan() && g.inverse_saturating(f64::NAN).is_nan());
+            let mut out = [0.0; 3];
+            g.eval_into(&[0.0, f64::NAN, 1.0], &mut out);
+            assert!(out[1].is_nan() && out[0].is_finite());
+            g.inverse_into(&[0.0, f64::NAN, 1.0], &mut out);
+            assert!(out[1].is_nan() && out[0].is_finite());
+        }
     }
 
     #[test]

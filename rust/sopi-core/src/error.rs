@@ -36,7 +36,7 @@ pub enum Error {
     NotInvertible { reason: String },
     /// A scalar parameter outside its admissible set.
     InvalidParameter { what: &'static str, reason: String },
-    /// The allocator refused a buffer of `bytes` bytes.
+    /// The allocator refused a buffer of `bytes` bytes (0: a buffer that grows).
     OutOfMemory { what: &'static str, bytes: usize },
     /// A size beyond what the core can hold (an operator count, a grid, a matrix).
     TooLarge { what: &'static str, reason: String },
@@ -81,6 +81,7 @@ impl fmt::Display for Error {
             ),
             Error::NotInvertible { reason } => write!(f, "{reason}"),
             Error::InvalidParameter { what, reason } => write!(f, "invalid {what}: {reason}"),
+            Error::OutOfMemory { what, bytes: 0 } => write!(f, "out of memory for the {what}"),
             Error::OutOfMemory { what, bytes } => {
                 write!(f, "out of memory: the {what} need {bytes} bytes")
             }
@@ -90,6 +91,26 @@ impl fmt::Display for Error {
                 "{what} overflows: element {index} is {value} for a finite input (its exact \
                  value lies beyond the doubles, +-1.8e308)"
             ),
+        }
+    }
+}
+
+impl Error {
+    /// The error with its element index moved on by `offset` (a check of one block of a
+    /// longer signal).
+    pub fn shifted(self, offset: usize) -> Self {
+        match self {
+            Error::NonFinite { what, index, value } => Error::NonFinite {
+                what,
+                index: index + offset,
+                value,
+            },
+            Error::Overflow { what, index, value } => Error::Overflow {
+                what,
+                index: index + offset,
+                value,
+            },
+            other => other,
         }
     }
 }

@@ -72,7 +72,8 @@ impl<M> Generalized<M> {
         &self.inner
     }
 
-    /// One step of S_0 from the output w.
+    /// One step of S_0 from the output w. A NaN input (from an earlier stage of a
+    /// series) gives NaN: the comparison that picks lo is false for it.
     #[inline(always)]
     fn band(&self, w: f64, x: f64) -> f64 {
         let lo = self.rising.eval(x);
@@ -81,10 +82,10 @@ impl<M> Generalized<M> {
         }
         let h = self.falling.eval(x);
         let c = if h < w { h } else { w };
-        if lo > c {
-            lo
-        } else {
+        if lo <= c {
             c
+        } else {
+            lo
         }
     }
 
@@ -100,9 +101,9 @@ impl<M> Generalized<M> {
         self.falling.eval_into(v, hi);
         let mut z = *w;
         for (o, &h) in s.iter_mut().zip(hi.iter()) {
-            // the values are finite: plain comparisons, one instruction each
+            // plain comparisons, one instruction each; a NaN lo (a NaN input) is kept
             let c = if h < z { h } else { z };
-            z = if *o > c { *o } else { c };
+            z = if *o <= c { c } else { *o };
             *o = z;
         }
         *w = z;
@@ -218,15 +219,16 @@ impl GeneralizedInverse {
         &self.comp
     }
 
-    /// The command for the S_0 target u from the last target w and command v.
+    /// The command for the S_0 target u from the last target w and command v. A NaN
+    /// target (from an earlier stage) gives a NaN command, not the last one held.
     #[inline(always)]
     fn command(&self, w: f64, v: f64, u: f64) -> f64 {
         if u > w {
             self.plant.rising.inverse_saturating(u)
-        } else if u < w {
-            self.plant.falling.inverse_saturating(u)
-        } else {
+        } else if u == w {
             v
+        } else {
+            self.plant.falling.inverse_saturating(u)
         }
     }
 }
@@ -291,12 +293,13 @@ impl Hysteresis for GeneralizedInverse {
             };
             for ((o, &a), &b) in ob.iter_mut().zip(&up[..n]).zip(down) {
                 let u = *o;
+                // as `command`: a NaN target takes the falling branch, whose value is NaN
                 v = if u > w {
                     a
-                } else if u < w {
-                    b
-                } else {
+                } else if u == w {
                     v
+                } else {
+                    b
                 };
                 w = u;
                 *o = v;

@@ -43,7 +43,7 @@ pub use envelope::Envelope;
 pub use error::{Error, Result};
 pub use generalized::{Generalized, GeneralizedInverse, GeneralizedPlay, GeneralizedStop};
 pub use kp::{Kp, KpInverse};
-pub use model::{Hysteresis, Model};
+pub use model::{simulate_source, Hysteresis, Model, Source};
 pub use modified::{DeadZone, ModifiedInverse, ModifiedPlay};
 pub use play::{play, PlayModel};
 pub use preisach::{Preisach, PreisachInverse};

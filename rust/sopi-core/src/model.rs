@@ -1,6 +1,7 @@
 //! What every hysteresis model offers: a flat state, a per-sample step, and batch
 //! evaluation into a caller's buffer (no allocation per sample).
 
+use crate::alloc;
 use crate::bouc_wen::BoucWen;
 use crate::check;
 use crate::error::{Error, Result};
@@ -53,30 +54,120 @@ pub trait Hysteresis {
     }
 
     /// The output for the samples `v` from `state` (updated to the final state) into
-    /// `y`. Nothing is changed when the input or the state is invalid.
+    /// `y`. Nothing is changed when the input or the state is invalid; an output that
+    /// overflows (|y| beyond 1.8e308 for a finite input) is `Error::Overflow`, with the
+    /// state advanced through the block of `BLOCK` samples that holds it.
     fn simulate_into(&self, v: &[f64], state: &mut [f64], y: &mut [f64]) -> Result<()> {
         self.check_state(state)?;
         check::length("output buffer", v.len(), y.len())?;
         check::finite("input", v)?;
-        self.run(state, v, y);
+        let result = run_checked(self, state, v, y, 0);
         self.sync_state(state);
-        Ok(())
+        result
     }
 
     /// The output for `v` from the zero state.
     fn simulate(&self, v: &[f64]) -> Result<Vec<f64>> {
         let mut state = self.zero_state();
-        let mut y = vec![0.0; v.len()];
+        let mut y = alloc::zeros("outputs", v.len())?;
         self.simulate_into(v, &mut state, &mut y)?;
         Ok(y)
     }
 
-    /// One validated sample: on error the state is left untouched.
+    /// One validated sample: on an invalid state or sample the state is left untouched;
+    /// an output that overflows is `Error::Overflow`, with the state advanced.
     fn step(&self, state: &mut [f64], x: f64) -> Result<f64> {
         self.check_state(state)?;
         check::finite_scalar("input sample", x)?;
-        Ok(self.advance(state, x))
+        let y = self.advance(state, x);
+        check::outputs(&[y], 0)?;
+        Ok(y)
     }
+}
+
+/// Samples per block of a checked run: each block's outputs are checked while they are
+/// still in cache.
+pub const BLOCK: usize = 4096;
+
+/// The input of a run, read a block at a time.
+pub trait Source: Sync {
+    /// Samples in all.
+    fn len(&self) -> usize;
+
+    /// Whether there are no samples.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The samples `start..start + buf.len()`: borrowed from the source, or copied into
+    /// `buf`. A source whose memory another thread may change copies (each sample is then
+    /// read once, and what the run validates is what it uses).
+    fn block<'a>(&'a self, start: usize, buf: &'a mut [f64]) -> &'a [f64];
+}
+
+impl Source for [f64] {
+    fn len(&self) -> usize {
+        <[f64]>::len(self)
+    }
+
+    fn block<'a>(&'a self, start: usize, buf: &'a mut [f64]) -> &'a [f64] {
+        &self[start..start + buf.len()]
+    }
+}
+
+/// `model.run` over validated input, a block at a time, each block's outputs checked
+/// (`offset` + k names output k in an error).
+pub(crate) fn run_checked<M: Hysteresis + ?Sized>(
+    model: &M,
+    state: &mut [f64],
+    v: &[f64],
+    y: &mut [f64],
+    offset: usize,
+) -> Result<()> {
+    for (b, (vb, yb)) in v.chunks(BLOCK).zip(y.chunks_mut(BLOCK)).enumerate() {
+        model.run(state, vb, yb);
+        check::outputs(yb, offset + b * BLOCK)?;
+    }
+    Ok(())
+}
+
+/// `model.run` over `src` (`y.len()` samples from `start`), a block at a time: each block
+/// is read, checked finite, run and its outputs checked (`offset` + k names sample k).
+pub(crate) fn run_source<M: Hysteresis + ?Sized, S: Source + ?Sized>(
+    model: &M,
+    state: &mut [f64],
+    src: &S,
+    start: usize,
+    y: &mut [f64],
+    offset: usize,
+) -> Result<()> {
+    let mut buf = [0.0; BLOCK];
+    for (b, yb) in y.chunks_mut(BLOCK).enumerate() {
+        let at = b * BLOCK;
+        let vb = src.block(start + at, &mut buf[..yb.len()]);
+        check::finite("input", vb).map_err(|e| e.shifted(offset + at))?;
+        model.run(state, vb, yb);
+        check::outputs(yb, offset + at)?;
+    }
+    Ok(())
+}
+
+/// The output for `src` from `state` (updated) into `y`, reading the input once, a
+/// block at a time (`Source`): for input in memory that another thread may change, as
+/// the Python binding's arrays. The state is checked first; a non-finite sample or an
+/// overflowing output in a later block is an error with the state advanced through the
+/// blocks before it (pass a copy to keep the original).
+pub fn simulate_source<M: Hysteresis + ?Sized, S: Source + ?Sized>(
+    model: &M,
+    src: &S,
+    state: &mut [f64],
+    y: &mut [f64],
+) -> Result<()> {
+    model.check_state(state)?;
+    check::length("output buffer", src.len(), y.len())?;
+    let result = run_source(model, state, src, 0, y, 0);
+    model.sync_state(state);
+    result
 }
 
 /// Declares `Model`, the enum of every model of the core, and its `Hysteresis` impl by

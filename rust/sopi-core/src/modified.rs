@@ -128,7 +128,8 @@ impl DeadZone {
     /// A fit linear in the slopes uses it; positive slopes are a box.
     pub fn design_into(&self, x: &[f64], out: &mut [f64]) -> Result<()> {
         let m = self.z.len();
-        check::length("dead-zone design buffer", x.len() * m, out.len())?;
+        let len = crate::alloc::product("dead-zone design matrix", x.len(), m)?;
+        check::length("dead-zone design buffer", len, out.len())?;
         check::finite("input", x)?;
         for (&xk, row) in x.iter().zip(out.chunks_exact_mut(m)) {
             for (s, o) in row.iter_mut().enumerate() {

@@ -26,8 +26,14 @@
 //! - `[2 C + 2 ..= 3 C + 2]`: the relay sums at each entry, entry 0 the sentinel's
 //!   (-sum mu), then the sum once the input has reached e_i.
 
+use crate::alloc;
 use crate::check;
 use crate::error::{Error, Result};
+
+/// Out of memory while a buffer of relay rows grows.
+fn oom(what: &'static str) -> Error {
+    Error::OutOfMemory { what, bytes: 0 }
+}
 use crate::model::Hysteresis;
 use crate::solve::{Monotone, Solved};
 
@@ -72,8 +78,9 @@ impl Preisach {
         // Cumulative sums over the grid cells, in the order of the Python staircase
         // (sums from the last column down, then over the rows), no differences of sums.
         let w = n + 1;
-        let mut table = vec![0.0; w * w]; // table[i1 * w + j0] = sum over i < i1, j >= j0
-        let mut from_col = vec![0.0; w];
+        // table[i1 * w + j0] = sum over i < i1, j >= j0
+        let mut table = alloc::zeros("Preisach tables", w * w)?;
+        let mut from_col = alloc::zeros("Preisach tables", w)?;
         for i in 0..n {
             let mut acc = 0.0;
             from_col[n] = 0.0;
@@ -89,7 +96,7 @@ impl Preisach {
                 table[(i + 1) * w + j0] = table[i * w + j0] + from_col[j0];
             }
         }
-        let mut gain = vec![0.0; w * w];
+        let mut gain = alloc::zeros("Preisach tables", w * w)?;
         for j0 in 0..w {
             for i1 in 0..w {
                 gain[j0 * w + i1] = 2.0 * table[i1 * w + j0];
@@ -111,15 +118,15 @@ impl Preisach {
             jump = jump.max(row).max(col);
         }
         let mut m = Self {
-            grid: grid.to_vec(),
-            weights: weights.to_vec(),
+            grid: alloc::copy("grid", grid)?,
+            weights: alloc::copy("weights", weights)?,
             q,
             gain,
             total,
             zero: Vec::new(),
             jump,
         };
-        let mut state = vec![0.0; m.state_len()];
+        let mut state = alloc::zeros("Preisach state", m.state_len())?;
         state[m.out_at(0)] = -total;
         for x in m.demagnetising_input() {
             m.advance(&mut state, x);
@@ -290,7 +297,7 @@ impl Preisach {
             });
         }
         check_alternating(extrema)?;
-        let mut state = vec![0.0; self.state_len()];
+        let mut state = alloc::zeros("Preisach state", self.state_len())?;
         state[self.out_at(0)] = -self.total;
         for &e in extrema {
             self.advance(&mut state, e);
@@ -300,16 +307,18 @@ impl Preisach {
 
     /// Each relay's output (+1/-1) after each sample of `v` from `state` (advanced), as
     /// rows of `relays()` values in `numpy.tril_indices` order, into `out`
-    /// (len(v) x relays). Unchecked: the caller validates.
-    pub fn relay_outputs(&self, state: &mut [f64], v: &[f64], out: &mut [f64]) {
+    /// (len(v) x relays). Unchecked: the caller validates; an error only when memory runs
+    /// out.
+    pub fn relay_outputs(&self, state: &mut [f64], v: &[f64], out: &mut [f64]) -> Result<()> {
         let n = self.relays();
-        let mut g = self.pattern(state);
+        let mut g = self.pattern(state)?;
         for (&s, row) in v.iter().zip(out.chunks_exact_mut(n)) {
             if let Some(region) = self.step_region(state, s) {
                 region.for_each(|a| g[a] = region.value);
             }
             row.copy_from_slice(&g);
         }
+        Ok(())
     }
 
     /// Like `relay_outputs`, but one row per run of samples with the same relay outputs:
@@ -320,8 +329,8 @@ impl Preisach {
         v: &[f64],
         rows: &mut Vec<f64>,
         starts: &mut Vec<usize>,
-    ) {
-        let mut g = self.pattern(state);
+    ) -> Result<()> {
+        let mut g = self.pattern(state)?;
         for (k, &s) in v.iter().enumerate() {
             let mut changed = false;
             if let Some(region) = self.step_region(state, s) {
@@ -331,10 +340,13 @@ impl Preisach {
                 });
             }
             if changed || k == 0 {
+                starts.try_reserve(1).map_err(|_| oom("relay runs"))?;
                 starts.push(k);
+                rows.try_reserve(g.len()).map_err(|_| oom("relay runs"))?;
                 rows.extend_from_slice(&g);
             }
         }
+        Ok(())
     }
 
     /// The sums a least-squares fit on the relay outputs G (samples x relays) needs, over
@@ -342,37 +354,42 @@ impl Preisach {
     /// g_a g_b is credited for the stretch since either last switched whenever one of
     /// them switches, so a sample costs O(relays) per relay it switches, not relays^2.
     /// `u` drives the relays from `state` (advanced); `targets` are signals of the same
-    /// length (the measured output, the input for a linear term) for G^T x.
+    /// length (the measured output, the input for a linear term) for G^T x. An error when
+    /// memory runs out (G^T G has relays^2 values).
     pub fn relay_gram(
         &self,
         state: &mut [f64],
         u: &[f64],
         targets: &[&[f64]],
         warmup: usize,
-    ) -> Gram {
+    ) -> Result<Gram> {
         let n = self.relays();
         let used = u.len().saturating_sub(warmup);
+        let gg = alloc::zeros("Gram matrix", alloc::product("Gram matrix", n, n)?)?;
         // prefix sums of each target over the used samples, indexed by used time
         let prefix: Vec<Vec<f64>> = targets
             .iter()
             .map(|x| {
-                let mut p = Vec::with_capacity(used + 1);
+                let mut p = alloc::with_capacity("target sums", used + 1)?;
                 p.push(0.0);
                 let mut acc = 0.0;
                 for &v in &x[warmup.min(x.len())..] {
                     acc += v;
                     p.push(acc);
                 }
-                p
+                Ok(p)
             })
-            .collect();
-        let mut g = self.pattern(state);
-        let mut last = vec![0.0f64; n]; // used time since which g_a holds
+            .collect::<Result<_>>()?;
+        let mut g = self.pattern(state)?;
+        let mut last = alloc::zeros("relay times", n)?; // used time since which g_a holds
         let mut gram = Gram {
-            gg: vec![0.0; n * n],
-            gx: vec![vec![0.0; n]; targets.len()],
-            g1: vec![0.0; n],
-            switched: vec![false; n],
+            gg,
+            gx: targets
+                .iter()
+                .map(|_| alloc::zeros("Gram sums", n))
+                .collect::<Result<_>>()?,
+            g1: alloc::zeros("Gram sums", n)?,
+            switched: alloc::filled("relay flags", n, false)?,
             used,
         };
         let credit = |gram: &mut Gram, g: &[f64], last: &mut [f64], a: usize, tk: usize| {
@@ -415,12 +432,12 @@ impl Preisach {
             }
             gram.gg[a * n + a] = used as f64;
         }
-        gram
+        Ok(gram)
     }
 
     /// The relay outputs of a state: all -1, then each extremum's triangle switched.
-    fn pattern(&self, state: &[f64]) -> Vec<f64> {
-        let mut g = vec![-1.0; self.relays()];
+    fn pattern(&self, state: &[f64]) -> Result<Vec<f64>> {
+        let mut g = alloc::filled("relay outputs", self.relays(), -1.0)?;
         let ko = self.key_at(0);
         let d = state[0] as usize;
         let n = self.grid.len();
@@ -433,7 +450,7 @@ impl Preisach {
             };
             region.for_each(|x| g[x] = region.value);
         }
-        g
+        Ok(g)
     }
 
     /// Advance the state by `s`; the relays the move may switch (all of them to
@@ -477,12 +494,13 @@ pub struct Gram {
 /// The Cholesky factor L (lower triangular, row-major) of the symmetric positive definite
 /// n x n matrix `a` (row-major), for the fit's normal equations; `None` when `a` is not
 /// numerically positive definite. Single-threaded on purpose: the fit's matrices are a
-/// few hundred wide, where a threaded LAPACK only contends for the cores.
-pub fn cholesky(a: &[f64], n: usize) -> Option<Vec<f64>> {
-    if a.len() != n * n {
-        return None;
+/// few hundred wide, where a threaded LAPACK only contends for the cores. An error when
+/// memory runs out.
+pub fn cholesky(a: &[f64], n: usize) -> Result<Option<Vec<f64>>> {
+    if Some(a.len()) != n.checked_mul(n) {
+        return Ok(None);
     }
-    let mut l = vec![0.0; n * n];
+    let mut l = alloc::zeros("Cholesky factor", a.len())?;
     for i in 0..n {
         for j in 0..=i {
             let (ri, rj) = (&l[i * n..i * n + j], &l[j * n..j * n + j]);
@@ -490,7 +508,7 @@ pub fn cholesky(a: &[f64], n: usize) -> Option<Vec<f64>> {
             let sum = a[i * n + j] - dot;
             if i == j {
                 if !(sum > 0.0 && sum.is_finite()) {
-                    return None;
+                    return Ok(None);
                 }
                 l[i * n + i] = sum.sqrt();
             } else {
@@ -498,7 +516,7 @@ pub fn cholesky(a: &[f64], n: usize) -> Option<Vec<f64>> {
             }
         }
     }
-    Some(l)
+    Ok(Some(l))
 }
 
 /// z with L z = b for a lower triangular L (row-major, n x n, nonzero diagonal).
@@ -992,11 +1010,11 @@ mod tests {
         let y = m.simulate(&v).unwrap();
         let mut state = m.zero_state();
         let mut rel = vec![0.0; v.len() * m.relays()];
-        m.relay_outputs(&mut state, &v, &mut rel);
+        m.relay_outputs(&mut state, &v, &mut rel).unwrap();
         let mut st = m.zero_state();
         let mut rows = Vec::new();
         let mut starts = Vec::new();
-        m.relay_runs(&mut st, &v, &mut rows, &mut starts);
+        m.relay_runs(&mut st, &v, &mut rows, &mut starts).unwrap();
         assert_eq!(st, state);
         let mut s = m.zero_state();
         let mut run = 0;
@@ -1038,9 +1056,12 @@ mod tests {
         let y = random_input(22, 1200, 3.0);
         let n = m.relays();
         let mut dense = vec![0.0; u.len() * n];
-        m.relay_outputs(&mut m.zero_state(), &u, &mut dense);
+        m.relay_outputs(&mut m.zero_state(), &u, &mut dense)
+            .unwrap();
         for warmup in [0, 1, 100, 1199, 1200, 1500] {
-            let gram = m.relay_gram(&mut m.zero_state(), &u, &[&y], warmup);
+            let gram = m
+                .relay_gram(&mut m.zero_state(), &u, &[&y], warmup)
+                .unwrap();
             let rows: Vec<&[f64]> = dense.chunks(n).skip(warmup).collect();
             assert_eq!(gram.used, rows.len());
             for a in 0..n {
@@ -1074,7 +1095,7 @@ mod tests {
         ] {
             let n = tri(grid.len());
             let m = Preisach::new(&grid, &vec![1.0; n], 0.0).unwrap();
-            let g = m.pattern(&m.zero_state());
+            let g = m.pattern(&m.zero_state()).unwrap();
             let mut k = 0;
             for i in 0..grid.len() {
                 for j in 0..=i {
@@ -1127,7 +1148,7 @@ mod tests {
             }
             a[i * n + i] += 0.1;
         }
-        let l = cholesky(&a, n).unwrap();
+        let l = cholesky(&a, n).unwrap().unwrap();
         for i in 0..n {
             for j in 0..n {
                 let llt: f64 = (0..n).map(|k| l[i * n + k] * l[j * n + k]).sum();
@@ -1141,8 +1162,8 @@ mod tests {
             assert!((lz - rhs[i]).abs() < 1e-12);
         }
         a[0] = -1.0;
-        assert!(cholesky(&a, n).is_none());
-        assert!(cholesky(&a, n + 1).is_none());
+        assert!(cholesky(&a, n).unwrap().is_none());
+        assert!(cholesky(&a, n + 1).unwrap().is_none());
     }
 
     #[test]

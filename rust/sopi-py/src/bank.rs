@@ -1,15 +1,13 @@
 //! `sopi._core.Bank`: models of any family, one per channel, run in parallel threads.
 
-use numpy::ndarray::Array2;
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use sopi_core::{Hysteresis, Model};
 
 use crate::errors::value_error;
-use crate::{slice, PyModel};
+use crate::{fill, output2, shared, slice, PyModel};
 
 /// A bank's outputs and final states.
 type WithStates<'py> = (Bound<'py, PyArray2<f64>>, Vec<Bound<'py, PyArray1<f64>>>);
@@ -44,21 +42,18 @@ impl PyBank {
         states: Vec<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<WithStates<'py>> {
         let (channels, samples) = (v.shape()[0], v.shape()[1]);
-        let v = v
-            .as_slice()
-            .map_err(|_| PyValueError::new_err("input must be a C-contiguous array"))?;
+        let src = shared(&v, "input")?;
         let mut st = states
             .iter()
-            .map(|s| slice(s, "state").map(<[f64]>::to_vec))
+            .map(|s| sopi_core::alloc::copy("state", slice(s, "state")?).map_err(value_error))
             .collect::<PyResult<Vec<_>>>()?;
-        let mut y = vec![0.0; v.len()];
-        py.detach(|| sopi_core::channels::simulate_bank(&self.models, v, samples, &mut st, &mut y))
-            .map_err(value_error)?;
-        let y = Array2::from_shape_vec((channels, samples), y)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok((
-            y.into_pyarray(py),
-            st.into_iter().map(|s| s.into_pyarray(py)).collect(),
-        ))
+        let y = output2(py, channels, samples)?;
+        fill(&y, |out| {
+            py.detach(|| {
+                sopi_core::channels::simulate_bank_from(&self.models, &src, samples, &mut st, out)
+            })
+            .map_err(value_error)
+        })?;
+        Ok((y, st.into_iter().map(|s| s.into_pyarray(py)).collect()))
     }
 }

@@ -1,13 +1,13 @@
 //! Binding of the generalized PI family: envelopes as (kind, parameters) pairs, the
 //! generalized play and stop models and their compensator as core models.
 
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use sopi_core::envelope::Envelope;
 use sopi_core::{Generalized, Model, PlayModel, StopModel};
 
-use crate::{slice, value_error, PyModel};
+use crate::{fill, output, owned, shared, slice, value_error, PyModel};
 
 /// An envelope as Python passes it: "tanh" [a0, a1, a2, a3], "linear" [k, c], or
 /// "table" [x..., y...] (knots then values).
@@ -57,25 +57,25 @@ pub(crate) fn envelope_values<'py>(
     inverse: bool,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let e = envelope(kind, &params)?;
-    let v = slice(&v, "envelope input")?;
-    let out: sopi_core::Result<Vec<f64>> = py.detach(|| {
-        sopi_core::check::finite(
+    let v = owned(&v, "envelope input")?;
+    let out = output(py, v.len())?;
+    fill(&out, |o| {
+        py.detach(|| {
             if inverse {
-                "envelope level"
+                sopi_core::check::finite("envelope level", &v)?;
+                for (o, &w) in o.iter_mut().zip(&v) {
+                    *o = e.inverse(w)?;
+                }
             } else {
-                "envelope input"
-            },
-            v,
-        )?;
-        if inverse {
-            v.iter().map(|&w| e.inverse(w)).collect()
-        } else {
-            let mut out = vec![0.0; v.len()];
-            e.eval_into(v, &mut out);
-            Ok(out)
-        }
-    });
-    Ok(out.map_err(value_error)?.into_pyarray(py))
+                sopi_core::check::finite("envelope input", &v)?;
+                e.eval_into(&v, o);
+                sopi_core::check::outputs(o, 0)?;
+            }
+            Ok(())
+        })
+        .map_err(value_error)
+    })?;
+    Ok(out)
 }
 
 /// A generalized play (`stop` false) or stop model: a PI model with these thresholds,
@@ -152,7 +152,7 @@ pub(crate) fn generalized_band<'py>(
         Model::GeneralizedStop(m) => (m.rising().clone(), m.falling().clone()),
         _ => return Err(PyTypeError::new_err("not a generalized model")),
     };
-    let v = slice(&v, "input")?;
+    let src = shared(&v, "input")?;
     // a PI part that passes S_0 through: y = S_0
     let identity = Generalized::new(
         PlayModel::new(vec![], vec![], 1.0).map_err(value_error)?,
@@ -161,8 +161,10 @@ pub(crate) fn generalized_band<'py>(
     )
     .map_err(value_error)?;
     let mut state = vec![w, 0.0];
-    let mut out = vec![0.0; v.len()];
-    py.detach(|| sopi_core::Hysteresis::simulate_into(&identity, v, &mut state, &mut out))
-        .map_err(value_error)?;
-    Ok((out.into_pyarray(py), state[0]))
+    let out = output(py, src.len)?;
+    fill(&out, |o| {
+        py.detach(|| sopi_core::simulate_source(&identity, &src, &mut state, o))
+            .map_err(value_error)
+    })?;
+    Ok((out, state[0]))
 }

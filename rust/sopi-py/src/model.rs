@@ -4,8 +4,7 @@
 
 use numpy::ndarray::Array2;
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
-    PyUntypedArrayMethods,
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -13,7 +12,7 @@ use sopi_core::{BoucWen, Hysteresis, Model, PlayModel, Series, StopModel, Stream
 
 use crate::errors::value_error;
 use crate::stream::PyStream;
-use crate::{output, slice, WithState, WithState2};
+use crate::{fill, output, output2, owned, shared, slice, WithState, WithState2};
 
 /// Any core model.
 #[pyclass(frozen, module = "sopi._core", name = "Model")]
@@ -40,10 +39,11 @@ impl PyModel {
         }
     }
 
-    /// The state to start from: a copy of `state`, or the zero state.
+    /// The state to start from: a copy of `state` (a run changes only the copy, which an
+    /// error drops), or the zero state.
     fn start_state(&self, state: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<Vec<f64>> {
         match state {
-            Some(s) => Ok(slice(&s, "state")?.to_vec()),
+            Some(s) => sopi_core::alloc::copy("state", slice(&s, "state")?).map_err(value_error),
             None => Ok(self.inner.zero_state()),
         }
     }
@@ -158,7 +158,8 @@ impl PyModel {
         state: PyReadonlyArray1<'py, f64>,
         x: f64,
     ) -> PyResult<(f64, Bound<'py, PyArray1<f64>>)> {
-        let mut st = slice(&state, "state")?.to_vec();
+        let mut st =
+            sopi_core::alloc::copy("state", slice(&state, "state")?).map_err(value_error)?;
         let y = self.inner.step(&mut st, x).map_err(value_error)?;
         self.inner.sync_state(&mut st);
         Ok((y, st.into_pyarray(py)))
@@ -172,17 +173,13 @@ impl PyModel {
         v: PyReadonlyArray1<'py, f64>,
         state: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<WithState<'py, PyArray1<f64>>> {
-        let v = slice(&v, "input")?;
+        let src = shared(&v, "input")?;
         let mut state = self.start_state(state)?;
-        let out = output(py, v.len());
-        {
-            let mut rw = out.readwrite();
-            let y = rw
-                .as_slice_mut()
-                .map_err(|e| PyValueError::new_err(e.to_string()))?;
-            py.detach(|| self.inner.simulate_into(v, &mut state, y))
-                .map_err(value_error)?;
-        }
+        let out = output(py, src.len)?;
+        fill(&out, |y| {
+            py.detach(|| sopi_core::simulate_source(&self.inner, &src, &mut state, y))
+                .map_err(value_error)
+        })?;
         Ok((out, state.into_pyarray(py)))
     }
 
@@ -196,33 +193,42 @@ impl PyModel {
         states: Option<PyReadonlyArray2<'py, f64>>,
     ) -> PyResult<WithState2<'py>> {
         let (channels, samples) = (v.shape()[0], v.shape()[1]);
-        let v = v
-            .as_slice()
-            .map_err(|_| PyValueError::new_err("input must be a C-contiguous array"))?;
+        let src = shared(&v, "input")?;
         let len = self.inner.state_len();
+        let st_len = sopi_core::alloc::product("states", channels, len).map_err(value_error)?;
         let mut st = match states {
-            Some(s) => s
-                .as_slice()
-                .map_err(|_| PyValueError::new_err("states must be a C-contiguous array"))?
-                .to_vec(),
-            None => self.inner.zero_state().repeat(channels),
+            Some(s) => {
+                let s = s
+                    .as_slice()
+                    .map_err(|_| PyValueError::new_err("states must be a C-contiguous array"))?;
+                sopi_core::alloc::copy("states", s).map_err(value_error)?
+            }
+            None => {
+                let zero = self.inner.zero_state();
+                let mut all =
+                    sopi_core::alloc::with_capacity("states", st_len).map_err(value_error)?;
+                for _ in 0..channels {
+                    all.extend_from_slice(&zero);
+                }
+                all
+            }
         };
-        let mut y = vec![0.0; v.len()];
-        py.detach(|| {
-            sopi_core::channels::simulate_channels(
-                &self.inner,
-                v,
-                (channels, samples),
-                &mut st,
-                &mut y,
-            )
-        })
-        .map_err(value_error)?;
-        let y = Array2::from_shape_vec((channels, samples), y)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let y = output2(py, channels, samples)?;
+        fill(&y, |out| {
+            py.detach(|| {
+                sopi_core::channels::simulate_channels_from(
+                    &self.inner,
+                    &src,
+                    (channels, samples),
+                    &mut st,
+                    out,
+                )
+            })
+            .map_err(value_error)
+        })?;
         let st = Array2::from_shape_vec((channels, len), st)
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok((y.into_pyarray(py), st.into_pyarray(py)))
+        Ok((y, st.into_pyarray(py)))
     }
 
     /// (operator outputs of shape (len(v), n), final state).
@@ -233,19 +239,23 @@ impl PyModel {
         v: PyReadonlyArray1<'py, f64>,
         state: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<WithState<'py, PyArray2<f64>>> {
-        let v = slice(&v, "input")?;
+        let v = owned(&v, "input")?;
         let mut state = self.start_state(state)?;
         let n = self.parts()?.0.len();
-        let mut out = vec![0.0; v.len() * n];
-        py.detach(|| match &self.inner {
-            Model::Play(m) => m.operators_into(v, &mut state, &mut out),
-            Model::Stop(m) => m.operators_into(v, &mut state, &mut out),
-            _ => unreachable!("parts() accepts play and stop models only"),
-        })
-        .map_err(value_error)?;
-        let out = Array2::from_shape_vec((v.len(), n), out)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok((out.into_pyarray(py), state.into_pyarray(py)))
+        sopi_core::alloc::product("operator outputs", v.len(), n).map_err(value_error)?;
+        let out = output2(py, v.len(), n)?;
+        fill(&out, |o| {
+            py.detach(|| match &self.inner {
+                Model::Play(m) => m.operators_into(&v, &mut state, o),
+                Model::Stop(m) => m.operators_into(&v, &mut state, o),
+                _ => Err(sopi_core::Error::InvalidParameter {
+                    what: "model",
+                    reason: "only play and stop models have operators".into(),
+                }),
+            })
+            .map_err(value_error)
+        })?;
+        Ok((out, state.into_pyarray(py)))
     }
 
     /// The initial loading curve at each x (2.18-2.25).

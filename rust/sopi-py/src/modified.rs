@@ -1,12 +1,11 @@
 //! Binding of the modified PI model (a play model, then dead zones) and its dead zones.
 
-use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
+use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use sopi_core::{DeadZone, Model, ModifiedPlay};
 
-use crate::{slice, value_error, PyModel};
+use crate::{fill, output, output2, owned, slice, value_error, PyModel};
 
 /// The dead zones with thresholds `z` and weights `d`, checked.
 fn dead_zone(z: &PyReadonlyArray1<'_, f64>, d: &PyReadonlyArray1<'_, f64>) -> PyResult<DeadZone> {
@@ -75,11 +74,17 @@ pub(crate) fn dead_zone_eval<'py>(
     x: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let zone = dead_zone(&thresholds, &weights)?;
-    let x = slice(&x, "x")?;
-    sopi_core::check::finite("x", x).map_err(value_error)?;
-    let mut y = vec![0.0; x.len()];
-    py.detach(|| zone.map(x, &mut y));
-    Ok(y.into_pyarray(py))
+    let x = owned(&x, "x")?;
+    let out = output(py, x.len())?;
+    fill(&out, |y| {
+        py.detach(|| {
+            sopi_core::check::finite("x", &x)?;
+            zone.map(&x, y);
+            sopi_core::check::outputs(y, 0)
+        })
+        .map_err(value_error)
+    })?;
+    Ok(out)
 }
 
 /// (thresholds, weights, slopes) of the exact inverse dead zones.
@@ -122,11 +127,11 @@ pub(crate) fn dead_zone_design<'py>(
     let ones = vec![1.0; z.len()];
     let m = z.len();
     let zone = DeadZone::new(z, ones).map_err(value_error)?;
-    let x = slice(&x, "x")?;
-    let mut out = vec![0.0; x.len() * m];
-    py.detach(|| zone.design_into(x, &mut out))
-        .map_err(value_error)?;
-    let out = Array2::from_shape_vec((x.len(), m), out)
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    Ok(out.into_pyarray(py))
+    let x = owned(&x, "x")?;
+    sopi_core::alloc::product("dead-zone design matrix", x.len(), m).map_err(value_error)?;
+    let out = output2(py, x.len(), m)?;
+    fill(&out, |o| {
+        py.detach(|| zone.design_into(&x, o)).map_err(value_error)
+    })?;
+    Ok(out)
 }

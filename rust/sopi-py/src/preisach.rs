@@ -8,7 +8,7 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use sopi_core::{check, Hysteresis, Model, Preisach};
 
-use crate::{slice, value_error, PyModel};
+use crate::{fill, output2, owned, slice, value_error, PyModel};
 
 /// (grid, weights, q).
 type Parameters<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, f64);
@@ -39,7 +39,7 @@ fn plant(m: &PyModel) -> PyResult<&Preisach> {
 fn start(p: &Preisach, state: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<Vec<f64>> {
     match state {
         Some(s) => {
-            let s = slice(&s, "state")?.to_vec();
+            let s = sopi_core::alloc::copy("state", slice(&s, "state")?).map_err(value_error)?;
             p.check_state(&s).map_err(value_error)?;
             Ok(s)
         }
@@ -107,14 +107,17 @@ pub(crate) fn preisach_relays<'py>(
     state: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<Relays<'py>> {
     let p = plant(m)?;
-    let v = slice(&v, "input")?;
-    check::finite("input", v).map_err(value_error)?;
+    let v = owned(&v, "input")?;
+    check::finite("input", &v).map_err(value_error)?;
     let mut st = start(p, state)?;
     let n = p.relays();
-    let mut out = vec![0.0; v.len() * n];
-    py.detach(|| p.relay_outputs(&mut st, v, &mut out));
-    let out = Array2::from_shape_vec((v.len(), n), out).map_err(shape_error)?;
-    Ok((out.into_pyarray(py), st.into_pyarray(py)))
+    sopi_core::alloc::product("relay outputs", v.len(), n).map_err(value_error)?;
+    let out = output2(py, v.len(), n)?;
+    fill(&out, |o| {
+        py.detach(|| p.relay_outputs(&mut st, &v, o))
+            .map_err(value_error)
+    })?;
+    Ok((out, st.into_pyarray(py)))
 }
 
 /// The sums a least-squares fit on the relay outputs needs, over the samples from
@@ -131,12 +134,14 @@ pub(crate) fn preisach_gram<'py>(
     state: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<GramSums<'py>> {
     let p = plant(m)?;
-    let (u, y) = (slice(&u, "u")?, slice(&y, "y")?);
+    let (u, y) = (owned(&u, "u")?, owned(&y, "y")?);
     check::length("y", u.len(), y.len()).map_err(value_error)?;
-    check::finite("u", u).map_err(value_error)?;
-    check::finite("y", y).map_err(value_error)?;
+    check::finite("u", &u).map_err(value_error)?;
+    check::finite("y", &y).map_err(value_error)?;
     let mut st = start(p, state)?;
-    let mut g = py.detach(|| p.relay_gram(&mut st, u, &[y, u], warmup));
+    let mut g = py
+        .detach(|| p.relay_gram(&mut st, &u, &[&y, &u], warmup))
+        .map_err(value_error)?;
     let n = p.relays();
     let gg = Array2::from_shape_vec((n, n), g.gg).map_err(shape_error)?;
     let gu = g.gx.pop().unwrap_or_default();
@@ -167,19 +172,23 @@ pub(crate) fn gram_factor<'py>(
     let a = g
         .as_slice()
         .map_err(|_| PyValueError::new_err("the matrix must be C-contiguous"))?;
-    let r = slice(&r, "r")?;
+    let a = sopi_core::alloc::copy("matrix copy", a).map_err(value_error)?;
+    let r = owned(&r, "r")?;
     check::length("r", n, r.len()).map_err(value_error)?;
-    let Some((lt, z)) = py.detach(|| {
-        let l = sopi_core::preisach::cholesky(a, n)?;
-        let z = sopi_core::preisach::forward_solve(&l, r);
-        let mut lt = vec![0.0; n * n];
+    let factor = py.detach(|| -> sopi_core::Result<_> {
+        let Some(l) = sopi_core::preisach::cholesky(&a, n)? else {
+            return Ok(None);
+        };
+        let z = sopi_core::preisach::forward_solve(&l, &r);
+        let mut lt = sopi_core::alloc::zeros("Cholesky factor", l.len())?;
         for i in 0..n {
             for j in 0..=i {
                 lt[j * n + i] = l[i * n + j];
             }
         }
-        Some((lt, z))
-    }) else {
+        Ok(Some((lt, z)))
+    });
+    let Some((lt, z)) = factor.map_err(value_error)? else {
         return Ok(None);
     };
     let lt = Array2::from_shape_vec((n, n), lt).map_err(shape_error)?;

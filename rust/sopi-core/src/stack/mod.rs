@@ -472,7 +472,7 @@ impl Tail {
             a: 0.0,
             anchor: c,
             b: self.sg[0],
-            k0: self.rel_total(st, top),
+            k0: 0.0,
             ext: false,
             dirty: false,
             k,
@@ -485,6 +485,7 @@ impl Tail {
         };
         if kind == CONST {
             // nothing follows the input: the whole tail relative to the top's value
+            cache.k0 = self.rel_total(st, top);
             return cache;
         }
         let d = if kind == DOWN { 1.0 } else { -1.0 };
@@ -500,11 +501,13 @@ impl Tail {
             let (_, c2, kind2, below2) = st.get(top - 1);
             cache.e = self.end(st, top - 1);
             (cache.s_c, cache.s_kind, cache.s_below) = (c2, kind2, below2);
-            cache.s_rest = self.rebase(st, top - 1, below2, c2);
             cache.anchor = c2;
             cache.b = self.sg[k];
             let opposite = if kind == DOWN { UP } else { DOWN };
             cache.ext = kind2 == CONST || kind2 == opposite;
+            if cache.ext {
+                cache.s_rest = self.rebase(st, top - 1, below2, c2);
+            }
             if kind2 == kind {
                 // A segment parallel to the top (x - r below x - r): the input moves its
                 // operators once it passes c2, all of them (`step_in`). Operator k alone
