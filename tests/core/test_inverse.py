@@ -176,3 +176,25 @@ def test_overflowing_slopes_are_refused():
     plant = sopi.PlayModel([1e-10, 2e-10], [1e308, -1e308], 1e308)
     with pytest.raises(sopi.NotInvertibleError, match="overflows"):
         plant.compensator()
+
+
+def test_tiny_slopes_invert_exactly_or_name_why_not():
+    # p'_1 = -p_1 / (a_1 a_0) with a_1 a_0 underflowing to 0 gave a NaN weight, and the
+    # compensator said only "element 0 is NaN"; divided in turn the inverse exists
+    v = np.linspace(-5.0, 5.0, 400)
+    for r, p, q in (([1.0], [0.0], 1e-300), ([1.0, 2.0], [0.0, 1e-290], 1e-200)):
+        plant = sopi.PlayModel(r, p, q)
+        for comp in (plant.compensator(), plant.as_stop().compensator()):
+            y = sopi.series(comp, plant)(v)
+            assert np.max(np.abs(y - v)) <= 1e-12 * np.max(np.abs(v))
+    # a positive q within the rounding of the weights: named as such, not as q = 0
+    with pytest.raises(sopi.NotInvertibleError, match=r"= 1e-300 is positive but within"):
+        sopi.PlayModel([1.0, 2.0], [1.0, 1.0], 1e-300).compensator()
+    # a subnormal slope: its reciprocal overflows
+    plant = sopi.PlayModel([1.0], [1e-300], 1e-310)
+    for make in (plant.compensator, plant.inverse):
+        with pytest.raises(sopi.NotInvertibleError, match=r"1 / q = 1 / 1.*e-310 overflows"):
+            make()
+    # a stop model whose play form overflows has no compensator either, and says so
+    with pytest.raises(sopi.NotInvertibleError, match="out of range"):
+        sopi.StopModel([1e-10, 2e-10], [1.7e308, 1.7e308], 0.0).compensator()

@@ -192,3 +192,52 @@ def test_corrupted_stack_memory_is_rejected():
     bad = sopi.PlayState._from_flat(flat, n)
     with pytest.raises(ValueError, match="corrupted"):
         model.simulate([1.0], bad)
+
+
+def dense_sopi(v, s, g, q):
+    """y = q v + sum g_j E_j with E_j = v - F_j (2.17), the form in which every term stays
+    within |g_j| s_j however large v is; vectorised across operators only."""
+    z = np.zeros(len(s))
+    y = np.empty(len(v))
+    for k, x in enumerate(v):
+        z = np.maximum(x - s, np.minimum(x + s, z))
+        y[k] = q * x + g @ (x - z)
+    return y
+
+
+@pytest.mark.parametrize("centre", [1e16, -3e17, 1e300, 1e307, -1.7e308])
+@pytest.mark.parametrize("n", [MIN_STACK, 300])
+def test_extreme_inputs_agree_with_the_dense_recurrence(centre, n):
+    # The stack kept its sums relative to 0: a 100-operator stop model gave NaN at
+    # v = 1e307 and 4992 for 5050 at 1e16. Now it may differ from the dense recurrence by
+    # the rounding of the play outputs only (half an ulp of |v| per operator, which the
+    # dense form subtracts and the stack's segments do not) and of its own sums.
+    rng = np.random.default_rng(n)
+    s, g = random_model(rng, n)
+    v = centre + piecewise_monotone(rng, n_samples=800, scale=0.7 * s[-1])
+    vmax = np.max(np.abs(v))
+    reach = np.sum(np.abs(g) * s)
+    eps = np.finfo(float).eps
+    tol = eps * (np.abs(g).sum() * vmax + 16 * reach)
+    for q in (0.0, 0.3):
+        y = sopi.StopModel(s, g, q)(v)
+        ref = dense_sopi(v, s, g, q)
+        assert np.all(np.isfinite(y)) and np.all(np.isfinite(ref))
+        assert np.all(np.abs(y - ref) <= tol + eps * abs(q) * np.abs(v))
+    # the same map as a play model (linear part (sum g) v, weights -g) is finite as well
+    play = sopi.StopModel(s, g, 0.0).as_play()
+    lin = eps * np.abs(g.sum() * v)
+    assert np.all(np.abs(play(v) - dense_sopi(v, s, g, 0.0)) <= tol + lin)
+
+
+def test_the_reviewers_stop_model_at_1e16_and_1e307():
+    s = np.arange(1.0, 101.0)
+    model = sopi.StopModel(s, np.ones(100))
+    # E_j = s_j once the input has passed every threshold: 5050, up to one rounding of
+    # z per operator of the dense head (8)
+    y = model(np.array([1e16]))
+    assert abs(y[0] - 5050.0) <= 8.0
+    # at 1e307 every threshold lies below half an ulp of v: each E_j is 0 or s_j to
+    # within that rounding, and the sum stays finite (it was NaN)
+    y = model(np.array([1e16, 1e307, -1e307]))
+    assert np.all(np.isfinite(y)) and np.all(np.abs(y) <= 5050.0)

@@ -1004,6 +1004,20 @@ mod tests {
     }
 
     #[test]
+    fn a_nan_target_gives_a_nan_command() {
+        // (the solver used to return a finite command for it, silently)
+        let m = random_model(9, 6, true, 0.3);
+        let c = Solved::new(m, crate::solve::Tolerance::default()).unwrap();
+        let mut s = c.zero_state();
+        c.advance(&mut s, 0.7);
+        let before = s.clone();
+        assert!(c.peek(&s, f64::NAN).is_nan());
+        assert!(c.advance(&mut s, f64::NAN).is_nan());
+        assert_eq!(s, before);
+        assert!(c.simulate(&[0.5, f64::NAN]).is_err());
+    }
+
+    #[test]
     fn peek_run_and_relay_outputs_agree() {
         let m = random_model(8, 7, false, -0.2);
         let v = input(&m, 18, 2000);

@@ -712,6 +712,11 @@ impl<M: Monotone> Hysteresis for Solved<M> {
     /// check costs no evaluation of its own.
     #[inline]
     fn advance(&self, state: &mut [f64], y: f64) -> f64 {
+        if y.is_nan() {
+            // a NaN target (from an earlier stage of a series) has no command: it must
+            // reach the output, not become whatever the search stops at
+            return f64::NAN;
+        }
         match self.walk(state, y) {
             Walk::Done(root) => {
                 self.plant.advance(state, root.x);
@@ -746,6 +751,9 @@ impl<M: Monotone> Hysteresis for Solved<M> {
     }
 
     fn peek(&self, state: &[f64], y: f64) -> f64 {
+        if y.is_nan() {
+            return f64::NAN;
+        }
         self.command(state, y).x
     }
 
