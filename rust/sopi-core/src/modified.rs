@@ -16,6 +16,7 @@
 //! State layout: the play model's (the dead zones have no memory); the compensator's is
 //! that of the stop model that inverts the play part.
 
+use crate::alloc;
 use crate::check;
 use crate::error::{Error, Result};
 use crate::model::Hysteresis;
@@ -45,7 +46,7 @@ impl DeadZone {
         check::length("dead-zone weights", thresholds.len(), weights.len())?;
         check::finite("dead-zone weights", &weights)?;
         // slopes outward from 0: partial sums of the weights
-        let mut slope = vec![0.0; weights.len()];
+        let mut slope = alloc::zeros("dead-zone slopes", weights.len())?;
         let mut acc = 0.0;
         for i in i0..weights.len() {
             acc += weights[i];
@@ -56,14 +57,18 @@ impl DeadZone {
             acc += weights[i];
             slope[i] = acc;
         }
-        Ok(Self::from_slopes(thresholds, weights, slope, i0))
+        Self::from_slopes(thresholds, weights, slope, i0)
     }
 
     /// The superposition with the given slopes outward from 0 (in threshold order, as
     /// `slopes`), weights their differences: exact slopes for an inverse.
-    fn from_slopes(z: Vec<f64>, d: Vec<f64>, slope: Vec<f64>, i0: usize) -> Self {
+    fn from_slopes(z: Vec<f64>, d: Vec<f64>, slope: Vec<f64>, i0: usize) -> Result<Self> {
         let m = z.len();
-        let (mut lo, mut hi, mut anchor) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+        let (mut lo, mut hi, mut anchor) = (
+            alloc::zeros("dead-zone pieces", m)?,
+            alloc::zeros("dead-zone pieces", m)?,
+            alloc::zeros("dead-zone pieces", m)?,
+        );
         for i in 0..m {
             let below = if i > 0 { z[i - 1] } else { f64::NEG_INFINITY };
             let above = if i + 1 < m { z[i + 1] } else { f64::INFINITY };
@@ -73,14 +78,14 @@ impl DeadZone {
                 std::cmp::Ordering::Less => (below, z[i], z[i]),
             };
         }
-        Self {
+        Ok(Self {
             z,
             d,
             lo,
             hi,
             anchor,
             slope,
-        }
+        })
     }
 
     pub fn thresholds(&self) -> &[f64] {
@@ -159,8 +164,8 @@ impl DeadZone {
         self.check_increasing()?;
         let i0 = self.zero_index();
         let m = self.z.len();
-        let z: Vec<f64> = self.z.iter().map(|&x| self.eval(x)).collect();
-        let mut z_inv = z;
+        let mut z_inv = alloc::with_capacity("inverse dead-zone thresholds", m)?;
+        z_inv.extend(self.z.iter().map(|&x| self.eval(x)));
         z_inv[i0] = 0.0;
         if let Err(e) = check_thresholds(&z_inv) {
             return Err(Error::NotInvertible {
@@ -170,8 +175,9 @@ impl DeadZone {
                 ),
             });
         }
-        let slope: Vec<f64> = self.slope.iter().map(|a| 1.0 / a).collect();
-        let mut d = vec![0.0; m];
+        let mut slope = alloc::with_capacity("inverse dead-zone slopes", m)?;
+        slope.extend(self.slope.iter().map(|a| 1.0 / a));
+        let mut d = alloc::zeros("inverse dead-zone weights", m)?;
         d[i0] = slope[i0];
         for i in i0 + 1..m {
             d[i] = slope[i] - slope[i - 1];
@@ -184,7 +190,7 @@ impl DeadZone {
                 reason: format!("the inverse dead zones overflow: {e}"),
             });
         }
-        Ok(Self::from_slopes(z_inv, d, slope, i0))
+        Self::from_slopes(z_inv, d, slope, i0)
     }
 }
 

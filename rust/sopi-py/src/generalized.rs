@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use sopi_core::envelope::Envelope;
 use sopi_core::{Generalized, Model, PlayModel, StopModel};
 
-use crate::{fill, output, owned, shared, slice, value_error, PyModel};
+use crate::{fill, output, owned, shared, value_error, PyModel};
 
 /// An envelope as Python passes it: "tanh" [a0, a1, a2, a3], "linear" [k, c], or
 /// "table" [x..., y...] (knots then values).
@@ -26,7 +26,8 @@ fn envelope(kind: &str, p: &[f64]) -> PyResult<Envelope> {
         },
         "table" if p.len() % 2 == 0 => {
             let (x, y) = p.split_at(p.len() / 2);
-            Envelope::table(x.to_vec(), y.to_vec())
+            let copy = |a: &[f64]| sopi_core::alloc::copy("table knots", a).map_err(value_error);
+            Envelope::table(copy(x)?, copy(y)?)
         }
         "table" => return Err(wrong("an even number of")),
         _ => {
@@ -89,8 +90,8 @@ pub(crate) fn generalized_new(
     falling: Spec,
     stop: bool,
 ) -> PyResult<PyModel> {
-    let r = slice(&thresholds, "thresholds")?.to_vec();
-    let p = slice(&weights, "weights")?.to_vec();
+    let r = owned(&thresholds, "thresholds")?;
+    let p = owned(&weights, "weights")?;
     let (lo, hi) = (
         envelope(&rising.0, &rising.1)?,
         envelope(&falling.0, &falling.1)?,

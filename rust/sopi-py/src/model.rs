@@ -66,8 +66,8 @@ impl PyModel {
         weights: PyReadonlyArray1<'_, f64>,
         q: f64,
     ) -> PyResult<Self> {
-        let r = slice(&thresholds, "thresholds")?.to_vec();
-        let p = slice(&weights, "weights")?.to_vec();
+        let r = owned(&thresholds, "thresholds")?;
+        let p = owned(&weights, "weights")?;
         let m = PlayModel::new(r, p, q).map_err(value_error)?;
         Ok(Self::wrap(Model::Play(m)))
     }
@@ -78,8 +78,8 @@ impl PyModel {
         weights: PyReadonlyArray1<'_, f64>,
         q: f64,
     ) -> PyResult<Self> {
-        let s = slice(&thresholds, "thresholds")?.to_vec();
-        let g = slice(&weights, "weights")?.to_vec();
+        let s = owned(&thresholds, "thresholds")?;
+        let g = owned(&weights, "weights")?;
         let m = StopModel::new(s, g, q).map_err(value_error)?;
         Ok(Self::wrap(Model::Stop(m)))
     }
@@ -207,8 +207,11 @@ impl PyModel {
                 let zero = self.inner.zero_state();
                 let mut all =
                     sopi_core::alloc::with_capacity("states", st_len).map_err(value_error)?;
-                for _ in 0..channels {
-                    all.extend_from_slice(&zero);
+                if !zero.is_empty() {
+                    // (a stateless model needs no loop over a billion empty channels)
+                    for _ in 0..channels {
+                        all.extend_from_slice(&zero);
+                    }
                 }
                 all
             }
@@ -266,12 +269,20 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let x = slice(&x, "x")?;
         sopi_core::check::finite("x", x).map_err(value_error)?;
-        let y: Vec<f64> = match &self.inner {
-            Model::Play(m) => x.iter().map(|&a| m.initial_loading(a)).collect(),
-            Model::Stop(m) => x.iter().map(|&a| m.initial_loading(a)).collect(),
-            _ => return Err(PyTypeError::new_err("this model has no shape function")),
+        let loading = |a: f64| match &self.inner {
+            Model::Play(m) => Ok(m.initial_loading(a)),
+            Model::Stop(m) => Ok(m.initial_loading(a)),
+            _ => Err(PyTypeError::new_err("this model has no shape function")),
         };
-        Ok(y.into_pyarray(py))
+        loading(0.0)?;
+        let out = output(py, x.len())?;
+        fill(&out, |y| {
+            for (o, &a) in y.iter_mut().zip(x) {
+                *o = loading(a)?;
+            }
+            sopi_core::check::outputs(y, 0).map_err(value_error)
+        })?;
+        Ok(out)
     }
 
     fn inverse(&self) -> PyResult<Self> {

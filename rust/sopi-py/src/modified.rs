@@ -5,12 +5,12 @@ use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use sopi_core::{DeadZone, Model, ModifiedPlay};
 
-use crate::{fill, output, output2, owned, slice, value_error, PyModel};
+use crate::{fill, output, output2, owned, value_error, PyModel};
 
 /// The dead zones with thresholds `z` and weights `d`, checked.
 fn dead_zone(z: &PyReadonlyArray1<'_, f64>, d: &PyReadonlyArray1<'_, f64>) -> PyResult<DeadZone> {
-    let z = slice(z, "dead-zone thresholds")?.to_vec();
-    let d = slice(d, "dead-zone weights")?.to_vec();
+    let z = owned(z, "dead-zone thresholds")?;
+    let d = owned(d, "dead-zone weights")?;
     DeadZone::new(z, d).map_err(value_error)
 }
 
@@ -123,8 +123,8 @@ pub(crate) fn dead_zone_design<'py>(
     thresholds: PyReadonlyArray1<'py, f64>,
     x: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let z = slice(&thresholds, "dead-zone thresholds")?.to_vec();
-    let ones = vec![1.0; z.len()];
+    let z = owned(&thresholds, "dead-zone thresholds")?;
+    let ones = sopi_core::alloc::filled("dead-zone weights", z.len(), 1.0).map_err(value_error)?;
     let m = z.len();
     let zone = DeadZone::new(z, ones).map_err(value_error)?;
     let x = owned(&x, "x")?;

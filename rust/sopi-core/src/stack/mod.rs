@@ -281,25 +281,42 @@ impl Stack {
         v: &[f64],
         y: &mut [f64],
     ) {
-        let mut st = Typed::unpack(mem);
+        match Typed::try_unpack(mem, v.len()) {
+            Some(mut st) => {
+                self.run_store(make_head, &mut st, z, v, y);
+                st.pack(mem);
+            }
+            // no room for the typed copy: the same steps on the flat memory
+            None => self.run_store(make_head, &mut Flat(mem), z, v, y),
+        }
+    }
+
+    #[inline(always)]
+    fn run_store<H: Head, S: Store>(
+        &self,
+        make_head: impl FnOnce(&[f64]) -> H,
+        st: &mut S,
+        z: &mut [f64],
+        v: &[f64],
+        y: &mut [f64],
+    ) {
         let mut start = 0;
         while start < v.len() && st.depth() == 0 {
-            y[start] = self.dense_step(&mut st, z, v[start]);
+            y[start] = self.dense_step(st, z, v[start]);
             start += 1;
         }
         if start < v.len() {
             let mut head = make_head(z);
-            let mut cache = self.tail.cache(&st);
+            let mut cache = self.tail.cache(st);
             let q = self.q;
             for (&x, out) in v[start..].iter().zip(&mut y[start..]) {
                 let h = head.sample(x);
-                let t = self.tail_sample(&mut st, &mut cache, x);
+                let t = self.tail_sample(st, &mut cache, x);
                 *out = kernel::output(q, x, h + t);
             }
-            cache.write_back(&mut st);
+            cache.write_back(st);
             head.store(z);
         }
-        st.pack(mem);
     }
 
     /// Write the profile held by the stack into z (no-op without a stack).
@@ -907,10 +924,20 @@ struct Typed {
 }
 
 impl Typed {
-    fn unpack(mem: &mut [f64]) -> Self {
+    /// The live entries of `mem` with room for a run of `samples` (each pushes one entry
+    /// at most, and there are never more than the memory's entries), so that the run
+    /// allocates nothing; None when that room cannot be had, or without a stack (a
+    /// rebuild may fill every entry: that run stays on the flat memory).
+    fn try_unpack(mem: &mut [f64], samples: usize) -> Option<Self> {
         let flat = Flat(mem);
+        if flat.depth() == 0 {
+            return None;
+        }
+        let entries = (flat.0.len() - MEM_HEAD) / ENTRY;
         // only the live entries: a block of a large model should not cost O(n)
-        let mut segs = Vec::with_capacity(flat.depth() + 32);
+        let room = flat.depth().saturating_add(samples).min(entries);
+        let mut segs = Vec::new();
+        segs.try_reserve_exact(room).ok()?;
         for i in 0..flat.depth() {
             let (start, c, kind, below) = flat.get(i);
             segs.push(Seg {
@@ -920,12 +947,12 @@ impl Typed {
                 below,
             });
         }
-        Self {
+        Some(Self {
             segs,
             depth: flat.depth(),
             last: flat.last(),
             dirty_to: flat.depth(),
-        }
+        })
     }
 
     fn pack(&self, mem: &mut [f64]) {
