@@ -201,6 +201,7 @@ pub fn simulate_bank_from<M: Hysteresis + Sync, S: Source + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::Error;
     use crate::play::PlayModel;
     use crate::testing::{random_input, random_model};
 
@@ -221,6 +222,36 @@ mod tests {
         }
         let mut bad = vec![0.0; 2];
         assert!(simulate_channels(&m, &v, (3, samples), &mut bad, &mut y).is_err());
+    }
+
+    #[test]
+    fn errors_name_the_first_failing_channel_in_threads_too() {
+        // channels 1 and 3 overflow (q v = 1e300 * 1e10); the error names channel 1's
+        // sample, flat index 1 * samples + k, however the threads took the channels
+        let m = PlayModel::new(vec![1.0], vec![1.0], 1e300).unwrap();
+        for samples in [50, 1 << 15] {
+            let mut v = vec![0.5; 4 * samples];
+            v[samples + 7] = 1e10;
+            v[3 * samples + 2] = 1e10;
+            let mut states = vec![0.0; 4];
+            let mut y = vec![0.0; v.len()];
+            let e = simulate_channels(&m, &v, (4, samples), &mut states, &mut y).unwrap_err();
+            assert_eq!(
+                e,
+                Error::Overflow {
+                    what: "the output",
+                    index: samples + 7,
+                    value: f64::INFINITY
+                }
+            );
+            v[samples + 7] = f64::NAN; // a non-finite input is refused before any run
+            let e = simulate_channels(&m, &v, (4, samples), &mut states, &mut y).unwrap_err();
+            assert!(matches!(e, Error::NonFinite { index, .. } if index == samples + 7));
+            let mut bank_states = vec![vec![0.0]; 4];
+            let models = vec![m.clone(); 4];
+            let e = simulate_bank(&models, &v, samples, &mut bank_states, &mut y).unwrap_err();
+            assert!(matches!(e, Error::NonFinite { index, .. } if index == samples + 7));
+        }
     }
 
     #[test]
