@@ -22,6 +22,22 @@ use crate::model::{run_checked, run_source, Hysteresis, Source};
 #[cfg(feature = "parallel")]
 const PARALLEL_FROM: usize = 1 << 15;
 
+/// The number of cores, asked once: std reads the cgroup quota files for it, tens of
+/// microseconds a call. An atomic, not a lock, so a fork can never catch it held.
+#[cfg(feature = "parallel")]
+fn cores() -> usize {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static CORES: AtomicUsize = AtomicUsize::new(0); // 0: not asked yet
+    match CORES.load(Ordering::Relaxed) {
+        0 => {
+            let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+            CORES.store(n, Ordering::Relaxed);
+            n
+        }
+        n => n,
+    }
+}
+
 /// Run `job` on every task, in parallel when there is enough `work` (samples); the
 /// error of the lowest-numbered failing task, if any.
 fn for_each<T: Send>(
@@ -30,10 +46,9 @@ fn for_each<T: Send>(
     job: impl Fn(usize, T) -> Result<()> + Sync,
 ) -> Result<()> {
     #[cfg(feature = "parallel")]
-    {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let threads = cores.min(tasks.len());
-        if threads > 1 && work >= PARALLEL_FROM {
+    if tasks.len() > 1 && work >= PARALLEL_FROM {
+        let threads = cores().min(tasks.len());
+        if threads > 1 {
             let queue = Mutex::new(tasks.into_iter().enumerate());
             let failed: Mutex<Option<(usize, Error)>> = Mutex::new(None);
             let worker = || loop {

@@ -141,7 +141,8 @@ pub(crate) fn run_source<M: Hysteresis + ?Sized, S: Source + ?Sized>(
     y: &mut [f64],
     offset: usize,
 ) -> Result<()> {
-    let mut buf = [0.0; BLOCK];
+    // on the heap, and no larger than the run: a small call does not clear 32 KB
+    let mut buf = alloc::zeros("input block", y.len().min(BLOCK))?;
     for (b, yb) in y.chunks_mut(BLOCK).enumerate() {
         let at = b * BLOCK;
         let vb = src.block(start + at, &mut buf[..yb.len()]);
