@@ -17,7 +17,8 @@
 //! one does (|q v| near 1.8e308). E carries the rounding of F, at most half an ulp of |v|
 //! per operator: outputs are exact to rounding while the thresholds are large against
 //! the ulp of the input (2.2e-16 |v|); at |v| = 1e16 an operator of threshold 1 is off by
-//! up to 1, at 1e307 every threshold below 1e291 is lost in the rounding of F.
+//! up to 1, at 1e307 an operator's output by up to its threshold when that is below
+//! about 1e291 (F itself cannot hold it).
 //!
 //! State layout: `[z_1, ..., z_n, v_prev]`, the companion play outputs and the previous
 //! input, so w_j = v_prev - z_j. All zero initially (w = 0, v_prev = 0, as in 2.7).
