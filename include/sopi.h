@@ -62,6 +62,7 @@ extern "C" {
 #define SOPI_ERR_FORMAT (-6)         /* not JSON, or not a sopi model or fit file */
 #define SOPI_ERR_UNSUPPORTED (-7)    /* a model type the C interface does not read */
 #define SOPI_ERR_INTERNAL (-8)       /* a bug in sopi: please report it */
+#define SOPI_ERR_MEMORY (-9)         /* memory for the model or its buffers ran out */
 
 typedef struct sopi_model sopi_model;
 typedef struct sopi_stream sopi_stream;

@@ -13,10 +13,9 @@ The step function is the core's recurrence written out: the same operations in t
 order (the play operators' weighted sums in sixteen lanes combined as the core combines
 them, a stop operator as E = v - F from its play form, the core's own tanh), so compiled
 without contraction of multiplies and adds into fused ones (`-ffp-contract=off` with GCC
-and Clang; x86-64 builds for CPUs without FMA never contract) its outputs equal sopi's
-bit for bit. Two exceptions, which agree to rounding: models with 64 or more
-operators, which sopi runs with its memory-stack kernel (a few ulps of the output), and a
-platform whose C compiler contracts anyway (a few ulps).
+and Clang; x86-64 builds for CPUs without FMA never contract) its outputs agree with
+sopi's to rounding (a few ulps: the core now sums its kernels in stop form, which keeps
+extreme inputs from cancelling; tested to 1e-12 of the output's scale).
 
 What exports: play and stop models, series, Offset, Limits, the modified PI model and its
 compensator, the generalized PI models (play and stop form) and their compensator with

@@ -72,7 +72,8 @@ impl<M> Generalized<M> {
         &self.inner
     }
 
-    /// One step of S_0 from the output w.
+    /// One step of S_0 from the output w. A NaN input (from an earlier stage of a
+    /// series) gives NaN: the comparison that picks lo is false for it.
     #[inline(always)]
     fn band(&self, w: f64, x: f64) -> f64 {
         let lo = self.rising.eval(x);
@@ -81,10 +82,10 @@ impl<M> Generalized<M> {
         }
         let h = self.falling.eval(x);
         let c = if h < w { h } else { w };
-        if lo > c {
-            lo
-        } else {
+        if lo <= c {
             c
+        } else {
+            lo
         }
     }
 
@@ -100,9 +101,9 @@ impl<M> Generalized<M> {
         self.falling.eval_into(v, hi);
         let mut z = *w;
         for (o, &h) in s.iter_mut().zip(hi.iter()) {
-            // the values are finite: plain comparisons, one instruction each
+            // plain comparisons, one instruction each; a NaN lo (a NaN input) is kept
             let c = if h < z { h } else { z };
-            z = if *o > c { *o } else { c };
+            z = if *o <= c { c } else { *o };
             *o = z;
         }
         *w = z;
@@ -111,13 +112,13 @@ impl<M> Generalized<M> {
 
 impl GeneralizedPlay {
     /// The same map with the PI part in stop form (2.17).
-    pub fn as_stop(&self) -> GeneralizedStop {
-        Generalized {
+    pub fn as_stop(&self) -> Result<GeneralizedStop> {
+        Ok(Generalized {
             rising: self.rising.clone(),
             falling: self.falling.clone(),
-            inner: self.inner.as_stop(),
+            inner: self.inner.as_stop()?,
             same: self.same,
-        }
+        })
     }
 
     /// The exact compensator: the PI inverse in stop form, then the envelope inverses.
@@ -132,14 +133,21 @@ impl GeneralizedPlay {
 }
 
 impl GeneralizedStop {
+    /// The exact compensator of the same map in play form.
+    pub fn compensator(&self) -> Result<GeneralizedInverse> {
+        self.as_play()
+            .map_err(crate::inverse::out_of_range)?
+            .compensator()
+    }
+
     /// The same map with the PI part in play form (2.17).
-    pub fn as_play(&self) -> GeneralizedPlay {
-        Generalized {
+    pub fn as_play(&self) -> Result<GeneralizedPlay> {
+        Ok(Generalized {
             rising: self.rising.clone(),
             falling: self.falling.clone(),
-            inner: self.inner.as_play(),
+            inner: self.inner.as_play()?,
             same: self.same,
-        }
+        })
     }
 }
 
@@ -211,15 +219,16 @@ impl GeneralizedInverse {
         &self.comp
     }
 
-    /// The command for the S_0 target u from the last target w and command v.
+    /// The command for the S_0 target u from the last target w and command v. A NaN
+    /// target (from an earlier stage) gives a NaN command, not the last one held.
     #[inline(always)]
     fn command(&self, w: f64, v: f64, u: f64) -> f64 {
         if u > w {
             self.plant.rising.inverse_saturating(u)
-        } else if u < w {
-            self.plant.falling.inverse_saturating(u)
-        } else {
+        } else if u == w {
             v
+        } else {
+            self.plant.falling.inverse_saturating(u)
         }
     }
 }
@@ -284,12 +293,13 @@ impl Hysteresis for GeneralizedInverse {
             };
             for ((o, &a), &b) in ob.iter_mut().zip(&up[..n]).zip(down) {
                 let u = *o;
+                // as `command`: a NaN target takes the falling branch, whose value is NaN
                 v = if u > w {
                     a
-                } else if u < w {
-                    b
-                } else {
+                } else if u == w {
                     v
+                } else {
+                    b
                 };
                 w = u;
                 *o = v;
@@ -370,7 +380,7 @@ mod tests {
                 for (a, b) in y.iter().zip(&reference) {
                     assert!((a - b).abs() <= 1e-11 * (1.0 + b.abs()), "{a} vs {b}");
                 }
-                let stop = m.as_stop();
+                let stop = m.as_stop().unwrap();
                 let ys = stop.simulate(&v).unwrap();
                 for (a, b) in ys.iter().zip(&y) {
                     assert!((a - b).abs() <= 1e-11 * (1.0 + b.abs()));

@@ -16,6 +16,7 @@
 //! ```
 
 pub mod adaptive;
+pub mod alloc;
 pub mod bouc_wen;
 pub mod channels;
 pub mod check;
@@ -52,7 +53,7 @@ pub use error::{Error, Result};
 pub use generalized::{Generalized, GeneralizedInverse, GeneralizedPlay, GeneralizedStop};
 pub use kp::{Kp, KpInverse};
 pub use limits::Limits;
-pub use model::{Hysteresis, Model};
+pub use model::{simulate_source, Hysteresis, Model, Source};
 pub use modified::{DeadZone, ModifiedInverse, ModifiedPlay};
 pub use offset::Offset;
 pub use online::OnlineFit;

@@ -82,6 +82,9 @@ impl Limits {
 
     #[inline(always)]
     fn limit(&self, state: &[f64], x: f64) -> f64 {
+        if x.is_nan() {
+            return x;
+        }
         let y = x.clamp(self.lo, self.hi);
         if state[1] != 0.0 {
             y.clamp(state[0] - self.slew, state[0] + self.slew)
@@ -130,6 +133,11 @@ impl Hysteresis for Limits {
 
     #[inline]
     fn advance(&self, state: &mut [f64], x: f64) -> f64 {
+        if x.is_nan() {
+            // a NaN from an earlier stage passes (the series reports it); the state keeps
+            // the last command, so the clamp's bounds stay numbers
+            return x;
+        }
         let y = self.limit(state, x);
         state[0] = y;
         state[1] = 1.0;

@@ -162,11 +162,12 @@ impl OnlineFit {
         &self.z
     }
 
-    /// The current model: a play model with weights p_j = a_j - a_{j-1} and q = a_0.
-    pub fn model(&self) -> PlayModel {
+    /// The current model: a play model with weights p_j = a_j - a_{j-1} and q = a_0
+    /// (an error only where its sums overflow, for data in the 1e300s).
+    pub fn model(&self) -> Result<PlayModel> {
         let a = self.slopes();
         let p = a.windows(2).map(|w| w[1] - w[0]).collect();
-        PlayModel::from_parts_unchecked(self.r.clone(), p, a[0])
+        PlayModel::from_parts(self.r.clone(), p, a[0])
     }
 
     /// trace(R^-1), the estimate's covariance (up to the noise level).
@@ -348,7 +349,7 @@ mod tests {
         .unwrap();
         let mut e = vec![0.0; v.len()];
         of.update_block(&v, &y, &mut e).unwrap();
-        let m = of.model();
+        let m = of.model().unwrap();
         for (a, b) in m.weights().iter().zip(plant.weights()) {
             assert!((a - b).abs() < 1e-6, "{a} vs {b}");
         }
@@ -376,7 +377,7 @@ mod tests {
         let mut e = vec![0.0; v.len()];
         of.update_block(&v, &y, &mut e).unwrap();
         assert!(of.slopes().iter().all(|a| *a >= 1e-3));
-        let m = of.model();
+        let m = of.model().unwrap();
         assert!(m.compensator().is_ok(), "{m:?} {:?}", m.compensator());
     }
 

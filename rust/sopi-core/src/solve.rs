@@ -593,6 +593,11 @@ impl<M: Monotone> Solved<M> {
     /// ([`Monotone::advance_inverse`]).
     #[inline]
     pub fn advance_with_output(&self, state: &mut [f64], target: f64) -> (f64, f64) {
+        if target.is_nan() {
+            // a NaN target (from an earlier stage of a series) has no command: it must
+            // reach the output, not become whatever the search stops at
+            return (f64::NAN, f64::NAN);
+        }
         let walk = match self.plant.advance_inverse(state, target, self.tol) {
             OwnStep::Done(x, y) => return (x, y),
             OwnStep::Bracket => Walk::Failed,
@@ -789,6 +794,9 @@ impl<M: Monotone> Hysteresis for Solved<M> {
     }
 
     fn peek(&self, state: &[f64], y: f64) -> f64 {
+        if y.is_nan() {
+            return f64::NAN;
+        }
         self.command(state, y).x
     }
 

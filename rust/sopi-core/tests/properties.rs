@@ -418,7 +418,7 @@ fn family() -> BoxedStrategy<Model> {
 fn invertible_family() -> BoxedStrategy<(Model, bool)> {
     prop_oneof![
         invertible_play().prop_map(|m| (Model::Play(m), true)),
-        invertible_play().prop_map(|m| (Model::Stop(m.as_stop()), true)),
+        invertible_play().prop_map(|m| (Model::Stop(m.as_stop().unwrap()), true)),
         generalized_plant().prop_map(|m| {
             let bounded = matches!(m.rising(), Envelope::Tanh { .. });
             (Model::Generalized(m), !bounded)
@@ -869,7 +869,11 @@ proptest! {
         cut in 0.0f64..1.0,
     ) {
         let n = r.len();
-        let stack = Stack::new(&r, &w, q).unwrap();
+        // the stack runs the stop form of the play model: y = lin x + sum g (x - F),
+        // g = -w, lin = q + sum w; the generated sizes are far within its limits
+        let g: Vec<f64> = w.iter().map(|x| -x).collect();
+        let lin = q + w.iter().sum::<f64>();
+        let stack = Stack::new(&r, &g, lin).unwrap().unwrap();
         let mut z_dense = vec![0.0; n];
         let mut dense = vec![0.0; v.len()];
         kernel::run::<false>(&r, &w, q, &mut z_dense, &v, &mut dense);
@@ -1299,13 +1303,22 @@ proptest! {
     ) {
         // non-finite input is an error; finite input of any size runs (its output may
         // overflow, but nothing panics)
+        // (an output beyond the doubles is the error Overflow, never inf or NaN)
         let finite = v.iter().all(|x| x.is_finite());
-        prop_assert_eq!(m.simulate(&v).is_ok(), finite);
+        match m.simulate(&v) {
+            Ok(y) => {
+                prop_assert!(finite);
+                prop_assert!(y.iter().all(|y| y.is_finite()));
+            }
+            Err(e) => prop_assert!(!finite || matches!(e, sopi_core::Error::Overflow { .. }), "{e}"),
+        }
         let mut s = state.clone();
         s.resize(m.state_len(), 0.0);
         let mut y = vec![0.0; v.len()];
         if m.check_state(&s).is_ok() && finite {
-            m.simulate_into(&v, &mut s, &mut y).unwrap();
+            if let Err(e) = m.simulate_into(&v, &mut s, &mut y) {
+                prop_assert!(matches!(e, sopi_core::Error::Overflow { .. }), "{e}");
+            }
         }
         let _ = m.check_state(&state);
         let _ = Stream::new(m.clone(), Some(state));

@@ -26,6 +26,8 @@ pub const SOPI_ERR_FORMAT: i32 = -6;
 pub const SOPI_ERR_UNSUPPORTED: i32 = -7;
 /// A bug in sopi (a panic caught at the boundary); please report it.
 pub const SOPI_ERR_INTERNAL: i32 = -8;
+/// Memory for the model or its buffers could not be allocated.
+pub const SOPI_ERR_MEMORY: i32 = -9;
 
 /// An error of the C interface: a core error as it is (so that reporting a rejected
 /// sample allocates nothing), or a code with a message.
@@ -83,9 +85,13 @@ pub fn core_code(e: &sopi_core::Error) -> i32 {
         E::NonFinite { .. } => SOPI_ERR_NON_FINITE,
         E::LengthMismatch { .. } => SOPI_ERR_LENGTH,
         E::NotInvertible { .. } => SOPI_ERR_NOT_INVERTIBLE,
-        E::NotIncreasing { .. } | E::ThresholdOutOfRange { .. } | E::InvalidParameter { .. } => {
-            SOPI_ERR_PARAMETER
-        }
+        E::NotIncreasing { .. }
+        | E::ThresholdOutOfRange { .. }
+        | E::InvalidParameter { .. }
+        | E::TooLarge { .. } => SOPI_ERR_PARAMETER,
+        // an output beyond the doubles: as a non-finite value, which Python raises too
+        E::Overflow { .. } => SOPI_ERR_NON_FINITE,
+        E::OutOfMemory { .. } => SOPI_ERR_MEMORY,
     }
 }
 

@@ -63,8 +63,10 @@ impl PyOnlineFit {
     }
 
     /// The current model.
-    fn model(&self) -> PyModel {
-        PyModel::wrap(Model::Play(self.inner.model()))
+    fn model(&self) -> PyResult<PyModel> {
+        Ok(PyModel::wrap(Model::Play(
+            self.inner.model().map_err(value_error)?,
+        )))
     }
 
     fn slopes<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
