@@ -578,7 +578,24 @@ def fit_play(
         if thresholds is not None:
             raise ValueError("thresholds= applies to family='free' only")
         model, c = _fit_exponential(u, y, n, offset, warmup)
-    prediction = c + model(u)
+    return plant_fit(model, c, x0, u, v, y, warmup, lag)
+
+
+def plant_fit(
+    model: Any,
+    c: float,
+    x0: float,
+    u: np.ndarray,
+    v: np.ndarray,
+    y: np.ndarray,
+    warmup: int,
+    lag: int,
+    fs: float | None = None,
+) -> Fit[Any]:
+    """The `Fit` of a plant model fitted to (v, y): its prediction on the model's input u
+    (v - x0, delayed by the lag), cost past the warmup, and the ranges seen."""
+    rate = {} if fs is None else {"fs": fs}
+    prediction = c + model(u, **rate)
     cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
     return Fit(
         model,
@@ -589,7 +606,7 @@ def fit_play(
         warmup,
         "plant",
         cost,
-        None,
+        fs,
         _seen_range(v),
         _seen_range(y[warmup:]),
         lag,
@@ -612,15 +629,9 @@ def slope_design(u: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 
 def _fit_free(
-    u: np.ndarray,
-    y: np.ndarray,
-    n: int,
-    thresholds: Any,
-    offset: bool,
-    warmup: int,
-    extra: np.ndarray | None = None,
+    u: np.ndarray, y: np.ndarray, n: int, thresholds: Any, offset: bool, warmup: int
 ) -> tuple[PlayModel, float]:
-    model, c, _ = _fit_free_with(u, y, n, thresholds, offset, warmup, extra)
+    model, c, _ = _fit_free_with(u, y, n, thresholds, offset, warmup)
     return model, c
 
 

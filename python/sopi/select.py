@@ -16,7 +16,7 @@ from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_depe
 from . import creep as creep_module
 from ._arrays import as_count, as_real
 from ._family import Family
-from .identify import Fit, _lag, _measurement, _seen_range, _warmup
+from .identify import Fit, _lag, _measurement, _warmup, plant_fit
 from .lag import delayed
 from .models import Model
 
@@ -94,22 +94,7 @@ def fit(
     u = delayed(v - x0, lag)
     rate = {"fs": as_real(fs, "fs")} if family.needs_fs else {}
     m, c = family.fit(u, y, offset=offset, warmup=warmup, **rate, **options)
-    prediction = c + m(u, **rate)
-    cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
-    return Fit(
-        m,
-        x0,
-        c,
-        prediction,
-        y,
-        warmup,
-        "plant",
-        cost,
-        rate.get("fs"),
-        _seen_range(v),
-        _seen_range(y[warmup:]),
-        lag,
-    )
+    return plant_fit(m, c, x0, u, v, y, warmup, lag, rate.get("fs"))
 
 
 def _fit_with_creep(
@@ -145,22 +130,7 @@ def _fit_with_creep(
     m, c = creep_module.fit_creep(
         u, y, offset, warmup, fs, creep, n, options.get("thresholds"), tau
     )
-    prediction = c + m(u)
-    cost = float(np.sum((prediction[warmup:] - y[warmup:]) ** 2))
-    return Fit(
-        m,
-        x0,
-        c,
-        prediction,
-        y,
-        warmup,
-        "plant",
-        cost,
-        None,
-        _seen_range(v),
-        _seen_range(y[warmup:]),
-        lag,
-    )
+    return plant_fit(m, c, x0, u, v, y, warmup, lag)
 
 
 #: What `compare` fits: label, family, options.
