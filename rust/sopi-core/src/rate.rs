@@ -404,9 +404,11 @@ fn close(
 ) -> bool {
     let miss = (y - target).abs();
     // (an infinite command or output never passes: its size would be infinite too)
-    x.is_finite()
-        && miss < f64::INFINITY
-        && (tol.meets(x, y, target, slope) || miss <= SNAP * f64::EPSILON * min(size(), f64::MAX))
+    // one branch on the common outcome (`&`, not `&&`), `size` only where that fails
+    (x.is_finite() & (miss < f64::INFINITY) & tol.meets(x, y, target, slope))
+        || (x.is_finite()
+            && miss < f64::INFINITY
+            && miss <= SNAP * f64::EPSILON * min(size(), f64::MAX))
 }
 
 /// The float next to the finite `x`, above it if `up`, else below.

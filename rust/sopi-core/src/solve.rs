@@ -57,7 +57,9 @@ impl Tolerance {
         let miss = (y - target).abs();
         // scaled term by term: |target| + |x| slope itself overflows near the float range
         let ulp = ROUNDING * f64::EPSILON;
-        miss <= self.abs || miss <= ulp * target.abs() + ulp * x.abs() * slope
+        // `|`, not `||`: which bound holds varies from sample to sample (a branch on it
+        // is mispredicted)
+        (miss <= self.abs) | (miss <= ulp * target.abs() + ulp * x.abs() * slope)
     }
 
     /// A tolerance, checked: abs finite and >= 0, max_iter >= 1.
