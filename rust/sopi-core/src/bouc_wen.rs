@@ -177,13 +177,12 @@ impl BoucWen {
         } else {
             (self.a * x).copysign(du)
         };
-        let same = (h == 0.0) | ((h > 0.0) == (du > 0.0));
         let h_same = h * m_same + n_same;
         let h_opp = h * m_opp + n_opp;
-        if (!same) & (h_opp * du > 0.0) {
+        if crosses(h, h_opp) {
             return self.cross(h, du);
         }
-        select(same, h_same, h_opp)
+        select(same_side(h, du), h_same, h_opp)
     }
 
     /// `advance_h` for a step against h in which h gets past zero: up to the crossing on
@@ -243,19 +242,17 @@ impl BoucWen {
         let mut done = 0;
         for (&target, out) in targets.iter().zip(commands.iter_mut()) {
             let delta = target - (d * v - h);
-            let up = delta > 0.0;
-            let same = (h == 0.0) | ((h > 0.0) == up);
-            let c = select(same, self.c_same, self.c_opp);
-            let k = if up { c } else { -c };
+            // blends, not branches: the side changes unpredictably with a noisy target
+            let c = select(same_side(h, delta), self.c_same, self.c_opp);
+            let k = c.copysign(delta);
             let rate = a - k * h; // h' at v on the target's side
             let inv = 1.0 / (d - rate);
             let step = delta * inv * guess(k * delta * inv, rate * inv);
             let x = if delta.abs() <= tol.abs { v } else { v + step };
             let (mut x, mut h1) = (x, self.advance_h(h, x - v));
             let slope_at = |h1: f64, x: f64| {
-                let same = (h1 == 0.0) | ((h1 > 0.0) == (x > v));
-                let c = select(same, self.c_same, self.c_opp);
-                d - (a - (if x > v { c } else { -c }) * h1)
+                let c = select(same_side(h1, x - v), self.c_same, self.c_opp);
+                d - (a - c.copysign(x - v) * h1)
             };
             // Newton steps from the plant's output (two at most: a step that takes h
             // across zero leaves the series' branch)
@@ -292,19 +289,23 @@ impl BoucWen {
         let miss = (y - target).abs();
         let ulp = 1.0 * f64::EPSILON;
         let rounding = ulp * target.abs() + ulp * x.abs() * slope;
+        // non-short-circuit: which bound holds varies from sample to sample, and a branch
+        // on each would be mispredicted
         x.is_finite()
-            && miss < f64::INFINITY
-            && (miss <= tol.abs
-                || miss <= rounding
-                || miss <= ulp * (self.d * x).abs() + ulp * h.abs())
+            & (miss < f64::INFINITY)
+            & ((miss <= tol.abs)
+                | (miss <= rounding)
+                | (miss <= ulp * (self.d * x).abs() + ulp * h.abs()))
     }
 }
 
 /// The inverse series of one branch of the one-step map, u / D = 1 + sum_{n >= 2} b_n
 /// D^(n-1), for D = k u + lambda (e^(-k u) - 1 + k u) (the map's equation in the scaled
-/// step k du and target k delta / s), to D^4: b_n are polynomials in lambda (series
-/// reversion, exact rationals). The error, about b_6 D^5, is far below rounding for the
-/// usual D ~ 1e-2 and leaves one Newton step from the plant's own output where it is not.
+/// step k du and target k delta / s), to D^7: b_n are polynomials in lambda (series
+/// reversion, exact rationals). The error, about b_9 D^8, is below rounding for D up to
+/// about 0.02 (a step of 0.6 at beta + gamma = 0.03; to D^5, one sample in five of a
+/// noisy command missed) and leaves one Newton step from the plant's own output where it
+/// is not.
 #[inline(always)]
 fn guess(dd: f64, lam: f64) -> f64 {
     // the coefficients by Estrin in lambda too: a short chain of dependent steps
@@ -316,9 +317,35 @@ fn guess(dd: f64, lam: f64) -> f64 {
     let b6 = -l
         * ((1.0 / 720.0 + l * (7.0 / 90.0))
             + l2 * ((49.0 / 72.0 + l * (7.0 / 4.0)) + l2 * (21.0 / 16.0)));
+    let l4 = l2 * l2;
+    let b7 = l
+        * (((1.0 / 5040.0 + l * (17.0 / 720.0)) + l2 * (137.0 / 360.0 + l * (15.0 / 8.0)))
+            + l4 * (55.0 / 16.0 + l * (33.0 / 16.0)));
+    let b8 = -l
+        * (((1.0 / 40320.0 + l * (41.0 / 6720.0)) + l2 * (65.0 / 384.0 + l * (407.0 / 288.0)))
+            + l4 * ((605.0 / 128.0 + l * (429.0 / 64.0)) + l2 * (429.0 / 128.0)));
     // Estrin in D
-    let d2 = dd * dd;
-    (1.0 + dd * b2) + d2 * ((b3 + dd * b4) + d2 * (b5 + dd * b6))
+    let (d2, d4) = (dd * dd, dd * dd * (dd * dd));
+    ((1.0 + dd * b2) + d2 * (b3 + dd * b4)) + d4 * ((b5 + dd * b6) + d2 * (b7 + dd * b8))
+}
+
+/// Whether h has the sign of the motion du or is 0 (h moves on the branch of decay rate
+/// beta + gamma): one float comparison, so that a select on it compiles to a blend, not
+/// to a branch (the direction of a noisy input changes unpredictably). For du = 0 either
+/// answer gives h.
+#[inline(always)]
+fn same_side(h: f64, du: f64) -> bool {
+    h.copysign(du) == h
+}
+
+/// Whether a step against h (whose end on that branch is `h_opp`) takes h past zero:
+/// both nonzero and of opposite signs, by their bits (no product to underflow). A step
+/// with h on the motion's side never does: its h_opp keeps h's sign. Integer tests
+/// combined into one rare branch.
+#[inline(always)]
+fn crosses(h: f64, h_opp: f64) -> bool {
+    let (a, b) = (h.to_bits(), h_opp.to_bits());
+    ((a ^ b) >> 63 != 0) & (a << 1 != 0) & (b << 1 != 0)
 }
 
 /// `a` if `cond`, else `b`, by bit mask (no branch).
@@ -542,12 +569,11 @@ impl BoucWen {
             self.factors(&du[..len], &mut f);
             for k in 0..len {
                 let d = du[k];
-                let same = (h == 0.0) | ((h > 0.0) == (d > 0.0));
                 let h_opp = h * f[2][k] + f[3][k];
-                h = if (!same) & (h_opp * d > 0.0) {
+                h = if crosses(h, h_opp) {
                     self.cross(h, d)
                 } else {
-                    select(same, h * f[0][k] + f[1][k], h_opp)
+                    select(same_side(h, d), h * f[0][k] + f[1][k], h_opp)
                 };
                 yb[k] = self.d * vb[k] - h;
             }
