@@ -627,6 +627,20 @@ impl BoucWen {
     unsafe fn run_avx2(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
         self.run_body(state, v, y)
     }
+
+    /// `inverse_body` in AVX2's three-operand encoding (the same arithmetic: no fused
+    /// multiply-add, so the same bits).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn inverse_avx2(
+        &self,
+        state: &mut [f64],
+        targets: &[f64],
+        commands: &mut [f64],
+        tol: Tolerance,
+    ) -> usize {
+        self.inverse_body(state, targets, commands, tol)
+    }
 }
 
 impl Monotone for BoucWen {
@@ -665,6 +679,11 @@ impl Monotone for BoucWen {
         commands: &mut [f64],
         tol: Tolerance,
     ) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if crate::kernel::avx2() {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { self.inverse_avx2(state, targets, commands, tol) };
+        }
         self.inverse_body(state, targets, commands, tol)
     }
 
