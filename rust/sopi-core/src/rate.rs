@@ -734,7 +734,7 @@ impl RatePlay {
             }
             let x = xv.first();
             let (zn, wn) = (z_next.get_mut(), w_next.get_mut());
-            let (mut y, mut y_next) = self.step_lanes::<V, RATE>(zs, zn, wn, v, xv);
+            let mut y = self.step_lanes::<V, RATE>(zs, zn, wn, v, xv);
             let (x, xv) = if close(tol, x, y, target, slope, || self.size(x, z_next.get())) {
                 (x, xv)
             } else {
@@ -742,7 +742,7 @@ impl RatePlay {
                 let y0 = target - d;
                 let (x2, slope2) = self.second_piece(zs, v, y0, target, up == 1);
                 let (zn, wn) = (z_next.get_mut(), w_next.get_mut());
-                (y, y_next) = self.step_lanes::<V, RATE>(zs, zn, wn, v, V::splat(x2));
+                y = self.step_lanes::<V, RATE>(zs, zn, wn, v, V::splat(x2));
                 if x2.is_finite()
                     && close(tol, x2, y, target, slope2, || self.size(x2, z_next.get()))
                 {
@@ -750,10 +750,15 @@ impl RatePlay {
                 } else {
                     let x = self.walk_on::<V, B, RATE>(zs, v, target, up == 1, tol);
                     let (zn, wn) = (z_next.get_mut(), w_next.get_mut());
-                    (_, y_next) = self.step_lanes::<V, RATE>(zs, zn, wn, v, V::splat(x));
+                    self.step_lanes::<V, RATE>(zs, zn, wn, v, V::splat(x));
                     (x, V::splat(x))
                 }
             };
+            // The output at x as the next sample sees it (from w), by a shorter sum than
+            // the plant's, in every lane; here, after the answer is known, so that it
+            // is not kept (spilled) across the rare paths above.
+            let w_at = if RATE { w_next.get() } else { z_next.get() };
+            y_at_v = V::splat(q).mul(xv).add(self.output_at(w_at));
             // (a copy, not a swap: swapped arrays of vectors are carried through general
             // registers)
             z.get_mut().copy_from_slice(z_next.get());
@@ -762,7 +767,6 @@ impl RatePlay {
             }
             v = x;
             vv = xv;
-            y_at_v = y_next;
             *out = x;
             was_up = up;
             done += 1;
@@ -776,8 +780,7 @@ impl RatePlay {
     /// input v: the next operator outputs into `z_next` and, with `RATE`, the band at x
     /// clamping z into `w_next` (without, that is z_next). Returns the output, `advance`'s
     /// bit for bit but for the sign of a zero (the filler lanes add exact zeros;
-    /// `advance` adds a final + 0), for the check, and the output at x as the next sample
-    /// sees it (from w), by a shorter sum (`output_at`), in every lane.
+    /// `advance` adds a final + 0), for the check.
     #[inline(always)]
     fn step_lanes<V: Lanes, const RATE: bool>(
         &self,
@@ -786,7 +789,7 @@ impl RatePlay {
         w_next: &mut [V],
         v: f64,
         xv: V,
-    ) -> (f64, V) {
+    ) -> f64 {
         let pad = &self.pad;
         let x = xv.first();
         let extra = V::splat(if RATE { self.growth(x, v) } else { 0.0 });
@@ -800,9 +803,7 @@ impl RatePlay {
             }
             acc = acc.add(p.mul(z_next[c]));
         }
-        let w = if RATE { &w_next[..] } else { &z_next[..] };
-        let next = V::splat(self.q).mul(xv).add(self.output_at(w));
-        (self.q * x + acc.sum(), next)
+        self.q * x + acc.sum()
     }
 
     /// sum_j p_j w_j in every lane, summed pairwise over the blocks (a shorter chain
@@ -900,7 +901,7 @@ impl RatePlay {
         tol: Tolerance,
     ) -> (f64, bool) {
         let (mut a, mut b) = (B::zeros(z.len()), B::zeros(z.len()));
-        let (y, _) = self.step_lanes::<V, RATE>(z, a.get_mut(), b.get_mut(), v, V::splat(x));
+        let y = self.step_lanes::<V, RATE>(z, a.get_mut(), b.get_mut(), v, V::splat(x));
         (y, close(tol, x, y, target, slope, || self.size(x, a.get())))
     }
 
