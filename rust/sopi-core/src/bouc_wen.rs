@@ -185,6 +185,27 @@ impl BoucWen {
         select(same_side(h, du), h_same, h_opp)
     }
 
+    /// `advance_h` where the side is known: `same` = `same_side(h, du)` (either, for du =
+    /// 0, where both sides give h). One exponential instead of both sides', the same
+    /// bits as `advance_h`.
+    #[inline(always)]
+    fn advance_on(&self, h: f64, du: f64, same: bool) -> f64 {
+        let x = (du.abs()).min(f64::MAX);
+        let c = select(same, self.c_same, self.c_opp);
+        let (m, e) = exp_pair(c * x);
+        // beta = gamma: against h, h' = a (a model constant, so a predictable branch)
+        let n = if same || self.c_opp > 0.0 {
+            (select(same, self.t_same, self.t_opp) * e).copysign(du)
+        } else {
+            (self.a * x).copysign(du)
+        };
+        let h1 = h * m + n;
+        if (!same) & crosses(h, h1) {
+            return self.cross(h, du);
+        }
+        h1
+    }
+
     /// `advance_h` for a step against h in which h gets past zero: up to the crossing on
     /// the opposite branch, the rest on the same branch from h = 0. The distance to the
     /// crossing, ln(1 + c |h| / a) / c, by `ln_1p`: a plain logarithm of 1 + (small)
@@ -243,13 +264,21 @@ impl BoucWen {
         for (&target, out) in targets.iter().zip(commands.iter_mut()) {
             let delta = target - (d * v - h);
             // blends, not branches: the side changes unpredictably with a noisy target
-            let c = select(same_side(h, delta), self.c_same, self.c_opp);
+            let same = same_side(h, delta);
+            let c = select(same, self.c_same, self.c_opp);
             let k = c.copysign(delta);
             let rate = a - k * h; // h' at v on the target's side
             let inv = 1.0 / (d - rate);
             let step = delta * inv * guess(k * delta * inv, rate * inv);
             let x = if delta.abs() <= tol.abs { v } else { v + step };
-            let (mut x, mut h1) = (x, self.advance_h(h, x - v));
+            // the plant's step there, on the side the guess took (the only one that
+            // step can take unless rounding put x on the other side of v)
+            let h1 = if (x - v) * delta >= 0.0 {
+                self.advance_on(h, x - v, same)
+            } else {
+                self.advance_h(h, x - v)
+            };
+            let (mut x, mut h1) = (x, h1);
             let slope_at = |h1: f64, x: f64| {
                 let c = select(same_side(h1, x - v), self.c_same, self.c_opp);
                 d - (a - c.copysign(x - v) * h1)
@@ -944,6 +973,31 @@ mod tests {
         let (y1, y0) = (near.simulate(&v).unwrap(), equal.simulate(&v).unwrap());
         for (a, c) in y1.iter().zip(&y0) {
             assert!((a - c).abs() <= 1e-9 * (1.0 + c.abs()), "{a} vs {c}");
+        }
+    }
+
+    #[test]
+    fn one_sided_step_is_the_plants_bit_for_bit() {
+        // the compensator's one-exponential step against the plant's: both signs of h
+        // and du, zeros, steps across zero, large steps (the table), beta = gamma
+        let mut r = crate::testing::Lcg::new(70);
+        for (d, alpha, beta, gamma) in [
+            (1.0, 0.35, 0.02, 0.006),
+            (0.97, 0.36, 0.021, 0.011),
+            (1.0, 0.3, 0.02, 0.02),
+            (2.0, 0.1, 0.5, -0.3),
+        ] {
+            let m = BoucWen::new(d, alpha, beta, gamma).unwrap();
+            for k in 0..20_000 {
+                let h = (2.0 * r.uniform() - 1.0) * m.t_same * [1.0, 1e-3, 0.0][k % 3];
+                let scale = [0.01, 1.0, 100.0, 0.0][k % 4];
+                let du = (2.0 * r.uniform() - 1.0) * scale;
+                for (h, du) in [(h, du), (-0.0, du), (h, -0.0)] {
+                    let plant = m.advance_h(h, du);
+                    let one = m.advance_on(h, du, same_side(h, du));
+                    assert_eq!(plant.to_bits(), one.to_bits(), "h {h} du {du}");
+                }
+            }
         }
     }
 
