@@ -267,10 +267,11 @@ impl BoucWen {
             let same = same_side(h, delta);
             let c = select(same, self.c_same, self.c_opp);
             let k = c.copysign(delta);
-            let rate = a - k * h; // h' at v on the target's side
-            let inv = 1.0 / (d - rate);
-            let step = delta * inv * guess(k * delta * inv, rate * inv);
-            let x = if delta.abs() <= tol.abs { v } else { v + step };
+            // the slope s = d - h' at v on the target's side (h' = a - k h), lambda = h' / s
+            let inv = 1.0 / k.mul_add(h, d - a);
+            let scaled = delta * inv;
+            let x = scaled.mul_add(guess(k * scaled, d.mul_add(inv, -1.0)), v);
+            let x = if delta.abs() <= tol.abs { v } else { x };
             // the plant's step there, on the side the guess took (the only one that
             // step can take unless rounding put x on the other side of v)
             let h1 = if (x - v) * delta >= 0.0 {
@@ -337,25 +338,49 @@ impl BoucWen {
 /// is not.
 #[inline(always)]
 fn guess(dd: f64, lam: f64) -> f64 {
-    // the coefficients by Estrin in lambda too: a short chain of dependent steps
+    // b_n = l P_n(l): the P_n by Estrin in l with fused multiply-adds, then
+    // 1 + l D sum_n P_n D^(n-2), Estrin in D
+    let f = |a: f64, b: f64, c: f64| a.mul_add(b, c);
     let (l, l2) = (lam, lam * lam);
-    let b2 = -0.5 * l;
-    let b3 = l * (1.0 / 6.0 + 0.5 * l);
-    let b4 = -l * ((1.0 / 24.0 + l * (5.0 / 12.0)) + l2 * (5.0 / 8.0));
-    let b5 = l * ((1.0 / 120.0 + l * (5.0 / 24.0)) + l2 * (7.0 / 8.0 + l * (7.0 / 8.0)));
-    let b6 = -l
-        * ((1.0 / 720.0 + l * (7.0 / 90.0))
-            + l2 * ((49.0 / 72.0 + l * (7.0 / 4.0)) + l2 * (21.0 / 16.0)));
     let l4 = l2 * l2;
-    let b7 = l
-        * (((1.0 / 5040.0 + l * (17.0 / 720.0)) + l2 * (137.0 / 360.0 + l * (15.0 / 8.0)))
-            + l4 * (55.0 / 16.0 + l * (33.0 / 16.0)));
-    let b8 = -l
-        * (((1.0 / 40320.0 + l * (41.0 / 6720.0)) + l2 * (65.0 / 384.0 + l * (407.0 / 288.0)))
-            + l4 * ((605.0 / 128.0 + l * (429.0 / 64.0)) + l2 * (429.0 / 128.0)));
-    // Estrin in D
+    let p2 = -0.5;
+    let p3 = f(0.5, l, 1.0 / 6.0);
+    let p4 = -f(l2, 5.0 / 8.0, f(l, 5.0 / 12.0, 1.0 / 24.0));
+    let p5 = f(
+        l2,
+        f(l, 7.0 / 8.0, 7.0 / 8.0),
+        f(l, 5.0 / 24.0, 1.0 / 120.0),
+    );
+    let p6 = -f(
+        l2,
+        f(l2, 21.0 / 16.0, f(l, 7.0 / 4.0, 49.0 / 72.0)),
+        f(l, 7.0 / 90.0, 1.0 / 720.0),
+    );
+    let p7 = f(
+        l4,
+        f(l, 33.0 / 16.0, 55.0 / 16.0),
+        f(
+            l2,
+            f(l, 15.0 / 8.0, 137.0 / 360.0),
+            f(l, 17.0 / 720.0, 1.0 / 5040.0),
+        ),
+    );
+    let p8 = -f(
+        l4,
+        f(l2, 429.0 / 128.0, f(l, 429.0 / 64.0, 605.0 / 128.0)),
+        f(
+            l2,
+            f(l, 407.0 / 288.0, 65.0 / 384.0),
+            f(l, 41.0 / 6720.0, 1.0 / 40320.0),
+        ),
+    );
     let (d2, d4) = (dd * dd, dd * dd * (dd * dd));
-    ((1.0 + dd * b2) + d2 * (b3 + dd * b4)) + d4 * ((b5 + dd * b6) + d2 * (b7 + dd * b8))
+    let q = f(
+        d4,
+        f(d2, p8, f(dd, p7, p6)),
+        f(d2, f(dd, p5, p4), f(dd, p3, p2)),
+    );
+    f(l * dd, q, 1.0)
 }
 
 /// Whether h has the sign of the motion du or is 0 (h moves on the branch of decay rate
@@ -657,10 +682,11 @@ impl BoucWen {
         self.run_body(state, v, y)
     }
 
-    /// `inverse_body` in AVX2's three-operand encoding (the same arithmetic: no fused
-    /// multiply-add, so the same bits).
+    /// `inverse_body` with AVX2's three-operand encoding and the guess's fused
+    /// multiply-adds in hardware: the same bits as the portable build, whose `mul_add` is
+    /// correctly rounded too (the plant's step has no fused operation in either).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     unsafe fn inverse_avx2(
         &self,
         state: &mut [f64],
@@ -709,8 +735,8 @@ impl Monotone for BoucWen {
         tol: Tolerance,
     ) -> usize {
         #[cfg(target_arch = "x86_64")]
-        if crate::kernel::avx2() {
-            // SAFETY: the CPU supports AVX2 (checked just above).
+        if crate::kernel::avx2() && crate::kernel::fma() {
+            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
             return unsafe { self.inverse_avx2(state, targets, commands, tol) };
         }
         self.inverse_body(state, targets, commands, tol)
@@ -973,6 +999,39 @@ mod tests {
         let (y1, y0) = (near.simulate(&v).unwrap(), equal.simulate(&v).unwrap());
         for (a, c) in y1.iter().zip(&y0) {
             assert!((a - c).abs() <= 1e-9 * (1.0 + c.abs()), "{a} vs {c}");
+        }
+    }
+
+    #[test]
+    fn portable_and_fused_compensator_builds_agree_bit_for_bit() {
+        // the portable loop (software fused multiply-adds where the CPU has none) and the
+        // build run_inverse picks here, on a noisy command and on targets never produced
+        for &(d, a, b, g) in &MODELS {
+            let plant = BoucWen::new(d, a, b, g).unwrap();
+            let mut targets = plant.simulate(&random_input(71, 4000, 40.0)).unwrap();
+            targets.extend(rough(72, 2000, 30.0));
+            let tol = Tolerance::default();
+            let inv = BoucWenInverse::new(plant.clone(), tol).unwrap();
+            let (mut s1, mut s2) = (plant.zero_state(), plant.zero_state());
+            let (mut c1, mut c2) = (vec![0.0; targets.len()], vec![0.0; targets.len()]);
+            let (mut k, mut own) = (0, 0);
+            while k < targets.len() {
+                let n1 = plant.inverse_body(&mut s1, &targets[k..], &mut c1[k..], tol);
+                let n2 = plant.run_inverse(&mut s2, &targets[k..], &mut c2[k..], tol);
+                assert_eq!(n1, n2, "at {k}");
+                (k, own) = (k + n1, own + n1);
+                if k < targets.len() {
+                    // a sample the loop leaves: the generic step, on both
+                    c1[k] = inv.advance(&mut s1, targets[k]);
+                    c2[k] = inv.advance(&mut s2, targets[k]);
+                    k += 1;
+                }
+            }
+            assert!(own > targets.len() * 9 / 10, "{own}");
+            for k in 0..targets.len() {
+                assert_eq!(c1[k].to_bits(), c2[k].to_bits(), "{k}");
+            }
+            assert_eq!(s1, s2);
         }
     }
 

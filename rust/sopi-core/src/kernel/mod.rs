@@ -23,6 +23,18 @@ pub(crate) fn avx2() -> bool {
     return cfg!(target_feature = "avx2");
 }
 
+/// Whether the CPU fuses multiply-adds in hardware (asked as for `avx2`). Code that
+/// calls `mul_add` gives the same numbers either way (it is correctly rounded without the
+/// hardware too, only slower); this picks the build that inlines it.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub(crate) fn fma() -> bool {
+    #[cfg(feature = "std")]
+    return std::is_x86_feature_detected!("fma");
+    #[cfg(not(feature = "std"))]
+    return cfg!(target_feature = "fma");
+}
+
 /// Accumulator lanes: four AVX2 registers, enough independent sums to hide the latency
 /// of the additions.
 pub const LANES: usize = 16;
