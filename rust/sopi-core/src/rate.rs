@@ -841,6 +841,8 @@ impl RatePlay {
     ) -> (f64, f64) {
         let pad = &self.pad;
         let vv = V::splat(v);
+        // the walk's direction by a multiplication by +-1 (exact), not a branch per block
+        let flip = V::splat(if up { 1.0 } else { -1.0 });
         let snap = V::splat(SNAP * f64::EPSILON * v.abs());
         let (inv_slow, inv_fast) = (V::splat(self.inv_slow), V::splat(self.inv_fast));
         let inf = V::splat(f64::INFINITY);
@@ -855,7 +857,7 @@ impl RatePlay {
                 V::load(&pad.fast[c]),
             );
             let dz = z[c].sub(vv);
-            let d = if up { dz } else { dz.neg() };
+            let d = dz.mul(flip);
             let (ahead, past) = (d.add(r), d.sub(r));
             let dragged = ahead.le(snap);
             let behind = past.gt(snap);
@@ -923,6 +925,8 @@ impl RatePlay {
     fn piece_lanes<V: Lanes>(&self, z: &[V], v: f64, x: f64, up: bool) -> Piece {
         let pad = &self.pad;
         let (xv, extra) = (V::splat(x), V::splat(self.growth(x, v)));
+        // the walk's direction by a multiplication by +-1 (exact), not a branch per block
+        let flip = V::splat(if up { 1.0 } else { -1.0 });
         let snap = V::splat(SNAP * f64::EPSILON * x.abs());
         let (inv_slow, inv_fast) = (V::splat(self.inv_slow), V::splat(self.inv_fast));
         let inf = V::splat(f64::INFINITY);
@@ -935,7 +939,7 @@ impl RatePlay {
             acc = acc.add(p.mul(xv.sub(rk).max(xv.add(rk).min(z[c]))));
             // the stored output ahead of x (> 0) or behind it, in the walk's direction
             let dz = z[c].sub(xv);
-            let d = if up { dz } else { dz.neg() };
+            let d = dz.mul(flip);
             let (ahead, past) = (d.add(rk), d.sub(rk));
             let dragged = ahead.le(snap);
             let behind = past.gt(snap);
