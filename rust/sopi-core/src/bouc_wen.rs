@@ -193,14 +193,17 @@ impl BoucWen {
         let x = (du.abs()).min(f64::MAX);
         let c = select(same, self.c_same, self.c_opp);
         let (m, e) = exp_pair(c * x);
-        // beta = gamma: against h, h' = a (a model constant, so a predictable branch)
-        let n = if same || self.c_opp > 0.0 {
-            (select(same, self.t_same, self.t_opp) * e).copysign(du)
+        // beta = gamma: against h, h' = a (a model constant, so a predictable branch;
+        // the side by blends)
+        let n = if self.c_opp > 0.0 {
+            select(same, self.t_same, self.t_opp) * e
         } else {
-            (self.a * x).copysign(du)
+            select(same, self.t_same * e, self.a * x)
         };
-        let h1 = h * m + n;
-        if (!same) & crosses(h, h1) {
+        let h1 = h * m + n.copysign(du);
+        // (on h's side h1 keeps h's sign: no test of the side, whose branch would be
+        // mispredicted)
+        if crosses(h, h1) {
             return self.cross(h, du);
         }
         h1
@@ -279,25 +282,15 @@ impl BoucWen {
             } else {
                 self.advance_h(h, x - v)
             };
-            let (mut x, mut h1) = (x, h1);
-            let slope_at = |h1: f64, x: f64| {
-                let c = select(same_side(h1, x - v), self.c_same, self.c_opp);
-                d - (a - c.copysign(x - v) * h1)
-            };
-            // Newton steps from the plant's output (two at most: a step that takes h
-            // across zero leaves the series' branch)
-            let mut steps = 0;
-            while !self.close(tol, x, d * x - h1, target, slope_at(h1, x), h1) {
-                if steps == 2 {
-                    break;
+            let slope = self.slope_after(v, h1, x);
+            let (x, h1) = if self.close(tol, x, d * x - h1, target, slope, h1) {
+                (x, h1)
+            } else {
+                match self.mend(h, v, x, h1, target, tol) {
+                    Some(answer) => answer,
+                    None => break, // the generic solver's
                 }
-                x -= ((d * x - h1) - target) / slope_at(h1, x);
-                h1 = self.advance_h(h, x - v);
-                steps += 1;
-            }
-            if steps == 2 && !self.close(tol, x, d * x - h1, target, slope_at(h1, x), h1) {
-                break; // the generic solver's
-            }
+            };
             h = h1;
             v = x;
             *out = x;
@@ -306,6 +299,41 @@ impl BoucWen {
         state[0] = h;
         state[1] = v;
         done
+    }
+
+    /// The slope d - h' of the one-step map from the last input v at x, where h is h1.
+    #[inline(always)]
+    fn slope_after(&self, v: f64, h1: f64, x: f64) -> f64 {
+        let c = select(same_side(h1, x - v), self.c_same, self.c_opp);
+        self.d - (self.a - c.copysign(x - v) * h1)
+    }
+
+    /// Where the guess x (with h1 the plant's h there) misses `target`: Newton steps from
+    /// the plant's output, two at most (a step that takes h across zero leaves the
+    /// series' branch), each checked by the plant's step; None where they still miss.
+    /// Out of line, so that the loop keeps its registers (no fused operations: the same
+    /// bits in every build).
+    #[cold]
+    #[inline(never)]
+    fn mend(
+        &self,
+        h: f64,
+        v: f64,
+        x: f64,
+        h1: f64,
+        target: f64,
+        tol: Tolerance,
+    ) -> Option<(f64, f64)> {
+        let (mut x, mut h1) = (x, h1);
+        for _ in 0..2 {
+            x -= ((self.d * x - h1) - target) / self.slope_after(v, h1, x);
+            h1 = self.advance_h(h, x - v);
+            let slope = self.slope_after(v, h1, x);
+            if self.close(tol, x, self.d * x - h1, target, slope, h1) {
+                return Some((x, h1));
+            }
+        }
+        None
     }
 
     /// Whether output `y` = d x - h at the command x meets `target`: within the tolerance,
