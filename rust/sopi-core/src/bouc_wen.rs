@@ -185,20 +185,21 @@ impl BoucWen {
         select(same_side(h, du), h_same, h_opp)
     }
 
-    /// `advance_h` where the side is known: `same` = `same_side(h, du)` (either, for du =
-    /// 0, where both sides give h). One exponential instead of both sides', the same
-    /// bits as `advance_h`.
+    /// `advance_h` where the side is known: the side h takes moving toward the sign of
+    /// `toward`, which has du's sign (either, for du = 0, where both sides give h). One
+    /// exponential instead of both sides', the same bits as `advance_h`.
     #[inline(always)]
-    fn advance_on(&self, h: f64, du: f64, same: bool) -> f64 {
+    fn advance_on(&self, h: f64, du: f64, toward: f64) -> f64 {
         let x = (du.abs()).min(f64::MAX);
-        let c = select(same, self.c_same, self.c_opp);
+        // same_side(h, toward), by blends in the float registers (`pick_eq`)
+        let hs = h.copysign(toward);
+        let c = pick_eq(hs, h, self.c_same, self.c_opp);
         let (m, e) = exp_pair(c * x);
-        // beta = gamma: against h, h' = a (a model constant, so a predictable branch;
-        // the side by blends)
+        // beta = gamma: against h, h' = a (a model constant, so a predictable branch)
         let n = if self.c_opp > 0.0 {
-            select(same, self.t_same, self.t_opp) * e
+            pick_eq(hs, h, self.t_same, self.t_opp) * e
         } else {
-            select(same, self.t_same * e, self.a * x)
+            pick_eq(hs, h, self.t_same * e, self.a * x)
         };
         let h1 = h * m + n.copysign(du);
         // (on h's side h1 keeps h's sign: no test of the side, whose branch would be
@@ -267,8 +268,8 @@ impl BoucWen {
         for (&target, out) in targets.iter().zip(commands.iter_mut()) {
             let delta = target - (d * v - h);
             // blends, not branches: the side changes unpredictably with a noisy target
-            let same = same_side(h, delta);
-            let c = select(same, self.c_same, self.c_opp);
+            // same_side(h, delta), by a blend in the float registers (`pick_eq`)
+            let c = pick_eq(h.copysign(delta), h, self.c_same, self.c_opp);
             let k = c.copysign(delta);
             // the slope s = d - h' at v on the target's side (h' = a - k h), lambda = h' / s
             let inv = 1.0 / k.mul_add(h, d - a);
@@ -278,7 +279,7 @@ impl BoucWen {
             // the plant's step there, on the side the guess took (the only one that
             // step can take unless rounding put x on the other side of v)
             let h1 = if (x - v) * delta >= 0.0 {
-                self.advance_on(h, x - v, same)
+                self.advance_on(h, x - v, delta)
             } else {
                 self.advance_h(h, x - v)
             };
@@ -428,6 +429,34 @@ fn same_side(h: f64, du: f64) -> bool {
 fn crosses(h: f64, h_opp: f64) -> bool {
     let (a, b) = (h.to_bits(), h_opp.to_bits());
     ((a ^ b) >> 63 != 0) & (a << 1 != 0) & (b << 1 != 0)
+}
+
+/// `a` where `x == y`, else `b`. On x86_64 by a comparison mask and bit operations in
+/// the SSE registers (SSE2: every x86_64 CPU), which the compiler keeps as they are: a
+/// select of two constants on a comparison went through the integer registers there (a
+/// conditional move and transfers, about ten cycles on the chain of dependent steps).
+#[inline(always)]
+fn pick_eq(x: f64, y: f64, a: f64, b: f64) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::{
+            _mm_and_pd, _mm_andnot_pd, _mm_cmpeq_sd, _mm_cvtsd_f64, _mm_or_pd, _mm_set_sd,
+        };
+        // SAFETY: SSE2 is part of every x86_64 CPU (the target's baseline).
+        unsafe {
+            let m = _mm_cmpeq_sd(_mm_set_sd(x), _mm_set_sd(y));
+            _mm_cvtsd_f64(_mm_or_pd(
+                _mm_and_pd(m, _mm_set_sd(a)),
+                _mm_andnot_pd(m, _mm_set_sd(b)),
+            ))
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    if x == y {
+        a
+    } else {
+        b
+    }
 }
 
 /// `a` if `cond`, else `b`, by bit mask (no branch).
@@ -1081,7 +1110,7 @@ mod tests {
                 let du = (2.0 * r.uniform() - 1.0) * scale;
                 for (h, du) in [(h, du), (-0.0, du), (h, -0.0)] {
                     let plant = m.advance_h(h, du);
-                    let one = m.advance_on(h, du, same_side(h, du));
+                    let one = m.advance_on(h, du, du);
                     assert_eq!(plant.to_bits(), one.to_bits(), "h {h} du {du}");
                 }
             }
