@@ -9,8 +9,8 @@
 //!
 //! The compensator inverts each sample itself (`BoucWen::run_inverse`): a series for the
 //! inverse of the one-step map from the state's own derivatives gives a command, the
-//! plant's step there (the state update in any case) checks it, and one Newton step
-//! mends a miss; the generic Halley solver takes what is left.
+//! plant's step there (the state update in any case) checks it, and up to two Newton
+//! steps mend a miss; the generic Halley solver takes what is left.
 //!
 //! State layout: `[h, u_prev]`, zero initially.
 
@@ -250,10 +250,10 @@ impl BoucWen {
     /// state (h, v): the output there, the branch the target's side takes, the slope s =
     /// d - h' and h' of the one-step map at v, and from them the inverse series of that
     /// branch, u = sum b_n(lambda) D^n in D = k delta / s and lambda = h' / s (`guess`),
-    /// accurate to rounding for the usual small steps. The plant's step there is the
-    /// state update if its output meets the target; else one Newton step from it, with
-    /// the derivative there, and the plant's step again. What misses still (the
-    /// generic solver's) ends the block.
+    /// accurate to rounding for the usual small steps. The plant's step there (on the
+    /// guess's side: one exponential) is the state update if its output meets the
+    /// target; else up to two Newton steps from it (`mend`), each checked by the plant's
+    /// step. What misses still (the generic solver's) ends the block.
     #[inline(always)]
     fn inverse_body(
         &self,
