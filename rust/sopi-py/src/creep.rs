@@ -5,7 +5,7 @@ use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use sopi_core::{Creep, CreepOn, Model};
 
-use crate::{slice, value_error, PyModel};
+use crate::{owned, value_error, PyModel};
 
 /// The play model, creep weights, time constants and sample rate.
 type Parts<'py> = (
@@ -31,8 +31,8 @@ pub(crate) fn creep_new(
             "the hysteresis of a creep model is a play model",
         ));
     };
-    let c = slice(&weights, "weights")?.to_vec();
-    let tau = slice(&time_constants, "time_constants")?.to_vec();
+    let c = owned(&weights, "weights")?;
+    let tau = owned(&time_constants, "time_constants")?;
     let on = if on_output {
         CreepOn::Output
     } else {

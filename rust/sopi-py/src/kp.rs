@@ -6,7 +6,7 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use sopi_core::{Hysteresis, Kp, Model};
 
-use crate::{slice, value_error, PyModel};
+use crate::{owned, slice, value_error, PyModel};
 
 /// The kernel matrix and the final state.
 type Operators<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
@@ -28,8 +28,8 @@ pub(crate) fn kp_new(
     a: f64,
     q: f64,
 ) -> PyResult<PyModel> {
-    let grid = slice(&grid, "grid")?.to_vec();
-    let weights = slice(&weights, "weights")?.to_vec();
+    let grid = owned(&grid, "grid")?;
+    let weights = owned(&weights, "weights")?;
     let m = Kp::new(grid, weights, a, q).map_err(value_error)?;
     Ok(PyModel::wrap(Model::Kp(m)))
 }
@@ -78,7 +78,7 @@ pub(crate) fn kp_operators<'py>(
     let m = kp(model)?;
     let v = slice(&v, "input")?;
     let mut st = match state {
-        Some(s) => slice(&s, "state")?.to_vec(),
+        Some(s) => owned(&s, "state")?,
         None => m.zero_state(),
     };
     let n = m.n();

@@ -5,7 +5,7 @@ use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use sopi_core::{AdaptiveInverse, Model, OnlineFit};
 
-use crate::{slice, value_error, PyModel};
+use crate::{owned, slice, value_error, PyModel};
 
 /// Recursive least squares of a play model's slopes.
 #[pyclass(module = "sopi._core", name = "OnlineFit")]
@@ -29,10 +29,10 @@ impl PyOnlineFit {
         input_offset: Option<f64>,
     ) -> PyResult<Self> {
         let inner = OnlineFit::new(
-            slice(&thresholds, "thresholds")?.to_vec(),
+            owned(&thresholds, "thresholds")?,
             forgetting,
             offset,
-            slice(&slopes, "slopes")?.to_vec(),
+            owned(&slopes, "slopes")?,
             output_offset,
             covariance,
             min_slope,
@@ -112,7 +112,7 @@ impl PyAdaptive {
         hi: f64,
     ) -> PyResult<Self> {
         let inner = AdaptiveInverse::new(
-            slice(&thresholds, "thresholds")?.to_vec(),
+            owned(&thresholds, "thresholds")?,
             slice(&slopes, "slopes")?,
             input_offset,
             output_offset,

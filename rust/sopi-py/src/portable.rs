@@ -5,7 +5,7 @@ use pyo3::prelude::*;
 use sopi_core::PlayModel;
 
 use crate::errors::value_error;
-use crate::slice;
+use crate::{owned, slice};
 
 /// The portable dense kernel alone (no AVX2, no memory stack), from the zero state: the
 /// scalar baseline of `benches/compare.py`, built only with the `bench` feature (not part of
@@ -19,8 +19,8 @@ pub(crate) fn simulate_portable<'py>(
     v: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let m = PlayModel::new(
-        slice(&thresholds, "thresholds")?.to_vec(),
-        slice(&weights, "weights")?.to_vec(),
+        owned(&thresholds, "thresholds")?,
+        owned(&weights, "weights")?,
         q,
     )
     .map_err(value_error)?;

@@ -6,7 +6,7 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use sopi_core::{Hysteresis, Model, RatePlay};
 
-use crate::{slice, value_error, PyModel, WithState};
+use crate::{owned, slice, value_error, PyModel, WithState};
 
 /// Rate-dependent parameters: (thresholds, weights, q, rate_gain, fs).
 type RateParameters<'py> = (
@@ -34,8 +34,8 @@ pub(crate) fn rate_model(
     rate_gain: f64,
     fs: f64,
 ) -> PyResult<PyModel> {
-    let r = slice(&thresholds, "thresholds")?.to_vec();
-    let p = slice(&weights, "weights")?.to_vec();
+    let r = owned(&thresholds, "thresholds")?;
+    let p = owned(&weights, "weights")?;
     let m = RatePlay::new(r, p, q, rate_gain, fs).map_err(value_error)?;
     Ok(PyModel::wrap(Model::RateDependent(m)))
 }
@@ -68,7 +68,7 @@ pub(crate) fn rate_operators<'py>(
     let m = plant(model)?;
     let v = slice(&v, "input")?;
     let mut st = match state {
-        Some(s) => slice(&s, "state")?.to_vec(),
+        Some(s) => owned(&s, "state")?,
         None => m.zero_state(),
     };
     let n = m.n();
