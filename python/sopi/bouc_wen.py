@@ -95,12 +95,6 @@ class BoucWenModel(_BoucWenBase):
             )
         )
 
-    @classmethod
-    def _wrap(cls, core: _core.Model) -> BoucWenModel:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
-        return obj
-
     def compensator(self, tol: float = 0.0, max_iter: int = 100) -> BoucWenCompensator:
         """The exact inverse: desired output in, input out, solved per sample on the
         closed-form one-step map (its series inverse, checked by the plant's step, Newton
@@ -119,12 +113,6 @@ class BoucWenCompensator(_BoucWenBase):
     """The exact inverse of a `BoucWenModel` (build it with `plant.compensator()`)."""
 
     __slots__ = ()
-
-    @classmethod
-    def _wrap(cls, core: _core.Model) -> BoucWenCompensator:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
-        return obj
 
     @property
     def plant(self) -> BoucWenModel:

@@ -61,12 +61,6 @@ class _CreepBase(Model):
     __slots__ = ()
     _state_type = CreepState
 
-    @classmethod
-    def _wrap(cls, core: _core.Model) -> Any:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
-        return obj
-
     def _parts(self) -> tuple[PlayModel, np.ndarray, np.ndarray, float]:
         play, c, tau, fs = _core.creep_parts(self._core)
         return PlayModel._wrap(play), frozen(c), frozen(tau), fs

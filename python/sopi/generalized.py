@@ -94,12 +94,6 @@ class _GeneralizedBase(Model):
         state_model = self._inner if comp is None else StopModel._wrap(comp)
         object.__setattr__(self, "_state_model", state_model)
 
-    @classmethod
-    def _wrap(cls, core: _core.Model) -> Any:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
-        return obj
-
     def _encode(self, state: Any) -> np.ndarray:
         inner_type = self._state_model._state_type
         if not isinstance(state.inner, inner_type):

@@ -91,12 +91,6 @@ class _KPBase(Model):
         set_(self, "_q", q)
         set_(self, "_r", frozen(r))
 
-    @classmethod
-    def _wrap(cls, core: _core.Model) -> Any:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
-        return obj
-
     def _state_from_flat(self, flat: np.ndarray) -> KPState:
         return KPState._from_flat(flat)
 

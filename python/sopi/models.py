@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import operator
 import os
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, Self, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -71,6 +71,14 @@ class Model:
 
     def _set_core(self, core: _CoreModel) -> None:
         object.__setattr__(self, "_core", core)
+
+    @classmethod
+    def _wrap(cls, core: _CoreModel) -> Self:
+        """An instance of `cls` around the core model `core`, without `__init__`'s checks
+        (the core built and checked it)."""
+        obj = cls.__new__(cls)
+        obj._set_core(core)
+        return obj
 
     # -- evaluation -------------------------------------------------------------------
     def __call__(self, v: ArrayLike) -> np.ndarray:
@@ -255,12 +263,6 @@ class _OperatorModel(Model):
         object.__setattr__(self, "_thresholds", frozen(core.thresholds()))
         object.__setattr__(self, "_weights", frozen(core.weights()))
         object.__setattr__(self, "_q", core.q())
-
-    @classmethod
-    def _wrap(cls, core: _CoreModel) -> Any:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
-        return obj
 
     @property
     def thresholds(self) -> np.ndarray:
@@ -479,9 +481,8 @@ class Series(Model):
         return SeriesState(states)
 
     @classmethod
-    def _wrap(cls, core: _CoreModel) -> Series:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
+    def _wrap(cls, core: _CoreModel) -> Self:
+        obj = super()._wrap(core)
         object.__setattr__(obj, "_models", tuple(_wrap_core(c) for c in core.stages()))
         return obj
 

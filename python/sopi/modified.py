@@ -120,8 +120,7 @@ class ModifiedPlayModel(Model):
     @classmethod
     def _wrap(cls, core: _core.Model) -> ModifiedPlayModel:
         plant, z, d = _core.modified_parts(core)
-        obj = cls.__new__(cls)
-        obj._set_core(core)
+        obj = super()._wrap(core)
         object.__setattr__(obj, "_plant", PlayModel._wrap(plant))
         object.__setattr__(obj, "_dz", DeadZone(z, d))
         return obj

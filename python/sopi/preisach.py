@@ -150,12 +150,6 @@ class _PreisachBase(Model):
         object.__setattr__(self, "_weights", frozen(weights))
         object.__setattr__(self, "_q", q)
 
-    @classmethod
-    def _wrap(cls, core: _core.Model) -> Any:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
-        return obj
-
     @property
     def grid(self) -> np.ndarray:
         """The switching levels x_0 < ... < x_K (read-only)."""

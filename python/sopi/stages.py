@@ -72,12 +72,6 @@ class Limits(Model):
         slew = None if slew is None else as_real(slew, "slew")
         self._set_core(_core.limits_new(as_real(lo, "lo"), as_real(hi, "hi"), slew))
 
-    @classmethod
-    def _wrap(cls, core: _core.Model) -> Limits:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
-        return obj
-
     @property
     def lo(self) -> float:
         return _core.limits_parameters(self._core)[0]
@@ -122,12 +116,6 @@ class Offset(Model):
     def __init__(self, c: Any) -> None:
         self._set_core(_core.offset_new(as_real(c, "c")))
 
-    @classmethod
-    def _wrap(cls, core: _core.Model) -> Offset:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
-        return obj
-
     @property
     def c(self) -> float:
         return _core.offset_value(self._core)
@@ -171,12 +159,6 @@ class Delay(Model):
 
     def __init__(self, k: Any) -> None:
         self._set_core(_core.delay_new(as_count(k, "k", minimum=0)))
-
-    @classmethod
-    def _wrap(cls, core: _core.Model) -> Delay:
-        obj = cls.__new__(cls)
-        obj._set_core(core)
-        return obj
 
     @property
     def k(self) -> int:
