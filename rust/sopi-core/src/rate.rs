@@ -11,7 +11,8 @@
 //! continuous, so targets are met to rounding.
 //!
 //! The compensator walks the pieces itself (`RatePlay::run_inverse`), vectorised over the
-//! operators (AVX2 where the CPU has it, the same bits in portable lanes otherwise): per
+//! operators (AVX2 and FMA where the CPU has them, the same bits in portable lanes
+//! otherwise): per
 //! sample one sweep gives the output at the last input and the first piece's slope both
 //! ways, the target's side picks one without a branch, and the linear answer is checked
 //! against the plant's own step, which moves the state; a target beyond the first piece
@@ -51,13 +52,16 @@ type Quad = [f64; 4];
 /// Thresholds, weights and the weights times the band edges' slopes, p_j (1 - k) and
 /// p_j (1 + k) (what an operator dragged by its leading or trailing edge adds to the
 /// slope of the one-step map), in blocks of four, the last one filled up with operators
-/// that never move nor count (threshold infinite, weights 0, output 0).
+/// that never move nor count (threshold infinite, weights 0, output 0); and `idle`, +inf
+/// for an operator without weight (whose breakpoints are none of the map's) and -inf
+/// for the others, a floor for the distances to breakpoints.
 #[derive(Debug, Clone, PartialEq)]
 struct Padded {
     r: Vec<Quad>,
     p: Vec<Quad>,
     slow: Vec<Quad>,
     fast: Vec<Quad>,
+    idle: Vec<Quad>,
 }
 
 impl Padded {
@@ -77,6 +81,18 @@ impl Padded {
             p: quads(p, 0.0),
             slow: scaled(1.0 - k),
             fast: scaled(1.0 + k),
+            idle: quads(
+                &p.iter()
+                    .map(|&p| {
+                        if p == 0.0 {
+                            f64::INFINITY
+                        } else {
+                            f64::NEG_INFINITY
+                        }
+                    })
+                    .collect::<Vec<_>>(),
+                f64::INFINITY,
+            ),
         }
     }
 }
@@ -141,8 +157,9 @@ fn store_quads<V: Lanes>(blocks: &[V], z: &mut [f64]) {
 }
 
 /// Four f64 lanes with the operations of the compensator's kernel, portable ([`Quad`])
-/// or AVX2: the same IEEE operations lane by lane (no fused multiply-add), so the same
-/// bits on every path.
+/// or AVX2: the same IEEE operations lane by lane, the fused multiply-add only through
+/// `fma` (hardware in the AVX2 build, correctly rounded `mul_add` in portable lanes), so
+/// the same bits on every path.
 trait Lanes: Copy {
     fn load(q: &Quad) -> Self;
     fn store(self, q: &mut Quad);
@@ -172,6 +189,8 @@ trait Lanes: Copy {
     fn all_sum(self) -> Self;
     /// Lane 0.
     fn first(self) -> f64;
+    /// self * b + c, rounded once (`f64::mul_add` lane by lane).
+    fn fma(self, b: Self, c: Self) -> Self;
 }
 
 impl Lanes for Quad {
@@ -253,6 +272,10 @@ impl Lanes for Quad {
     #[inline(always)]
     fn first(self) -> f64 {
         self[0]
+    }
+    #[inline(always)]
+    fn fma(self, b: Self, c: Self) -> Self {
+        core::array::from_fn(|l| self[l].mul_add(b[l], c[l]))
     }
 }
 
@@ -346,6 +369,10 @@ mod avx {
         #[inline(always)]
         fn first(self) -> f64 {
             unsafe { _mm256_cvtsd_f64(self.0) }
+        }
+        #[inline(always)]
+        fn fma(self, b: Self, c: Self) -> Self {
+            Self(unsafe { _mm256_fmadd_pd(self.0, b.0, c.0) })
         }
         #[inline(always)]
         fn sum(self) -> f64 {
@@ -622,8 +649,9 @@ impl RatePlay {
                 slope_d[l] += select(drag_d, dlc[l], select(behind_d, dtc[l], 0.0));
                 let dist_u = select(behind_u, past_u * ui_t, ahead_u * ui_l);
                 let dist_d = select(behind_d, past_d * di_t, ahead_d * di_l);
-                reach_u[l] = min(select(drag_u, f64::INFINITY, dist_u), reach_u[l]);
-                reach_d[l] = min(select(drag_d, f64::INFINITY, dist_d), reach_d[l]);
+                let idle = pad.idle[c][l];
+                reach_u[l] = min(max(select(drag_u, f64::INFINITY, dist_u), idle), reach_u[l]);
+                reach_d[l] = min(max(select(drag_d, f64::INFINITY, dist_d), idle), reach_d[l]);
             }
         }
         let y = self.q * x + lanes(acc) + 0.0;
@@ -712,12 +740,14 @@ impl RatePlay {
                     down_s = down_s.add(p.and(below.le(b)));
                 }
             }
-            // the command in every lane: both sides' answers, the one on delta's side
+            // the command in every lane: both sides' answers, the one on delta's side, each
+            // v + delta / slope by one fused multiply-add (a shorter chain of dependent
+            // steps from one sample's command to the next)
             let delta = V::splat(target).sub(y_at_v);
             let rising = delta.gt(zero);
             let key = [was_up << 1, was_up << 1 | 1];
-            let x_up = vv.add(delta.mul(V::splat(kept[key[1]][1])));
-            let x_down = vv.add(delta.mul(V::splat(kept[key[0]][1])));
+            let x_up = delta.fma(V::splat(kept[key[1]][1]), vv);
+            let x_down = delta.fma(V::splat(kept[key[0]][1]), vv);
             let mut xv = V::blend(rising, x_up, x_down);
             let d = delta.first();
             let up = (d > 0.0) as usize;
@@ -728,7 +758,7 @@ impl RatePlay {
                 let x = if d.abs() <= tol.abs {
                     v
                 } else {
-                    v + d * kept[key[up]][1]
+                    d.mul_add(kept[key[up]][1], v)
                 };
                 xv = V::splat(x);
             }
@@ -839,48 +869,23 @@ impl RatePlay {
         target: f64,
         up: bool,
     ) -> (f64, f64) {
-        let pad = &self.pad;
         let vv = V::splat(v);
         // the walk's direction by a multiplication by +-1 (exact), not a branch per block
         let flip = V::splat(if up { 1.0 } else { -1.0 });
         let snap = V::splat(SNAP * f64::EPSILON * v.abs());
-        let (inv_slow, inv_fast) = (V::splat(self.inv_slow), V::splat(self.inv_fast));
-        let inf = V::splat(f64::INFINITY);
-        let (mut slope, mut reach) = (V::splat(0.0), inf);
-        let mut dists = [inf; 16];
-        let mut gains = [V::splat(0.0); 16];
-        let mut far = Vec::new(); // beyond 16 blocks
-        for c in 0..z.len() {
-            let (r, slow, fast) = (
-                V::load(&pad.r[c]),
-                V::load(&pad.slow[c]),
-                V::load(&pad.fast[c]),
-            );
-            let dz = z[c].sub(vv);
-            let d = dz.mul(flip);
-            let (ahead, past) = (d.add(r), d.sub(r));
-            let dragged = ahead.le(snap);
-            let behind = past.gt(snap);
-            slope = slope.add(slow.and(dragged).or(fast.and(behind)));
-            let dist = V::blend(behind, past.mul(inv_fast), ahead.mul(inv_slow));
-            let dist = V::blend(dragged, inf, dist);
-            let gain = V::blend(behind, fast.neg(), slow);
+        // two passes, the nearest breakpoint and then what changes there, each computing
+        // the operators' breakpoints anew (cheaper than storing them)
+        let (mut slope, mut reach) = (V::splat(0.0), V::splat(f64::INFINITY));
+        for (c, &zc) in z.iter().enumerate() {
+            let (s, dist, _) = self.event(zc, V::load(&self.pad.r[c]), c, vv, flip, snap);
+            slope = slope.add(s);
             reach = dist.min(reach);
-            if c < 16 {
-                (dists[c], gains[c]) = (dist, gain);
-            } else {
-                far.push((dist, gain));
-            }
         }
         let reach = reach.least();
         let at = V::splat(reach);
         let mut change = V::splat(0.0);
-        for (dist, gain) in dists
-            .iter()
-            .zip(&gains)
-            .take(z.len())
-            .chain(far.iter().map(|(d, g)| (d, g)))
-        {
+        for (c, &zc) in z.iter().enumerate() {
+            let (_, dist, gain) = self.event(zc, V::load(&self.pad.r[c]), c, vv, flip, snap);
             change = change.add(gain.and(dist.le(at)));
         }
         let slope1 = self.q + slope.sum();
@@ -888,6 +893,32 @@ impl RatePlay {
         let sign = if up { 1.0 } else { -1.0 };
         let yb = y0 + sign * slope1 * reach;
         (v + sign * reach + (target - yb) / slope2, slope2)
+    }
+
+    /// The operators of block `c` (outputs `z`, thresholds `rk`) on the one-step map at
+    /// the input in `xv`, moving in the direction `flip` (+-1): what they add to its slope
+    /// there (an output dragged by its leading edge, p (1 - k), or behind its trailing
+    /// edge, p (1 + k)), the distance to each one's next breakpoint, and what that
+    /// breakpoint changes of the slope. An operator without weight has no breakpoint
+    /// (its distance is infinite, as for one dragged already): it changes nothing, and a
+    /// fitted model has many (nonnegative least squares leaves weights at 0).
+    #[inline(always)]
+    fn event<V: Lanes>(&self, z: V, rk: V, c: usize, xv: V, flip: V, snap: V) -> (V, V, V) {
+        let pad = &self.pad;
+        let (slow, fast) = (V::load(&pad.slow[c]), V::load(&pad.fast[c]));
+        // the stored output ahead of the input (> 0) or behind it, in the walk's direction
+        let d = z.sub(xv).mul(flip);
+        let (ahead, past) = (d.add(rk), d.sub(rk));
+        let dragged = ahead.le(snap);
+        let behind = past.gt(snap);
+        let slope = slow.and(dragged).or(fast.and(behind));
+        let dist = V::blend(
+            behind,
+            past.mul(V::splat(self.inv_fast)),
+            ahead.mul(V::splat(self.inv_slow)),
+        );
+        let dist = V::blend(dragged, V::splat(f64::INFINITY), dist).max(V::load(&pad.idle[c]));
+        (slope, dist, V::blend(behind, fast.neg(), slow))
     }
 
     /// The plant's output at the command x from z and v, and whether it meets `target`
@@ -928,24 +959,14 @@ impl RatePlay {
         // the walk's direction by a multiplication by +-1 (exact), not a branch per block
         let flip = V::splat(if up { 1.0 } else { -1.0 });
         let snap = V::splat(SNAP * f64::EPSILON * x.abs());
-        let (inv_slow, inv_fast) = (V::splat(self.inv_slow), V::splat(self.inv_fast));
-        let inf = V::splat(f64::INFINITY);
         let mut acc = V::splat(0.0);
-        let (mut slope, mut reach) = (acc, inf);
+        let (mut slope, mut reach) = (acc, V::splat(f64::INFINITY));
         for c in 0..z.len() {
-            let (r, p) = (V::load(&pad.r[c]), V::load(&pad.p[c]));
-            let (slow, fast) = (V::load(&pad.slow[c]), V::load(&pad.fast[c]));
-            let rk = r.add(extra);
-            acc = acc.add(p.mul(xv.sub(rk).max(xv.add(rk).min(z[c]))));
-            // the stored output ahead of x (> 0) or behind it, in the walk's direction
-            let dz = z[c].sub(xv);
-            let d = dz.mul(flip);
-            let (ahead, past) = (d.add(rk), d.sub(rk));
-            let dragged = ahead.le(snap);
-            let behind = past.gt(snap);
-            slope = slope.add(slow.and(dragged).or(fast.and(behind)));
-            let dist = V::blend(behind, past.mul(inv_fast), ahead.mul(inv_slow));
-            reach = V::blend(dragged, inf, dist).min(reach);
+            let rk = V::load(&pad.r[c]).add(extra);
+            acc = acc.add(V::load(&pad.p[c]).mul(xv.sub(rk).max(xv.add(rk).min(z[c]))));
+            let (s, dist, _) = self.event(z[c], rk, c, xv, flip, snap);
+            slope = slope.add(s);
+            reach = dist.min(reach);
         }
         let y = self.q * x + acc.sum() + 0.0;
         Piece::new(y, self.q + slope.sum(), reach.least())
@@ -1052,7 +1073,7 @@ impl RatePlay {
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     unsafe fn inverse_avx2(
         &self,
         state: &mut [f64],
@@ -1224,8 +1245,8 @@ impl Monotone for RatePlay {
             return 0; // not invertible (`Solved::new` refuses such a plant)
         }
         #[cfg(target_arch = "x86_64")]
-        if crate::kernel::avx2() {
-            // SAFETY: the CPU supports AVX2 (checked just above).
+        if crate::kernel::avx2() && crate::kernel::fma() {
+            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
             return unsafe { self.inverse_avx2(state, targets, commands, tol) };
         }
         self.inverse_sized::<Quad>(state, targets, commands, tol)
@@ -1426,6 +1447,39 @@ mod tests {
                     crate::testing::check_pieces(&m, &st, x);
                 }
             }
+        }
+    }
+
+    #[test]
+    fn operators_without_weight_end_no_piece() {
+        // r = 1, 2, 3, the middle one without weight: going up from the zero state the
+        // map bends where (1 - k) x reaches 1 and 3 only, not at 2
+        for gain in [0.0, 2e-4] {
+            let m =
+                RatePlay::new(vec![1.0, 2.0, 3.0], vec![0.5, 0.0, 0.5], 0.4, gain, 1e3).unwrap();
+            let slow = 1.0 - gain * 1e3;
+            let st = m.zero_state();
+            let x = 1.5 / slow;
+            let piece = m.segment(&st, x, true).unwrap();
+            assert!(
+                (piece.reach - 1.5 / slow).abs() < 1e-12,
+                "{gain}: {piece:?}"
+            );
+            assert!(
+                (piece.slope - (0.4 + 0.5 * slow)).abs() < 1e-15,
+                "{gain}: {piece:?}"
+            );
+            crate::testing::check_pieces(&m, &st, x);
+            // and the compensator walks across it: targets past the bend at 3 are met
+            let inv = RatePlayInverse::new(m.clone(), Tolerance::default()).unwrap();
+            let mut s = m.zero_state();
+            let mut plant = m.zero_state();
+            for t in [0.2, 1.5, 2.9, 0.1, -2.5, 3.0] {
+                let u = inv.advance(&mut s, t);
+                let y = m.advance(&mut plant, u);
+                assert!((y - t).abs() <= 1e-14, "{gain}: {y} vs {t}");
+            }
+            assert_eq!(s, plant);
         }
     }
 
