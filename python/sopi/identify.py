@@ -499,6 +499,12 @@ class LoadedFit(_OffsetModel[Model]):
         )
 
 
+#: Long recordings: searches over a fit's nonlinear parameters (the rate gain, the
+#: modified model's alternating steps) run on about this many samples, every stride-th,
+#: before the final solve on all of them.
+_SEARCH_ROWS = 100_000
+
+
 # -- linear least squares with slope bounds ------------------------------------------------
 def _bounded_lstsq(
     gram: np.ndarray, rhs: np.ndarray, lower: np.ndarray, upper: np.ndarray

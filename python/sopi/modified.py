@@ -264,14 +264,34 @@ def _segment(z: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.where(x >= 0, j - 1, j)
 
 
+def _normal(blocks: list[np.ndarray], r: np.ndarray, offset: bool) -> tuple[np.ndarray, np.ndarray]:
+    """J^T J and J^T r for J the blocks side by side, with a column of ones last where
+    `offset`, block by block: stacking a million rows into one matrix first costs more
+    than the products."""
+    G = np.block([[a.T @ b for b in blocks] for a in blocks])
+    g = np.concatenate([b.T @ r for b in blocks])
+    if offset:
+        ones = np.ones(len(r))
+        s = np.concatenate([ones @ b for b in blocks])
+        G = np.block([[G, s[:, None]], [s[None, :], np.array([[float(len(r))]])]])
+        g = np.append(g, ones @ r)
+    return G, g
+
+
 def _lstsq(
-    A: np.ndarray, y: np.ndarray, lower: np.ndarray, weights: np.ndarray | None = None
+    A: np.ndarray,
+    y: np.ndarray,
+    lower: np.ndarray,
+    weights: np.ndarray | None = None,
+    offset: bool = False,
 ) -> np.ndarray:
+    """Bounded least squares for A x (+ an offset, unweighted only) ~ y."""
     from .identify import _bounded_lstsq
 
     Aw = A if weights is None else A * weights[:, None]
     yw = y if weights is None else y * weights
-    return _bounded_lstsq(Aw.T @ Aw, Aw.T @ yw, lower, np.full(A.shape[1], np.inf))
+    G, g = _normal([Aw], yw, offset and weights is None)
+    return _bounded_lstsq(G, g, lower, np.full(len(g), np.inf))
 
 
 def fit_modified(
@@ -294,7 +314,7 @@ def fit_modified(
     below by a margin, so the fitted model always has an exact compensator. Dead-zone
     thresholds: `dead_zones` (containing 0), or `zones` on each side of 0 spread over the
     range of PI[u]; play thresholds: `thresholds` or spread over the input's range."""
-    from .identify import _auto_thresholds
+    from .identify import _SEARCH_ROWS, _auto_thresholds
 
     u = as_vector(u, "u")
     y = as_vector(y, "y")
@@ -312,12 +332,12 @@ def fit_modified(
     iterations = as_count(iterations, "iterations")
     B = slope_design(u, r)
     Bw, yw = B[warmup:], y[warmup:]
-    ones = np.ones((len(yw), 1))
+    # Long recordings: the alternating steps and a first refinement on every stride-th
+    # sample, then the refinement on all of them from there (a few steps)
+    stride = max(1, len(yw) // _SEARCH_ROWS)
+    Bs, ys = (Bw, yw) if stride == 1 else (Bw[::stride], yw[::stride])
     gain = float(np.ptp(yw)) / (float(np.ptp(u)) or 1.0) or 1.0
     floor_a, floor_b = _MARGIN * gain, _MARGIN
-
-    def with_offset(A: np.ndarray) -> np.ndarray:
-        return np.hstack([A, ones]) if offset else A
 
     def lower(k: int, floor: float) -> np.ndarray:
         lo = np.full(k + bool(offset), floor)
@@ -326,29 +346,31 @@ def fit_modified(
         return lo
 
     # start: the dead zones as the identity, the play part fitted to y directly
-    sol = _lstsq(with_offset(Bw), yw, lower(B.shape[1], floor_a))
+    sol = _lstsq(Bs, ys, lower(B.shape[1], floor_a), offset=offset)
     a = np.maximum(sol[: B.shape[1]], floor_a)
     c = float(sol[-1]) if offset else 0.0
     best: tuple[float, np.ndarray, np.ndarray, np.ndarray, float] | None = None
     for _ in range(iterations):
-        x = B @ a
+        x = B @ a if stride == 1 else Bs @ a
         z = fixed if fixed is not None else _zones_for(x, zones)
-        D = _core.dead_zone_design(z, np.ascontiguousarray(x[warmup:]))
-        sol = _lstsq(with_offset(D), yw, lower(len(z), floor_b))
+        D = _core.dead_zone_design(z, np.ascontiguousarray(x[warmup:] if stride == 1 else x))
+        sol = _lstsq(D, ys, lower(len(z), floor_b), offset=offset)
         b = np.maximum(sol[: len(z)], floor_b)
         c = float(sol[-1]) if offset else 0.0
-        cost = float(np.sum((D @ b + c - yw) ** 2))
+        cost = float(np.sum((D @ b + c - ys) ** 2))
         if best is None or cost < best[0]:
             best = (cost, a.copy(), z, b, c)
         # the play part to what the dead zones need at their input, each sample weighted
         # by the dead zones' slope there (the error in y, to first order)
         inverse = DeadZone(z, _weights(z, b)).inverse()
-        slope = b[_segment(inverse.z, yw - c)]  # the pieces keep their order under DZ
-        a = _lstsq(Bw, inverse(yw - c), np.full(B.shape[1], floor_a), slope)
+        slope = b[_segment(inverse.z, ys - c)]  # the pieces keep their order under DZ
+        a = _lstsq(Bs, inverse(ys - c), np.full(B.shape[1], floor_a), slope)
         a = np.maximum(a, floor_a)
     assert best is not None
     _, a, z, b, c = best
     if refine:
+        if stride > 1:
+            a, b, c = _refine(Bs, ys, z, a, b, c, offset, 0, floor_a, floor_b)
         a, b, c = _refine(B, y, z, a, b, c, offset, warmup, floor_a, floor_b)
     return _build(r, a, z, b), c
 
@@ -407,11 +429,7 @@ def _refine(
     lam = 1e-4
     for _ in range(100):
         _, b, _ = unpack(p)
-        cols = [b[_segment(z, x)][:, None] * Bw, D]
-        if offset:
-            cols.append(np.ones((len(yw), 1)))
-        J = np.hstack(cols)
-        G, g = J.T @ J, J.T @ r
+        G, g = _normal([b[_segment(z, x)][:, None] * Bw, D], r, offset)
         scale = np.diag(G).copy()
         scale[scale == 0] = 1.0
         accepted = False

@@ -320,7 +320,7 @@ def fit_rate_dependent(
     identifiable (data from a rate-independent plant give a small or zero gain)."""
     from scipy.optimize import minimize_scalar
 
-    from .identify import _auto_thresholds, _bounded_lstsq
+    from .identify import _SEARCH_ROWS, _auto_thresholds, _bounded_lstsq
 
     fs = _fs(fs)
     u, y = as_vector(u, "u"), as_vector(y, "y")
@@ -337,20 +337,29 @@ def fit_rate_dependent(
     upper = np.full(len(lower), np.inf)
     ones = [np.ones(len(uw))] if offset else []
 
-    def solve(gain: float) -> tuple[float, np.ndarray]:
+    def solve(gain: float, stride: int = 1) -> tuple[float, np.ndarray]:
+        """(cost, parameters) at `gain`, on every stride-th sample."""
         F, _ = _core.rate_operators(_core.rate_model(r, zeros, 0.0, gain, fs), u)
-        B = np.column_stack([uw, F[warmup:], *ones])
-        gram, rhs = B.T @ B, B.T @ yw
+        rows = slice(None, None, stride)
+        yr = yw[rows]
+        B = np.column_stack([uw[rows], F[warmup:][rows], *(o[rows] for o in ones)])
+        gram, rhs = B.T @ B, B.T @ yr
         x = _bounded_lstsq(gram, rhs, lower, upper)
-        return float(np.sum((B @ x - yw) ** 2)), x
+        return float(np.sum((B @ x - yr) ** 2)), x
 
     rate = float(np.max(np.abs(np.diff(u)))) * fs if len(u) > 1 else 0.0
     reach = float(np.max(np.abs(u))) or 1.0
     # the gain at which thresholds grow by the input's reach at its fastest rate, within
     # the invertible range with a margin
     top = 0.9 / fs if rate == 0 else min(reach / rate, 0.9 / fs)
+    # a long recording's gain searched on every stride-th sample (the operators still run
+    # over all of them), the weights then solved on all
+    stride = max(1, len(yw) // _SEARCH_ROWS)
     res = minimize_scalar(
-        lambda g: solve(g)[0], bounds=(0.0, top), method="bounded", options={"xatol": top * 1e-9}
+        lambda g: solve(g, stride)[0],
+        bounds=(0.0, top),
+        method="bounded",
+        options={"xatol": top * 1e-9},
     )
     gain = min(max(float(res.x), 0.0), top)
     cost, x = solve(gain)
