@@ -34,7 +34,9 @@ FAMILIES = (
     ("Preisach, 40 levels", "preisach", {"levels": 40}),
     ("KP, 20 levels", "kp", {"levels": 20}),
 )
-LINEAR = ("play", "preisach", "kp")
+#: The linear-in-weights families, timed on 10^6 samples with `--long` (the modified and
+#: rate-dependent fits with their dead zones and gain searched as well, not given).
+LINEAR = ("play", "modified", "rate-dependent", "preisach", "kp")
 
 
 def wave(samples: int, seed: int, noise: float = 0.002) -> np.ndarray:
@@ -104,7 +106,7 @@ def main() -> None:
             v_long = wave(1_000_000, 3, noise=0.0)
             y_long = plant(v_long)
             t0 = time.perf_counter()
-            sopi.fit(v_long, y_long, model=family, **options)
+            sopi.fit(v_long, y_long, model=family, **extra, **options)
             t_long = time.perf_counter() - t0
         rows.append(
             (
