@@ -12,12 +12,12 @@
 //!
 //! The compensator walks the pieces itself (`RatePlay::run_inverse`), vectorised over the
 //! operators (AVX2 and FMA where the CPU has them, the same bits in portable lanes
-//! otherwise): per
-//! sample one sweep gives the output at the last input and the first piece's slope both
-//! ways, the target's side picks one without a branch, and the linear answer is checked
-//! against the plant's own step, which moves the state; a target beyond the first piece
-//! takes the second from one more sweep, then the full walk, and where rounding defeats
-//! the linear answers, a bisection over the floats.
+//! otherwise): per sample one sweep gives the output at the last input and the first
+//! piece's slope both ways, the target's side picks one without a branch, and the linear
+//! answer is checked against the plant's own step, which moves the state. A target
+//! beyond the first piece takes one more pass for the operators' breakpoints and walks
+//! the pieces between them; where rounding defeats that answer, the walk over the map's
+//! own pieces and, last, a bisection over the floats.
 //!
 //! State layout: `[z_1, ..., z_n, v_prev]`, zero initially.
 
@@ -768,9 +768,10 @@ impl RatePlay {
             let (x, xv) = if close(tol, x, y, target, slope, || self.size(x, z_next.get())) {
                 (x, xv)
             } else {
-                // beyond the first piece: mostly on the second, else the full walk
+                // beyond the first piece: the walk over the operators' breakpoints, else
+                // (rounding) the full walk
                 let y0 = target - d;
-                let (x2, slope2) = self.second_piece(zs, v, y0, target, up == 1);
+                let (x2, slope2) = self.walk_events::<V, B>(zs, v, y0, target, up == 1);
                 let (zn, wn) = (z_next.get_mut(), w_next.get_mut());
                 y = self.step_lanes::<V, RATE>(zs, zn, wn, v, V::splat(x2));
                 if x2.is_finite()
@@ -853,15 +854,18 @@ impl RatePlay {
         sum.all_sum()
     }
 
-    /// The linear answer on the second piece of the one-step map from the last input v
-    /// in the direction `up` (where the first piece, from y0 = g(v), ends short of
-    /// `target`), and that piece's slope: in one pass, the first breakpoint (the least
-    /// distance to one, as in `piece_lanes`) and what the operators there change of the
-    /// slope (one dragged from there on adds its leading edge's, one behind its trailing
-    /// edge loses that edge's). The output at the answer is not known here: the caller
-    /// checks it, and a target beyond the second piece goes to the full walk.
+    /// The linear answer on the piece of the one-step map from the last input v in the
+    /// direction `up` that holds `target` (where the first piece, from y0 = g(v), ends
+    /// short of it), and that piece's slope: the operators' breakpoints from one pass,
+    /// then the pieces between them in order. An operator dragged at v has none; one
+    /// between its band's edges has one (its leading edge reaches it and drags it on);
+    /// one behind its trailing edge has two (the edge, moving faster, passes it; later
+    /// the leading edge drags it). Each piece costs a least distance over the blocks, not
+    /// a sweep of the map. The output at the answer is not known here: the caller checks
+    /// it, and a target beyond every breakpoint takes the last piece's answer.
     #[inline(always)]
-    fn second_piece<V: Lanes>(
+    #[allow(clippy::needless_range_loop)] // one counter over several arrays of blocks
+    fn walk_events<V: Lanes, B: Buf<V>>(
         &self,
         z: &[V],
         v: f64,
@@ -869,30 +873,62 @@ impl RatePlay {
         target: f64,
         up: bool,
     ) -> (f64, f64) {
+        let pad = &self.pad;
+        let m = z.len();
         let vv = V::splat(v);
         // the walk's direction by a multiplication by +-1 (exact), not a branch per block
         let flip = V::splat(if up { 1.0 } else { -1.0 });
         let snap = V::splat(SNAP * f64::EPSILON * v.abs());
-        // two passes, the nearest breakpoint and then what changes there, each computing
-        // the operators' breakpoints anew (cheaper than storing them)
-        let (mut slope, mut reach) = (V::splat(0.0), V::splat(f64::INFINITY));
-        for (c, &zc) in z.iter().enumerate() {
-            let (s, dist, _) = self.event(zc, V::load(&self.pad.r[c]), c, vv, flip, snap);
-            slope = slope.add(s);
-            reach = dist.min(reach);
+        let inf = V::splat(f64::INFINITY);
+        let (inv_slow, inv_fast) = (V::splat(self.inv_slow), V::splat(self.inv_fast));
+        // distances to the first and second breakpoints of each operator (infinite where
+        // there is none), the second always an edge dragging it on (gain p (1 - k)), the
+        // first, where there are two, a trailing edge passing it (gain -p (1 + k))
+        let (mut first, mut second) = (B::zeros(m), B::zeros(m));
+        let mut slope = V::splat(0.0);
+        for c in 0..m {
+            let (r, slow, fast) = (
+                V::load(&pad.r[c]),
+                V::load(&pad.slow[c]),
+                V::load(&pad.fast[c]),
+            );
+            let idle = V::load(&pad.idle[c]);
+            let d = z[c].sub(vv).mul(flip);
+            let (ahead, past) = (d.add(r), d.sub(r));
+            let dragged = ahead.le(snap);
+            let behind = past.gt(snap);
+            slope = slope.add(slow.and(dragged).or(fast.and(behind)));
+            first.get_mut()[c] = V::blend(behind, past.mul(inv_fast), inf).max(idle);
+            second.get_mut()[c] = V::blend(dragged, inf, ahead.mul(inv_slow)).max(idle);
         }
-        let reach = reach.least();
-        let at = V::splat(reach);
-        let mut change = V::splat(0.0);
-        for (c, &zc) in z.iter().enumerate() {
-            let (_, dist, gain) = self.event(zc, V::load(&self.pad.r[c]), c, vv, flip, snap);
-            change = change.add(gain.and(dist.le(at)));
-        }
-        let slope1 = self.q + slope.sum();
-        let slope2 = slope1 + change.sum();
+        // in the walk's frame: distance t from v, output gain g above y0, both rising
         let sign = if up { 1.0 } else { -1.0 };
-        let yb = y0 + sign * slope1 * reach;
-        (v + sign * reach + (target - yb) / slope2, slope2)
+        let goal = sign * (target - y0);
+        let (mut t, mut g, mut s) = (0.0, 0.0, self.q + slope.sum());
+        // every piece passes at least one breakpoint: at most 2 n of them
+        for _ in 0..=2 * m * 4 {
+            let mut next = inf;
+            for c in 0..m {
+                next = next.min(first.get()[c].min(second.get()[c]));
+            }
+            let at = next.least();
+            let end = g + s * (at - t);
+            if end >= goal || end.is_nan() {
+                break; // on this piece (the last one's end is infinite)
+            }
+            (t, g) = (at, end);
+            let (atv, mut change) = (V::splat(at), V::splat(0.0));
+            for c in 0..m {
+                let (slow, fast) = (V::load(&pad.slow[c]), V::load(&pad.fast[c]));
+                let (f, e) = (first.get()[c], second.get()[c]);
+                let (hit_f, hit_e) = (f.le(atv), e.le(atv));
+                change = change.add(fast.neg().and(hit_f)).add(slow.and(hit_e));
+                first.get_mut()[c] = V::blend(hit_f, inf, f);
+                second.get_mut()[c] = V::blend(hit_e, inf, e);
+            }
+            s += change.sum();
+        }
+        (v + sign * (t + (goal - g) / s), s)
     }
 
     /// The operators of block `c` (outputs `z`, thresholds `rk`) on the one-step map at
