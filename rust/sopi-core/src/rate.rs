@@ -1285,6 +1285,8 @@ impl Monotone for RatePlay {
             // SAFETY: the CPU supports AVX2 and FMA (checked just above).
             return unsafe { self.inverse_avx2(state, targets, commands, tol) };
         }
+        // (an x86 CPU without FMA, before 2013, fuses the answer's multiply-add in
+        // software here: the same commands, more slowly)
         self.inverse_sized::<Quad>(state, targets, commands, tol)
     }
 
