@@ -856,13 +856,11 @@ impl RatePlay {
 
     /// The linear answer on the piece of the one-step map from the last input v in the
     /// direction `up` that holds `target` (where the first piece, from y0 = g(v), ends
-    /// short of it), and that piece's slope: the operators' breakpoints from one pass,
-    /// then the pieces between them in order. An operator dragged at v has none; one
-    /// between its band's edges has one (its leading edge reaches it and drags it on);
-    /// one behind its trailing edge has two (the edge, moving faster, passes it; later
-    /// the leading edge drags it). Each piece costs a least distance over the blocks, not
-    /// a sweep of the map. The output at the answer is not known here: the caller checks
-    /// it, and a target beyond every breakpoint takes the last piece's answer.
+    /// short of it), and that piece's slope: the operators' breakpoints (`breakpoints`)
+    /// from one pass, then the pieces between them in order, each for a least distance
+    /// over the blocks, not a sweep of the map. The output at the answer is not known
+    /// here: the caller checks it, and a target beyond every breakpoint takes the last
+    /// piece's answer.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // one counter over several arrays of blocks
     fn walk_events<V: Lanes, B: Buf<V>>(
@@ -880,26 +878,13 @@ impl RatePlay {
         let flip = V::splat(if up { 1.0 } else { -1.0 });
         let snap = V::splat(SNAP * f64::EPSILON * v.abs());
         let inf = V::splat(f64::INFINITY);
-        let (inv_slow, inv_fast) = (V::splat(self.inv_slow), V::splat(self.inv_fast));
-        // distances to the first and second breakpoints of each operator (infinite where
-        // there is none), the second always an edge dragging it on (gain p (1 - k)), the
-        // first, where there are two, a trailing edge passing it (gain -p (1 + k))
         let (mut first, mut second) = (B::zeros(m), B::zeros(m));
         let mut slope = V::splat(0.0);
         for c in 0..m {
-            let (r, slow, fast) = (
-                V::load(&pad.r[c]),
-                V::load(&pad.slow[c]),
-                V::load(&pad.fast[c]),
-            );
-            let idle = V::load(&pad.idle[c]);
-            let d = z[c].sub(vv).mul(flip);
-            let (ahead, past) = (d.add(r), d.sub(r));
-            let dragged = ahead.le(snap);
-            let behind = past.gt(snap);
-            slope = slope.add(slow.and(dragged).or(fast.and(behind)));
-            first.get_mut()[c] = V::blend(behind, past.mul(inv_fast), inf).max(idle);
-            second.get_mut()[c] = V::blend(dragged, inf, ahead.mul(inv_slow)).max(idle);
+            let r = V::load(&pad.r[c]);
+            let (s, f, e) = self.breakpoints(z[c], r, c, vv, flip, snap);
+            slope = slope.add(s);
+            (first.get_mut()[c], second.get_mut()[c]) = (f, e);
         }
         // in the walk's frame: distance t from v, output gain g above y0, both rising
         let sign = if up { 1.0 } else { -1.0 };
@@ -934,27 +919,27 @@ impl RatePlay {
     /// The operators of block `c` (outputs `z`, thresholds `rk`) on the one-step map at
     /// the input in `xv`, moving in the direction `flip` (+-1): what they add to its slope
     /// there (an output dragged by its leading edge, p (1 - k), or behind its trailing
-    /// edge, p (1 + k)), the distance to each one's next breakpoint, and what that
-    /// breakpoint changes of the slope. An operator without weight has no breakpoint
-    /// (its distance is infinite, as for one dragged already): it changes nothing, and a
-    /// fitted model has many (nonnegative least squares leaves weights at 0).
+    /// edge, p (1 + k)), and the distances to their breakpoints (infinite where there is
+    /// none). One between its band's edges has one, where its leading edge reaches it and
+    /// drags it on (the slope gains p (1 - k)); one behind its trailing edge has two, the
+    /// edge passing it (the slope loses p (1 + k)) and later the leading edge dragging
+    /// it: `first` is the former, `second` the latter. An operator without weight has
+    /// none (it changes nothing, and a fitted model has many: nonnegative least squares
+    /// leaves weights at 0).
     #[inline(always)]
-    fn event<V: Lanes>(&self, z: V, rk: V, c: usize, xv: V, flip: V, snap: V) -> (V, V, V) {
+    fn breakpoints<V: Lanes>(&self, z: V, rk: V, c: usize, xv: V, flip: V, snap: V) -> (V, V, V) {
         let pad = &self.pad;
         let (slow, fast) = (V::load(&pad.slow[c]), V::load(&pad.fast[c]));
+        let (inf, idle) = (V::splat(f64::INFINITY), V::load(&pad.idle[c]));
         // the stored output ahead of the input (> 0) or behind it, in the walk's direction
         let d = z.sub(xv).mul(flip);
         let (ahead, past) = (d.add(rk), d.sub(rk));
         let dragged = ahead.le(snap);
         let behind = past.gt(snap);
         let slope = slow.and(dragged).or(fast.and(behind));
-        let dist = V::blend(
-            behind,
-            past.mul(V::splat(self.inv_fast)),
-            ahead.mul(V::splat(self.inv_slow)),
-        );
-        let dist = V::blend(dragged, V::splat(f64::INFINITY), dist).max(V::load(&pad.idle[c]));
-        (slope, dist, V::blend(behind, fast.neg(), slow))
+        let first = V::blend(behind, past.mul(V::splat(self.inv_fast)), inf).max(idle);
+        let second = V::blend(dragged, inf, ahead.mul(V::splat(self.inv_slow))).max(idle);
+        (slope, first, second)
     }
 
     /// The plant's output at the command x from z and v, and whether it meets `target`
@@ -1000,9 +985,10 @@ impl RatePlay {
         for c in 0..z.len() {
             let rk = V::load(&pad.r[c]).add(extra);
             acc = acc.add(V::load(&pad.p[c]).mul(xv.sub(rk).max(xv.add(rk).min(z[c]))));
-            let (s, dist, _) = self.event(z[c], rk, c, xv, flip, snap);
+            // (the first breakpoint, where there are two, is the nearer)
+            let (s, first, second) = self.breakpoints(z[c], rk, c, xv, flip, snap);
             slope = slope.add(s);
-            reach = dist.min(reach);
+            reach = first.min(second).min(reach);
         }
         let y = self.q * x + acc.sum() + 0.0;
         Piece::new(y, self.q + slope.sum(), reach.least())
