@@ -264,17 +264,18 @@ def _segment(z: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.where(x >= 0, j - 1, j)
 
 
-def _normal(blocks: list[np.ndarray], r: np.ndarray, offset: bool) -> tuple[np.ndarray, np.ndarray]:
-    """J^T J and J^T r for J the blocks side by side, with a column of ones last where
-    `offset`, block by block: stacking a million rows into one matrix first costs more
-    than the products."""
+def _normal(
+    blocks: list[np.ndarray], r: np.ndarray, column: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """J^T J and J^T r for J the blocks side by side and then `column` (the offset's),
+    block by block: stacking a million rows into one matrix first costs more than the
+    products."""
     G = np.block([[a.T @ b for b in blocks] for a in blocks])
     g = np.concatenate([b.T @ r for b in blocks])
-    if offset:
-        ones = np.ones(len(r))
-        s = np.concatenate([ones @ b for b in blocks])
-        G = np.block([[G, s[:, None]], [s[None, :], np.array([[float(len(r))]])]])
-        g = np.append(g, ones @ r)
+    if column is not None:
+        s = np.concatenate([column @ b for b in blocks])
+        G = np.block([[G, s[:, None]], [s[None, :], np.array([[float(column @ column)]])]])
+        g = np.append(g, column @ r)
     return G, g
 
 
@@ -285,12 +286,12 @@ def _lstsq(
     weights: np.ndarray | None = None,
     offset: bool = False,
 ) -> np.ndarray:
-    """Bounded least squares for A x (+ an offset, unweighted only) ~ y."""
+    """Bounded least squares for A x (+ an offset) ~ y, each row weighted by `weights`."""
     from .identify import _bounded_lstsq
 
-    Aw = A if weights is None else A * weights[:, None]
-    yw = y if weights is None else y * weights
-    G, g = _normal([Aw], yw, offset and weights is None)
+    w = np.ones(len(y)) if weights is None else weights
+    Aw = A if weights is None else A * w[:, None]
+    G, g = _normal([Aw], y * w, w if offset else None)
     return _bounded_lstsq(G, g, lower, np.full(len(g), np.inf))
 
 
@@ -313,7 +314,10 @@ def fit_modified(
     of both with the analytic Jacobian. Both parts are fitted in their slopes, bounded
     below by a margin, so the fitted model always has an exact compensator. Dead-zone
     thresholds: `dead_zones` (containing 0), or `zones` on each side of 0 spread over the
-    range of PI[u]; play thresholds: `thresholds` or spread over the input's range."""
+    range of PI[u]; play thresholds: `thresholds` or spread over the input's range. On a
+    recording longer than twice 100 000 samples the alternating steps (and a first
+    refinement) run on every stride-th sample, about 100 000 of them; the refinement
+    then runs on all."""
     from .identify import _SEARCH_ROWS, _auto_thresholds
 
     u = as_vector(u, "u")
@@ -429,7 +433,8 @@ def _refine(
     lam = 1e-4
     for _ in range(100):
         _, b, _ = unpack(p)
-        G, g = _normal([b[_segment(z, x)][:, None] * Bw, D], r, offset)
+        column = np.ones(len(r)) if offset else None
+        G, g = _normal([b[_segment(z, x)][:, None] * Bw, D], r, column)
         scale = np.diag(G).copy()
         scale[scale == 0] = 1.0
         accepted = False

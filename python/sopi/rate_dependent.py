@@ -317,7 +317,9 @@ def fit_rate_dependent(
     compensator: rate_gain * fs <= 0.9 and within 0.9 of 1/2 + q / (2 sum p), where its
     inverse stays stable, weights >= 0 and q >= 1e-3 times the data's overall slope. Use
     data at several rates (frequencies), or the gain is not
-    identifiable (data from a rate-independent plant give a small or zero gain)."""
+    identifiable (data from a rate-independent plant give a small or zero gain). On a
+    recording longer than twice 100 000 samples the gain is searched on every stride-th
+    sample (the operators still run over all), the weights then solved on all."""
     from scipy.optimize import minimize_scalar
 
     from .identify import _SEARCH_ROWS, _auto_thresholds, _bounded_lstsq
