@@ -449,7 +449,10 @@ def _refine(
             lam *= 10.0
         if not accepted:
             break
-        done = cost - ct <= 1e-14 * cost or np.all(np.abs(trial - p) <= 1e-15 * np.abs(p))
+        # done once a step gains less than 1e-10 of the cost (the rms error's tenth
+        # digit): the ill-conditioned tail beyond gains nothing a model shows, and on
+        # 10^6 samples took two thirds of the fit
+        done = cost - ct <= 1e-10 * cost or np.all(np.abs(trial - p) <= 1e-15 * np.abs(p))
         p, x, D, r, cost = trial, xt, Dt, rt, ct
         lam = max(lam * 0.1, 1e-12)
         if done:
