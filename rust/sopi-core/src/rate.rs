@@ -771,7 +771,8 @@ impl RatePlay {
                 // beyond the first piece: the walk over the operators' breakpoints, else
                 // (rounding) the full walk
                 let y0 = target - d;
-                let (x2, slope2) = self.walk_events::<V, B>(zs, v, y0, target, up == 1);
+                let (x2, slope2) =
+                    self.walk_events::<V, B>(zs, v, y0, target, up == 1, tol.max_iter);
                 let (zn, wn) = (z_next.get_mut(), w_next.get_mut());
                 y = self.step_lanes::<V, RATE>(zs, zn, wn, v, V::splat(x2));
                 if x2.is_finite()
@@ -870,6 +871,7 @@ impl RatePlay {
         y0: f64,
         target: f64,
         up: bool,
+        max_iter: u32,
     ) -> (f64, f64) {
         let pad = &self.pad;
         let m = z.len();
@@ -890,8 +892,11 @@ impl RatePlay {
         let sign = if up { 1.0 } else { -1.0 };
         let goal = sign * (target - y0);
         let (mut t, mut g, mut s) = (0.0, 0.0, self.q + slope.sum());
-        // every piece passes at least one breakpoint: at most 2 n of them
-        for _ in 0..=2 * m * 4 {
+        // every piece passes at least one breakpoint (at most 2 n of them); at most
+        // `max_iter` pieces are walked, as by `walk_on`, beyond which the answer is NaN
+        // (the caller's full walk saturates)
+        let mut walked = 0;
+        loop {
             let mut next = inf;
             for c in 0..m {
                 next = next.min(first.get()[c].min(second.get()[c]));
@@ -900,6 +905,10 @@ impl RatePlay {
             let end = g + s * (at - t);
             if end >= goal || end.is_nan() {
                 break; // on this piece (the last one's end is infinite)
+            }
+            walked += 1;
+            if walked > max_iter {
+                return (f64::NAN, s);
             }
             (t, g) = (at, end);
             let (atv, mut change) = (V::splat(at), V::splat(0.0));
@@ -1504,6 +1513,27 @@ mod tests {
                 assert!((y - t).abs() <= 1e-14, "{gain}: {y} vs {t}");
             }
             assert_eq!(s, plant);
+        }
+    }
+
+    #[test]
+    fn walks_longer_than_max_iter_pieces_still_meet_the_target() {
+        // 40 operators crossed by one step from the zero state, a walk of 3 pieces
+        // allowed: the bisection answers, exactly as well
+        for gain in [0.0, 3e-4] {
+            let r: Vec<f64> = (1..=40).map(|j| 0.5 * j as f64).collect();
+            let m = RatePlay::new(r, vec![0.02; 40], 0.5, gain, 1e3).unwrap();
+            for max_iter in [3, 100] {
+                let tol = Tolerance::new(0.0, max_iter).unwrap();
+                let inv = RatePlayInverse::new(m.clone(), tol).unwrap();
+                let (mut s, mut plant) = (m.zero_state(), m.zero_state());
+                for t in [30.0, -25.0, 12.0] {
+                    let u = inv.advance(&mut s, t);
+                    let y = m.advance(&mut plant, u);
+                    assert!((y - t).abs() <= 1e-13, "{gain} {max_iter}: {y} vs {t}");
+                }
+                assert_eq!(s, plant);
+            }
         }
     }
 
