@@ -1505,15 +1505,26 @@ mod tests {
             crate::testing::check_pieces(&m, &st, x);
             // and the compensator walks across it: targets past the bend at 3 are met
             let inv = RatePlayInverse::new(m.clone(), Tolerance::default()).unwrap();
-            let mut s = m.zero_state();
-            let mut plant = m.zero_state();
-            for t in [0.2, 1.5, 2.9, 0.1, -2.5, 3.0] {
-                let u = inv.advance(&mut s, t);
-                let y = m.advance(&mut plant, u);
-                assert!((y - t).abs() <= 1e-14, "{gain}: {y} vs {t}");
-            }
-            assert_eq!(s, plant);
+            meets_each(
+                &m,
+                &inv,
+                &[0.2, 1.5, 2.9, 0.1, -2.5, 3.0],
+                1e-14,
+                &format!("{gain}"),
+            );
         }
+    }
+
+    /// The compensator's commands for `targets`, step by step, meet them on the plant to
+    /// `within`, and leave the compensator in the plant's state.
+    fn meets_each(m: &RatePlay, inv: &RatePlayInverse, targets: &[f64], within: f64, case: &str) {
+        let (mut s, mut plant) = (m.zero_state(), m.zero_state());
+        for &t in targets {
+            let u = inv.advance(&mut s, t);
+            let y = m.advance(&mut plant, u);
+            assert!((y - t).abs() <= within, "{case}: {y} vs {t}");
+        }
+        assert_eq!(s, plant, "{case}");
     }
 
     #[test]
@@ -1526,13 +1537,8 @@ mod tests {
             for max_iter in [3, 100] {
                 let tol = Tolerance::new(0.0, max_iter).unwrap();
                 let inv = RatePlayInverse::new(m.clone(), tol).unwrap();
-                let (mut s, mut plant) = (m.zero_state(), m.zero_state());
-                for t in [30.0, -25.0, 12.0] {
-                    let u = inv.advance(&mut s, t);
-                    let y = m.advance(&mut plant, u);
-                    assert!((y - t).abs() <= 1e-13, "{gain} {max_iter}: {y} vs {t}");
-                }
-                assert_eq!(s, plant);
+                let case = format!("{gain} {max_iter}");
+                meets_each(&m, &inv, &[30.0, -25.0, 12.0], 1e-13, &case);
             }
         }
     }
