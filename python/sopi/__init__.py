@@ -14,7 +14,7 @@ recurrences run in a Rust core (`sopi._core`).
 
 from . import envelopes, errors, io, metrics
 from ._core import __version__
-from ._state import PlayState, SeriesState, StopState
+from ._state import PlayState, SeriesState, State, StopState
 from .actuator import ActuatorOptions, ActuatorStream, SimulatedActuator, Stage
 from .bouc_wen import BoucWenCompensator, BoucWenModel, BoucWenState
 from .creep import CreepCompensator, CreepModel, CreepState
@@ -112,6 +112,7 @@ __all__ = [
     "PlayState",
     "Series",
     "SeriesState",
+    "State",
     "StopModel",
     "StopState",
     "Stream",

@@ -52,11 +52,28 @@ def check_grid(grid: Any) -> np.ndarray:
     return frozen(x.copy())
 
 
+def _triangle_rows(weights: Any, levels: int) -> np.ndarray:
+    """The lower triangle given row by row (row i of i + 1 values), flattened in node
+    order; LengthMismatchError for rows of other lengths."""
+    rows = [np.asarray(row) for row in weights]
+    lengths = [row.size if row.ndim == 1 else -1 for row in rows]
+    if lengths != list(range(1, levels + 1)):
+        raise LengthMismatchError(
+            f"weights given as rows must be the lower triangle of a grid of {levels} "
+            f"levels, rows of 1, 2, ..., {levels} values; got rows of {lengths} values"
+        )
+    return np.concatenate(rows)
+
+
 def check_weights(weights: Any, levels: int) -> np.ndarray:
     """The weights in node order (row by row, numpy.tril_indices): 1-D with
-    (K+1)(K+2)/2 values, or a (K+1) x (K+1) array whose upper triangle is 0."""
+    (K+1)(K+2)/2 values, a (K+1) x (K+1) array whose upper triangle is 0, or the lower
+    triangle's rows (row i holding its i + 1 values)."""
     count = levels * (levels + 1) // 2
-    a = np.asarray(weights)
+    try:
+        a = np.asarray(weights)
+    except ValueError:  # rows of different lengths: the triangle's, or a mistake
+        a = _triangle_rows(weights, levels)
     if a.ndim == 2:
         if a.dtype.kind not in "biuf":
             raise TypeError(f"weights must hold real numbers, got dtype {a.dtype}")

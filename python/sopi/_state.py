@@ -7,6 +7,7 @@ A state is what a model remembers between samples; passing the final state of on
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,11 @@ from ._arrays import as_real, as_vector, frozen
 from .errors import NonFiniteError
 
 
-class _State:
+class State:
+    """The base of every model's state (`PlayState`, `StopState`, ...): what a model
+    remembers between samples, immutable and picklable, with `to_array()` for tools that
+    keep state as vectors. Annotate with it where any model's state will do."""
+
     # A state a model builds from the core (step, simulate, a stream's state) holds the
     # core's flat layout as immutable bytes (`_raw`) and that model (`_src`), set in
     # Rust (rust/sopi-py/src/state.rs); its family's attributes are built from them on
@@ -68,7 +73,7 @@ class _State:
         return hash((type(self).__name__, self._flat().tobytes()))
 
 
-class PlayState(_State):
+class PlayState(State):
     """State of a play model: `z`, each play operator's output after the last sample
     (2.1). The zero state, before any sample, has z = 0."""
 
@@ -104,7 +109,7 @@ class PlayState(_State):
         return f"PlayState(z={self._z.tolist()!r})"
 
 
-class StopState(_State):
+class StopState(State):
     """State of a stop model: `w`, each stop operator's output after the last sample, and
     `v_prev`, that sample (2.7). The zero state has w = 0 and v_prev = 0.
 
@@ -117,7 +122,7 @@ class StopState(_State):
     _v_prev: float
     _memory: np.ndarray | None
 
-    def __init__(self, w: ArrayLike, v_prev: Any = 0.0) -> None:
+    def __init__(self, w: ArrayLike, v_prev: float = 0.0) -> None:
         w = as_vector(w, "w")
         v_prev = as_real(v_prev, "v_prev")
         object.__setattr__(self, "_z", frozen(v_prev - w))
@@ -153,21 +158,21 @@ class StopState(_State):
         return f"StopState(w={self.w.tolist()!r}, v_prev={self._v_prev!r})"
 
 
-class SeriesState(_State):
+class SeriesState(State):
     """State of a series: `states`, one state per model, first-acting first."""
 
     __slots__ = ("_states",)
-    _states: tuple[_State, ...]
+    _states: tuple[State, ...]
 
-    def __init__(self, states: Any) -> None:
+    def __init__(self, states: Iterable[State]) -> None:
         states = tuple(states)
         for s in states:
-            if not isinstance(s, _State):
+            if not isinstance(s, State):
                 raise TypeError(f"a SeriesState holds model states, got {type(s).__name__}")
         object.__setattr__(self, "_states", states)
 
     @property
-    def states(self) -> tuple[_State, ...]:
+    def states(self) -> tuple[State, ...]:
         return self._states
 
     @property
@@ -186,7 +191,7 @@ class SeriesState(_State):
         return f"SeriesState(states={self._states!r})"
 
 
-class _FlatState(_State):
+class _FlatState(State):
     """A state that keeps the core's flat values themselves (read-only); its family's
     attributes are views of them or numbers read from them."""
 
@@ -212,7 +217,7 @@ class _PlayMemoryState(_FlatState):
 
     __slots__ = ()
 
-    def __init__(self, z: Any, v_prev: Any = 0.0) -> None:
+    def __init__(self, z: ArrayLike, v_prev: float = 0.0) -> None:
         z = as_vector(z, "z")
         flat = np.append(z, as_real(v_prev, "v_prev"))
         bad = np.flatnonzero(~np.isfinite(flat))
@@ -242,12 +247,12 @@ _SLOTS: dict[type, tuple[str, ...]] = {}
 
 
 def _slots(cls: type) -> tuple[str, ...]:
-    """The slots of a state class below `_State` (its family's attributes)."""
+    """The slots of a state class below `State` (its family's attributes)."""
     names = _SLOTS.get(cls)
     if names is None:
         found: list[str] = []
         for c in cls.__mro__:
-            if c is _State:
+            if c is State:
                 break
             slots = c.__dict__.get("__slots__", ())
             found.extend((slots,) if isinstance(slots, str) else slots)
@@ -255,7 +260,7 @@ def _slots(cls: type) -> tuple[str, ...]:
     return names
 
 
-def _unpack(state: _State, raw: bytes, src: Any) -> bool:
+def _unpack(state: State, raw: bytes, src: Any) -> bool:
     """Fill the family's attributes of a core-built state from its bytes, through the
     family's own constructor; False when they were filled already."""
     names = _slots(type(state))
@@ -282,4 +287,4 @@ def _unpack(state: _State, raw: bytes, src: Any) -> bool:
     return True
 
 
-_core.register_state_base(_State)
+_core.register_state_base(State)

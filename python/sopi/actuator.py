@@ -36,7 +36,7 @@ class Stage(Protocol):
     """Anything that can be driven with voltage samples and returns displacement samples:
     the simulated actuator, or a user's wrapper around a real stage and its DAQ."""
 
-    def measure(self, v: Any, fs: float) -> np.ndarray: ...
+    def measure(self, v: ArrayLike, fs: float) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)

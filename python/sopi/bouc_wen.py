@@ -28,7 +28,7 @@ class BoucWenState(_FlatState):
 
     __slots__ = ()
 
-    def __init__(self, h: Any = 0.0, u_prev: Any = 0.0) -> None:
+    def __init__(self, h: float = 0.0, u_prev: float = 0.0) -> None:
         values = np.array([as_real(h, "h"), as_real(u_prev, "u_prev")])
         object.__setattr__(self, "_flat_values", frozen(values))
 
@@ -80,7 +80,7 @@ class BoucWenModel(_BoucWenBase):
 
     __slots__ = ()
 
-    def __init__(self, d: Any, alpha: Any, beta: Any, gamma: Any, n: Any = 1.0) -> None:
+    def __init__(self, d: float, alpha: float, beta: float, gamma: float, n: float = 1.0) -> None:
         if as_real(n, "n") != 1.0:
             raise ValueError(
                 f"n = {n}: only the exponent n = 1 is implemented (its closed-form "

@@ -218,13 +218,17 @@ def cmd_compare(args: argparse.Namespace) -> None:
     from .select import CANDIDATES, compare
 
     train = _read(args, args.data, "v", "y")
-    holdout = _read(args, args.holdout, "v", "y") if args.holdout else None
+    held = _read(args, args.holdout, "v", "y") if args.holdout else None
     assert train.v is not None and train.y is not None  # required above
+    holdout = None
+    if held is not None:
+        assert held.v is not None and held.y is not None  # required above
+        holdout = (held.v, held.y)
     _say(f"fitting {', '.join(label for label, _, _ in CANDIDATES)}")
     result = compare(
         train.v,
         train.y,
-        None if holdout is None else (holdout.v, holdout.y),
+        holdout,
         warmup=_warmup(args.warmup)[0],
         warmup_s=_warmup(args.warmup)[1],
         lag=_lag(args.lag),
@@ -257,20 +261,20 @@ def cmd_compare(args: argparse.Namespace) -> None:
                 [(label, f.prediction - f.target) for label, f, _, _ in result.rows],
             )
         ]
-        if holdout is not None:
-            assert holdout.v is not None and holdout.y is not None  # required above
+        if held is not None:
+            assert held.v is not None and held.y is not None  # required above
             panels.append(
                 (
                     "holdout: " + Path(args.holdout).name,
-                    holdout.time,
-                    [(label, f.predict(holdout.v) - holdout.y) for label, f, _, _ in result.rows],
+                    held.time,
+                    [(label, f.predict(held.v) - held.y) for label, f, _, _ in result.rows],
                 )
             )
         w = result.rows[0][1].warmup
         starts = [float(train.time[w]) if 0 < w < len(train.time) else None]
-        if holdout is not None:
-            w2 = min(w, len(holdout.time) // 2)
-            starts.append(float(holdout.time[w2]) if w2 > 0 else None)
+        if held is not None:
+            w2 = min(w, len(held.time) // 2)
+            starts.append(float(held.time[w2]) if w2 > 0 else None)
         timed = train.t is not None or train.fs is not None
         plot.errors(
             panels,

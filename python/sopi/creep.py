@@ -128,7 +128,7 @@ class CreepModel(_CreepBase):
         hysteresis: PlayModel,
         weights: ArrayLike,
         time_constants: ArrayLike,
-        fs: Any,
+        fs: float,
         on: str = "input",
     ) -> None:
         if not isinstance(hysteresis, PlayModel):
@@ -361,10 +361,10 @@ def fit_creep(
     offset: bool,
     warmup: int,
     fs: float,
-    creep: Any = True,
+    creep: bool | int = True,
     n: int = 10,
-    thresholds: Any = None,
-    time_constants: Any = None,
+    thresholds: ArrayLike | None = None,
+    time_constants: ArrayLike | None = None,
     on: str = "output",
 ) -> tuple[CreepModel, float]:
     """Hysteresis and creep identified together: the free PI fit's slope constraints

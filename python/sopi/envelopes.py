@@ -132,7 +132,9 @@ class Table(Envelope):
         _check(*self._spec())
 
     @classmethod
-    def sample(cls, f: Any, lo: Any, hi: Any, n: int = 1025) -> Table:
+    def sample(
+        cls, f: Callable[[np.ndarray], ArrayLike], lo: float, hi: float, n: int = 1025
+    ) -> Table:
         """Your own increasing function `f` (vectorised: array in, array out) sampled at
         `n` evenly spaced points over [lo, hi], the working range of the input; between
         the samples the envelope is linear, beyond them it continues with the end slopes."""
@@ -201,7 +203,7 @@ class Custom:
         return f"Custom({self._f!r})"
 
 
-def as_envelope(g: Any, name: str) -> Envelope:
+def as_envelope(g: object, name: str) -> Envelope:
     """`g` as a core envelope; a Python callable is refused with the fix named."""
     if isinstance(g, Envelope) and type(g)._spec is not Envelope._spec:
         return g

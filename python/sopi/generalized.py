@@ -26,13 +26,13 @@ from numpy.typing import ArrayLike
 from . import _core, _json
 from ._arrays import as_real, as_vector
 from ._family import Family, operator_unknowns
-from ._state import PlayState, StopState, _State
+from ._state import PlayState, State, StopState
 from .envelopes import Envelope, Tanh, as_envelope, from_spec
 from .envelopes import from_dict as envelope_from_dict
 from .models import CORE_KINDS, READERS, Model, PlayModel, StopModel
 
 
-class GeneralizedState(_State):
+class GeneralizedState(State):
     """State of a generalized model: `w`, the output of S_0 after the last sample, and
     `inner`, the state of the classical PI model acting on S_0[v]; `v_prev` is the last
     input. For a compensator, `w` is the S_0 output it has steered the plant to, `v_prev`
@@ -44,7 +44,7 @@ class GeneralizedState(_State):
     _v_prev: float
     _inner: PlayState | StopState
 
-    def __init__(self, w: Any, inner: PlayState | StopState, v_prev: Any = 0.0) -> None:
+    def __init__(self, w: float, inner: PlayState | StopState, v_prev: float = 0.0) -> None:
         if not isinstance(inner, (PlayState, StopState)):
             raise TypeError("inner must be a PlayState or a StopState")
         object.__setattr__(self, "_w", as_real(w, "w"))
@@ -193,8 +193,13 @@ class GeneralizedPlayModel(_GeneralizedModel):
     _inner: PlayModel
 
     def __init__(
-        self, thresholds: ArrayLike, weights: ArrayLike, rising: Any, falling: Any, q: Any = 0.0
-    ):
+        self,
+        thresholds: ArrayLike,
+        weights: ArrayLike,
+        rising: Envelope,
+        falling: Envelope,
+        q: float = 0.0,
+    ) -> None:
         self._set_core(_new(type(self), False, (thresholds, weights, rising, falling, q))._core)
 
     def compensator(self, tol: float = 0.0, max_iter: int = 100) -> GeneralizedCompensator:
@@ -219,8 +224,13 @@ class GeneralizedStopModel(_GeneralizedModel):
     _inner: StopModel
 
     def __init__(
-        self, thresholds: ArrayLike, weights: ArrayLike, rising: Any, falling: Any, q: Any = 0.0
-    ):
+        self,
+        thresholds: ArrayLike,
+        weights: ArrayLike,
+        rising: Envelope,
+        falling: Envelope,
+        q: float = 0.0,
+    ) -> None:
         self._set_core(_new(type(self), True, (thresholds, weights, rising, falling, q))._core)
 
     def as_play(self) -> GeneralizedPlayModel:

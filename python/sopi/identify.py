@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike
 from . import _json, metrics
 from ._arrays import as_count, as_real, as_vector
 from ._family import Family, operator_unknowns
+from ._state import State
 from .errors import (
     IdentificationError,
     LengthMismatchError,
@@ -30,6 +31,10 @@ from .errors import (
 from .lag import delayed, estimate_lag, led
 from .models import SCHEMA_VERSION, Model, PlayModel, Series, StopModel, from_dict, series
 from .stages import Delay, Limits, Offset
+
+#: The command limits of `Fit.compensator`: "fitted" (the fitted input range, widened),
+#: rails (lo, hi), or None.
+Rails = Literal["fitted"] | tuple[float, float] | None
 
 FIT_SCHEMA = "sopi-fit"
 #: The fitted ranges are widened by this fraction of their span for the default command
@@ -162,7 +167,7 @@ class _OffsetModel(Generic[M]):
         # rate-dependent models take the sample rate the fit was made at
         return {} if self.fs is None else {"fs": self.fs}
 
-    def predict(self, v: ArrayLike, state: Any = None) -> np.ndarray:
+    def predict(self, v: ArrayLike, state: State | None = None) -> np.ndarray:
         """output_offset + model(v - input_offset), the input delayed by `lag` samples, from
         the zero state or from `state`, a state of `plant()` (`plant().simulate(v, state)`
         also returns the final state): `predict(v)[k]` predicts the measured y[k]."""
@@ -201,7 +206,7 @@ class _OffsetModel(Generic[M]):
         pad = RANGE_MARGIN * (hi - lo)
         return lo - pad, hi + pad
 
-    def limits(self, limits: Any = "fitted", slew: Any = None) -> Limits | None:
+    def limits(self, limits: Rails = "fitted", slew: float | None = None) -> Limits | None:
         """The command limits of `compensator()`: the fitted input range widened by
         `RANGE_MARGIN` (5 %) of its span on each side ("fitted"), given rails (lo, hi), or
         None; `slew` the largest change of the command per sample (None: unlimited)."""
@@ -222,7 +227,7 @@ class _OffsetModel(Generic[M]):
                 ) from None
         return Limits(lo, hi, slew)
 
-    def compensator(self, limits: Any = "fitted", slew: Any = None) -> Series:
+    def compensator(self, limits: Rails = "fitted", slew: float | None = None) -> Series:
         """The whole command path of a fitted plant as one streamable model: desired output
         in, command out. It subtracts `output_offset`, inverts the model (its exact inverse
         where the family has one), adds `input_offset` and clamps the command to `limits`
@@ -244,7 +249,7 @@ class _OffsetModel(Generic[M]):
         return series(*stages)
 
     def compensate(
-        self, y_desired: ArrayLike, limits: Any = "fitted", slew: Any = None
+        self, y_desired: ArrayLike, limits: Rails = "fitted", slew: float | None = None
     ) -> np.ndarray:
         """The command that makes the fitted plant follow `y_desired`: `compensator(limits,
         slew)` run on it from the zero state, i.e. input_offset +
@@ -272,6 +277,7 @@ class _OffsetModel(Generic[M]):
                 )
         # with a lag the output follows the command `lag` samples late: lead the trajectory
         command, state = path.simulate(led(target, self.lag))
+        assert isinstance(state, State)  # one signal, one state
         if state.clipped:
             rails = path.models[-1]
             assert isinstance(rails, Limits)
@@ -434,9 +440,9 @@ class LoadedFit(_OffsetModel[Model]):
         peak_percent_error: float = float("nan"),
         norm_percent_error: float = float("nan"),
         fs: float | None = None,
-        input_range: Any = None,
-        output_range: Any = None,
-        lag: Any = 0,
+        input_range: tuple[float, float] | None = None,
+        output_range: tuple[float, float] | None = None,
+        lag: int = 0,
     ) -> None:
         if kind not in ("plant", "compensator"):
             raise ValueError(f"kind must be 'plant' or 'compensator', got {kind!r}")
@@ -881,11 +887,11 @@ class Relations:
     coefficients: tuple[float, float, float]
     r_squared: float
 
-    def thresholds(self, r: Any) -> np.ndarray:
+    def thresholds(self, r: ArrayLike) -> np.ndarray:
         """s = ratio r (4.6)."""
         return self.ratio * as_vector(r, "r")
 
-    def density(self, p: Any) -> np.ndarray:
+    def density(self, p: ArrayLike) -> np.ndarray:
         """g = c2 p^2 + c1 p + c0 (4.8)."""
         return np.polyval(self.coefficients, as_vector(p, "p"))
 

@@ -167,7 +167,7 @@ def read(
     v: Column = None,
     y: Column = None,
     t: Column = None,
-    fs: Any = None,
+    fs: float | None = None,
     delimiter: str | None = None,
 ) -> Measurement:
     """Read a measurement from a text, .npz or .mat file (by the file's suffix).

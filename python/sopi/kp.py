@@ -150,15 +150,15 @@ class KPModel(_KPBase):
 
     grid: the levels x_0 < ... < x_K; kernel ij has alpha = x_i >= beta = x_j (i >= j).
     weights: the density rho, (K+1)(K+2)/2 values in `numpy.tril_indices` order (as for
-    `PreisachModel`), or a lower-triangular (K+1) x (K+1) array. a > 0: the ramp width
-    of (1.4). q: a linear term. Any sign of rho and q for the model; the compensator needs
-    rho >= 0 and q >= 0. The reading of (1.5), the zero state and the evaluation are
-    described in the module docstring.
+    `PreisachModel`), a lower-triangular (K+1) x (K+1) array, or its rows. a > 0: the
+    ramp width of (1.4). q: a linear term. Any sign of rho and q for the model; the
+    compensator needs rho >= 0 and q >= 0. The reading of (1.5), the zero state and the
+    evaluation are described in the module docstring.
     """
 
     __slots__ = ()
 
-    def __init__(self, grid: ArrayLike, weights: ArrayLike, a: Any, q: Any = 0.0) -> None:
+    def __init__(self, grid: ArrayLike, weights: ArrayLike, a: float, q: float = 0.0) -> None:
         x = check_grid(grid)
         w = check_weights(weights, len(x))
         a = finite_real(a, "a")
@@ -269,7 +269,7 @@ def fit_kp(
     y: ArrayLike,
     grid: ArrayLike | None = None,
     levels: int | None = None,
-    a: Any = None,
+    a: float | None = None,
     offset: bool = True,
     warmup: int = 0,
     linear: bool = True,

@@ -12,8 +12,6 @@ the output best fit that kinked line around every clean turning point of the inp
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -84,7 +82,7 @@ def turning_points(v: np.ndarray, reversal: float = REVERSAL) -> list[int]:
     return points
 
 
-def estimate_lag(v: ArrayLike, y: ArrayLike, max_lag: Any = MAX_LAG, warmup: Any = 0) -> int:
+def estimate_lag(v: ArrayLike, y: ArrayLike, max_lag: int = MAX_LAG, warmup: int = 0) -> int:
     """The sensor delay, in samples from 0 to `max_lag` - 1, by which the output `y` follows
     the input `v`: the shift that best fits, around every clean turning point of the input
     past the warmup, the output as a line in the input with a kink where the input turns

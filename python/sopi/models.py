@@ -9,7 +9,8 @@ from __future__ import annotations
 import json
 import operator
 import os
-from typing import TYPE_CHECKING, Any, Protocol, Self, runtime_checkable
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Protocol, Self, overload, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -17,13 +18,15 @@ from numpy.typing import ArrayLike
 from . import _core, _json
 from ._arrays import as_count, as_real, as_signals, as_vector, frozen
 from ._core import Model as _CoreModel
-from ._state import PlayState, SeriesState, StopState, _State
+from ._state import PlayState, SeriesState, State, StopState
 from .errors import LengthMismatchError
 
 SCHEMA = "sopi-model"
 SCHEMA_VERSION = 1
 
-State = PlayState | StopState | SeriesState
+#: What `simulate` hands back as its final state: one state, or one per channel for a
+#: 2-D input.
+States = State | tuple[State, ...]
 
 
 @runtime_checkable
@@ -34,17 +37,27 @@ class HysteresisModel(Protocol):
 
     def __call__(self, v: ArrayLike) -> np.ndarray: ...
 
-    def simulate(self, v: ArrayLike, state: Any = None) -> tuple[np.ndarray, Any]: ...
+    @overload
+    def simulate(self, v: ArrayLike, state: State) -> tuple[np.ndarray, State]: ...
+    @overload
+    def simulate(
+        self, v: ArrayLike, state: Sequence[State]
+    ) -> tuple[np.ndarray, tuple[State, ...]]: ...
+    @overload
+    def simulate(self, v: ArrayLike, state: None = None) -> tuple[np.ndarray, States]: ...
 
-    def stream(self, state: Any = None) -> Stream: ...
+    def stream(self, state: State | None = None) -> Stream: ...
 
-    def step(self, state: Any, x: Any) -> tuple[float, Any]: ...
+    def step(self, state: State | None, x: float) -> tuple[float, State]: ...
 
-    def output(self, state: Any, x: Any) -> Any: ...
+    @overload
+    def output(self, state: State | None, x: float) -> float: ...
+    @overload
+    def output(self, state: State | None, x: ArrayLike) -> float | np.ndarray: ...
 
-    def zero_state(self) -> Any: ...
+    def zero_state(self) -> State: ...
 
-    def state_from_array(self, a: ArrayLike) -> Any: ...
+    def state_from_array(self, a: ArrayLike) -> State: ...
 
     def compensator(self, tol: float = 0.0, max_iter: int = 100) -> Model: ...
 
@@ -94,7 +107,18 @@ class Model:
         y, _ = self._core.simulate(a)
         return y
 
-    def simulate(self, v: ArrayLike, state: Any = None) -> tuple[np.ndarray, Any]:
+    @overload
+    def simulate(self, v: ArrayLike, state: State) -> tuple[np.ndarray, State]: ...
+    @overload
+    def simulate(
+        self, v: ArrayLike, state: Sequence[State]
+    ) -> tuple[np.ndarray, tuple[State, ...]]: ...
+    @overload
+    def simulate(self, v: ArrayLike, state: None = None) -> tuple[np.ndarray, States]: ...
+
+    def simulate(
+        self, v: ArrayLike, state: State | Sequence[State] | None = None
+    ) -> tuple[np.ndarray, States]:
         """(y, final state) for the input `v` from `state` (default: the zero state).
 
         `simulate(v[:k])` followed by `simulate(v[k:], state)` gives exactly `m(v)`.
@@ -107,7 +131,9 @@ class Model:
         y, flat = self._core.simulate(a, self._flat_state(state))
         return y, self._from_raw(flat.tobytes())
 
-    def _simulate_channels(self, a: np.ndarray, states: Any) -> tuple[np.ndarray, tuple]:
+    def _simulate_channels(
+        self, a: np.ndarray, states: State | Sequence[State] | None
+    ) -> tuple[np.ndarray, tuple[State, ...]]:
         flat = None
         if states is not None:
             states = tuple(states)
@@ -137,16 +163,16 @@ class Model:
         plus rounding (0: exact to rounding)."""
         return float(self._core.accuracy)
 
-    def stream(self, state: _State | None = None) -> Stream:
+    def stream(self, state: State | None = None) -> Stream:
         """A per-sample stream starting from `state` (default: the zero state)."""
         return Stream(self, self._flat_state(state))
 
     # -- states as values and as vectors ---------------------------------------------
-    def zero_state(self) -> Any:
+    def zero_state(self) -> State:
         """The state before the first sample (as in 2.1 and 2.7), the one `m(v)` starts from."""
         return self._from_raw(self._core.zero_state().tobytes())
 
-    def state_from_array(self, a: ArrayLike) -> Any:
+    def state_from_array(self, a: ArrayLike) -> State:
         """The state whose `to_array()` is `a` (a flat float64 vector in the core's layout,
         memory stack included), checked in full: `m.state_from_array(s.to_array())` equals
         `s` bit for bit. For tools that keep state as vectors (python-control, scipy, a
@@ -159,7 +185,7 @@ class Model:
             )
         return self._core.state_object(flat.tobytes(), self._lazy_class(), self)
 
-    def step(self, state: Any, x: Any) -> tuple[float, Any]:
+    def step(self, state: State | None, x: float) -> tuple[float, State]:
         """(y, next state) for one input sample `x` from `state` (None: the zero state),
         without side effects: `state` is left as it is. About as cheap as a call into
         the core: the next state is built there, its attributes on first use, and a
@@ -167,16 +193,23 @@ class Model:
         if type(x) is not float:
             x = as_real(x, "x")
         if getattr(state, "_src", None) is self:  # built by this model: in its layout
-            return self._core.step_state(state._raw, x, type(state), self)
+            # (never None: None has no _src; no further test on this hot path)
+            return self._core.step_state(state._raw, x, type(state), self)  # type: ignore[union-attr]
         cls = _LAZY.get(type(self)) or self._lazy_class()
         return self._core.step_state(self._state_bytes(state), x, cls, self)
 
-    def output(self, state: Any, x: Any) -> Any:
+    @overload
+    def output(self, state: State | None, x: float) -> float: ...
+    @overload
+    def output(self, state: State | None, x: ArrayLike) -> float | np.ndarray: ...
+
+    def output(self, state: State | None, x: ArrayLike) -> float | np.ndarray:
         """The output for the next input sample `x` from `state` (None: the zero state),
         without advancing: `step(state, x)[0]`, `state` left as it is. An array `x`
         gives an array of outputs of that shape, each from `state` (the one-step map a
         solver or an optimiser evaluates)."""
-        raw = state._raw if getattr(state, "_src", None) is self else self._state_bytes(state)
+        own = getattr(state, "_src", None) is self  # (then not None)
+        raw = state._raw if own else self._state_bytes(state)  # type: ignore[union-attr]
         if type(x) is float:
             return self._core.output_state(raw, x)
         if np.ndim(x) == 0:
@@ -187,11 +220,11 @@ class Model:
         flat = np.ascontiguousarray(a.ravel(), dtype=np.float64)
         return self._core.outputs_state(raw, flat).reshape(a.shape)
 
-    def _state_bytes(self, state: Any) -> bytes | None:
+    def _state_bytes(self, state: State | None) -> bytes | None:
         """The core's flat state of `state` as bytes (None for None: the zero state)."""
         return None if state is None else self._checked_flat(state).tobytes()
 
-    def _from_raw(self, raw: bytes) -> Any:
+    def _from_raw(self, raw: bytes) -> State:
         """A state of this model from the bytes of its flat core state (unchecked: the
         core made them)."""
         return _core.lazy_state(_LAZY.get(type(self)) or self._lazy_class(), raw, self)
@@ -200,16 +233,16 @@ class Model:
         """The state class this model's `_state_from_flat` builds (cached per model class),
         which core-built states are instances of."""
         cls = type(self._state_from_flat(self._core.zero_state()))
-        if not issubclass(cls, _State):
-            raise TypeError(f"{type(self).__name__} states must derive from sopi's _State")
+        if not issubclass(cls, State):
+            raise TypeError(f"{type(self).__name__} states must derive from sopi's State")
         _LAZY[type(self)] = cls
         return cls
 
     # -- state conversion -------------------------------------------------------------
-    def _flat_state(self, state: _State | None) -> np.ndarray | None:
+    def _flat_state(self, state: object) -> np.ndarray | None:
         return None if state is None else self._checked_flat(state)
 
-    def _checked_flat(self, state: Any) -> np.ndarray:
+    def _checked_flat(self, state: object) -> np.ndarray:
         """The core's flat array of a state of this model (TypeError for anything else)."""
         if not isinstance(state, self._state_type):
             raise TypeError(
@@ -222,7 +255,7 @@ class Model:
         """The core's flat state."""
         return state._flat()
 
-    def _state_from_flat(self, flat: np.ndarray) -> _State:
+    def _state_from_flat(self, flat: np.ndarray) -> State:
         raise NotImplementedError
 
     # -- serialisation ----------------------------------------------------------------
@@ -355,14 +388,14 @@ class PlayModel(_OperatorModel):
     __slots__ = ()
     _state_type = PlayState
 
-    def __init__(self, thresholds: ArrayLike, weights: ArrayLike, q: Any = 0.0) -> None:
+    def __init__(self, thresholds: ArrayLike, weights: ArrayLike, q: float = 0.0) -> None:
         core = _core.Model.new_play(
             as_vector(thresholds, "thresholds"), as_vector(weights, "weights"), as_real(q, "q")
         )
         self._set_core(core)
 
     @classmethod
-    def exponential(cls, sigma: Any, alpha: Any, beta: Any, q: Any, n: Any) -> PlayModel:
+    def exponential(cls, sigma: float, alpha: float, beta: float, q: float, n: int) -> PlayModel:
         """The paper's parametrisation (3.1, 3.2): r_j = sigma j, p_j = alpha exp(-beta r_j),
         j = 1..n, with linear term q (Table 3.2: sigma 3.548, alpha 0.097, beta 0.034,
         q 0.650, n 10)."""
@@ -411,14 +444,16 @@ class StopModel(_OperatorModel):
     __slots__ = ()
     _state_type = StopState
 
-    def __init__(self, thresholds: ArrayLike, weights: ArrayLike, q: Any = 0.0) -> None:
+    def __init__(self, thresholds: ArrayLike, weights: ArrayLike, q: float = 0.0) -> None:
         core = _core.Model.new_stop(
             as_vector(thresholds, "thresholds"), as_vector(weights, "weights"), as_real(q, "q")
         )
         self._set_core(core)
 
     @classmethod
-    def exponential(cls, sigma: Any, alpha: Any, beta: Any, n: Any, q: Any = 0.0) -> StopModel:
+    def exponential(
+        cls, sigma: float, alpha: float, beta: float, n: int, q: float = 0.0
+    ) -> StopModel:
         """The paper's SOPI parametrisation (4.5): s_j = sigma j, g_j = alpha exp(-beta s_j),
         j = 1..n, plus an optional linear term q (Table 4.1: sigma 9.8722, alpha 0.1683,
         beta 0.0058, n 10)."""
@@ -449,7 +484,7 @@ class Series(Model):
     _state_type = SeriesState
     _models: tuple[Model, ...]
 
-    def __init__(self, models: Any) -> None:
+    def __init__(self, models: Iterable[Model]) -> None:
         models = tuple(models)
         if not models:
             raise ValueError("a series needs at least one model")
@@ -462,7 +497,7 @@ class Series(Model):
         """The models of the series, first-acting first (nested series flattened)."""
         return self._models
 
-    def _encode(self, state: Any) -> np.ndarray:
+    def _encode(self, state: SeriesState) -> np.ndarray:
         if len(state.states) != len(self._models):
             raise LengthMismatchError(
                 f"length mismatch: the series has {len(self._models)} models but the state "
@@ -503,7 +538,7 @@ class Bank:
 
     __slots__ = ("_models", "_core")
 
-    def __init__(self, models: Any) -> None:
+    def __init__(self, models: Iterable[Model]) -> None:
         models = tuple(models)
         if not models:
             raise ValueError("a bank needs at least one model")
@@ -521,7 +556,9 @@ class Bank:
         """Outputs (channels x samples) from the zero states."""
         return self.simulate(v)[0]
 
-    def simulate(self, v: ArrayLike, states: Any = None) -> tuple[np.ndarray, tuple]:
+    def simulate(
+        self, v: ArrayLike, states: Sequence[State] | None = None
+    ) -> tuple[np.ndarray, tuple[State, ...]]:
         """(outputs, final states) from `states` (one per model; default: zero)."""
         a = as_signals(v, "v")
         if a.ndim != 2 or a.shape[0] != len(self._models):
@@ -541,7 +578,7 @@ class Bank:
         return y, tuple(m._state_from_flat(f) for m, f in zip(self._models, out, strict=True))
 
 
-def _core_of(m: Any, what: str) -> _CoreModel:
+def _core_of(m: object, what: str) -> _CoreModel:
     """The core model behind `m`; TypeError for anything that is not a sopi model (every
     family runs in the core, so a model without one is a subclass that never built it)."""
     core = getattr(m, "_core", None) if isinstance(m, Model) else None
@@ -590,7 +627,7 @@ class Stream:
         """A block of input samples; checked in full before any is applied."""
         return self._core.process(as_vector(block, "block"))
 
-    def _set_state(self, state: _State) -> None:
+    def _set_state(self, state: State) -> None:
         if getattr(state, "_src", None) is self._model:
             self._core.set_state_bytes(state._raw)
         else:

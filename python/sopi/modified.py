@@ -304,7 +304,7 @@ def fit_modified(
     warmup: int = 0,
     iterations: int = 20,
     thresholds: ArrayLike | None = None,
-    dead_zones: Any = None,
+    dead_zones: ArrayLike | None = None,
     refine: bool = True,
 ) -> tuple[ModifiedPlayModel, float]:
     """Alternating linear least squares, each step linear in its parameters: the dead-zone

@@ -18,7 +18,7 @@ adaptive.rs.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -26,6 +26,9 @@ from numpy.typing import ArrayLike
 from . import _core
 from ._arrays import as_count, as_real, as_vector
 from .models import PlayModel, StopModel
+
+if TYPE_CHECKING:
+    from .identify import Fit
 
 
 def _slopes(model: PlayModel) -> np.ndarray:
@@ -48,13 +51,13 @@ class OnlineFit:
     def __init__(
         self,
         thresholds: ArrayLike,
-        forgetting: Any = 0.999,
+        forgetting: float = 0.999,
         offset: bool = True,
         initial: PlayModel | None = None,
-        covariance: Any = 1e4,
-        min_slope: Any = 1e-6,
-        input_offset: Any = None,
-        output_offset: Any = 0.0,
+        covariance: float = 1e4,
+        min_slope: float = 1e-6,
+        input_offset: float | None = None,
+        output_offset: float = 0.0,
     ) -> None:
         r = as_vector(thresholds, "thresholds")
         if initial is None:
@@ -78,7 +81,9 @@ class OnlineFit:
         self._thresholds = r
 
     @classmethod
-    def from_fit(cls, fit: Any, forgetting: Any = 0.999, covariance: Any = 1.0) -> OnlineFit:
+    def from_fit(
+        cls, fit: Fit[Any], forgetting: float = 0.999, covariance: float = 1.0
+    ) -> OnlineFit:
         """Start from an offline fit of a play model (`sopi.fit_play`): its thresholds,
         weights and offsets, with a small initial covariance (the fit is trusted)."""
         model = fit.model
@@ -97,7 +102,12 @@ class OnlineFit:
             output_offset=fit.output_offset,
         )
 
-    def update(self, v: Any, y: Any) -> Any:
+    @overload
+    def update(self, v: float, y: float) -> float: ...
+    @overload
+    def update(self, v: ArrayLike, y: ArrayLike) -> float | np.ndarray: ...
+
+    def update(self, v: ArrayLike, y: ArrayLike) -> float | np.ndarray:
         """Learn from measured input(s) v and output(s) y: one sample (floats) or a block
         (arrays). Returns the model's prediction error(s) before each update."""
         if np.ndim(v) == 0 and np.ndim(y) == 0:
@@ -141,7 +151,9 @@ class OnlineFit:
         y - output_offset, its output a deviation from input_offset."""
         return self.model.compensator()
 
-    def adaptive(self, refresh: Any = 100, limits: Any = None) -> AdaptiveStream:
+    def adaptive(
+        self, refresh: int = 100, limits: tuple[float, float] | None = None
+    ) -> AdaptiveStream:
         """A compensator stream that follows this fit: every `refresh` samples it takes the
         fit's current model (and offsets), inverting it exactly from the commands' memory,
         which carries across refreshes. `limits`: rails (lo, hi) for the command."""
@@ -161,7 +173,7 @@ class AdaptiveStream:
 
     __slots__ = ("_fit", "_refresh", "_core", "_count", "_refreshes", "_model")
 
-    def __init__(self, fit: OnlineFit, refresh: Any, limits: Any) -> None:
+    def __init__(self, fit: OnlineFit, refresh: int, limits: tuple[float, float] | None) -> None:
         self._fit = fit
         self._refresh = as_count(refresh, "refresh")
         huge = float(np.finfo(np.float64).max)

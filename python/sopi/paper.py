@@ -83,9 +83,11 @@ FIGURE_4_14_PEAK_PERCENT = 3.0
 
 def popi() -> PlayModel:
     """The Table 3.2 POPI."""
-    return PlayModel.exponential(**TABLE_3_2)
+    t = TABLE_3_2
+    return PlayModel.exponential(t["sigma"], t["alpha"], t["beta"], q=t["q"], n=int(t["n"]))
 
 
 def sopi_table_4_1() -> StopModel:
     """The Table 4.1 SOPI."""
-    return StopModel.exponential(**TABLE_4_1)
+    t = TABLE_4_1
+    return StopModel.exponential(t["sigma"], t["alpha"], t["beta"], n=int(t["n"]))

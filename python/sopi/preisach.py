@@ -57,13 +57,13 @@ from ._grid import (
     fit_arguments,
     nnls_gram,
 )
-from ._state import _State
+from ._state import State
 from .errors import ParameterError
 from .models import CORE_KINDS, READERS, Model
 
 
 # -- the Preisach model (core-backed) -----------------------------------------------------
-class PreisachState(_State):
+class PreisachState(State):
     """State of a Preisach model (or of its compensator): `extrema`, the dominant input
     extrema that make up the memory staircase, oldest first: a maximum, then alternately a
     minimum and a maximum, each strictly between the two before it; the last one is the
@@ -202,7 +202,8 @@ class PreisachModel(_PreisachBase):
     weights: the density mu, one value per relay, (K+1)(K+2)/2 in all, in the order of
     `numpy.tril_indices(K + 1)`: mu_00, mu_10, mu_11, mu_20, mu_21, mu_22, ... (row i =
     alpha index, column j = beta index); or a (K+1) x (K+1) array with zeros above the
-    diagonal. Any sign for the model; the compensator needs mu >= 0 and q >= 0. q: a
+    diagonal; or that lower triangle row by row ([[mu_00], [mu_10, mu_11], ...]). Any
+    sign for the model; the compensator needs mu >= 0 and q >= 0. q: a
     linear term.
 
     Ties, the zero state (demagnetised: relay +1 iff alpha + beta < 0, previous input 0)
@@ -213,7 +214,7 @@ class PreisachModel(_PreisachBase):
 
     __slots__ = ()
 
-    def __init__(self, grid: ArrayLike, weights: ArrayLike, q: Any = 0.0) -> None:
+    def __init__(self, grid: ArrayLike, weights: ArrayLike, q: float = 0.0) -> None:
         x = check_grid(grid)
         w = check_weights(weights, len(x))
         self._set_core(_core.preisach_new(x, w, finite_real(q, "q")))

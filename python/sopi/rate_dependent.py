@@ -16,7 +16,8 @@ same model at another rate.
 
 from __future__ import annotations
 
-from typing import Any, Self
+from collections.abc import Sequence
+from typing import Any, Self, overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -24,9 +25,9 @@ from numpy.typing import ArrayLike
 from . import _core, _json
 from ._arrays import as_real, as_vector, frozen
 from ._family import Family, operator_unknowns
-from ._state import _PlayMemoryState
+from ._state import State, _PlayMemoryState
 from .errors import LengthMismatchError, ParameterError
-from .models import CORE_KINDS, READERS, Model, Stream
+from .models import CORE_KINDS, READERS, Model, States, Stream
 
 
 class RateState(_PlayMemoryState):
@@ -41,7 +42,7 @@ class MissingSampleRateError(ParameterError, TypeError):
     one passed as `fs=`. A `ParameterError`, and a `TypeError` as before."""
 
 
-def _fs(fs: Any) -> float:
+def _fs(fs: float) -> float:
     value = as_real(fs, "fs")
     if not (np.isfinite(value) and value > 0):
         raise ParameterError(f"fs must be a positive, finite sample rate in Hz, got {fs}")
@@ -62,9 +63,9 @@ class _RateBase(Model):
         self,
         thresholds: ArrayLike,
         weights: ArrayLike,
-        q: Any = 0.0,
-        rate_gain: Any = 0.0,
-        fs: Any = None,
+        q: float = 0.0,
+        rate_gain: float = 0.0,
+        fs: float | None = None,
     ) -> None:
         self._setup(thresholds, weights, q, rate_gain, fs)
 
@@ -140,33 +141,51 @@ class _RateBase(Model):
         """The model's sample rate (Hz), or None when every call passes fs=."""
         return self._fs
 
-    def at(self, fs: Any) -> Self:
+    def at(self, fs: float) -> Self:
         """The same model at sample rate `fs` (Hz): what `sopi.series`, `sopi.Bank` and
         `stream()` without fs= need."""
         return type(self)(self._thresholds, self._weights, self._q, self._gain, fs=fs)
 
-    def _with(self, fs: Any) -> Self:
+    def _with(self, fs: float | None) -> Self:
         if fs is None:
             return self
         rate = _fs(fs)
         return self if rate == self._fs else self.at(rate)
 
     # -- evaluation: fs= per call, else the model's -------------------------------------
-    def __call__(self, v: ArrayLike, fs: Any = None) -> np.ndarray:
+    def __call__(self, v: ArrayLike, fs: float | None = None) -> np.ndarray:
         """The output for `v` (1-D, or channels x samples) sampled at `fs` Hz (default:
         the model's), from the zero state."""
         return Model.__call__(self._with(fs), v)
 
-    def simulate(self, v: ArrayLike, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
+    @overload
+    def simulate(
+        self, v: ArrayLike, state: State, fs: float | None = None
+    ) -> tuple[np.ndarray, State]: ...
+    @overload
+    def simulate(
+        self, v: ArrayLike, state: Sequence[State], fs: float | None = None
+    ) -> tuple[np.ndarray, tuple[State, ...]]: ...
+    @overload
+    def simulate(
+        self, v: ArrayLike, state: None = None, fs: float | None = None
+    ) -> tuple[np.ndarray, States]: ...
+
+    def simulate(
+        self,
+        v: ArrayLike,
+        state: State | Sequence[State] | None = None,
+        fs: float | None = None,
+    ) -> tuple[np.ndarray, States]:
         """(output, final state) for `v` sampled at `fs` Hz (default: the model's), from
         `state` (default: zero); chunked runs equal the whole run bit for bit."""
         return Model.simulate(self._with(fs), v, state)
 
-    def stream(self, state: Any = None, fs: Any = None) -> Stream:
+    def stream(self, state: State | None = None, fs: float | None = None) -> Stream:
         """A per-sample stream at `fs` Hz (default: the model's) from `state`."""
         return Model.stream(self._with(fs), state)
 
-    def step(self, state: Any, x: Any, fs: Any = None) -> tuple[float, Any]:
+    def step(self, state: State | None, x: float, fs: float | None = None) -> tuple[float, State]:
         """(y, next state) for one sample `x` at `fs` Hz (default: the model's), without
         side effects."""
         return Model.step(self._with(fs), state, x)
@@ -224,7 +243,9 @@ class RateDependentPlayModel(_RateBase):
 
     __slots__ = ()
 
-    def operators(self, v: ArrayLike, fs: Any = None, state: Any = None) -> np.ndarray:
+    def operators(
+        self, v: ArrayLike, fs: float | None = None, state: State | None = None
+    ) -> np.ndarray:
         """Each rate-dependent play operator's output, shape (len(v), n), at `fs` Hz
         (default: the model's) from `state` (default: zero)."""
         m = self._with(fs)
@@ -253,7 +274,25 @@ class RateDependentCompensator(_RateBase):
 
     __slots__ = ()
 
-    def simulate(self, y: ArrayLike, state: Any = None, fs: Any = None) -> tuple[np.ndarray, Any]:
+    @overload
+    def simulate(
+        self, y: ArrayLike, state: State, fs: float | None = None
+    ) -> tuple[np.ndarray, State]: ...
+    @overload
+    def simulate(
+        self, y: ArrayLike, state: Sequence[State], fs: float | None = None
+    ) -> tuple[np.ndarray, tuple[State, ...]]: ...
+    @overload
+    def simulate(
+        self, y: ArrayLike, state: None = None, fs: float | None = None
+    ) -> tuple[np.ndarray, States]: ...
+
+    def simulate(
+        self,
+        y: ArrayLike,
+        state: State | Sequence[State] | None = None,
+        fs: float | None = None,
+    ) -> tuple[np.ndarray, States]:
         """(commands, final state) for the desired outputs `y` sampled at `fs` Hz (default:
         the compensator's), from `state` (the plant's; default: zero)."""
         return Model.simulate(self._with(fs), y, state)

@@ -5,7 +5,7 @@ validation errors (the `sopi compare` command)."""
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,6 +19,12 @@ from ._family import Family
 from .identify import Fit, _lag, _measurement, _warmup, plant_fit
 from .lag import delayed
 from .models import Model
+
+#: Scored blocks: None (all past the warmup), a count of equal blocks, or (start, stop)
+#: sample ranges.
+Segments = int | Sequence[tuple[int, int]] | None
+#: A ranking: "rms" (None), "peak", or a callable(prediction, measured) -> float.
+ScoreRule = str | Callable[[np.ndarray, np.ndarray], float] | None
 
 #: The families `fit` knows, by name: each module declares its own entry.
 FAMILIES: dict[str, Family] = {
@@ -106,13 +112,13 @@ def _fit_with_creep(
     v: ArrayLike,
     y: ArrayLike,
     model: str,
-    fs: Any,
+    fs: float | None,
     offset: bool,
     warmup: int,
-    input_offset: Any,
-    lag: Any,
-    warmup_s: Any,
-    creep: Any,
+    input_offset: float | None,
+    lag: int | str,
+    warmup_s: float | None,
+    creep: bool | int,
     options: dict[str, Any],
 ) -> Fit[Model]:
     """`sopi.fit(..., creep=True | K)`: a play model and K creep lags, fitted together."""
@@ -163,7 +169,7 @@ CANDIDATES: tuple[tuple[str, str, dict[str, Any]], ...] = (
 )
 
 
-def _segments(n: int, warmup: int, segments: Any) -> list[tuple[int, int]]:
+def _segments(n: int, warmup: int, segments: Segments) -> list[tuple[int, int]]:
     """The scored blocks of a record of n samples: past the warmup in one block (None), in
     `segments` equal blocks (an int), or the given (start, stop) sample ranges."""
     if segments is None:
@@ -172,6 +178,8 @@ def _segments(n: int, warmup: int, segments: Any) -> list[tuple[int, int]]:
         k = as_count(segments, "segments")
         edges = np.linspace(warmup, n, k + 1).astype(int)
         return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+    if isinstance(segments, bool):
+        raise TypeError("segments must be a count or (start, stop) sample pairs, got a bool")
     out = []
     for item in segments:
         try:
@@ -188,7 +196,7 @@ def _segments(n: int, warmup: int, segments: Any) -> list[tuple[int, int]]:
     return out
 
 
-def _detrended(e: np.ndarray, detrend: Any) -> np.ndarray:
+def _detrended(e: np.ndarray, detrend: str | None) -> np.ndarray:
     if detrend is None:
         return e
     if detrend == "mean":
@@ -219,9 +227,9 @@ class Score:
         y: np.ndarray,
         offset: float,
         warmup: int,
-        segments: Any = None,
-        detrend: Any = None,
-        score: Any = None,
+        segments: Segments = None,
+        detrend: str | None = None,
+        score: ScoreRule = None,
     ) -> Score:
         blocks = _segments(len(y), warmup, segments)
         e = np.concatenate([_detrended((prediction - y)[a:b], detrend) for a, b in blocks])
@@ -308,17 +316,17 @@ class Comparison:
 def compare(
     v: ArrayLike,
     y: ArrayLike,
-    holdout: tuple[Any, Any] | None = None,
+    holdout: tuple[ArrayLike, ArrayLike] | None = None,
     warmup: int = 0,
     candidates: Sequence[tuple[str, str, dict[str, Any]]] = CANDIDATES,
     fs: float | None = None,
     lag: int | str | None = None,
     warmup_s: float | None = None,
-    segments: Any = None,
+    segments: Segments = None,
     detrend: str | None = None,
-    score: Any = None,
+    score: ScoreRule = None,
     units: str = "um",
-    progress: Any = None,
+    progress: Callable[[str], object] | None = None,
 ) -> Comparison:
     """Fit every candidate family to (v, y) and score each on the training data and,
     if given, on a holdout record (v2, y2) measured on the same device. With the sample

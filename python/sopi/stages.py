@@ -17,7 +17,7 @@ import numpy as np
 
 from . import _core, _json
 from ._arrays import as_count, as_real, frozen
-from ._state import _FlatState, _State
+from ._state import State, _FlatState
 from .models import CORE_KINDS, READERS, Model
 
 
@@ -41,7 +41,7 @@ class LimitsState(_FlatState):
         return f"LimitsState(previous={self.previous!r}, clipped={self.clipped})"
 
 
-class OffsetState(_State):
+class OffsetState(State):
     """State of `Offset`: empty (the shift has no memory)."""
 
     __slots__ = ()
@@ -68,7 +68,7 @@ class Limits(Model):
     __slots__ = ()
     _state_type = LimitsState
 
-    def __init__(self, lo: Any, hi: Any, slew: Any = None) -> None:
+    def __init__(self, lo: float, hi: float, slew: float | None = None) -> None:
         slew = None if slew is None else as_real(slew, "slew")
         self._set_core(_core.limits_new(as_real(lo, "lo"), as_real(hi, "hi"), slew))
 
@@ -85,7 +85,7 @@ class Limits(Model):
         """The largest change per sample, None when unlimited."""
         return _core.limits_parameters(self._core)[2]
 
-    def state_at(self, command: Any) -> LimitsState:
+    def state_at(self, command: float) -> LimitsState:
         """A state whose previous command is `command` (clamped to the rails): the next
         samples move from it at most `slew` per sample."""
         return LimitsState._from_flat(
@@ -113,7 +113,7 @@ class Offset(Model):
     __slots__ = ()
     _state_type = OffsetState
 
-    def __init__(self, c: Any) -> None:
+    def __init__(self, c: float) -> None:
         self._set_core(_core.offset_new(as_real(c, "c")))
 
     @property
@@ -157,7 +157,7 @@ class Delay(Model):
     __slots__ = ()
     _state_type = DelayState
 
-    def __init__(self, k: Any) -> None:
+    def __init__(self, k: int) -> None:
         self._set_core(_core.delay_new(as_count(k, "k", minimum=0)))
 
     @property

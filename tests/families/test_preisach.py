@@ -321,6 +321,21 @@ def test_compensator_saturates_and_extends():
     assert np.max(np.abs(plant(comp(y_d)) - y_d)) <= comp.accuracy + 1e-12
 
 
+def test_weights_as_the_triangles_rows():
+    grid = [0.0, 1.0, 2.0]
+    rows = [[0.5], [0.25, 1.0], [0.125, 2.0, 0.75]]
+    flat = [0.5, 0.25, 1.0, 0.125, 2.0, 0.75]
+    v = np.array([0.0, 2.5, -0.5, 1.5, 0.2, 2.2])
+    by_rows = PreisachModel(grid, rows, q=0.1)
+    np.testing.assert_array_equal(by_rows.weights, flat)
+    np.testing.assert_array_equal(by_rows(v), PreisachModel(grid, flat, q=0.1)(v))
+    np.testing.assert_array_equal(sopi.KPModel(grid, rows, 0.5).weights, flat)
+    with pytest.raises(sopi.LengthMismatchError, match=r"rows of 1, 2, ..., 3 values; got rows"):
+        PreisachModel(grid, [[0.5], [0.25, 1.0, 3.0], [0.125, 2.0]])
+    with pytest.raises(sopi.LengthMismatchError, match="rows of 1, 2, ..., 2"):
+        PreisachModel([0.0, 1.0], [[0.5], [0.25, 1.0], [1.0]])
+
+
 def test_bad_parameters():
     w3 = np.ones(6)
     with pytest.raises(ValueError, match="strictly increasing"):

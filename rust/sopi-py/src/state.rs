@@ -12,7 +12,7 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyBytes, PyType};
 use pyo3::{ffi, intern};
 
-/// `sopi._state._State`, the base of every state class (registered once on import).
+/// `sopi._state.State`, the base of every state class (registered once on import).
 static STATE_BASE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
 /// Register the base class of the state classes `new_state` may build.
@@ -49,7 +49,7 @@ pub(crate) fn to_bytes<'py>(py: Python<'py>, state: &[f64]) -> PyResult<Bound<'p
     })
 }
 
-/// An instance of the state class `cls` (a subclass of `sopi._state._State`) holding
+/// An instance of the state class `cls` (a subclass of `sopi._state.State`) holding
 /// `raw` and `src`, made as `object.__new__(cls)` makes it and filled through the slots'
 /// descriptors (the class's `__setattr__` refuses every write, which is the point).
 pub(crate) fn new_state<'py>(

@@ -1,0 +1,77 @@
+"""The public API names its types: no parameter of a public function or method of what
+`sopi` exports is annotated `Any` (arrays are `ArrayLike`, numbers `float`/`int`, states
+`sopi.State`), and every family's state class derives from `sopi.State`."""
+
+from __future__ import annotations
+
+import inspect
+import typing
+
+import pytest
+
+import sopi
+
+# Parameters that take arbitrary keyword options of a family (its registry declares them).
+OPEN_ENDED = {
+    ("fit", "options"),
+    ("SimulatedActuator.preset", "options"),
+    ("SimulatedActuator.__init__", "options"),  # the fields of ActuatorOptions
+}
+
+
+def _public_callables():
+    for name in sopi.__all__:
+        obj = getattr(sopi, name)
+        if inspect.isclass(obj):
+            for attr, member in vars(obj).items():
+                if attr.startswith("_") and attr != "__init__":
+                    continue
+                func = (
+                    member.__func__ if isinstance(member, (classmethod, staticmethod)) else member
+                )
+                if inspect.isfunction(func):
+                    yield f"{name}.{attr}", func
+        elif inspect.isfunction(obj):
+            yield name, obj
+
+
+def _annotated_any(func) -> list[str]:
+    # the annotations as written (the package postpones them: strings), so that names
+    # imported only for type checkers need not resolve
+    return [
+        p.name
+        for p in inspect.signature(func).parameters.values()
+        if p.annotation in ("Any", typing.Any)
+    ]
+
+
+def test_the_walk_over_the_public_api_finds_the_models_and_their_methods():
+    names = {name for name, _ in _public_callables()}
+    assert {"PlayModel.exponential", "Model.step", "Model.simulate", "fit"} <= names
+
+
+def test_no_public_parameter_is_annotated_any():
+    offenders = []
+    for name, func in _public_callables():
+        for param in _annotated_any(func):
+            if (name, param) not in OPEN_ENDED:
+                offenders.append(f"{name}({param})")
+    assert not offenders, "annotated Any: " + ", ".join(offenders)
+
+
+@pytest.mark.parametrize(
+    "state",
+    [
+        sopi.PlayModel([1.0], [0.5]).zero_state(),
+        sopi.StopModel([1.0], [0.5]).zero_state(),
+        sopi.series(sopi.PlayModel([1.0], [0.5])).zero_state(),
+        sopi.BoucWenModel(1.0, 0.5, 0.02, 0.01).zero_state(),
+        sopi.PreisachModel([-1.0, 1.0], [[0.1], [0.1, 0.1]], q=0.5).zero_state(),
+        sopi.Limits(-1.0, 1.0).zero_state(),
+    ],
+    ids=lambda s: type(s).__name__,
+)
+def test_every_state_is_a_sopi_state(state):
+    assert isinstance(state, sopi.State)
+    model_step = state  # a State is what step and stream take
+    assert model_step.to_array().dtype.kind == "f"
