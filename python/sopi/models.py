@@ -212,9 +212,12 @@ class Model:
         raw = state._raw if own else self._state_bytes(state)  # type: ignore[union-attr]
         if type(x) is float:
             return self._core.output_state(raw, x)
-        if np.ndim(x) == 0:
+        try:
+            a = np.asarray(x)
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"x must be an array of real numbers: {e}") from None
+        if a.ndim == 0:
             return self._core.output_state(raw, as_real(x, "x"))
-        a = np.asarray(x)
         if a.dtype.kind not in "iuf":
             raise TypeError(f"x must hold real numbers, got dtype {a.dtype}")
         flat = np.ascontiguousarray(a.ravel(), dtype=np.float64)
@@ -621,7 +624,10 @@ class Stream:
     def step(self, x: float) -> float:
         """One input sample in, one output sample out. A NaN/inf sample raises ValueError
         and leaves the state untouched."""
-        return self._core.step(x)
+        try:
+            return self._core.step(x)
+        except TypeError:  # (the core's conversion does not name the argument)
+            raise TypeError(f"x must be a real number, got {type(x).__name__}") from None
 
     def process(self, block: ArrayLike) -> np.ndarray:
         """A block of input samples; checked in full before any is applied."""

@@ -293,9 +293,16 @@ def test_stream_step_non_numeric_is_type_error(kind, bad):
     stream = m.stream()
     stream.step(1.0)
     before = stream.state
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match=f"x must be a real number, got {type(bad).__name__}"):
         stream.step(bad)
     assert stream.state == before
+
+
+@pytest.mark.parametrize("kind", MODEL_KINDS)
+def test_output_of_a_ragged_array_names_x(kind):
+    m = all_models()[kind]
+    with pytest.raises(ValueError, match="x must be an array of real numbers"):
+        m.output(None, [[1.0], [2.0, 3.0]])
 
 
 @pytest.mark.parametrize("kind", MODEL_KINDS)
