@@ -60,14 +60,18 @@ def best(f, repeats: int) -> float:
     return min(times)
 
 
-def step_time(model, x: np.ndarray) -> float:
-    s = model.stream()
-    step = s.step
+def step_time(model, x: np.ndarray, repeats: int = 3) -> float:
+    """Seconds per `Stream.step` over the samples `x`, the best of `repeats` passes (one
+    pass is 50 000 steps: a neighbour's burst on the shared machine can double it)."""
     xs = x.tolist()
-    t0 = time.perf_counter()
-    for value in xs:
-        step(value)
-    return (time.perf_counter() - t0) / len(xs)
+    times = []
+    for _ in range(repeats):
+        step = model.stream().step
+        t0 = time.perf_counter()
+        for value in xs:
+            step(value)
+        times.append((time.perf_counter() - t0) / len(xs))
+    return min(times)
 
 
 def main() -> None:
