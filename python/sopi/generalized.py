@@ -135,6 +135,19 @@ def _new(cls: type[_GeneralizedBase], stop: bool, args: tuple[Any, ...]) -> Any:
 class _GeneralizedModel(_GeneralizedBase):
     __slots__ = ()
 
+    _stop: bool  # a stop model inside (GeneralizedStopModel), else a play model
+
+    def __init__(
+        self,
+        thresholds: ArrayLike,
+        weights: ArrayLike,
+        rising: Envelope,
+        falling: Envelope,
+        q: float = 0.0,
+    ) -> None:
+        args = (thresholds, weights, rising, falling, q)
+        self._set_core(_new(type(self), self._stop, args)._core)
+
     @property
     def inner(self) -> PlayModel | StopModel:
         """The classical PI model acting on S_0[v]."""
@@ -191,16 +204,7 @@ class GeneralizedPlayModel(_GeneralizedModel):
 
     __slots__ = ()
     _inner: PlayModel
-
-    def __init__(
-        self,
-        thresholds: ArrayLike,
-        weights: ArrayLike,
-        rising: Envelope,
-        falling: Envelope,
-        q: float = 0.0,
-    ) -> None:
-        self._set_core(_new(type(self), False, (thresholds, weights, rising, falling, q))._core)
+    _stop = False
 
     def compensator(self, tol: float = 0.0, max_iter: int = 100) -> GeneralizedCompensator:
         """The exact inverse: the exact PI inverse in stop form, then the envelope inverses.
@@ -222,16 +226,7 @@ class GeneralizedStopModel(_GeneralizedModel):
 
     __slots__ = ()
     _inner: StopModel
-
-    def __init__(
-        self,
-        thresholds: ArrayLike,
-        weights: ArrayLike,
-        rising: Envelope,
-        falling: Envelope,
-        q: float = 0.0,
-    ) -> None:
-        self._set_core(_new(type(self), True, (thresholds, weights, rising, falling, q))._core)
+    _stop = True
 
     def as_play(self) -> GeneralizedPlayModel:
         """The same map with the PI part as a play model (2.17)."""
