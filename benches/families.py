@@ -30,6 +30,7 @@ FAMILIES = (
     ("generalized PI, n = 10", "generalized", {"n": 10}),
     ("modified PI, n = 10", "modified", {"n": 10}),
     ("rate-dependent PI, n = 10", "rate-dependent", {"n": 10}),
+    ("rate-dependent PI, n = 10, gain x fs = 0.02", "rate-dependent", {"n": 10}),
     ("Bouc-Wen", "bouc-wen", {}),
     ("Preisach, 40 levels", "preisach", {"levels": 40}),
     ("KP, 20 levels", "kp", {"levels": 20}),
@@ -37,6 +38,9 @@ FAMILIES = (
 #: The linear-in-weights families, timed on 10^6 samples with `--long` (the modified and
 #: rate-dependent fits with their dead zones and gain searched as well, not given).
 LINEAR = ("play", "modified", "rate-dependent", "preisach", "kp")
+#: Rows that time the fitted model with a rate gain set afterwards (gain x fs): the plant
+#: is rate independent, so the fit's own gain is 0 and its compensator skips the rate terms.
+GAINED = {"rate-dependent PI, n = 10, gain x fs = 0.02": 0.02}
 
 
 def wave(samples: int, seed: int, noise: float = 0.002) -> np.ndarray:
@@ -95,9 +99,17 @@ def main() -> None:
         fit = sopi.fit(v_train, y_train, model=family, **extra, **options)
         t_fit = time.perf_counter() - t0
         model = fit.model
-        comp = model.compensator()
         u = v - fit.input_offset
         y_target = fit.predict(v) - fit.output_offset
+        if label in GAINED:
+            gain = GAINED[label] / FS
+            model = sopi.RateDependentPlayModel(
+                model.thresholds, model.weights, q=model.q, rate_gain=gain, fs=FS
+            )
+            assert fit.lag == 0
+            y_target = model(u)
+            t_fit = None
+        comp = model.compensator()
         pair = sopi.series(comp, model)
         times = {"model": [], "compensator": [], "series": []}
         for _ in range(repeats):  # in turns: the three see the same machine state
@@ -106,7 +118,7 @@ def main() -> None:
             times["series"].append(best(lambda m=pair, x=y_target: m(x), 1))
         err = float(np.max(np.abs(pair(y_target) - y_target)))
         t_long = None
-        if args.long and family in LINEAR:
+        if args.long and family in LINEAR and label not in GAINED:
             v_long = wave(1_000_000, 3, noise=0.0)
             y_long = plant(v_long)
             t0 = time.perf_counter()
@@ -154,7 +166,7 @@ def main() -> None:
             f"{r[3]:.2f}",
             f"{r[4]:.3f}",
             f"{r[5]:.3f}",
-            f"{r[6]:.2f}",
+            "-" if r[6] is None else f"{r[6]:.2f}",
             "-" if r[7] is None else f"{r[7]:.2f}",
             f"{r[8]:.2g}",
             f"{r[9]:.2g}",
