@@ -69,7 +69,7 @@ class Linear(Envelope):
     k: float
     c: float
 
-    def __init__(self, k: Any = 1.0, c: Any = 0.0) -> None:
+    def __init__(self, k: float = 1.0, c: float = 0.0) -> None:
         object.__setattr__(self, "k", as_real(k, "k"))
         object.__setattr__(self, "c", as_real(c, "c"))
         _check(*self._spec())
@@ -99,7 +99,7 @@ class Tanh(Envelope):
     a2: float
     a3: float
 
-    def __init__(self, a0: Any, a1: Any, a2: Any = 0.0, a3: Any = 0.0) -> None:
+    def __init__(self, a0: float, a1: float, a2: float = 0.0, a3: float = 0.0) -> None:
         for name, x in (("a0", a0), ("a1", a1), ("a2", a2), ("a3", a3)):
             object.__setattr__(self, name, as_real(x, name))
         _check(*self._spec())
@@ -179,7 +179,11 @@ class Custom:
     _f: Callable[[np.ndarray], ArrayLike]
     _inv: Callable[[np.ndarray], ArrayLike] | None
 
-    def __init__(self, f: Any, inverse: Any = None) -> None:
+    def __init__(
+        self,
+        f: Callable[[np.ndarray], ArrayLike],
+        inverse: Callable[[np.ndarray], ArrayLike] | None = None,
+    ) -> None:
         if not callable(f) or (inverse is not None and not callable(inverse)):
             raise TypeError("Custom envelope takes a callable and optionally its inverse")
         object.__setattr__(self, "_f", f)

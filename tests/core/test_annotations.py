@@ -19,9 +19,19 @@ OPEN_ENDED = {
 }
 
 
-def _public_callables():
+def _public_names():
     for name in sopi.__all__:
         obj = getattr(sopi, name)
+        if inspect.ismodule(obj):  # sopi.envelopes, sopi.io, sopi.metrics, ...: what they define
+            for sub, member in vars(obj).items():
+                if not sub.startswith("_") and getattr(member, "__module__", "") == obj.__name__:
+                    yield f"{name}.{sub}", member
+        else:
+            yield name, obj
+
+
+def _public_callables():
+    for name, obj in _public_names():
         if inspect.isclass(obj):
             for attr, member in vars(obj).items():
                 if attr.startswith("_") and attr != "__init__":
@@ -48,6 +58,7 @@ def _annotated_any(func) -> list[str]:
 def test_the_walk_over_the_public_api_finds_the_models_and_their_methods():
     names = {name for name, _ in _public_callables()}
     assert {"PlayModel.exponential", "Model.step", "Model.simulate", "fit"} <= names
+    assert {"envelopes.Tanh.__init__", "io.read", "metrics.peak_error"} <= names
 
 
 def test_no_public_parameter_is_annotated_any():
