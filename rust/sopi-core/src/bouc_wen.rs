@@ -269,10 +269,18 @@ impl BoucWen {
             let delta = target - (d * v - h);
             // blends, not branches: the side changes unpredictably with a noisy target
             // same_side(h, delta), by a blend in the float registers (`pick_eq`)
-            let c = pick_eq(h.copysign(delta), h, self.c_same, self.c_opp);
+            let side = h.copysign(delta);
+            let c = pick_eq(side, h, self.c_same, self.c_opp);
             let k = c.copysign(delta);
-            // the slope s = d - h' at v on the target's side (h' = a - k h), lambda = h' / s
-            let inv = 1.0 / k.mul_add(h, d - a);
+            // the slope s = d - h' at v on the target's side (h' = a - k h), lambda = h' / s:
+            // both sides' reciprocals, each from delta's sign alone, so that the divisions
+            // need not wait for the side's test (the one picked is the one side's, bit for bit)
+            let (k_same, k_opp) = (self.c_same.copysign(delta), self.c_opp.copysign(delta));
+            let (inv_same, inv_opp) = (
+                1.0 / k_same.mul_add(h, d - a),
+                1.0 / k_opp.mul_add(h, d - a),
+            );
+            let inv = pick_eq(side, h, inv_same, inv_opp);
             let scaled = delta * inv;
             let x = scaled.mul_add(guess(k * scaled, d.mul_add(inv, -1.0)), v);
             let x = if delta.abs() <= tol.abs { v } else { x };
