@@ -270,12 +270,12 @@ impl BoucWen {
             // blends, not branches: the side changes unpredictably with a noisy target
             // same_side(h, delta), by a blend in the float registers (`pick_eq`)
             let side = h.copysign(delta);
-            let c = pick_eq(side, h, self.c_same, self.c_opp);
-            let k = c.copysign(delta);
-            // the slope s = d - h' at v on the target's side (h' = a - k h), lambda = h' / s:
-            // both sides' reciprocals, each from delta's sign alone, so that the divisions
-            // need not wait for the side's test (the one picked is the one side's, bit for bit)
+            // k = +-c on that side; the slope s = d - h' at v there (h' = a - k h), lambda =
+            // h' / s: both sides' reciprocals, each from delta's sign alone, so that the
+            // divisions need not wait for the side's test (the one picked is the one side's,
+            // bit for bit)
             let (k_same, k_opp) = (self.c_same.copysign(delta), self.c_opp.copysign(delta));
+            let k = pick_eq(side, h, k_same, k_opp);
             let (inv_same, inv_opp) = (
                 1.0 / k_same.mul_add(h, d - a),
                 1.0 / k_opp.mul_add(h, d - a),
