@@ -289,9 +289,10 @@ def _lstsq(
     """Bounded least squares for A x (+ an offset) ~ y, each row weighted by `weights`."""
     from .identify import _bounded_lstsq
 
-    w = np.ones(len(y)) if weights is None else weights
-    Aw = A if weights is None else A * w[:, None]
-    G, g = _normal([Aw], y * w, w if offset else None)
+    if weights is None:
+        G, g = _normal([A], y, np.ones(len(y)) if offset else None)
+    else:  # the offset column is weighted like the rest
+        G, g = _normal([A * weights[:, None]], y * weights, weights if offset else None)
     return _bounded_lstsq(G, g, lower, np.full(len(g), np.inf))
 
 
@@ -431,9 +432,9 @@ def _refine(
     x, D, r = evaluate(p)
     cost = float(r @ r)
     lam = 1e-4
+    column = np.ones(len(r)) if offset else None
     for _ in range(100):
         _, b, _ = unpack(p)
-        column = np.ones(len(r)) if offset else None
         G, g = _normal([b[_segment(z, x)][:, None] * Bw, D], r, column)
         scale = np.diag(G).copy()
         scale[scale == 0] = 1.0

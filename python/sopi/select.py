@@ -174,12 +174,12 @@ def _segments(n: int, warmup: int, segments: Segments) -> list[tuple[int, int]]:
     `segments` equal blocks (an int), or the given (start, stop) sample ranges."""
     if segments is None:
         return [(warmup, n)]
-    if isinstance(segments, (int, np.integer)) and not isinstance(segments, bool):
+    if isinstance(segments, (bool, np.bool_)):
+        raise TypeError("segments must be a count or (start, stop) sample pairs, got a bool")
+    if isinstance(segments, (int, np.integer)):
         k = as_count(segments, "segments")
         edges = np.linspace(warmup, n, k + 1).astype(int)
         return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
-    if isinstance(segments, bool):
-        raise TypeError("segments must be a count or (start, stop) sample pairs, got a bool")
     out = []
     for item in segments:
         try:
