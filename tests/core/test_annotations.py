@@ -8,6 +8,7 @@ import inspect
 import typing
 
 import pytest
+from zoo import MODELS, noisy_input
 
 import sopi
 
@@ -70,19 +71,9 @@ def test_no_public_parameter_is_annotated_any():
     assert not offenders, "annotated Any: " + ", ".join(offenders)
 
 
-@pytest.mark.parametrize(
-    "state",
-    [
-        sopi.PlayModel([1.0], [0.5]).zero_state(),
-        sopi.StopModel([1.0], [0.5]).zero_state(),
-        sopi.series(sopi.PlayModel([1.0], [0.5])).zero_state(),
-        sopi.BoucWenModel(1.0, 0.5, 0.02, 0.01).zero_state(),
-        sopi.PreisachModel([-1.0, 1.0], [[0.1], [0.1, 0.1]], q=0.5).zero_state(),
-        sopi.Limits(-1.0, 1.0).zero_state(),
-    ],
-    ids=lambda s: type(s).__name__,
-)
-def test_every_state_is_a_sopi_state(state):
-    assert isinstance(state, sopi.State)
-    model_step = state  # a State is what step and stream take
-    assert model_step.to_array().dtype.kind == "f"
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_every_state_is_a_sopi_state(name):
+    m = MODELS[name]()
+    for state in (m.zero_state(), m.simulate(noisy_input(50))[1], m.step(None, 0.5)[1]):
+        assert isinstance(state, sopi.State)
+        assert m.state_from_array(state.to_array()) == state

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 from reference import piecewise_monotone
+from zoo import MODELS
 
 import sopi
 
@@ -298,9 +299,12 @@ def test_stream_step_non_numeric_is_type_error(kind, bad):
     assert stream.state == before
 
 
-@pytest.mark.parametrize("kind", MODEL_KINDS)
-def test_output_of_a_ragged_array_names_x(kind):
-    m = all_models()[kind]
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_every_family_names_x_in_step_and_output_errors(name):
+    m = MODELS[name]()
+    stream = m.stream()
+    with pytest.raises(TypeError, match="x must be a real number, got list"):
+        stream.step([1.0, 2.0])
     with pytest.raises(ValueError, match="x must be an array of real numbers"):
         m.output(None, [[1.0], [2.0, 3.0]])
 
