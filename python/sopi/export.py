@@ -17,11 +17,12 @@ and Clang; x86-64 builds for CPUs without FMA never contract) its outputs agree 
 sopi's to rounding (a few ulps: the core now sums its kernels in stop form, which keeps
 extreme inputs from cancelling; tested to 1e-12 of the output's scale).
 
-What exports: play and stop models, series, Offset, Limits, the modified PI model and its
-compensator, the generalized PI models (play and stop form) and their compensator with
-Linear or Tanh envelopes, and fit files (the map they predict, output_offset +
-model(x - input_offset), so the command path `sopi compensate` writes exports whole).
-Other families are refused with `ExportError` naming the kind.
+What exports: play and stop models, series, Offset, Limits, Delay, the modified PI model
+and its compensator, the generalized PI models (play and stop form) and their compensator
+with Linear or Tanh envelopes, and fit files (the map they predict, output_offset +
+model(x - input_offset) with the input delayed by the fit's lag, so the command path `sopi
+compensate` writes exports whole). Other families are refused with `ExportError` naming
+the kind.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from .generalized import GeneralizedCompensator, GeneralizedPlayModel, Generaliz
 from .identify import _OffsetModel
 from .models import Model, PlayModel, Series, StopModel
 from .modified import ModifiedCompensator, ModifiedPlayModel
-from .stages import Limits, Offset
+from .stages import Delay, Limits, Offset
 
 #: The models sopi runs with its memory-stack kernel from this many operators on; the
 #: exported dense recurrence then agrees with sopi to rounding, not bit for bit.
@@ -95,6 +96,9 @@ def _stages(source: Model | _OffsetModel[Any]) -> list[Model]:
         stages: list[Model] = []
         if source.input_offset != 0.0:
             stages.append(Offset(-source.input_offset))
+        # the sensor's delay is part of the predicted map (fit.plant() has it too)
+        if getattr(source, "lag", 0):
+            stages.append(Delay(source.lag))
         stages += _stages(source.model)
         if source.output_offset != 0.0:
             stages.append(Offset(source.output_offset))
@@ -228,6 +232,18 @@ class _Writer:
             ]
             self.step += body
             self.clipped.append(count)
+        elif isinstance(m, Delay):
+            if m.k > 0:
+                line = self.state("double", f"{key}_line", count=m.k)
+                head = self.state("int", f"{key}_head", "0")
+                self.step += [
+                    "    {",
+                    f"        double y = {line}[{head}];",
+                    f"        {line}[{head}] = u;",
+                    f"        {head} = {head} + 1 == {m.k} ? 0 : {head} + 1;",
+                    "        u = y;",
+                    "    }",
+                ]
         elif isinstance(m, ModifiedPlayModel):
             dz = m.dead_zone
             slopes = _core.dead_zone_slopes(dz.z, dz.d)
@@ -281,7 +297,7 @@ class _Writer:
         else:
             raise ExportError(
                 f"a {type(m).__name__} has no C form in the export; it writes play and stop "
-                "models, series, Offset, Limits, the modified and the generalized PI models "
+                "models, series, Offset, Limits, Delay, the modified and the generalized PI models "
                 "and their compensators (use the C library, include/sopi.h, for the others)"
             )
 
@@ -331,7 +347,10 @@ class _Writer:
             + "\n}\n",
             f"/* one sample: the output for the input x (x must be finite) */\n"
             f"static inline double {n}_step({n}_state *s, double x) {{\n"
-            "    double u = x;\n" + "\n".join(self.step) + "\n    return u;\n}\n",
+            "    double u = x;\n"
+            + ("    (void)s;\n" if not self.fields else "")
+            + "\n".join(self.step)
+            + "\n    return u;\n}\n",
             f"/* the samples clipped so far by the command limits (0 without limits) */\n"
             f"static inline double {n}_clipped(const {n}_state *s) {{\n"
             + ("    (void)s;\n" if not self.clipped else "")

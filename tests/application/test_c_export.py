@@ -183,6 +183,28 @@ def test_fits_and_sopi_compensate_export(cc: str, tmp_path: Path) -> None:
     assert clipped == state.clipped > 0
 
 
+def test_a_fit_with_a_lag_exports_its_delay(cc: str, tmp_path: Path) -> None:
+    # the sensor's delay is part of what the fit predicts: the header must step it too
+    truth = MODELS["play"]()
+    v = 5.0 + noisy_input(4000, seed=21, amplitude=30.0)
+    y = -2.0 + np.concatenate([np.zeros(5), truth(v - 5.0)[:-5]])
+    fit = sopi.fit(v, y, model="play", n=8, lag=5)
+    assert fit.lag == 5
+    fit.save(tmp_path / "fit.json")
+    assert cli_main(["export", str(tmp_path / "fit.json"), "--c", "-o", str(tmp_path / "p.h")]) == 0
+    got, _ = run_c(cc, (tmp_path / "p.h").read_text(), v, tmp_path)
+    assert same_bits(got, fit.predict(v))
+    # and a Delay inside a series, of one sample and of several
+    for k in (1, 3):
+        m = sopi.series(sopi.Offset(1.0), sopi.Delay(k), truth, sopi.Delay(2 * k))
+        got, _ = run_c(cc, c_header(m), v, tmp_path)
+        assert same_bits(got, m(v)), k
+    # stages without state (a zero delay, an offset) compile without warnings too
+    for m in (sopi.Delay(0), sopi.Offset(0.5)):
+        got, _ = run_c(cc, c_header(m), v, tmp_path)
+        assert same_bits(got, m(v)), m
+
+
 def test_two_headers_in_one_program(cc: str, tmp_path: Path) -> None:
     plant = MODELS["play"]()
     (tmp_path / "a.h").write_text(c_header(plant, "plant"))
