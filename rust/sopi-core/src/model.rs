@@ -192,6 +192,12 @@ macro_rules! models {
             pub fn kind(&self) -> &'static str {
                 match self { $(Model::$variant(_) => $kind,)* }
             }
+
+            /// `kind` with a terminating NUL, for C callers (from the same list, so no
+            /// kind is missing there).
+            pub fn kind_nul(&self) -> &'static str {
+                match self { $(Model::$variant(_) => concat!($kind, "\0"),)* }
+            }
         }
 
         impl Hysteresis for Model {

@@ -332,41 +332,8 @@ pub unsafe extern "C" fn sopi_model_compensator(m: *const sopi_model) -> *mut so
 pub unsafe extern "C" fn sopi_model_kind(m: *const sopi_model) -> *const c_char {
     guard(std::ptr::null(), || {
         // SAFETY: NULL or a live model
-        let kind = unsafe { model_ref(m)? }.kind();
-        Ok(kind_c_str(kind))
+        Ok(unsafe { model_ref(m)? }.kind_nul().as_ptr().cast())
     })
-}
-
-/// The kinds as C strings (the core's names with a NUL).
-fn kind_c_str(kind: &str) -> *const c_char {
-    macro_rules! kinds {
-        ($($k:literal),*) => {
-            match kind {
-                $($k => concat!($k, "\0").as_ptr().cast(),)*
-                _ => c"unknown".as_ptr(),
-            }
-        };
-    }
-    kinds!(
-        "play",
-        "stop",
-        "series",
-        "bouc-wen",
-        "bouc-wen-inverse",
-        "rate-dependent",
-        "rate-dependent-inverse",
-        "kp",
-        "kp-inverse",
-        "preisach",
-        "preisach-inverse",
-        "modified",
-        "modified-inverse",
-        "generalized",
-        "generalized-stop",
-        "generalized-inverse",
-        "limits",
-        "offset"
-    )
 }
 
 /// The length of the model's state (doubles); 0 for a NULL model (with the error set).

@@ -143,6 +143,30 @@ fn a_stream_steps_like_the_core_bit_for_bit() {
         let m = from_json(PLAY);
         assert!(!m.is_null(), "{}", last_error());
         assert_eq!(CStr::from_ptr(sopi_model_kind(m)).to_str().unwrap(), "play");
+        // every kind has its name, those added after the play model's included
+        let delay = from_json(r#"{"schema": "sopi-model", "version": 1, "type": "Delay", "k": 2}"#);
+        assert_eq!(
+            CStr::from_ptr(sopi_model_kind(delay)).to_str().unwrap(),
+            "delay"
+        );
+        let creep = from_json(&PLAY.replacen(
+            r#""type": "PlayModel","#,
+            r#""type": "CreepModel", "weights": [0.02], "time_constants": [0.3], "fs": 1000.0, "hysteresis": {"type": "PlayModel","#,
+            1,
+        ).replacen('}', "}}", 1));
+        assert!(!creep.is_null(), "{}", last_error());
+        assert_eq!(
+            CStr::from_ptr(sopi_model_kind(creep)).to_str().unwrap(),
+            "creep"
+        );
+        let inverse = sopi_model_compensator(creep);
+        assert_eq!(
+            CStr::from_ptr(sopi_model_kind(inverse)).to_str().unwrap(),
+            "creep-inverse"
+        );
+        for x in [delay, creep, inverse] {
+            sopi_model_free(x);
+        }
         assert_eq!(sopi_model_state_len(m), 4);
         let s = sopi_stream_new(m);
         sopi_model_free(m); // the stream holds its own copy
