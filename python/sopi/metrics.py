@@ -45,10 +45,22 @@ def peak_percent_error(y: ArrayLike, ref: ArrayLike) -> float:
 def norm_percent_error(y: ArrayLike, ref: ArrayLike) -> float:
     """100 ||y - ref||_2 / ||ref||_2 (Table 3.4)."""
     a, b = _pair(y, ref)
-    scale = np.linalg.norm(b)
-    if scale == 0:
+    if not np.any(b):
         raise ValueError("ref is identically zero, so a percent error is undefined")
-    return float(100.0 * np.linalg.norm(a - b) / scale)
+    with np.errstate(over="ignore"):
+        d = a - b
+    if not np.all(np.isfinite(d)):
+        # y and ref are finite, so only the difference overflowed: halve both
+        d, b = a / 2 - b / 2, b / 2
+    (td, nd), (tb, nb) = _norm(d), _norm(b)
+    return float(100.0 * (td / tb) * (nd / nb))
+
+
+def _norm(x: np.ndarray) -> tuple[float, float]:
+    """||x||_2 as (m, n) with ||x||_2 = m n, m the largest magnitude: no overflow or
+    underflow of the squares (samples of 1e160 or 1e-160), nor of the norm itself."""
+    top = float(np.max(np.abs(x)))
+    return (0.0, 0.0) if top == 0 else (top, float(np.linalg.norm(x / top)))
 
 
 def loop_area(v: ArrayLike, y: ArrayLike) -> float:

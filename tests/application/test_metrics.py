@@ -37,6 +37,18 @@ def test_norm_percent_error():
     assert metrics.norm_percent_error([3.0, 4.0], [6.0, 8.0]) == pytest.approx(50.0, rel=1e-14)
 
 
+def test_norm_percent_error_at_any_scale():
+    # squares of 1e160 overflow, of 1e-160 underflow: the percent error must not care
+    want = 100 / math.sqrt(21)
+    for scale in (1e-300, 1e-170, 1e-160, 1.0, 1e160, 1e300):
+        y, ref = np.array([1.0, 2.0, 3.0]) * scale, np.array([1.0, 2.0, 4.0]) * scale
+        assert metrics.norm_percent_error(y, ref) == pytest.approx(want, rel=1e-13), scale
+    # a difference beyond the float range (both finite): 200 %, not inf or nan
+    big = 1.5e308
+    assert metrics.norm_percent_error([big, -big], [-big, big]) == pytest.approx(200.0)
+    assert metrics.norm_percent_error([1e200], [1.0]) == pytest.approx(1e202)
+
+
 def test_metrics_accept_lists_and_arrays_alike():
     y = [0.5, 1.5, -2.0, 3.0]
     ref = [0.0, 2.0, -1.0, 4.0]
