@@ -476,14 +476,17 @@ class _TextReader:
         self.fs = rate
 
     def header(self, lineno: int, line: str) -> list[str] | None:
-        """Take the first row; the row itself when it holds only numbers (no header)."""
+        """Take the first row; the row itself when it holds only numbers (no header),
+        blank cells aside (an unnamed index column left empty)."""
         if self.sep == "":
             self.sep = _detect(line)
         try:
             cells = _splitter(self.sep)(line.rstrip("\r\n"))
         except csv.Error as e:
             raise self.error(lineno, str(e)) from None
-        if cells and all(_number(c) is not None for c in cells):
+        numbers = [_number(c) is not None for c in cells]
+        blank = [not c.strip() for c in cells]
+        if any(numbers) and all(n or b for n, b in zip(numbers, blank, strict=True)):
             self.names = [str(i) for i in range(len(cells))]
             given = self.columns.values()
             if any(isinstance(c, str) for c in given) or not any(

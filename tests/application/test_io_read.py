@@ -177,6 +177,20 @@ def test_headerless_files_read_by_index(tmp_path, suffix, sep):
     assert m.v is None and same(m.y, Y) and m.t is None
 
 
+def test_a_headerless_file_with_an_empty_column_keeps_its_first_row(tmp_path):
+    # an index column left empty (",0,1.5,2"): the first row is data, not a header
+    cols = zip(T.tolist(), V.tolist(), Y.tolist(), strict=True)
+    rows = "\n".join(f",{t!r},{y!r},{v!r}" for t, v, y in cols)
+    path = tmp_path / "blank.csv"
+    path.write_text(rows + "\n")
+    m = io.read(path, t=1, y=2, v=3)
+    assert len(m.v) == len(V) and same(m.t, T) and same(m.v, V) and same(m.y, Y)
+    # a header with an unnamed column is still a header
+    path.write_text(",t,y,v\n" + rows + "\n")
+    m = io.read(path)
+    assert len(m.v) == len(V) and same(m.v, V)
+
+
 # -- the sample rate -------------------------------------------------------------------------
 def test_sample_rate_from_t_from_the_file_or_given(tmp_path):
     path = write(tmp_path / "t.csv", ["t", "v"], [T, V])

@@ -16,12 +16,13 @@ DATA = Path(__file__).resolve().parents[2] / "data" / "piezo_150V" / "hysteresis
 
 @pytest.fixture(scope="module")
 def record():
-    # columns: (empty), time in s, displacement in um, voltage in V
+    # columns: (empty), time in s, displacement in um, voltage in V; no header: the first
+    # row (its first cell empty) is data
     return sopi.io.read(DATA, t=1, y=2, v=3)
 
 
 def test_the_recording_reads_by_column_index(record):
-    assert len(record.v) == 50_000 and record.fs == pytest.approx(5000.0, rel=1e-6)
+    assert len(record.v) == 50_001 and record.fs == pytest.approx(5000.0, rel=1e-6)
     assert np.ptp(record.v) == pytest.approx(300.0, rel=0.01)
     assert 35.0 < np.ptp(record.y) < 42.0
 
