@@ -12,7 +12,7 @@ recurrences run in a Rust core (`sopi._core`).
     True
 """
 
-from . import envelopes, errors, io, metrics
+from . import envelopes, errors, export, io, metrics
 from ._core import __version__
 from ._state import PlayState, SeriesState, State, StopState
 from .actuator import ActuatorOptions, ActuatorStream, SimulatedActuator, Stage
@@ -84,6 +84,7 @@ __all__ = [
     "GeneralizedState",
     "GeneralizedStopModel",
     "envelopes",
+    "export",
     "KPCompensator",
     "KPModel",
     "KPState",

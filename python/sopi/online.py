@@ -1,7 +1,7 @@
 """Online identification and adaptive compensation: a play model that follows a drifting
 stage while the loop runs, and an exact compensator that follows the model.
 
-    of = sopi.OnlineFit(thresholds, forgetting=0.999)
+    of = sopi.OnlineFit(thresholds, forgetting=0.999, input_offset=0.0)  # 0 V: at rest
     comp = of.adaptive(refresh=100, limits=(0.0, 100.0))
     for k in ...:                      # the control loop
         v = comp.step(y_desired[k])     # the command

@@ -1,7 +1,8 @@
 """`sopi export --c`: the generated C header compiled with the system C compiler and a tiny
-driver, its outputs compared with Python's on the same model and signal. Bit for bit
-(compiled with -ffp-contract=off), except for models with 64 or more operators, which
-sopi runs with its memory-stack kernel: there to rounding.
+driver, its outputs compared with Python's on the same model and signal: to rounding
+(1e-12 of the output's scale, compiled with -ffp-contract=off; the header steps the play
+form of the recurrence, the core its stop form, and models with 64 or more operators run
+on the core's memory-stack kernel).
 
 Skipped without a C compiler unless SOPI_REQUIRE_C_TESTS is set (as in CI).
 """
