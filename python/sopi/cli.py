@@ -214,6 +214,10 @@ def cmd_apply(args: argparse.Namespace) -> None:
     print(f"{what}: {len(x)} samples{clipped}, wrote {args.output}")
 
 
+#: Where `sopi compare` writes its figure unless told otherwise.
+DEFAULT_COMPARE_FIGURE = "sopi-compare.png"
+
+
 def cmd_compare(args: argparse.Namespace) -> None:
     from .select import CANDIDATES, compare
 
@@ -251,6 +255,16 @@ def cmd_compare(args: argparse.Namespace) -> None:
         f"\nbest: {result.best} (lowest {'holdout' if holdout else 'training'} "
         f"{what}RMS error, among the families with a compensator)"
     )
+    if args.no_figure:
+        return
+    if args.output is None:
+        # the figure is part of the command, but not a reason to fail without the extra
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            _say("no figure: matplotlib is not installed (pip install 'sopi[plot]')")
+            return
+        args.output = DEFAULT_COMPARE_FIGURE
     if args.output:
         from . import plot
 
@@ -411,7 +425,10 @@ def build_parser() -> argparse.ArgumentParser:
     _read_options(f)
     f.set_defaults(func=cmd_fit)
 
-    c = sub.add_parser("compensate", help="the exact compensator of a fitted model")
+    c = sub.add_parser(
+        "compensate",
+        help="the compensator of a fitted model (exact, or numerical with its stated accuracy)",
+    )
     c.add_argument("model", help="a model file written by 'sopi fit'")
     c.add_argument("-o", "--output", required=True, help="compensator file to write (JSON)")
     c.add_argument(
@@ -457,8 +474,9 @@ def build_parser() -> argparse.ArgumentParser:
         "-o",
         "--output",
         default=None,
-        help="write a PNG figure of each fit's error (default: no figure)",
+        help=f"the PNG figure of each fit's error (default: {DEFAULT_COMPARE_FIGURE})",
     )
+    cp.add_argument("--no-figure", action="store_true", help="print the table only")
     _read_options(cp)
     cp.set_defaults(func=cmd_compare)
 

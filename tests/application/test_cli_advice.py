@@ -29,16 +29,21 @@ def test_version_and_bare_help(capsys):
     assert "COMMAND" in capsys.readouterr().out
 
 
-def test_compare_shows_progress_and_compensator_speed_and_writes_no_figure_unasked(
+def test_compare_shows_progress_and_compensator_speed_and_writes_its_figure(
     record, capsys, monkeypatch
 ):
     monkeypatch.chdir(record)
-    assert main(["compare", str(record / "r.csv")]) == 0
+    assert main(["compare", str(record / "r.csv"), "--no-figure"]) == 0
     captured = capsys.readouterr()
     assert "[1/" in captured.err and "fitting" in captured.err and " s" in captured.err
     assert "compensator (Msamples/s)" in captured.out
     assert "among the families with a compensator" in captured.out
     assert not list(record.glob("*.png"))
+    # unasked, the figure goes to sopi-compare.png in the working directory
+    pytest.importorskip("matplotlib")
+    assert main(["compare", str(record / "r.csv")]) == 0
+    assert "wrote sopi-compare.png" in capsys.readouterr().out
+    assert [p.name for p in record.glob("*.png")] == ["sopi-compare.png"]
 
 
 def test_plot_refuses_a_compensator_file(record, capsys):
