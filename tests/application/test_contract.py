@@ -51,6 +51,20 @@ SIGNATURES = [
     ),
     (sopi.relations, [("plant", EMPTY), ("comp", EMPTY)]),
     (
+        sopi.compare,
+        [
+            ("v", EMPTY),
+            ("y", EMPTY),
+            ("holdout", None),
+            ("warmup", 0),
+            ("lag", None),
+            ("segments", None),
+            ("detrend", None),
+            ("score", None),
+            ("fs", None),
+        ],
+    ),
+    (
         sopi.GeneralizedPlayModel,
         [
             ("thresholds", EMPTY),
@@ -109,21 +123,6 @@ def test_documented_parameters_lead_in_order_with_their_defaults(func, expected)
     assert got == expected
     positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
     assert all(p.kind in positional for p in params[: len(expected)])
-
-
-def test_compare_takes_the_documented_keywords():
-    params = inspect.signature(sopi.compare).parameters
-    documented = {
-        "holdout": None,
-        "warmup": 0,
-        "lag": None,
-        "segments": None,
-        "detrend": None,
-        "score": None,
-        "fs": None,
-    }
-    assert list(params)[:2] == ["v", "y"]
-    assert {k: params[k].default for k in documented} == documented
 
 
 def test_the_documented_names_are_exported():
