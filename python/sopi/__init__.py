@@ -21,6 +21,7 @@ from .creep import CreepCompensator, CreepModel, CreepState
 from .errors import (
     IdentificationError,
     LengthMismatchError,
+    MissingSampleRateError,
     NonFiniteError,
     NotInvertibleError,
     ParameterError,
@@ -58,6 +59,7 @@ __all__ = [
     "OnlineFit",
     "IdentificationError",
     "LengthMismatchError",
+    "MissingSampleRateError",
     "NonFiniteError",
     "NotInvertibleError",
     "ParameterError",

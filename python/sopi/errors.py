@@ -9,6 +9,8 @@ working, with a subclass per kind of problem for code that wants to tell them ap
 - `ParameterError`: a parameter outside its admissible set (thresholds not strictly
   increasing or negative, a negative rate gain, a sample rate <= 0, ...).
 - `IdentificationError`: measurement data that cannot determine the model.
+- `MissingSampleRateError` (a `ParameterError`, and a `TypeError` as before): a model or fit
+  that needs the sample rate got none (a rate-dependent model, creep lags, `warmup_s=`).
 
 One warning, `RangeWarning` (a `UserWarning`): a trajectory leaves the range a fit saw, or a
 command was clipped to its limits.
@@ -27,12 +29,19 @@ from ._core import (
 )
 
 
+class MissingSampleRateError(ParameterError, TypeError):
+    """A rate-dependent model, a fit with creep lags or a warmup in seconds, without a
+    sample rate: neither the model's own `fs` nor one passed as `fs=`. A
+    `ParameterError` (so a `ValueError`), and a `TypeError` as before."""
+
+
 class RangeWarning(UserWarning):
     """A desired trajectory leaves the output range the fit saw (the model is extrapolated
     there), or commands were clipped to the command limits."""
 
 
 __all__ = [
+    "MissingSampleRateError",
     "RangeWarning",
     "IdentificationError",
     "LengthMismatchError",

@@ -24,6 +24,7 @@ from ._state import State
 from .errors import (
     IdentificationError,
     LengthMismatchError,
+    MissingSampleRateError,
     NonFiniteError,
     ParameterError,
     RangeWarning,
@@ -113,7 +114,7 @@ def _warmup(warmup: Any, warmup_s: Any, fs: Any) -> Any:
     if warmup:
         raise ValueError("give the warmup in samples (warmup=) or in seconds (warmup_s=), not both")
     if fs is None:
-        raise TypeError("warmup_s= needs the sample rate: pass fs= (Hz)")
+        raise MissingSampleRateError("warmup_s= needs the sample rate: pass fs= (Hz)")
     seconds, rate = as_real(warmup_s, "warmup_s"), as_real(fs, "fs")
     if seconds < 0 or rate <= 0:
         raise ValueError(f"warmup_s must be >= 0 and fs > 0, got {warmup_s} s at {fs} Hz")

@@ -26,7 +26,7 @@ from . import _core, _json
 from ._arrays import as_real, as_vector, frozen
 from ._family import Family, operator_unknowns
 from ._state import State, _PlayMemoryState
-from .errors import LengthMismatchError, ParameterError
+from .errors import LengthMismatchError, MissingSampleRateError, ParameterError
 from .models import CORE_KINDS, READERS, Model, States, Stream
 
 
@@ -35,11 +35,6 @@ class RateState(_PlayMemoryState):
     the previous input `v_prev` of the plant, laid out as [z..., v_prev]. Zero initially."""
 
     __slots__ = ()
-
-
-class MissingSampleRateError(ParameterError, TypeError):
-    """A rate-dependent model used without a sample rate: neither the model's own `fs` nor
-    one passed as `fs=`. A `ParameterError`, and a `TypeError` as before."""
 
 
 def _fs(fs: float) -> float:

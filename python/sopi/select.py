@@ -16,6 +16,7 @@ from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_depe
 from . import creep as creep_module
 from ._arrays import as_count, as_real
 from ._family import Family
+from .errors import MissingSampleRateError, ParameterError
 from .identify import Fit, _lag, _measurement, _warmup, plant_fit
 from .lag import delayed
 from .models import Model
@@ -97,7 +98,7 @@ def fit(
             **options,
         )
     if family.needs_fs and fs is None:
-        raise TypeError(f"the {model} fit needs the sample rate: pass fs= (Hz)")
+        raise MissingSampleRateError(f"the {model} fit needs the sample rate: pass fs= (Hz)")
     warmup = _warmup(warmup, warmup_s, fs)
     v, y, warmup = _measurement(v, y, warmup, family.unknowns(options) + offset)
     lag = _lag(lag, v, y, warmup)
@@ -123,12 +124,17 @@ def _fit_with_creep(
 ) -> Fit[Model]:
     """`sopi.fit(..., creep=True | K)`: a play model and K creep lags, fitted together."""
     if model != "play" or options.get("family", "free") != "free":
-        raise TypeError("creep= is fitted with the play model's free weights (model='play')")
+        # the lags are fitted as extra columns of the free PI fit, whose exact inverse the
+        # creep compensator extends: other families have neither
+        raise ParameterError(
+            f"creep= is fitted with the play model's free weights (model='play'), not "
+            f"with model={model!r}: fit model='play' with creep, or {model!r} without"
+        )
     unknown = set(options) - {"n", "family", "thresholds", "time_constants", "creep_on"}
     if unknown:
         raise TypeError(f"unknown options for the play fit with creep: {sorted(unknown)}")
     if fs is None:
-        raise TypeError("creep= needs the sample rate: pass fs= (Hz)")
+        raise MissingSampleRateError("creep= needs the sample rate: pass fs= (Hz)")
     fs = as_real(fs, "fs")
     n = as_count(options.get("n", 10), "n")
     tau = options.get("time_constants")

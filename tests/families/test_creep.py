@@ -198,9 +198,13 @@ def test_creep_cuts_the_tracking_error_of_a_creeping_stage():
 
 def test_fit_with_creep_needs_fs_and_the_play_family():
     u = record()[:5000]
-    with pytest.raises(TypeError, match="sample rate"):
-        sopi.fit(50 + u, MODEL(u), creep=True)
-    with pytest.raises(TypeError, match="model='play'"):
+    # a missing sample rate is a ParameterError (a ValueError) and a TypeError as before
+    for err in (sopi.MissingSampleRateError, sopi.ParameterError, TypeError):
+        with pytest.raises(err, match="sample rate"):
+            sopi.fit(50 + u, MODEL(u), creep=True)
+    with pytest.raises(sopi.MissingSampleRateError, match="sample rate"):
+        sopi.fit(50 + u, MODEL(u), model="rate-dependent")
+    with pytest.raises(sopi.ParameterError, match="model='play'.*'kp' without"):
         sopi.fit(50 + u, MODEL(u), model="kp", creep=True, fs=FS)
     with pytest.raises(TypeError, match="unknown options"):
         sopi.fit(50 + u, MODEL(u), creep=True, fs=FS, levels=3)
