@@ -796,7 +796,9 @@ def fit_compensator(
     if len(v) < unknowns + 2:
         raise ValueError(f"too few samples: {len(v)} for {unknowns} unknowns")
     if np.ptp(v) == 0:
-        raise ValueError("v is constant: a constant excitation cannot identify a compensator")
+        raise IdentificationError(
+            "v is constant: a constant excitation cannot identify a compensator"
+        )
     if family == "exponential":
         if thresholds is not None:
             raise ValueError("thresholds= applies to family='free' only")

@@ -262,3 +262,10 @@ def test_cli_refuses_a_stuck_sensor(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "stuck" in err and "Traceback" not in err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_fit_compensator_refuses_a_constant_excitation():
+    plant = sopi.PlayModel.exponential(sigma=3.548, alpha=0.097, beta=0.034, q=0.65, n=10)
+    for family in ("exponential", "free"):
+        with pytest.raises(sopi.IdentificationError, match="constant"):
+            sopi.fit_compensator(plant, np.full(1000, 5.0), family=family)
