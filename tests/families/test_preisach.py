@@ -5,6 +5,8 @@ import json
 import pickle
 from itertools import pairwise
 
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -307,12 +309,37 @@ def test_compensator_within_its_documented_accuracy(q):
     assert comp.accuracy < 0.15 * total
 
 
+@pytest.mark.parametrize("x0", [0.0, 50.0, 1234.5])
+def test_a_fits_command_path_keeps_the_stated_accuracy_through_its_offsets(x0):
+    # a target inside a jump puts the command at a grid level, where the relays switch;
+    # a fit's command path adds the input offset and its plant takes it off again, and
+    # that rounding must not flip a relay (it cost a second jump)
+    truth = sopi.PlayModel.exponential(3.548, 0.097, 0.034, 0.65, 10)
+    t = np.arange(0, 2, 1e-3)
+    v = x0 + 50 + 40 * np.sin(2 * np.pi * t)
+    y = 3 + truth(v - v[0])
+    fit = sopi.fit(v, y, model="preisach")
+    accuracy = fit.model.compensator().accuracy
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", sopi.RangeWarning)
+        command = fit.compensate(y, limits=None)
+    assert np.max(np.abs(fit.predict(command) - y)) <= accuracy * (1 + 1e-9)
+    # and no command sits on a grid level
+    grid = fit.model.grid
+    u = command - fit.input_offset
+    assert np.min(np.abs(u[:, None] - grid[None, :])) > 1e-12 * np.ptp(grid)
+
+
 def test_compensator_saturates_and_extends():
     rng = np.random.default_rng(9)
     plant = random_model(rng, 5, q=0.0)
     total = float(np.sum(plant.weights))
     commands = plant.compensator()([2 * total, -2 * total, 0.0])
-    assert commands[0] == plant.grid[-1] and commands[1] == plant.grid[0]
+    # at the saturation levels, or a hair beyond (2^-36 of the grid's span): at the level
+    # itself the last relay's switch sits on the edge, and an offset's rounding flips it
+    span = np.ptp(plant.grid)
+    assert 0 <= commands[0] - plant.grid[-1] <= 1e-10 * span
+    assert 0 <= plant.grid[0] - commands[1] <= 1e-10 * span
     assert np.allclose(plant(commands[:2]), [total, -total], rtol=0, atol=1e-12 * total)
     # with q > 0 every output is reachable
     plant = random_model(rng, 5, q=0.5)

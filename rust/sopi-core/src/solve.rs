@@ -485,6 +485,66 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
     }
 }
 
+/// A root at a jump point j of the map (within a few ulps: a target inside the jump)
+/// moved to j +- JUMP_MARGIN * scale on its own side, if the output there is as good (to
+/// the map's least slope times the move). At j itself the plant's switches sit on the
+/// edge: a command that goes through an offset and back (a fit's command path, x0 + x -
+/// x0) can round to the other side and cost the whole jump. The margin is far above such
+/// rounding and far below a grid's spacing.
+pub(crate) fn off_the_jump<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
+    g: G,
+    jumps: J,
+    root: Root,
+    target: f64,
+    slope: f64,
+    scale: f64,
+) -> Root {
+    let x = root.x;
+    if !(x.is_finite() && scale.is_finite() && scale > 0.0) {
+        return root;
+    }
+    let near = 8.0 * f64::EPSILON * x.abs().max(scale);
+    let Some(j) = jumps(x - near, x + near) else {
+        return root;
+    };
+    let margin = JUMP_MARGIN * scale;
+    let allowed = (root.y - target).abs() + slope.max(0.0) * 2.0 * margin;
+    // x's own side of j; at j itself, whichever side gives j's output
+    let sides: &[f64] = if x > j {
+        &[1.0]
+    } else if x < j {
+        &[-1.0]
+    } else {
+        &[1.0, -1.0]
+    };
+    let mut evaluations = root.evaluations;
+    for &side in sides {
+        let moved = j + side * margin;
+        // no other jump between: the move stays on the piece the root found
+        if jumps(moved.min(j), moved.max(j)).is_some() {
+            continue;
+        }
+        let y = g(moved);
+        evaluations += 1;
+        if (y - target).abs() <= allowed {
+            return Root {
+                x: moved,
+                y,
+                evaluations,
+            };
+        }
+    }
+    Root {
+        evaluations,
+        ..root
+    }
+}
+
+/// How far [`off_the_jump`] moves a command from a jump point, relative to the input's
+/// scale: 2^-36 (about 1.5e-11), some seventy times the rounding of an offset a thousand
+/// times the input's scale added and taken off, and far below any grid's spacing.
+pub(crate) const JUMP_MARGIN: f64 = 1.0 / (1u64 << 36) as f64;
+
 /// The float next to the finite `x`, above it if `up`, else below.
 pub(crate) fn next_float(x: f64, up: bool) -> f64 {
     if x == 0.0 {
@@ -750,16 +810,18 @@ impl<M: Monotone> Solved<M> {
             );
         }
         p.with_one_step(state, |g| {
-            solve_with_jumps(
+            let jumps = |lo, hi| p.jump_inside(lo, hi);
+            let root = solve_with_jumps(
                 g,
-                |lo, hi| p.jump_inside(lo, hi),
+                jumps,
                 target,
                 (x0, g(x0)),
                 p.min_slope(),
                 p.saturation(),
                 p.input_scale(),
                 self.tol,
-            )
+            );
+            off_the_jump(g, jumps, root, target, p.min_slope(), p.input_scale())
         })
     }
 
@@ -1038,6 +1100,41 @@ mod tests {
             assert_eq!(g(fast.x), g(plain.x), "{target}");
             assert!(fast.evaluations < 12, "{} evaluations", fast.evaluations);
         }
+    }
+
+    #[test]
+    fn a_root_at_a_jump_moves_off_it_on_its_own_side() {
+        // the staircase above: a target inside a jump has its root at (or next to) the
+        // integer where g jumps; moved off it by the margin, with the same output, so
+        // that x0 + x - x0 (an offset's rounding) cannot cross the jump
+        let g = |x: f64| x.floor().clamp(-5.0, 5.0);
+        let jumps = |lo: f64, hi: f64| {
+            let (a, b) = (lo.floor() + 1.0, hi.ceil() - 1.0);
+            (a <= b)
+                .then(|| ((a + b) / 2.0).floor())
+                .filter(|&j| lo < j && j < hi)
+        };
+        let sat = Some((-5.0, 5.0));
+        let margin = JUMP_MARGIN * 1.0;
+        for target in [2.4, 2.6, -3.3, 3.0, -0.5] {
+            let root = solve_with_jumps(g, jumps, target, (0.5, 0.0), 0.0, sat, 1.0, tol());
+            let moved = off_the_jump(g, jumps, root, target, 0.0, 1.0);
+            assert_eq!(moved.y, root.y, "{target}");
+            assert_eq!(g(moved.x), g(root.x), "{target}");
+            assert_eq!(
+                (moved.x - moved.x.round()).abs(),
+                margin,
+                "{target}: {}",
+                moved.x
+            );
+            for x0 in [50.0, -123.25, 1000.0] {
+                assert_eq!(g((x0 + moved.x) - x0), moved.y, "{target} via {x0}");
+            }
+        }
+        // a root away from every jump stays where it is
+        let g = |x: f64| 0.5 * x;
+        let root = solve_with_jumps(g, jumps, 1.3, (0.5, 0.25), 0.5, None, 1.0, tol());
+        assert_eq!(off_the_jump(g, jumps, root, 1.3, 0.5, 1.0).x, root.x);
     }
 
     #[test]
