@@ -3,9 +3,8 @@ memory properties, the PI special case, identification and the numerical inverse
 
 import json
 import pickle
-from itertools import pairwise
-
 import warnings
+from itertools import pairwise
 
 import numpy as np
 import pytest
