@@ -140,11 +140,16 @@ def fit_bouc_wen(u: np.ndarray, y: np.ndarray, offset: bool, warmup: int) -> tup
 
     u, y = as_vector(u, "u"), as_vector(y, "y")
     span = float(np.max(np.abs(u))) or 1.0
+    # y in units of its own range: d and the offset scale with y, alpha, beta and gamma do
+    # not, so the start and the bounds below hold for outputs in metres or nanometres alike
+    ys = float(np.ptp(y[warmup:]))
+    ys = ys if np.isfinite(ys) and ys > 0 else 1.0
+    y = y / ys
     slope = float(np.polyfit(u[warmup:], y[warmup:], 1)[0])
 
-    def build(x: np.ndarray) -> BoucWenModel:
+    def build(x: np.ndarray, gain: float = 1.0) -> BoucWenModel:
         d, a, beta, t = x[:4]
-        return BoucWenModel(d, a * (1 + t) / 2, beta, t * beta)
+        return BoucWenModel(gain * d, a * (1 + t) / 2, beta, t * beta)
 
     def residual(x: np.ndarray) -> np.ndarray:
         c = x[4] if offset else 0.0
@@ -153,8 +158,9 @@ def fit_bouc_wen(u: np.ndarray, y: np.ndarray, offset: bool, warmup: int) -> tup
     best = None
     for beta0 in np.array([1.0, 4.0, 16.0]) / span:
         for t0 in (0.0, 0.5):
-            x0 = [max(abs(slope), 1e-6) * 1.1, 0.4, beta0, t0] + ([float(y[0])] if offset else [])
-            lo = [1e-12, 0.0, 1e-12 / span, -0.999] + ([-np.inf] if offset else [])
+            d0 = max(abs(slope), 1e-6 / span) * 1.1
+            x0 = [d0, 0.4, beta0, t0] + ([float(y[0])] if offset else [])
+            lo = [1e-12 / span, 0.0, 1e-12 / span, -0.999] + ([-np.inf] if offset else [])
             hi = [np.inf, 0.999, np.inf, 1.0] + ([np.inf] if offset else [])
             try:
                 res = least_squares(residual, x0, bounds=(lo, hi), x_scale="jac")
@@ -164,7 +170,7 @@ def fit_bouc_wen(u: np.ndarray, y: np.ndarray, offset: bool, warmup: int) -> tup
                 best = res
     if best is None:
         raise ValueError("the Bouc-Wen fit found no valid parameters for this data")
-    return build(best.x), float(best.x[4]) if offset else 0.0
+    return build(best.x, ys), ys * float(best.x[4]) if offset else 0.0
 
 
 FAMILY = Family(

@@ -126,3 +126,25 @@ def test_bad_parameters():
         sopi.BoucWenModel(1.0, 0.1, 0.04, 0.0, n=2.0)
     with pytest.raises(ValueError, match="finite"):
         sopi.BoucWenModel(1.0, 0.1, 0.04, 0.0)([0.0, np.inf])
+
+
+@pytest.mark.parametrize(
+    ("v_scale", "y_scale"), [(1.0, 1e-6), (1.0, 1e-12), (1e-3, 1e-6), (1e3, 1e6)]
+)
+def test_the_fit_does_not_depend_on_the_data_units(v_scale, y_scale):
+    # volts or kilovolts in, micrometres, metres or picometres out: the same fit, scaled
+    truth = sopi.PlayModel.exponential(3.548, 0.097, 0.034, 0.65, 10)
+    t = np.arange(0, 2, 1e-3)
+    v = 50 + 40 * np.sin(2 * np.pi * t) + 5 * np.sin(7 * t)
+    y = 3 + truth(v - v[0])
+    plain = sopi.fit(v, y, model="bouc-wen")
+    scaled = sopi.fit(v * v_scale, y * y_scale, model="bouc-wen")
+    assert scaled.norm_percent_error == pytest.approx(plain.norm_percent_error, rel=1e-3)
+    assert scaled.output_offset == pytest.approx(plain.output_offset * y_scale, rel=1e-3)
+    (d, alpha, beta, gamma), (d0, alpha0, beta0, gamma0) = (
+        scaled.model.parameters,
+        plain.model.parameters,
+    )
+    assert d == pytest.approx(d0 * y_scale / v_scale, rel=1e-3)
+    assert alpha == pytest.approx(alpha0, rel=1e-3)
+    assert (beta, gamma) == pytest.approx((beta0 / v_scale, gamma0 / v_scale), rel=1e-3)
