@@ -8,6 +8,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from ._arrays import as_count, as_vector
+
 
 @dataclass(frozen=True)
 class Family:
@@ -41,6 +43,27 @@ def grid_unknowns(fewest_levels: int) -> Callable[[Mapping[str, Any]], int]:
     return count
 
 
-def operator_unknowns(extra: int) -> Callable[[Mapping[str, Any]], int]:
-    """Unknowns of a fit with n operators (option `n`, default 10) and `extra` more."""
-    return lambda options: int(options.get("n", 10)) + extra
+def operators_given(options: Mapping[str, Any]) -> int:
+    """The operators a fit's options ask for: `thresholds` given (each, r = 0 included),
+    else `n` (default 10)."""
+    th = options.get("thresholds")
+    if th is not None:
+        return len(as_vector(th, "thresholds"))
+    return as_count(options.get("n", 10), "n", minimum=0)
+
+
+def operator_unknowns(extra: int, zones: bool = False) -> Callable[[Mapping[str, Any]], int]:
+    """Unknowns of a fit with the operators its options ask for and `extra` more; with
+    `zones`, a dead-zone weight each (`dead_zones` given, else `zones` on either side of 0
+    and the one at 0, option default 3)."""
+    def count(options: Mapping[str, Any]) -> int:
+        k = operators_given(options) + extra
+        if zones:
+            dz = options.get("dead_zones")
+            if dz is not None:
+                k += len(as_vector(dz, "dead_zones"))
+            else:
+                k += 2 * as_count(options.get("zones", 3), "zones", minimum=0) + 1
+        return k
+
+    return count

@@ -67,8 +67,43 @@ def _measurement(v: Any, y: Any, warmup: Any, unknowns: int) -> tuple[np.ndarray
         )
     if np.ptp(v) == 0:
         raise IdentificationError("v is constant: a constant input excites no hysteresis")
+    for name, x in (("v", v), ("y", y)):
+        _within_range(x, name)
     _determinable(v[warmup:], y[warmup:])
     return v, y, warmup
+
+
+#: The largest sample magnitude the fits take, and the least largest one: least squares
+#: squares its data, and squares of samples beyond (below) these overflow (underflow).
+LARGEST_SAMPLE = 1e150
+SMALLEST_SCALE = 1e-150
+
+
+def _within_range(x: np.ndarray, name: str) -> None:
+    top = float(np.max(np.abs(x), initial=0.0))
+    if top > LARGEST_SAMPLE:
+        raise ParameterError(
+            f"{name} holds samples of {top:.3g}: the fits square their data, which overflows "
+            f"beyond {LARGEST_SAMPLE:.0e}; rescale it (to V, um, ...)"
+        )
+    if 0 < top < SMALLEST_SCALE:
+        raise ParameterError(
+            f"{name} is at most {top:.3g} in magnitude: the fits square their data, which "
+            f"underflows below {SMALLEST_SCALE:.0e}; rescale it (to V, um, ...)"
+        )
+
+
+def _input_offset(input_offset: Any, v: np.ndarray) -> float:
+    """Where the operators start: `input_offset` (finite), default the first sample; the
+    input relative to it must stay within the fits' range too."""
+    if input_offset is None:
+        return float(v[0])
+    x0 = as_real(input_offset, "input_offset")
+    if not np.isfinite(x0):
+        raise NonFiniteError(f"input_offset must be finite, got {x0}")
+    with np.errstate(over="ignore"):
+        _within_range(v - x0, "v - input_offset")
+    return x0
 
 
 #: Below this correlation between input and output, the output does not follow the input.
@@ -93,8 +128,13 @@ def _determinable(v: np.ndarray, y: np.ndarray) -> None:
             f"v barely moves (span {span_v:.3g} at a level of {float(np.max(np.abs(v))):.3g}): "
             "the data cannot determine a model over the range it will be used on"
         )
+    # each over its largest deviation first: squares of samples near 1e200 (or 1e-200)
+    # overflow (or underflow), and a NaN correlation would pass both tests below
     dv, dy = v - np.mean(v), y - np.mean(y)
+    dv, dy = dv / np.max(np.abs(dv)), dy / np.max(np.abs(dy))
     corr = float(np.dot(dv, dy) / (np.linalg.norm(dv) * np.linalg.norm(dy)))
+    if not np.isfinite(corr):
+        raise IdentificationError(f"the correlation of y with v cannot be computed ({corr})")
     if corr <= -MIN_CORRELATION:
         raise IdentificationError(
             f"y falls as v rises (correlation {corr:.2f}): sign-inverted wiring or sensor? "
@@ -580,10 +620,11 @@ def fit_play(
     n = as_count(n, "n")
     if family not in ("free", "exponential"):
         raise ValueError(f"family must be 'free' or 'exponential', got {family!r}")
-    unknowns = (n + 1 if family == "free" else 4) + bool(offset)
+    free = (len(as_vector(thresholds, "thresholds")) if thresholds is not None else n) + 1
+    unknowns = (free if family == "free" else 4) + bool(offset)
     v, y, warmup = _measurement(v, y, _warmup(warmup, warmup_s, fs), unknowns)
     lag = _lag(lag, v, y, warmup)
-    x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
+    x0 = _input_offset(input_offset, v)
     u = delayed(v - x0, lag)
     if family == "free":
         model, c = _fit_free(u, y, n, thresholds, offset, warmup)
@@ -703,6 +744,22 @@ def _fit_free_with(
 def _fit_exponential(
     u: np.ndarray, y: np.ndarray, n: int, offset: bool, warmup: int
 ) -> tuple[PlayModel, float]:
+    """The exponential fit (3.1, 3.2) on the data in units of their own ranges, its
+    parameters scaled back: its starting points and bounds then hold for inputs in kV or
+    outputs in metres alike (sigma scales with u, beta with 1 / u, alpha and q with y / u,
+    the offset with y)."""
+    us = float(np.max(np.abs(u)))
+    ys = float(np.ptp(y[warmup:]))
+    us = us if np.isfinite(us) and us > 0 else 1.0
+    ys = ys if np.isfinite(ys) and ys > 0 else 1.0
+    (sigma, alpha, beta, q), c = _fit_exponential_unit(u / us, y / ys, n, offset, warmup)
+    g = ys / us
+    return PlayModel.exponential(sigma * us, alpha * g, beta / us, q * g, n), c * ys
+
+
+def _fit_exponential_unit(
+    u: np.ndarray, y: np.ndarray, n: int, offset: bool, warmup: int
+) -> tuple[tuple[float, float, float, float], float]:
     from scipy.optimize import least_squares
 
     j = np.arange(1, n + 1)
@@ -758,7 +815,7 @@ def _fit_exponential(
                 best = res
     assert best is not None
     sigma, alpha, beta, q, c = unpack(best.x)
-    return PlayModel.exponential(sigma, alpha, beta, q, n), float(c)
+    return (float(sigma), float(alpha), float(beta), float(q)), float(c)
 
 
 # -- fitting a compensator ------------------------------------------------------------------

@@ -296,6 +296,10 @@ def _lstsq(
     return _bounded_lstsq(G, g, lower, np.full(len(g), np.inf))
 
 
+#: The most dead zones per side that `fit_modified` spreads itself.
+MAX_ZONES = 32
+
+
 def fit_modified(
     u: np.ndarray,
     y: np.ndarray,
@@ -334,6 +338,12 @@ def fit_modified(
         fixed = DeadZone(dead_zones, np.ones(len(as_vector(dead_zones, "dead_zones")))).z
     else:
         zones = as_count(zones, "zones", minimum=0)
+        if zones > MAX_ZONES:
+            # each zone is a column of every refinement step: 64 took 17 s on 1500 samples
+            raise ParameterError(
+                f"zones = {zones} per side is more than the fit places ({MAX_ZONES}; beyond "
+                "10 the error hardly changes): give fewer, or place them with dead_zones="
+            )
     iterations = as_count(iterations, "iterations")
     B = slope_design(u, r)
     Bw, yw = B[warmup:], y[warmup:]
@@ -465,6 +475,6 @@ FAMILY = Family(
     "modified",
     fit_modified,
     frozenset({"n", "thresholds", "zones", "dead_zones", "iterations", "refine"}),
-    operator_unknowns(3),
+    operator_unknowns(2, zones=True),
     "Kuhnen's modified PI model: a PI model, then a dead-zone superposition",
 )

@@ -17,7 +17,7 @@ from . import creep as creep_module
 from ._arrays import as_count, as_real
 from ._family import Family
 from .errors import MissingSampleRateError, ParameterError
-from .identify import Fit, _lag, _measurement, _warmup, plant_fit
+from .identify import Fit, _input_offset, _lag, _measurement, _warmup, plant_fit
 from .lag import delayed
 from .models import Model
 
@@ -102,7 +102,7 @@ def fit(
     warmup = _warmup(warmup, warmup_s, fs)
     v, y, warmup = _measurement(v, y, warmup, family.unknowns(options) + offset)
     lag = _lag(lag, v, y, warmup)
-    x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
+    x0 = _input_offset(input_offset, v)
     u = delayed(v - x0, lag)
     rate = {"fs": as_real(fs, "fs")} if family.needs_fs else {}
     m, c = family.fit(u, y, offset=offset, warmup=warmup, **rate, **options)
@@ -146,7 +146,7 @@ def _fit_with_creep(
     warmup = _warmup(warmup, warmup_s, fs)
     v, y, warmup = _measurement(v, y, warmup, n + 1 + as_count(k, "creep") + offset)
     lag = _lag(lag, v, y, warmup)
-    x0 = float(v[0]) if input_offset is None else as_real(input_offset, "input_offset")
+    x0 = _input_offset(input_offset, v)
     u = delayed(v - x0, lag)
     m, c = creep_module.fit_creep(
         u,

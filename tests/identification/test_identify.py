@@ -558,6 +558,25 @@ def test_too_few_samples():
         sopi.fit_play(v, y, n=2.5)
 
 
+def test_too_few_samples_counts_the_thresholds_and_zones_given():
+    # the operators a fit has are the thresholds given, not n (a fit of more unknowns
+    # than samples took minutes); and the modified fit's dead zones count too
+    v, y = good_data()
+    many = np.linspace(0.1, 30.0, len(v))
+    for fit in (
+        lambda: sopi.fit_play(v, y, thresholds=many),
+        lambda: sopi.fit(v, y, model="play", thresholds=many),
+        lambda: sopi.fit(v, y, model="generalized", thresholds=many),
+        lambda: sopi.fit(v, y, model="rate-dependent", thresholds=many, fs=1e3),
+        lambda: sopi.fit(v, y, model="modified", n=3, dead_zones=np.linspace(-9, 9, len(v))),
+        lambda: sopi.fit(v[:40], y[:40], model="modified", n=3, zones=20),
+    ):
+        with pytest.raises(ValueError, match=r"(?i)too few samples"):
+            fit()
+    with pytest.raises(sopi.ParameterError, match="zones = 100 per side"):
+        sopi.fit(v, y, model="modified", n=3, zones=100)
+
+
 def test_unknown_family():
     v, y = good_data()
     with pytest.raises(ValueError, match=r"(?i)family"):
@@ -594,3 +613,37 @@ def test_loaded_fit_keeps_zero_error_figures(tmp_path):
     assert back.peak_percent_error == 0.0 and back.norm_percent_error == 0.0
     assert (back.input_offset, back.output_offset, back.kind) == (1.5, -2.0, "compensator")
     assert back.model == comp
+
+
+@pytest.mark.parametrize("family", ["free", "exponential"])
+@pytest.mark.parametrize(("v_scale", "y_scale"), [(1e-9, 1.0), (1.0, 1e-12), (1e9, 1e-6)])
+def test_fits_do_not_depend_on_the_data_units(family, v_scale, y_scale):
+    # kV or nV in, metres or picometres out: the same fit, its parameters scaled
+    v, y = good_data()
+    plain = sopi.fit_play(v, y, n=6, family=family)
+    scaled = sopi.fit_play(v * v_scale, y * y_scale, n=6, family=family)
+    assert scaled.norm_percent_error == pytest.approx(plain.norm_percent_error, rel=1e-3)
+    gain = y_scale / v_scale
+    np.testing.assert_allclose(scaled.model.thresholds, plain.model.thresholds * v_scale, rtol=1e-3)
+    np.testing.assert_allclose(scaled.model.q, plain.model.q * gain, rtol=1e-3)
+
+
+def test_fits_refuse_samples_whose_squares_overflow_and_bad_offsets():
+    v, y = good_data()
+    for args in ((v * 1e200, y), (v, y * 1e160), (v * 1e-200, y), (v * 1e-160, y * 1e-200)):
+        with pytest.raises(sopi.ParameterError, match="rescale"):
+            sopi.fit_play(*args)
+        with pytest.raises(sopi.ParameterError, match="rescale"):
+            sopi.fit(*args, model="kp", levels=5)
+    with pytest.raises(sopi.ParameterError, match="input_offset"):
+        sopi.fit_play(v, y, input_offset=1e308)
+    for bad in (np.nan, np.inf):
+        with pytest.raises(sopi.NonFiniteError, match="input_offset"):
+            sopi.fit_play(v, y, input_offset=bad)
+        with pytest.raises(sopi.NonFiniteError, match="input_offset"):
+            sopi.fit(v, y, model="bouc-wen", input_offset=bad)
+    # pure noise at any scale is refused, not fitted (the correlation must not overflow)
+    noise = np.random.default_rng(3).standard_normal(len(v))
+    for scale in (1e-140, 1e-100, 1e100):
+        with pytest.raises(sopi.IdentificationError, match="does not follow"):
+            sopi.fit_play(v * scale, noise * scale, n=5)
