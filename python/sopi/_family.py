@@ -56,6 +56,7 @@ def operator_unknowns(extra: int, zones: bool = False) -> Callable[[Mapping[str,
     """Unknowns of a fit with the operators its options ask for and `extra` more; with
     `zones`, a dead-zone weight each (`dead_zones` given, else `zones` on either side of 0
     and the one at 0, option default 3)."""
+
     def count(options: Mapping[str, Any]) -> int:
         k = operators_given(options) + extra
         if zones:
