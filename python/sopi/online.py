@@ -198,6 +198,8 @@ class AdaptiveStream:
 
     def step(self, y_desired: float) -> float:
         """The command for one desired output sample."""
+        if type(y_desired) is not float:  # checked before it counts as a sample
+            y_desired = as_real(y_desired, "y_desired")
         if self._count and self._count % self._refresh == 0:
             self._pull()
         self._count += 1

@@ -2,6 +2,8 @@
 valid array-likes of every kind are accepted and give the float64 result."""
 
 import math
+from decimal import Decimal
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -288,7 +290,11 @@ def test_stream_process_rejects_bad_block_and_keeps_state(kind):
 
 
 @pytest.mark.parametrize("kind", MODEL_KINDS)
-@pytest.mark.parametrize("bad", ["a", None, 1j, [1.0, 2.0]], ids=["str", "None", "complex", "list"])
+@pytest.mark.parametrize(
+    "bad",
+    ["a", None, 1j, [1.0, 2.0], True, np.bool_(False), np.complex128(3 + 4j), Decimal("1.5")],
+    ids=["str", "None", "complex", "list", "bool", "numpy bool", "numpy complex", "Decimal"],
+)
 def test_stream_step_non_numeric_is_type_error(kind, bad):
     m = all_models()[kind]
     stream = m.stream()
@@ -307,6 +313,24 @@ def test_every_family_names_x_in_step_and_output_errors(name):
         stream.step([1.0, 2.0])
     with pytest.raises(ValueError, match="x must be an array of real numbers"):
         m.output(None, [[1.0], [2.0, 3.0]])
+
+
+def test_every_stream_takes_what_model_step_takes():
+    # the streams of the models, the adaptive compensator and the simulated stage refuse
+    # what Model.step refuses (they took bools, complex numbers and decimals before)
+    of = sopi.OnlineFit([1.0, 2.0], input_offset=0.0)
+    streams = [
+        (sopi.PlayModel([0.0, 1.0], [1.0, 0.5]).stream(), "x"),
+        (of.adaptive(refresh=10), "y_desired"),
+        (sopi.SimulatedActuator(seed=0).stream(1000.0), "v"),
+    ]
+    for stream, name in streams:
+        for bad in (True, np.complex128(1.0), Decimal("2"), "1.0"):
+            with pytest.raises(TypeError, match=f"{name} must be a real number"):
+                stream.step(bad)
+        with pytest.raises(ValueError, match="too large"):
+            stream.step(10**400)
+        assert np.isfinite(stream.step(Fraction(1, 4))) and np.isfinite(stream.step(2))
 
 
 @pytest.mark.parametrize("kind", MODEL_KINDS)

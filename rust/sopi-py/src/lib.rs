@@ -10,6 +10,7 @@ use pyo3::prelude::*;
 pub(crate) use errors::value_error;
 pub(crate) use model::PyModel;
 
+mod args;
 mod bank;
 mod creep;
 mod errors;

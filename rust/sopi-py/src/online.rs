@@ -129,7 +129,8 @@ impl PyAdaptive {
             .map_err(value_error)
     }
 
-    fn step(&mut self, target: f64) -> PyResult<f64> {
+    fn step(&mut self, target: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let target = crate::args::real(target, "y_desired")?;
         self.inner.step(target).map_err(value_error)
     }
 

@@ -1,9 +1,7 @@
 //! The binding of the simulated stage (sopi-core's `stage.rs`).
 
 use numpy::{PyArray1, PyReadonlyArray1};
-use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyFloat};
 use sopi_core::stage::{self, Stage, StageOptions, StageStream};
 
 use crate::{fill, output, owned, slice, value_error};
@@ -96,24 +94,7 @@ pub(crate) struct PyStageStream {
 impl PyStageStream {
     /// One voltage sample (a real number, not a bool) in, one displacement out.
     fn step(&mut self, v: &Bound<'_, PyAny>) -> PyResult<f64> {
-        // fast path for a float; otherwise anything real but a bool, as sopi's as_real
-        let x = match v.cast_exact::<PyFloat>() {
-            Ok(f) => f.value(),
-            Err(_) => {
-                if v.is_instance_of::<PyBool>() || v.is_instance(&numpy_bool(v.py())?)? {
-                    return Err(PyTypeError::new_err("v must be a real number, got bool"));
-                }
-                v.extract::<f64>().map_err(|_| {
-                    PyTypeError::new_err(format!(
-                        "v must be a real number, got {}",
-                        v.get_type()
-                            .name()
-                            .map(|n| n.to_string())
-                            .unwrap_or_default()
-                    ))
-                })?
-            }
-        };
+        let x = crate::args::real(v, "v")?;
         self.inner.step(x).map_err(value_error)
     }
 
@@ -143,9 +124,4 @@ impl PyStageStream {
     fn fs(&self) -> f64 {
         self.inner.stage().fs()
     }
-}
-
-/// numpy.bool_ (numpy's boolean scalar type), which is no Python bool.
-fn numpy_bool(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
-    py.import("numpy")?.getattr("bool_")
 }

@@ -19,7 +19,8 @@ pub(crate) struct PyStream {
 
 #[pymethods]
 impl PyStream {
-    fn step(&mut self, x: f64) -> PyResult<f64> {
+    fn step(&mut self, x: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let x = crate::args::real(x, "x")?;
         self.inner.step(x).map_err(value_error)
     }
 
