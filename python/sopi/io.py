@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ._arrays import as_vector
+from ._arrays import as_real, as_vector
 from ._json import prefixed
 from .errors import LengthMismatchError, NonFiniteError
 
@@ -110,6 +110,14 @@ class Measurement:
     units: dict[str, str] = field(default_factory=lambda: dict(DEFAULT_UNITS))
 
     def __post_init__(self) -> None:
+        # 1-D float64 columns whatever came in (lists, ints), so that write() and the fits
+        # take them as they are; complex, bool or 2-D columns are refused here
+        for name in ("v", "y", "t"):
+            a = getattr(self, name)
+            if a is not None:
+                object.__setattr__(self, name, as_vector(a, name))
+        if self.fs is not None:
+            object.__setattr__(self, "fs", as_real(self.fs, "fs"))
         lengths = {
             k: len(a) for k, a in (("v", self.v), ("y", self.y), ("t", self.t)) if a is not None
         }

@@ -170,6 +170,26 @@ def test_measurement_checks_its_columns():
         Measurement(np.ones(3), None, fs=0.0)
     with pytest.raises(ValueError, match="fs"):
         Measurement(np.ones(3), None, fs=-5.0)
+    # columns become 1-D float64 arrays (lists too), or are refused naming the column
+    m = Measurement([1, 2, 3], [0.5, 1.5, 2.5], fs=1000)
+    assert m.v.dtype == np.float64 and m.y.dtype == np.float64 and isinstance(m.fs, float)
+    for bad, err in (
+        (np.array([1 + 2j, 2]), TypeError),
+        (np.array([True, False]), TypeError),
+        ("ab", TypeError),
+        (np.ones((2, 2)), ValueError),
+    ):
+        with pytest.raises(err, match="v must"):
+            Measurement(bad, np.ones(2))
+    with pytest.raises(TypeError, match="fs"):
+        Measurement(np.ones(3), None, fs="fast")
+
+
+def test_a_measurement_of_lists_writes_and_reads_back(tmp_path):
+    m = Measurement([1.0, 2.0, 4.0], [3.0, 4.0, 5.5], fs=100.0)
+    io.write(tmp_path / "m.csv", m)
+    back = io.read(tmp_path / "m.csv")
+    assert np.array_equal(back.v, m.v) and np.array_equal(back.y, m.y) and back.fs == 100.0
 
 
 # -- errors -------------------------------------------------------------------------------
