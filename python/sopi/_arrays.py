@@ -6,6 +6,7 @@ the Rust core, whose messages name the offending element.
 
 from __future__ import annotations
 
+import math
 import numbers
 import operator
 from typing import Any
@@ -60,6 +61,16 @@ def as_real(x: Any, name: str) -> float:
         return float(x)
     except OverflowError:
         raise ValueError(f"{name} is an integer too large for a float") from None
+
+
+def as_rate(fs: Any, name: str = "fs") -> float:
+    """A sample rate in Hz: a finite float > 0, else a ParameterError naming it."""
+    from .errors import ParameterError
+
+    value = as_real(fs, name)
+    if not (math.isfinite(value) and value > 0):
+        raise ParameterError(f"{name} must be a positive, finite sample rate in Hz, got {fs}")
+    return value
 
 
 def as_count(n: Any, name: str, minimum: int = 1) -> int:

@@ -5,6 +5,7 @@ and a non-zero exit status, never a traceback."""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -65,14 +66,18 @@ def _warmup(text: str) -> tuple[int, float | None]:
     t = text.strip().lower().replace(" ", "")
     try:
         if t.endswith("ms"):
-            return 0, float(t[:-2]) / 1000.0
-        if t.endswith("s"):
-            return 0, float(t[:-1])
-        return int(t), None
+            seconds = float(t[:-2]) / 1000.0
+        elif t.endswith("s"):
+            seconds = float(t[:-1])
+        else:
+            return int(t), None
     except ValueError:
+        seconds = math.nan
+    if not (math.isfinite(seconds) and seconds >= 0):
         raise CliError(
             f"--warmup {text!r}: give samples (--warmup 2000) or seconds (--warmup 0.5s)"
-        ) from None
+        )
+    return 0, seconds
 
 
 def _lag(text: str | None) -> int | str:

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _json
-from ._arrays import as_real, as_vector, frozen
+from ._arrays import as_rate, as_vector, frozen
 from ._state import _FlatState
 from .errors import ParameterError
 from .identify import _bounded_lstsq
@@ -140,7 +140,7 @@ class CreepModel(_CreepBase):
                 hysteresis._core,
                 as_vector(weights, "weights"),
                 as_vector(time_constants, "time_constants"),
-                as_real(fs, "fs"),
+                as_rate(fs),
                 on == "output",
             )
         )

@@ -9,6 +9,7 @@ ones).
 from __future__ import annotations
 
 import json
+import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -18,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _json, metrics
-from ._arrays import as_count, as_real, as_vector
+from ._arrays import MAX_COUNT, as_count, as_rate, as_real, as_vector
 from ._family import Family, operator_unknowns
 from ._state import State
 from .errors import (
@@ -155,10 +156,13 @@ def _warmup(warmup: Any, warmup_s: Any, fs: Any) -> Any:
         raise ValueError("give the warmup in samples (warmup=) or in seconds (warmup_s=), not both")
     if fs is None:
         raise MissingSampleRateError("warmup_s= needs the sample rate: pass fs= (Hz)")
-    seconds, rate = as_real(warmup_s, "warmup_s"), as_real(fs, "fs")
-    if seconds < 0 or rate <= 0:
-        raise ValueError(f"warmup_s must be >= 0 and fs > 0, got {warmup_s} s at {fs} Hz")
-    return int(round(seconds * rate))
+    seconds, rate = as_real(warmup_s, "warmup_s"), as_rate(fs)
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise ParameterError(f"warmup_s must be a finite number of seconds >= 0, got {warmup_s}")
+    samples = seconds * rate
+    if samples > MAX_COUNT:
+        raise ParameterError(f"warmup_s = {warmup_s} s at {fs} Hz is more samples than a record")
+    return int(round(samples))
 
 
 def _lag(lag: Any, v: np.ndarray, y: np.ndarray, warmup: int) -> int:

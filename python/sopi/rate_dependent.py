@@ -23,10 +23,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _json
-from ._arrays import as_real, as_vector, frozen
+from ._arrays import as_rate, as_real, as_vector, frozen
 from ._family import Family, operator_unknowns
 from ._state import State, _PlayMemoryState
-from .errors import LengthMismatchError, MissingSampleRateError, ParameterError
+from .errors import LengthMismatchError, MissingSampleRateError
 from .models import CORE_KINDS, READERS, Model, States, Stream
 
 
@@ -38,10 +38,7 @@ class RateState(_PlayMemoryState):
 
 
 def _fs(fs: float) -> float:
-    value = as_real(fs, "fs")
-    if not (np.isfinite(value) and value > 0):
-        raise ParameterError(f"fs must be a positive, finite sample rate in Hz, got {fs}")
-    return value
+    return as_rate(fs)
 
 
 class _RateBase(Model):

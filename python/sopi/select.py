@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike
 
 from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_dependent
 from . import creep as creep_module
-from ._arrays import as_count, as_real
+from ._arrays import as_count, as_rate
 from ._family import Family
 from .errors import MissingSampleRateError, ParameterError
 from .identify import Fit, _input_offset, _lag, _measurement, _warmup, plant_fit
@@ -104,7 +104,7 @@ def fit(
     lag = _lag(lag, v, y, warmup)
     x0 = _input_offset(input_offset, v)
     u = delayed(v - x0, lag)
-    rate = {"fs": as_real(fs, "fs")} if family.needs_fs else {}
+    rate = {"fs": as_rate(fs)} if family.needs_fs else {}
     m, c = family.fit(u, y, offset=offset, warmup=warmup, **rate, **options)
     return plant_fit(m, c, x0, u, v, y, warmup, lag, rate.get("fs"))
 
@@ -135,7 +135,7 @@ def _fit_with_creep(
         raise TypeError(f"unknown options for the play fit with creep: {sorted(unknown)}")
     if fs is None:
         raise MissingSampleRateError("creep= needs the sample rate: pass fs= (Hz)")
-    fs = as_real(fs, "fs")
+    fs = as_rate(fs)
     n = as_count(options.get("n", 10), "n")
     tau = options.get("time_constants")
     k = (

@@ -647,3 +647,32 @@ def test_fits_refuse_samples_whose_squares_overflow_and_bad_offsets():
     for scale in (1e-140, 1e-100, 1e100):
         with pytest.raises(sopi.IdentificationError, match="does not follow"):
             sopi.fit_play(v * scale, noise * scale, n=5)
+
+
+def test_non_finite_seconds_and_sample_rates_are_parameter_errors():
+    v, y = good_data()
+    for warmup_s, fs in ((np.inf, 500.0), (np.nan, 500.0), (-1.0, 500.0), (1e300, 500.0)):
+        with pytest.raises(sopi.ParameterError, match="warmup_s"):
+            sopi.fit_play(v, y, warmup_s=warmup_s, fs=fs)
+    for fs in (0.0, -1.0, np.nan, np.inf):
+        with pytest.raises(sopi.ParameterError, match="fs must be a positive, finite"):
+            sopi.fit_play(v, y, warmup_s=0.1, fs=fs)
+        with pytest.raises(sopi.ParameterError, match="fs must be a positive, finite"):
+            sopi.fit(v, y, model="play", fs=fs, creep=2)
+        with pytest.raises(sopi.ParameterError, match="fs must be a positive, finite"):
+            sopi.fit(v, y, model="rate-dependent", fs=fs)
+
+
+@pytest.mark.parametrize("warmup", ["infs", "nans", "1e400s", "infms"])
+def test_the_cli_refuses_non_finite_warmups_in_one_line(tmp_path, capsys, warmup):
+    from sopi.cli import main
+
+    v, y = good_data()
+    path = tmp_path / "m.csv"
+    sopi.io.write(path, sopi.io.Measurement(v, y, fs=1000.0))
+    for command in (["fit", str(path), "-o", str(tmp_path / "f.json")], ["plot", str(path)]):
+        if command[0] == "plot":
+            command += ["-o", str(tmp_path / "p.png")]
+        assert main([*command, "--warmup", warmup]) == 1
+        err = capsys.readouterr().err
+        assert "--warmup" in err and "Traceback" not in err and "internal" not in err
