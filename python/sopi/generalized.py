@@ -29,7 +29,7 @@ from ._family import Family, operator_unknowns
 from ._state import PlayState, State, StopState
 from .envelopes import Envelope, Tanh, as_envelope, from_spec
 from .envelopes import from_dict as envelope_from_dict
-from .models import CORE_KINDS, READERS, Model, PlayModel, StopModel
+from .models import CORE_KINDS, READERS, Model, PlayModel, StopModel, solver_options
 
 
 class GeneralizedState(State):
@@ -210,6 +210,7 @@ class GeneralizedPlayModel(_GeneralizedModel):
         """The exact inverse: the exact PI inverse in stop form, then the envelope inverses.
         NotInvertibleError when the PI part has no inverse (closed form: `tol` and
         `max_iter` do not apply)."""
+        solver_options(tol, max_iter)  # checked, though the closed form needs neither
         return GeneralizedCompensator._wrap(self._core.compensator())
 
     def as_stop(self) -> GeneralizedStopModel:
@@ -238,6 +239,7 @@ class GeneralizedStopModel(_GeneralizedModel):
     def compensator(self, tol: float = 0.0, max_iter: int = 100) -> GeneralizedCompensator:
         """The exact inverse of the same map (through its play form; closed form: `tol`
         and `max_iter` do not apply)."""
+        solver_options(tol, max_iter)  # checked, though the closed form needs neither
         return GeneralizedCompensator._wrap(self._core.compensator())
 
 

@@ -55,7 +55,7 @@ from ._grid import (
 )
 from ._state import _PlayMemoryState
 from .errors import NotInvertibleError, ParameterError
-from .models import CORE_KINDS, READERS, Model
+from .models import CORE_KINDS, READERS, Model, solver_options
 
 _CHUNK = 8192  # samples per block of the kernel matrix in a fit
 _MIN_RANGE = 0.02  # kernels that a fit's data move by less are left out (weight 0)
@@ -207,9 +207,7 @@ class KPCompensator(_KPBase):
             raise NotInvertibleError(
                 "the KP model is not monotone (negative weights or q < 0), so it has no inverse"
             )
-        tol = finite_real(tol, "tol")
-        max_iter = as_count(max_iter, "max_iter")
-        self._set_core(plant._core.compensator(tol, max_iter))
+        self._set_core(plant._core.compensator(*solver_options(tol, max_iter)))
 
     @property
     def plant(self) -> KPModel:

@@ -7,6 +7,7 @@ and formula runs in the Rust core (`sopi._core`).
 from __future__ import annotations
 
 import json
+import math
 import operator
 import os
 from collections.abc import Iterable, Sequence
@@ -19,7 +20,7 @@ from . import _core, _json
 from ._arrays import as_count, as_real, as_signals, as_vector, frozen
 from ._core import Model as _CoreModel
 from ._state import PlayState, SeriesState, State, StopState
-from .errors import LengthMismatchError
+from .errors import LengthMismatchError, NonFiniteError, ParameterError
 
 SCHEMA = "sopi-model"
 SCHEMA_VERSION = 1
@@ -64,6 +65,20 @@ class HysteresisModel(Protocol):
     def to_dict(self) -> dict[str, Any]: ...
 
     def save(self, path: str | os.PathLike[str]) -> None: ...
+
+
+def solver_options(tol: Any, max_iter: Any) -> tuple[float, int]:
+    """A compensator's `tol` (a finite float >= 0) and `max_iter` (1 to 2**31 - 1),
+    checked for every family, the closed-form ones too (which need neither)."""
+    t = as_real(tol, "tol")
+    if not math.isfinite(t):
+        raise NonFiniteError(f"tol must be finite, got {t}")
+    if t < 0:
+        raise ParameterError(f"tol must be >= 0, got {t}")
+    iterations = as_count(max_iter, "max_iter")
+    if iterations > 2**31 - 1:
+        raise ParameterError(f"max_iter = {iterations} is too large (at most 2**31 - 1)")
+    return t, iterations
 
 
 class Model:
@@ -152,10 +167,7 @@ class Model:
         is within `tol` of the target or after `max_iter` steps (`.accuracy` states the
         bound). A series is inverted stage by stage in reverse order. NotInvertibleError
         when the model has none."""
-        iterations = as_count(max_iter, "max_iter")
-        if iterations > 2**31 - 1:
-            raise ValueError(f"max_iter = {iterations} is too large (at most 2**31 - 1)")
-        return _wrap_core(self._core.compensator(as_real(tol, "tol"), iterations))
+        return _wrap_core(self._core.compensator(*solver_options(tol, max_iter)))
 
     @property
     def accuracy(self) -> float:
@@ -428,6 +440,7 @@ class PlayModel(_OperatorModel):
         operators with thresholds h_j and weights -p'_j (4.10-4.14 with F = v - E, 2.17).
         `sopi.series(plant.compensator(), plant)(v)` equals v to rounding (closed form:
         `tol` and `max_iter` do not apply)."""
+        solver_options(tol, max_iter)  # checked, though the closed form needs neither
         return StopModel._wrap(self._core.compensator())
 
     def as_stop(self) -> StopModel:

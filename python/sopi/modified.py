@@ -23,7 +23,7 @@ from ._family import Family, operator_unknowns
 from ._state import PlayState, StopState
 from .errors import LengthMismatchError, NonFiniteError, NotInvertibleError, ParameterError
 from .identify import slope_design
-from .models import CORE_KINDS, READERS, Model, PlayModel, StopModel
+from .models import CORE_KINDS, READERS, Model, PlayModel, StopModel, solver_options
 
 
 class DeadZone:
@@ -145,6 +145,7 @@ class ModifiedPlayModel(Model):
         """The exact inverse: the inverse dead zones, then the play inverse (4.10-4.14).
         NotInvertibleError when either part has no inverse (closed form: `tol` and
         `max_iter` do not apply)."""
+        solver_options(tol, max_iter)  # checked, though the closed form needs neither
         return ModifiedCompensator(self)
 
     def _params(self) -> dict[str, Any]:

@@ -59,7 +59,7 @@ from ._grid import (
 )
 from ._state import State
 from .errors import ParameterError
-from .models import CORE_KINDS, READERS, Model
+from .models import CORE_KINDS, READERS, Model, solver_options
 
 
 # -- the Preisach model (core-backed) -----------------------------------------------------
@@ -269,9 +269,7 @@ class PreisachCompensator(_PreisachBase):
             raise TypeError(
                 f"PreisachCompensator takes a PreisachModel, got {type(plant).__name__}"
             )
-        self._set_core(
-            plant._core.compensator(finite_real(tol, "tol"), as_count(max_iter, "max_iter"))
-        )
+        self._set_core(plant._core.compensator(*solver_options(tol, max_iter)))
 
     @property
     def plant(self) -> PreisachModel:

@@ -27,7 +27,7 @@ from ._arrays import as_rate, as_real, as_vector, frozen
 from ._family import Family, operator_unknowns
 from ._state import State, _PlayMemoryState
 from .errors import LengthMismatchError, MissingSampleRateError
-from .models import CORE_KINDS, READERS, Model, States, Stream
+from .models import CORE_KINDS, READERS, Model, States, Stream, solver_options
 
 
 class RateState(_PlayMemoryState):
@@ -254,6 +254,7 @@ class RateDependentPlayModel(_RateBase):
         finite output, never a silent 0. Limits of a real amplifier (a 100 V supply) are
         not part of the model: clip the commands to them. (`tol` and `max_iter` do not
         apply.)"""
+        solver_options(tol, max_iter)  # checked, though the closed form needs neither
         return RateDependentCompensator(
             self._thresholds, self._weights, self._q, self._gain, fs=self._fs
         )

@@ -340,3 +340,23 @@ def test_stream_step_accepts_numbers(kind):
     stream = m.stream()
     out = [stream.step(x) for x in seq]
     np.testing.assert_array_equal(out, m(np.array([float(x) for x in seq])))
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_every_compensator_checks_tol_and_max_iter(name):
+    # the closed-form compensators need neither, but refuse nonsense alike
+    m = MODELS[name]()
+    try:
+        m.compensator()
+    except sopi.NotInvertibleError:
+        pytest.skip("no compensator")
+    for kwargs, err in (
+        ({"tol": np.nan}, sopi.NonFiniteError),
+        ({"tol": -1.0}, sopi.ParameterError),
+        ({"tol": "abc"}, TypeError),
+        ({"max_iter": -5}, ValueError),
+        ({"max_iter": None}, TypeError),
+        ({"max_iter": 2**40}, sopi.ParameterError),
+    ):
+        with pytest.raises(err, match=next(iter(kwargs))):
+            m.compensator(**kwargs)

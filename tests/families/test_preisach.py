@@ -401,7 +401,7 @@ def test_bad_parameters():
         PreisachModel([0.0, 1.0], [1.0, 0.5, 1.0], q=-0.1).compensator()
     with pytest.raises(sopi.NotInvertibleError):
         PreisachModel([0.0, 1.0], [1.0, -0.5, 1.0]).compensator()
-    with pytest.raises(ValueError, match="tolerance"):
+    with pytest.raises(ValueError, match="tol must be >= 0"):
         m.compensator(tol=-1.0)
     with pytest.raises(TypeError, match="PreisachModel"):
         PreisachCompensator(sopi.PlayModel([0.0], [1.0]))
