@@ -15,7 +15,7 @@ from . import io
 from ._core import __version__
 from .files import load
 from .identify import LoadedFit
-from .models import PlayModel, StopModel
+from .models import Model, StopModel
 from .stages import Limits, Offset
 
 
@@ -95,9 +95,11 @@ def _load_fit(path: str) -> LoadedFit:
     obj = load(path)
     if isinstance(obj, LoadedFit):
         return obj
-    if isinstance(obj, (PlayModel, StopModel)):
-        # A bare model file: no offsets.
-        return LoadedFit(obj, kind="compensator" if isinstance(obj, StopModel) else "plant")
+    if isinstance(obj, Model):
+        # A bare model file of any family: no offsets; a compensator (a stop model, or a
+        # family's compensator class) maps desired outputs to commands, the rest is a plant
+        inverse = isinstance(obj, StopModel) or type(obj).__name__.endswith("Compensator")
+        return LoadedFit(obj, kind="compensator" if inverse else "plant")
     raise CliError(f"{path}: not a sopi model or fit file")
 
 

@@ -521,3 +521,27 @@ def test_fit_takes_the_sample_rate_from_the_command_line(pipeline, tmp_path):
     assert code == 0, err
     assert sopi.load(tmp_path / "m.json").fs == FS
     assert len(t) == len(v)
+
+
+@pytest.mark.parametrize("name", ["bouc-wen", "kp", "preisach", "generalized", "series"])
+def test_compensate_takes_a_bare_model_file_of_any_family(tmp_path, name):
+    # a file written by model.save(), not by sopi fit: no offsets, any family
+    from zoo import MODELS
+
+    m = MODELS[name]()
+    m.save(tmp_path / "m.json")
+    code, out, err = run(
+        ["compensate", tmp_path / "m.json", "-o", tmp_path / "c.json", "--no-limits"]
+    )
+    assert code == 0 and "compensator" in out, err
+    comp = sopi.load(tmp_path / "c.json")
+    y = m(np.linspace(-3.0, 3.0, 200))  # reachable by construction
+    bound = m.compensator().accuracy + 1e-9 * (1 + float(np.max(np.abs(y))))
+    assert np.max(np.abs(m(comp.predict(y)) - y)) <= bound
+    # a compensator's own file is refused in one line, naming what it holds (a series
+    # reads as a plant: its file does not say which way it maps)
+    if name == "series":
+        return
+    m.compensator().save(tmp_path / "mc.json")
+    code, out, err = run(["compensate", tmp_path / "mc.json", "-o", tmp_path / "x.json"])
+    assert code == 1 and "compensator already" in err and "Traceback" not in err
