@@ -29,6 +29,14 @@ class State:
     # first use (`__getattr__`), so a step from Python builds no numpy arrays.
     __slots__ = ("_raw", "_src")
 
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        # a state without its values would fail on first use: only classes with values
+        # to give (PlayState(z), ...) take them directly
+        raise TypeError(
+            f"a {type(self).__name__} comes from its model: m.zero_state(), m.step(...), "
+            "m.simulate(...) or m.state_from_array(a)"
+        )
+
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable")
 

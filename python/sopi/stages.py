@@ -46,6 +46,9 @@ class OffsetState(State):
 
     __slots__ = ()
 
+    def __init__(self) -> None:
+        pass  # nothing to hold
+
     def _flat(self) -> np.ndarray:
         return np.zeros(0)
 

@@ -112,3 +112,12 @@ def test_errors_are_value_errors():
         sopi.PlayModel([1.0, 2.0], [1.0])
     with pytest.raises(sopi.NotInvertibleError):
         sopi.PlayModel([1.0], [1.0], q=0.0).compensator()
+
+
+def test_states_without_values_cannot_be_built_hollow():
+    # a state class without values to give comes from its model: built bare, it failed
+    # later on every use with an AttributeError
+    for cls in (sopi.State, sopi.LimitsState, sopi.DelayState, sopi.CreepState):
+        with pytest.raises(TypeError, match="comes from its model"):
+            cls()
+    assert sopi.OffsetState() == sopi.Offset(1.0).zero_state()
