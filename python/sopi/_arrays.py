@@ -63,6 +63,14 @@ def as_real(x: Any, name: str) -> float:
         raise ValueError(f"{name} is an integer too large for a float") from None
 
 
+def as_flag(x: Any, name: str) -> bool:
+    """`x` as a bool: True or False (numpy's too), else a TypeError naming it ("no" is
+    not False)."""
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    raise TypeError(f"{name} must be True or False, got {x!r}")
+
+
 def as_rate(fs: Any, name: str = "fs") -> float:
     """A sample rate in Hz: a finite float > 0, else a ParameterError naming it."""
     from .errors import ParameterError

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _json, metrics
-from ._arrays import MAX_COUNT, as_count, as_rate, as_real, as_vector
+from ._arrays import MAX_COUNT, as_count, as_flag, as_rate, as_real, as_vector
 from ._family import Family, operator_unknowns
 from ._state import State
 from .errors import (
@@ -622,6 +622,7 @@ def fit_play(
     samples); the fit then predicts the measured y, and `compensate` leads the command.
     """
     n = as_count(n, "n")
+    offset = as_flag(offset, "offset")
     if family not in ("free", "exponential"):
         raise ValueError(f"family must be 'free' or 'exponential', got {family!r}")
     free = (len(as_vector(thresholds, "thresholds")) if thresholds is not None else n) + 1

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _json
-from ._arrays import as_count, as_vector, frozen
+from ._arrays import as_count, as_flag, as_vector, frozen
 from ._family import Family, grid_unknowns
 from ._grid import (
     auto_grid,
@@ -288,6 +288,7 @@ def fit_kp(
     of their swing get weight 0. offset=True fits the output offset c; linear=False
     leaves q at 0; the first `warmup` samples are left out of the error.
     Returns (model, c)."""
+    linear = as_flag(linear, "linear")
     u, y, warmup = fit_arguments(u, y, warmup)
     if grid is None:
         if levels is None:

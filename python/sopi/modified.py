@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _json
-from ._arrays import as_count, as_vector, frozen
+from ._arrays import as_count, as_flag, as_vector, frozen
 from ._family import Family, operator_unknowns
 from ._state import PlayState, StopState
 from .errors import LengthMismatchError, NonFiniteError, NotInvertibleError, ParameterError
@@ -324,6 +324,7 @@ def fit_modified(
     recording longer than twice 100 000 samples the alternating steps (and a first
     refinement) run on every stride-th sample, about 100 000 of them; the refinement
     then runs on all."""
+    refine = as_flag(refine, "refine")
     from .identify import _SEARCH_ROWS, _auto_thresholds
 
     u = as_vector(u, "u")

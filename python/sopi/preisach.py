@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _json
-from ._arrays import as_count, as_vector, frozen
+from ._arrays import as_count, as_flag, as_vector, frozen
 from ._family import Family, grid_unknowns
 from ._grid import (
     auto_grid,
@@ -341,6 +341,7 @@ def fit_preisach(
     linear=False leaves q at 0. The first `warmup` samples drive the relays but are left
     out of the error. Relays the data never switch get weight 0 (the offset absorbs
     them). Returns (model, c)."""
+    linear = as_flag(linear, "linear")
     u, y, warmup = fit_arguments(u, y, warmup)
     if grid is None:
         count = _default_levels(u[warmup:]) if levels is None else as_count(levels, "levels")

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike
 
 from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_dependent
 from . import creep as creep_module
-from ._arrays import as_count, as_rate
+from ._arrays import as_count, as_flag, as_rate
 from ._family import Family
 from .errors import MissingSampleRateError, ParameterError
 from .identify import Fit, _input_offset, _lag, _measurement, _warmup, plant_fit
@@ -75,6 +75,7 @@ def fit(
     on the hysteresis output (options creep_on="output", the default, or "input";
     time_constants, n, thresholds), the lags' weights fitted where the input holds still
     (`sopi.creep.fit_creep`): its compensator holds a step without drifting."""
+    offset = as_flag(offset, "offset")
     family = FAMILIES.get(model) if isinstance(model, str) else None
     if family is None:
         raise ValueError(f"unknown model family {model!r}; available: {', '.join(AVAILABLE)}")

@@ -676,3 +676,20 @@ def test_the_cli_refuses_non_finite_warmups_in_one_line(tmp_path, capsys, warmup
         assert main([*command, "--warmup", warmup]) == 1
         err = capsys.readouterr().err
         assert "--warmup" in err and "Traceback" not in err and "internal" not in err
+
+
+def test_flags_are_true_or_false():
+    # "no" is not False: a flag that is not a bool is a TypeError naming it
+    v, y = good_data()
+    for model, flag in (
+        ("play", "offset"),
+        ("kp", "offset"),
+        ("kp", "linear"),
+        ("preisach", "linear"),
+        ("modified", "refine"),
+    ):
+        with pytest.raises(TypeError, match=f"{flag} must be True or False"):
+            sopi.fit(v, y, model=model, **{flag: "no"})
+    with pytest.raises(TypeError, match="offset must be True or False"):
+        sopi.fit_play(v, y, offset=None)
+    assert sopi.fit(v, y, model="kp", levels=5, linear=np.bool_(False)).model.q == 0.0
