@@ -165,6 +165,8 @@ class Measurement:
     def require(self, *names: str) -> None:
         """ValueError naming the first missing column."""
         for name in names:
+            if name not in ("v", "y", "t"):
+                raise ValueError(f"a measurement's columns are 'v', 'y' and 't', not {name!r}")
             if getattr(self, name) is None:
                 raise ValueError(f"the measurement has no column {name!r}")
 
@@ -760,6 +762,11 @@ def write(path: str | os.PathLike[str], m: Measurement) -> None:
     """Write a measurement as delimited text with a header t, v, y (and `# fs = ...` when
     known): .csv and .txt comma-separated, .tsv tab-separated, .dat space-separated;
     or .npz, .mat. `read` reads every one back exactly."""
+    if not isinstance(m, Measurement):
+        raise TypeError(
+            f"write takes a sopi.io.Measurement, e.g. Measurement(v, y, fs=...), got "
+            f"{type(m).__name__}"
+        )
     p = Path(path)
     cols = {k: getattr(m, k) for k in ("t", "v", "y") if getattr(m, k) is not None}
     suffix = p.suffix.lower()

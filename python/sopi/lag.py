@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._arrays import as_count, as_vector
-from .errors import IdentificationError
+from .errors import IdentificationError, LengthMismatchError, NonFiniteError
 
 #: The delays `estimate_lag` considers by default: 0 to this many samples.
 MAX_LAG = 100
@@ -91,7 +91,12 @@ def estimate_lag(v: ArrayLike, y: ArrayLike, max_lag: int = MAX_LAG, warmup: int
     the end of the range (`max_lag`): no delay within it explains the turns."""
     v, y = as_vector(v, "v"), as_vector(y, "y")
     if len(v) != len(y):
-        raise ValueError(f"length mismatch: v has {len(v)} samples, y has {len(y)}")
+        raise LengthMismatchError(f"length mismatch: v has {len(v)} samples, y has {len(y)}")
+    if len(v) == 0:
+        raise ValueError("v and y are empty")
+    for name, x in (("v", v), ("y", y)):
+        if not np.all(np.isfinite(x)):
+            raise NonFiniteError(f"{name} must be finite, but holds NaN or inf")
     max_lag = as_count(max_lag, "max_lag", minimum=0)
     warmup = as_count(warmup, "warmup", minimum=0)
     span = float(np.ptp(v[warmup:])) if warmup < len(v) else 0.0

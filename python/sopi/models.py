@@ -67,6 +67,16 @@ class HysteresisModel(Protocol):
     def save(self, path: str | os.PathLike[str]) -> None: ...
 
 
+def _model_list(models: Iterable[Model], what: str) -> tuple[Model, ...]:
+    """The models of a Series or Bank, given as one iterable (a list or tuple)."""
+    if isinstance(models, Model) or not isinstance(models, Iterable):
+        raise TypeError(
+            f"{what} takes a list of models, e.g. {what}([a, b]), got {type(models).__name__}"
+            + (" (or sopi.series(a, b) for models as arguments)" if what == "Series" else "")
+        )
+    return tuple(models)
+
+
 def solver_options(tol: Any, max_iter: Any) -> tuple[float, int]:
     """A compensator's `tol` (a finite float >= 0) and `max_iter` (1 to 2**31 - 1),
     checked for every family, the closed-form ones too (which need neither)."""
@@ -501,7 +511,7 @@ class Series(Model):
     _models: tuple[Model, ...]
 
     def __init__(self, models: Iterable[Model]) -> None:
-        models = tuple(models)
+        models = _model_list(models, "Series")
         if not models:
             raise ValueError("a series needs at least one model")
         self._set_core(_core.Model.new_series([_core_of(m, "series") for m in models]))
@@ -555,7 +565,7 @@ class Bank:
     __slots__ = ("_models", "_core")
 
     def __init__(self, models: Iterable[Model]) -> None:
-        models = tuple(models)
+        models = _model_list(models, "Bank")
         if not models:
             raise ValueError("a bank needs at least one model")
         self._models = models

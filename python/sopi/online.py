@@ -86,7 +86,7 @@ class OnlineFit:
     ) -> OnlineFit:
         """Start from an offline fit of a play model (`sopi.fit_play`): its thresholds,
         weights and offsets, with a small initial covariance (the fit is trusted)."""
-        model = fit.model
+        model = getattr(fit, "model", None)
         if not isinstance(model, PlayModel) or len(model.thresholds) == 0:
             raise TypeError("from_fit needs a fit of a PlayModel with thresholds")
         r = model.thresholds
@@ -177,7 +177,14 @@ class AdaptiveStream:
         self._fit = fit
         self._refresh = as_count(refresh, "refresh")
         huge = float(np.finfo(np.float64).max)
-        lo, hi = (-huge, huge) if limits is None else (as_real(x, "limits") for x in limits)
+        if limits is None:
+            lo, hi = -huge, huge
+        else:
+            if isinstance(limits, (str, bytes)) or not (
+                isinstance(limits, (tuple, list)) and len(limits) == 2
+            ):
+                raise TypeError(f"limits must be (lo, hi) or None, got {limits!r}")
+            lo, hi = (as_real(x, "limits") for x in limits)
         self._model = fit.model
         x0 = fit.input_offset
         if x0 is None:

@@ -4,6 +4,7 @@ validation errors (the `sopi compare` command)."""
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -14,9 +15,9 @@ from numpy.typing import ArrayLike
 
 from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_dependent
 from . import creep as creep_module
-from ._arrays import as_count, as_flag, as_rate
+from ._arrays import as_count, as_flag, as_rate, as_vector
 from ._family import Family
-from .errors import MissingSampleRateError, ParameterError
+from .errors import LengthMismatchError, MissingSampleRateError, ParameterError
 from .identify import Fit, _input_offset, _lag, _measurement, _warmup, plant_fit
 from .lag import delayed
 from .models import Model
@@ -190,11 +191,13 @@ def _segments(n: int, warmup: int, segments: Segments) -> list[tuple[int, int]]:
     out = []
     for item in segments:
         try:
-            a, b = (as_count(x, "segment bound", minimum=0) for x in item)
+            a, b = (as_count(x, "segment bound", minimum=-(2**63)) for x in item)
         except (TypeError, ValueError):
             raise TypeError(
                 f"segments must be a count or (start, stop) sample pairs, got {item!r}"
             ) from None
+        if a < 0:
+            raise ValueError(f"segment ({a}, {b}) starts before the record")
         if not a < b <= n:
             raise ValueError(f"segment ({a}, {b}) is not within the {n}-sample record")
         out.append((max(a, warmup), b) if b > warmup else (a, b))
@@ -255,6 +258,9 @@ class Score:
                     np.concatenate([y[a:b] for a, b in blocks]),
                 )
             )
+            if math.isnan(value):
+                # min() over NaN scores picks whichever came first: a winner by accident
+                raise ValueError("the score callable returned NaN: it must return a number")
         else:
             raise ValueError(f"score must be None, 'rms', 'peak' or a callable, got {score!r}")
         return cls(peak, 100 * peak / peak_ref, rms, 100 * rms / rms_ref, value)
@@ -365,9 +371,13 @@ def compare(
         )
     held = None
     if holdout is not None:
-        v2, y2 = np.asarray(holdout[0], dtype=float), np.asarray(holdout[1], dtype=float)
+        if isinstance(holdout, np.ndarray) or not (
+            isinstance(holdout, Sequence) and len(holdout) == 2
+        ):
+            raise TypeError("holdout must be a pair (v2, y2) of a validation record")
+        v2, y2 = as_vector(holdout[0], "holdout v"), as_vector(holdout[1], "holdout y")
         if len(v2) != len(y2):
-            raise ValueError(f"length mismatch in the holdout: {len(v2)} and {len(y2)}")
+            raise LengthMismatchError(f"length mismatch in the holdout: {len(v2)} and {len(y2)}")
         held = (v2, y2, min(as_count(warmup, "warmup", minimum=0), len(v2) // 2))
     held_segments = (
         segments if segments is None or isinstance(segments, (int, np.integer)) else len(segments)

@@ -128,6 +128,14 @@ impl Kp {
             });
         }
         check::finite_scalar("q", q)?;
+        // each kernel's output is within [-1, 1]: the weights' sum bounds the output, and
+        // an overflowing one would make every output an error (as the Preisach model)
+        if !weights.iter().map(|w| w.abs()).sum::<f64>().is_finite() {
+            return Err(Error::InvalidParameter {
+                what: "weights",
+                reason: "the weights are too large: their sum overflows".into(),
+            });
+        }
         // the centres, half-widths and ramp ends must stay finite
         let (lo, hi) = (grid[0], grid[levels - 1]);
         if !((hi - lo).is_finite() && (hi + a).is_finite() && (lo - a).is_finite()) {

@@ -1,0 +1,58 @@
+"""Arguments of the wrong kind to the helpers around the models (series and banks, the
+lag estimate, compare, the online fit, measurement files): a TypeError or ValueError that
+names the argument, never an unrelated IndexError, AttributeError or numpy message."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sopi
+from sopi.lag import estimate_lag
+
+PLANT = sopi.PlayModel.exponential(3.548, 0.097, 0.034, 0.65, 10)
+T = np.arange(1500) / 750
+V = 50 + 5 * np.sin(np.pi * T) + 40 * np.sin(2 * np.pi * T)
+Y = 3 + PLANT(V - V[0])
+ONE = (("PI", "play", {"n": 5}),)
+
+
+@pytest.mark.parametrize(
+    ("call", "err", "match"),
+    [
+        (lambda: sopi.Series(3), TypeError, "Series takes a list of models"),
+        (lambda: sopi.Series(PLANT), TypeError, "sopi.series"),
+        (lambda: sopi.Bank(5), TypeError, "Bank takes a list of models"),
+        (lambda: estimate_lag([], []), ValueError, "empty"),
+        (lambda: estimate_lag([1.0, np.nan, 2.0], [1.0, 2.0, 3.0]), sopi.NonFiniteError, "v"),
+        (lambda: estimate_lag([1.0, 2.0], [1.0]), sopi.LengthMismatchError, "length"),
+        (lambda: sopi.compare(V, Y, holdout=(V,)), TypeError, "holdout must be a pair"),
+        (lambda: sopi.compare(V, Y, holdout=(V, Y[:-1])), sopi.LengthMismatchError, "holdout"),
+        (lambda: sopi.compare(V, Y, segments=[(-10, 5)], candidates=ONE), ValueError, "before"),
+        (
+            lambda: sopi.compare(V, Y, score=lambda p, m: float("nan"), candidates=ONE * 2),
+            ValueError,
+            "NaN",
+        ),
+        (lambda: sopi.OnlineFit.from_fit(5), TypeError, "from_fit needs a fit"),
+        (
+            lambda: sopi.OnlineFit([1.0, 2.0], input_offset=0.0).adaptive(limits=5.0),
+            TypeError,
+            "limits must be",
+        ),
+        (
+            lambda: sopi.OnlineFit([1.0, 2.0], input_offset=0.0).adaptive(limits=(1, 2, 3)),
+            TypeError,
+            "limits must be",
+        ),
+        (lambda: sopi.io.write("x.csv", (V, Y)), TypeError, "Measurement"),
+        (lambda: sopi.io.Measurement(V, Y).require("zz"), ValueError, "'zz'"),
+        (lambda: sopi.KPModel([0.0, 1.0], [1e308] * 3, 1.0), sopi.ParameterError, "overflow"),
+    ],
+    ids=lambda x: getattr(x, "__name__", None) if isinstance(x, type) else None,
+)
+def test_wrong_arguments_are_named(call, err, match, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(err, match=match):
+        call()
+    assert not list(tmp_path.iterdir())  # nothing written on the way
