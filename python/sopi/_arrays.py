@@ -63,6 +63,15 @@ def as_real(x: Any, name: str) -> float:
         raise ValueError(f"{name} is an integer too large for a float") from None
 
 
+def as_real_array(x: Any, name: str) -> np.ndarray:
+    """`x` (any shape) as a C-contiguous float64 array; TypeError for bools, complex
+    numbers, text and objects, as for the input of a model."""
+    a = np.asarray(x)
+    if a.dtype.kind not in _REAL_KINDS:
+        raise TypeError(f"{name} must hold real numbers, got dtype {a.dtype}")
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
 def as_flag(x: Any, name: str) -> bool:
     """`x` as a bool: True or False (numpy's too), else a TypeError naming it ("no" is
     not False)."""

@@ -75,7 +75,7 @@ def check_weights(weights: Any, levels: int) -> np.ndarray:
     except ValueError:  # rows of different lengths: the triangle's, or a mistake
         a = _triangle_rows(weights, levels)
     if a.ndim == 2:
-        if a.dtype.kind not in "biuf":
+        if a.dtype.kind not in "iuf":
             raise TypeError(f"weights must hold real numbers, got dtype {a.dtype}")
         if a.shape != (levels, levels):
             raise LengthMismatchError(

@@ -13,16 +13,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _json
-from ._arrays import as_real, as_vector, frozen
+from ._arrays import as_real, as_real_array, as_vector, frozen
 from .errors import ParameterError
 
 
 def _values(kind: str, params: list[float], v: ArrayLike, inverse: bool) -> np.ndarray:
-    a = np.asarray(v)
-    if a.dtype.kind not in "biuf":
-        raise TypeError(f"an envelope takes real numbers, got dtype {a.dtype}")
-    flat = np.ascontiguousarray(a.ravel(), dtype=np.float64)
-    return _core.envelope_values(kind, params, flat, inverse).reshape(a.shape)
+    a = as_real_array(v, "an envelope's input")
+    return _core.envelope_values(kind, params, a.ravel(), inverse).reshape(a.shape)
 
 
 class Envelope:
@@ -146,7 +143,7 @@ class Table(Envelope):
                 f"Table.sample needs lo < hi and 2 <= n <= 10**7 points, got {lo}, {hi}, {n}"
             )
         x = np.linspace(lo, hi, int(n))
-        y = np.asarray(f(x), dtype=np.float64)
+        y = as_real_array(f(x), "the sampled function's values")
         if y.shape != x.shape:
             raise ParameterError(f"the function returned shape {y.shape} for input {x.shape}")
         if np.all(np.isfinite(y)) and np.any(np.diff(y) <= 0):
@@ -193,12 +190,12 @@ class Custom:
         raise AttributeError("Custom is immutable")
 
     def __call__(self, v: ArrayLike) -> np.ndarray:
-        return np.asarray(self._f(np.asarray(v, dtype=float)), dtype=float)
+        return np.asarray(self._f(as_real_array(v, "v")), dtype=float)
 
     def inverse(self, w: ArrayLike) -> np.ndarray:
         if self._inv is None:
             raise ValueError("this custom envelope has no inverse")
-        return np.asarray(self._inv(np.asarray(w, dtype=float)), dtype=float)
+        return np.asarray(self._inv(as_real_array(w, "w")), dtype=float)
 
     def to_dict(self) -> dict[str, Any]:
         raise ValueError("Custom envelopes cannot be saved; sample it with Table.sample")

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _json
-from ._arrays import as_count, as_real, as_signals, as_vector, frozen
+from ._arrays import as_count, as_real, as_real_array, as_signals, as_vector, frozen
 from ._core import Model as _CoreModel
 from ._state import PlayState, SeriesState, State, StopState
 from .errors import LengthMismatchError, NonFiniteError, ParameterError
@@ -361,11 +361,8 @@ class _OperatorModel(Model):
         """The initial loading curve (shape function, 2.18-2.25): the output when the
         input rises monotonically from 0 to x >= 0 from the zero state. Odd in x, so a
         negative x gives the curve of an input falling from 0."""
-        a = np.asarray(x)
-        if a.dtype.kind not in "biuf":
-            raise TypeError(f"x must hold real numbers, got dtype {a.dtype}")
-        flat = np.ascontiguousarray(a.ravel(), dtype=np.float64)
-        return self._core.initial_loading(flat).reshape(a.shape)
+        a = as_real_array(x, "x")
+        return self._core.initial_loading(a.ravel()).reshape(a.shape)
 
     def loading_shape(self) -> str:
         """The shape of the initial loading curve (2.18-2.27): "convex", "concave",

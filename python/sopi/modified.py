@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _json
-from ._arrays import as_count, as_flag, as_vector, frozen
+from ._arrays import as_count, as_flag, as_real_array, as_vector, frozen
 from ._family import Family, operator_unknowns
 from ._state import PlayState, StopState
 from .errors import LengthMismatchError, NonFiniteError, NotInvertibleError, ParameterError
@@ -65,11 +65,8 @@ class DeadZone:
 
     def __call__(self, x: ArrayLike) -> np.ndarray:
         """The value at every element of x (any shape)."""
-        a = np.asarray(x)
-        if a.dtype.kind not in "biuf":
-            raise TypeError(f"x must hold real numbers, got dtype {a.dtype}")
-        flat = np.ascontiguousarray(a.ravel(), dtype=np.float64)
-        return _core.dead_zone_eval(self.z, self.d, flat).reshape(a.shape)
+        a = as_real_array(x, "x")
+        return _core.dead_zone_eval(self.z, self.d, a.ravel()).reshape(a.shape)
 
     def inverse(self) -> DeadZone:
         """The inverse superposition: thresholds at the images of the kinks, weights the

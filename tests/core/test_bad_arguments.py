@@ -56,3 +56,28 @@ def test_wrong_arguments_are_named(call, err, match, tmp_path, monkeypatch):
     with pytest.raises(err, match=match):
         call()
     assert not list(tmp_path.iterdir())  # nothing written on the way
+
+
+def test_the_vectorised_helpers_take_real_numbers_only():
+    # the shape function, the dead zones and the envelopes refuse bools and complex
+    # numbers as the models do (they converted bools to 0 and 1)
+    from sopi.envelopes import Custom, Linear, Table, Tanh
+    from sopi.modified import DeadZone
+
+    zone = DeadZone([-1.0, 0.0, 1.0], [0.5, 1.0, 0.5])
+    calls = [
+        PLANT.initial_loading,
+        zone,
+        Linear(1.0, 0.0),
+        Linear(1.0, 0.0).inverse,
+        Tanh(2.0, 0.1, 0.0, 0.0),
+        Custom(np.tanh, np.arctanh),
+        Custom(np.tanh, np.arctanh).inverse,
+    ]
+    for f in calls:
+        for bad in (np.array([True, False]), np.array([1 + 1j])):
+            with pytest.raises(TypeError, match="real numbers"):
+                f(bad)
+        assert np.shape(f(np.zeros((2, 3)))) == (2, 3)
+    with pytest.raises(TypeError, match="real numbers"):
+        Table.sample(lambda x: x + 1j, 0.0, 1.0)
