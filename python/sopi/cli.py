@@ -134,7 +134,12 @@ def cmd_fit(args: argparse.Namespace) -> None:
     family = FAMILIES[args.model]
     options: dict[str, Any] = {}
     if "n" in family.options:
-        options["n"] = args.n
+        options["n"] = args.n if args.n is not None else 10
+    elif args.n is not None:
+        raise CliError(
+            f"-n (play operators) does not apply to --model {args.model}: its fit chooses "
+            "its own grid"
+        )
     if args.model == "play":
         options["family"] = args.family
     fs = args.fs if args.fs is not None else m.sample_rate
@@ -395,7 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
     f = sub.add_parser("fit", help="identify a model (any family) from a measurement file")
     f.add_argument("data", help="CSV (columns v, y, optional t), NPZ or MAT file")
     f.add_argument("-o", "--output", required=True, help="model file to write (JSON)")
-    f.add_argument("-n", type=int, default=10, help="number of play operators (default 10)")
+    f.add_argument("-n", type=int, default=None, help="number of play operators (default 10)")
     f.add_argument(
         "--model",
         choices=list(_families()),

@@ -623,6 +623,8 @@ def fit_play(
     """
     n = as_count(n, "n")
     offset = as_flag(offset, "offset")
+    if fs is not None:
+        fs = as_rate(fs)
     if family not in ("free", "exponential"):
         raise ValueError(f"family must be 'free' or 'exponential', got {family!r}")
     free = (len(as_vector(thresholds, "thresholds")) if thresholds is not None else n) + 1

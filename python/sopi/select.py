@@ -77,6 +77,8 @@ def fit(
     time_constants, n, thresholds), the lags' weights fitted where the input holds still
     (`sopi.creep.fit_creep`): its compensator holds a step without drifting."""
     offset = as_flag(offset, "offset")
+    if fs is not None:
+        fs = as_rate(fs)
     family = FAMILIES.get(model) if isinstance(model, str) else None
     if family is None:
         raise ValueError(f"unknown model family {model!r}; available: {', '.join(AVAILABLE)}")

@@ -545,3 +545,14 @@ def test_compensate_takes_a_bare_model_file_of_any_family(tmp_path, name):
     m.compensator().save(tmp_path / "mc.json")
     code, out, err = run(["compensate", tmp_path / "mc.json", "-o", tmp_path / "x.json"])
     assert code == 1 and "compensator already" in err and "Traceback" not in err
+
+
+def test_fit_refuses_n_for_a_family_without_operators(pipeline, tmp_path):
+    # -n was silently ignored for the grid families and Bouc-Wen
+    for family in ("preisach", "kp", "bouc-wen"):
+        code, out, err = run(
+            ["fit", pipeline["data"], "-o", tmp_path / "m.json", "--model", family, "-n", "5"]
+        )
+        assert code == 1 and "-n (play operators) does not apply" in err, err
+    with pytest.raises(sopi.ParameterError, match="fs"):
+        sopi.fit_play(np.arange(10.0), np.arange(10.0), fs=-1.0)
