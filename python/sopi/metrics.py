@@ -67,10 +67,15 @@ def loop_area(v: ArrayLike, y: ArrayLike) -> float:
     """The signed area enclosed by the path (v, y), closed back to its start (shoelace
     formula): positive when the loops run counterclockwise in the (v, y) plane."""
     a, b = _pair(v, y, ("v", "y"))
-    # centring first keeps the shoelace sum from cancelling large offsets
+    # in units of each one's largest sample, scaled back at the end (sums and products of
+    # samples near 1e200 would overflow), and centred, which keeps the shoelace sum from
+    # cancelling large offsets
+    sa = float(np.max(np.abs(a))) or 1.0
+    sb = float(np.max(np.abs(b))) or 1.0
+    a, b = a / sa, b / sb
     a = a - a.mean()
     b = b - b.mean()
-    return float(0.5 * (np.dot(a, np.roll(b, -1)) - np.dot(np.roll(a, -1), b)))
+    return float(0.5 * (np.dot(a, np.roll(b, -1)) - np.dot(np.roll(a, -1), b)) * sa * sb)
 
 
 def loop_orientation(v: ArrayLike, y: ArrayLike) -> Literal["counterclockwise", "clockwise"]:

@@ -94,3 +94,12 @@ def test_loop_orientation_uses_enclosed_area_sign():
     expected = "counterclockwise" if area > 0 else "clockwise"
     assert metrics.loop_orientation(v, y) == expected
     assert metrics.loop_orientation(v, -y) != expected
+
+
+def test_loop_area_at_any_scale():
+    # a counterclockwise unit square: area 1, times the scales of v and y
+    v = np.array([0.0, 1.0, 1.0, 0.0])
+    y = np.array([0.0, 0.0, 1.0, 1.0])
+    for sv, sy in ((1.0, 1.0), (1e150, 1e150), (1e-160, 1e-140), (1e300, 1.0)):
+        assert metrics.loop_area(v * sv + 5 * sv, y * sy) == pytest.approx(sv * sy, rel=1e-12)
+        assert metrics.loop_orientation(v * sv, y * sy) == "counterclockwise"
