@@ -31,6 +31,24 @@ if TYPE_CHECKING:
     from .identify import Fit
 
 
+#: The largest sample the recursive least squares takes: it squares its data.
+_LARGEST = 1e150
+
+
+def _too_large(v: np.ndarray, y: np.ndarray) -> None:
+    """ParameterError naming the first finite sample beyond _LARGEST, the fit left as it
+    was (NaN and inf are left to the core, which raises NonFiniteError)."""
+    from .errors import ParameterError
+
+    for name, a in (("v", v), ("y", y)):
+        big = np.flatnonzero(np.isfinite(a) & (np.abs(a) > _LARGEST))
+        if big.size:
+            raise ParameterError(
+                f"{name}[{big[0]}] = {a[big[0]]:.3g}: the online fit squares its data, which "
+                f"overflows beyond {_LARGEST:.0e}; rescale it (to V, um, ...)"
+            )
+
+
 def _slopes(model: PlayModel) -> np.ndarray:
     """a_0 = q, a_j = q + p_1 + ... + p_j."""
     return model.q + np.concatenate([[0.0], np.cumsum(model.weights)])
@@ -111,12 +129,17 @@ class OnlineFit:
         """Learn from measured input(s) v and output(s) y: one sample (floats) or a block
         (arrays). Returns the model's prediction error(s) before each update."""
         if np.ndim(v) == 0 and np.ndim(y) == 0:
-            return self._core.update(as_real(v, "v"), as_real(y, "y"))
+            x, z = as_real(v, "v"), as_real(y, "y")
+            if abs(x) > _LARGEST or abs(z) > _LARGEST:
+                _too_large(np.array([x]), np.array([z]))
+            return self._core.update(x, z)
         va, ya = as_vector(v, "v"), as_vector(y, "y")
         if len(va) != len(ya):
             from .errors import LengthMismatchError
 
             raise LengthMismatchError(f"length mismatch: v has {len(va)} samples, y has {len(ya)}")
+        if np.any(np.abs(va) > _LARGEST) or np.any(np.abs(ya) > _LARGEST):
+            _too_large(va, ya)
         return self._core.update_block(va, ya)
 
     @property

@@ -134,3 +134,15 @@ def test_block_updates_equal_per_sample_updates(falling):
     assert np.all(slopes >= 1e-3 * (1 - 1e-12))
     if falling:
         assert np.any(slopes <= 1e-3 * (1 + 1e-9))  # the floor was reached
+
+
+def test_samples_whose_squares_overflow_are_refused_and_leave_the_fit():
+    of = sopi.OnlineFit([1.0, 2.0], input_offset=0.0)
+    of.update(np.linspace(0, 3, 20), np.linspace(0, 3, 20))
+    before, count = of.model, of.samples
+    for v, y in ((1e200, 1.0), (np.linspace(0, 1, 5), np.linspace(0, 1, 5) * 1e200)):
+        with pytest.raises(sopi.ParameterError, match="rescale"):
+            of.update(v, y)
+    with pytest.raises(sopi.NonFiniteError):
+        of.update(np.inf, 1.0)
+    assert of.model == before and of.samples == count
