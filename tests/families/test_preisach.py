@@ -323,6 +323,12 @@ def test_a_fits_command_path_keeps_the_stated_accuracy_through_its_offsets(x0):
         warnings.simplefilter("ignore", sopi.RangeWarning)
         command = fit.compensate(y, limits=None)
     assert np.max(np.abs(fit.predict(command) - y)) <= accuracy * (1 + 1e-9)
+    # with a linear part the move off the level changes the output: never beyond the
+    # stated accuracy (a tiny jump at a large level: the move is not taken)
+    m = PreisachModel([1e5], [1e-9], 1.0)
+    comp = m.compensator()
+    y_d = m(np.array([1e5, 0.0, 1e5]))
+    assert np.max(np.abs(m(comp(y_d)) - y_d)) <= comp.accuracy
     # and no command sits on a grid level
     grid = fit.model.grid
     u = command - fit.input_offset

@@ -486,17 +486,18 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
 }
 
 /// A root at a jump point j of the map (within a few ulps: a target inside the jump)
-/// moved to j +- JUMP_MARGIN * scale on its own side, if the output there is as good (to
-/// the map's least slope times the move). At j itself the plant's switches sit on the
-/// edge: a command that goes through an offset and back (a fit's command path, x0 + x -
-/// x0) can round to the other side and cost the whole jump. The margin is far above such
-/// rounding and far below a grid's spacing.
+/// moved to j +- JUMP_MARGIN * scale on its own side, if the output there misses the
+/// target by no more than the root's output or the compensator's stated `accuracy`
+/// (with a linear part the move changes the output by its slope times the margin). At j
+/// itself the plant's switches sit on the edge: a command that goes through an offset and
+/// back (a fit's command path, x0 + x - x0) can round to the other side and cost the
+/// whole jump. The margin is far above such rounding and far below a grid's spacing.
 pub(crate) fn off_the_jump<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
     g: G,
     jumps: J,
     root: Root,
     target: f64,
-    slope: f64,
+    accuracy: f64,
     scale: f64,
 ) -> Root {
     let x = root.x;
@@ -508,7 +509,7 @@ pub(crate) fn off_the_jump<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
         return root;
     };
     let margin = JUMP_MARGIN * scale;
-    let allowed = (root.y - target).abs() + slope.max(0.0) * 2.0 * margin;
+    let allowed = (root.y - target).abs().max(accuracy);
     // x's own side of j; at j itself, whichever side gives j's output
     let sides: &[f64] = if x > j {
         &[1.0]
@@ -821,7 +822,7 @@ impl<M: Monotone> Solved<M> {
                 p.input_scale(),
                 self.tol,
             );
-            off_the_jump(g, jumps, root, target, p.min_slope(), p.input_scale())
+            off_the_jump(g, jumps, root, target, self.accuracy(), p.input_scale())
         })
     }
 
@@ -1118,7 +1119,7 @@ mod tests {
         let margin = JUMP_MARGIN * 1.0;
         for target in [2.4, 2.6, -3.3, 3.0, -0.5] {
             let root = solve_with_jumps(g, jumps, target, (0.5, 0.0), 0.0, sat, 1.0, tol());
-            let moved = off_the_jump(g, jumps, root, target, 0.0, 1.0);
+            let moved = off_the_jump(g, jumps, root, target, 0.5, 1.0);
             assert_eq!(moved.y, root.y, "{target}");
             assert_eq!(g(moved.x), g(root.x), "{target}");
             assert_eq!(
@@ -1134,7 +1135,7 @@ mod tests {
         // a root away from every jump stays where it is
         let g = |x: f64| 0.5 * x;
         let root = solve_with_jumps(g, jumps, 1.3, (0.5, 0.25), 0.5, None, 1.0, tol());
-        assert_eq!(off_the_jump(g, jumps, root, 1.3, 0.5, 1.0).x, root.x);
+        assert_eq!(off_the_jump(g, jumps, root, 1.3, 0.0, 1.0).x, root.x);
     }
 
     #[test]
