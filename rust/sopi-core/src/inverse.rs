@@ -67,6 +67,8 @@ fn inverse_parameters(m: &PlayModel) -> Result<Inverse> {
         alloc::with_capacity("inverse weights", n)?,
     );
     let (mut h_prev, mut r_prev) = (0.0, 0.0);
+    // a_{i-1} of the first operator on the current (last pushed) threshold
+    let mut group_slope = slope;
     for j in skip..r.len() {
         // (4.12) in incremental form: h_j = h_{j-1} + a_{j-1} (r_j - r_{j-1}).
         let hj = h_prev + slope * (r[j] - r_prev);
@@ -96,9 +98,19 @@ fn inverse_parameters(m: &PlayModel) -> Result<Inverse> {
                 j0 = j,
             )));
         }
-        p_inv.push(pj);
-        h.push(hj);
-        h_prev = hj;
+        if hj <= h_prev && !h.is_empty() {
+            // a_{j-1} (r_j - r_{j-1}) below half an ulp of h: the two thresholds round to
+            // one, and two operators on one threshold are one whose weight is the sum,
+            // 1/a_j - 1/a_{i-1} for the operators i..j merged (telescoping p'_i = 1/a_i -
+            // 1/a_{i-1}: the weights' own sum cancels, 1e13 - 1e13 for a slope of 1e-13)
+            let last = p_inv.len() - 1;
+            p_inv[last] = 1.0 / next - 1.0 / group_slope;
+        } else {
+            p_inv.push(pj);
+            h.push(hj);
+            group_slope = slope;
+        }
+        h_prev = hj.max(h_prev);
         r_prev = r[j];
         slope = next;
     }
@@ -113,6 +125,13 @@ fn inverse_parameters(m: &PlayModel) -> Result<Inverse> {
 /// A parameter error of the inverse as the reason the model has no compensator.
 pub(crate) fn out_of_range(e: Error) -> Error {
     match e {
+        // (the inverse's thresholds: a user never gave them, so name them as its)
+        Error::NotIncreasing { .. } | Error::ThresholdOutOfRange { .. } => Error::NotInvertible {
+            reason: format!(
+                "the play model cannot be inverted in doubles: its inverse's thresholds \
+                 are out of range ({e})"
+            ),
+        },
         Error::InvalidParameter { reason, .. } | Error::TooLarge { reason, .. } => {
             Error::NotInvertible {
                 reason: format!(
@@ -280,6 +299,36 @@ mod tests {
             msg.contains("= 1e-300 is positive but within the rounding"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn thresholds_that_round_to_one_are_merged() {
+        // slopes 1, 1e-9, 1 with a gap of 1e-9: h_2 = h_1 + 1e-9 * 1e-9 rounds to h_1, and
+        // the two operators on one threshold are one with the weights' sum (the
+        // compensator was refused for "thresholds not strictly increasing")
+        // Commands within the input band that the rounded output cannot resolve (the gap
+        // 1e-9, and 0.001 under a slope of 1e-13) set the plant's memory, so the series
+        // misses by up to that band times the weights after it: inherent in doubles.
+        let v = random_input(44, 3000, 5.0);
+        for (r, p, q, bound) in [
+            (vec![1.0, 1.0 + 1e-9], vec![-(1.0 - 1e-9), 1.0], 1.0, 1e-8),
+            (
+                vec![1.0, 1.001, 2.0],
+                vec![-(1.0 - 1e-13), 0.5, 0.25],
+                1.0,
+                1e-3,
+            ),
+        ] {
+            let plant = PlayModel::new(r.clone(), p, q).unwrap();
+            let comp = plant.compensator().unwrap();
+            assert!(comp.thresholds().len() < r.len(), "{:?}", comp.thresholds());
+            let e = identity_error(Model::Stop(comp), Model::Play(plant.clone()), &v);
+            assert!(e < bound, "{e}");
+            let inv = plant.inverse().unwrap();
+            let e = identity_error(Model::Play(inv), Model::Play(plant.clone()), &v);
+            assert!(e < bound, "{e}");
+            assert!(plant.as_stop().unwrap().compensator().is_ok());
+        }
     }
 
     #[test]
