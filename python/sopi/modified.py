@@ -320,12 +320,48 @@ def fit_modified(
     range of PI[u]; play thresholds: `thresholds` or spread over the input's range. On a
     recording longer than twice 100 000 samples the alternating steps (and a first
     refinement) run on every stride-th sample, about 100 000 of them; the refinement
-    then runs on all."""
+    then runs on all. The fit runs on u and y in units of their own ranges (its floors
+    and starting points hold at any scale), its parameters scaled back."""
     refine = as_flag(refine, "refine")
-    from .identify import _SEARCH_ROWS, _auto_thresholds
-
     u = as_vector(u, "u")
     y = as_vector(y, "y")
+    us = float(np.max(np.abs(u)))
+    ys = float(np.ptp(y[warmup:]))
+    us = us if np.isfinite(us) and us > 0 else 1.0
+    ys = ys if np.isfinite(ys) and ys > 0 else 1.0
+    m, c = _fit_modified_unit(
+        u / us,
+        y / ys,
+        n,
+        zones,
+        offset,
+        warmup,
+        iterations,
+        None if thresholds is None else as_vector(thresholds, "thresholds") / us,
+        None if dead_zones is None else as_vector(dead_zones, "dead_zones") / ys,
+        refine,
+    )
+    # PI(u) = ys PI_n(u / us), DZ(x) = ys DZ_n(x / ys): y = ys DZ_n(PI_n(u / us))
+    pi, dz = m.plant, m.dead_zone
+    g = ys / us
+    plant = PlayModel(pi.thresholds * us, pi.weights * g, pi.q * g)
+    return ModifiedPlayModel(plant, dz.z * ys, dz.d), c * ys
+
+
+def _fit_modified_unit(
+    u: np.ndarray,
+    y: np.ndarray,
+    n: int,
+    zones: int,
+    offset: bool,
+    warmup: int,
+    iterations: int,
+    thresholds: np.ndarray | None,
+    dead_zones: np.ndarray | None,
+    refine: bool,
+) -> tuple[ModifiedPlayModel, float]:
+    from .identify import _SEARCH_ROWS, _auto_thresholds
+
     n = as_count(n, "n", minimum=0)
     if thresholds is None:
         r = _auto_thresholds(u, n) if n else np.zeros(0)

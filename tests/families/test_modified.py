@@ -178,3 +178,19 @@ def test_fit_prints_and_always_compensates():
     plain, c = sopi.modified.fit_modified(u - u[0], y, n=6, zones=2, refine=False)
     assert np.sum((c + plain(u - u[0]) - y) ** 2) >= f.cost * (1 - 1e-9)
     assert "LoadedFit(plant: ModifiedPlayModel" in repr(sopi.LoadedFit(f.model))
+
+
+@pytest.mark.parametrize("scale", [1e-50, 1e-12, 1e12, 1e100])
+def test_the_fit_does_not_depend_on_the_data_units(scale):
+    # the floors and starting points are in units of the data's ranges: a record at
+    # 1e-50 was refused inside the fit ("the dead-zone superposition is not increasing")
+    rng = np.random.default_rng(4)
+    shape = 1 + np.interp(np.linspace(0, 7, 300), np.arange(8), rng.uniform(-1, 1, 8))
+    plain_plant = sopi.PlayModel([0.3], [1.0], 0.5)
+    plain = sopi.fit(shape, plain_plant(shape - shape[0]), model="modified")
+    v = scale * shape
+    y = sopi.PlayModel([0.3 * scale], [1.0], 0.5)(v - v[0])
+    scaled = sopi.fit(v, y, model="modified")
+    assert scaled.peak_percent_error == pytest.approx(plain.peak_percent_error, rel=1e-6)
+    command = scaled.compensate(y, limits=None)
+    assert np.max(np.abs(scaled.predict(command) - y)) <= 1e-9 * scale
