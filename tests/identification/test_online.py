@@ -146,3 +146,17 @@ def test_samples_whose_squares_overflow_are_refused_and_leave_the_fit():
     with pytest.raises(sopi.NonFiniteError):
         of.update(np.inf, 1.0)
     assert of.model == before and of.samples == count
+
+
+@pytest.mark.parametrize("scale", [1e6, 1e10, 1e12])
+def test_large_samples_keep_the_estimates_finite(scale):
+    # y = 2 v at |v| up to 1e10: the information matrix's entries reach 1e22, and pivots
+    # left at the prior's share (1e-4) turned the elimination's noise into NaN estimates
+    t = np.arange(400)
+    v = scale * np.sin(2 * np.pi * t / 100)
+    of = sopi.OnlineFit(np.logspace(-9, 0, 20) * scale)
+    errors = of.update(v, 2 * v)
+    assert np.all(np.isfinite(errors)) and np.isfinite(of.output_offset)
+    assert np.max(np.abs(errors[200:])) < 0.1 * scale
+    comp = of.adaptive()
+    assert np.isfinite(comp.step(0.5 * scale))

@@ -222,8 +222,12 @@ impl OnlineFit {
         }
         let c = self.col.as_mut_slice();
         for k in 0..dim {
-            // rounding cannot take it below the prior's share, which R always holds
-            let d = l[k * dim + k].max(self.prior * 1e-3).sqrt();
+            // rounding cannot take it below the prior's share, which R always holds, nor
+            // below the rounding of R's own diagonal: with samples of 1e10 R_kk is 1e20
+            // and more, the elimination's noise a million times the prior, and a pivot
+            // left at the prior's share turned that noise into NaN estimates
+            let noise = 4.0 * dim as f64 * f64::EPSILON * info[k * dim + k];
+            let d = l[k * dim + k].max(self.prior * 1e-3).max(noise).sqrt();
             let inv = 1.0 / d;
             l[k * dim + k] = d;
             self.inv_diag[k] = inv;
