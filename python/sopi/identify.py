@@ -566,9 +566,14 @@ def _bounded_lstsq(
     equivalent square system of the size of x. Columns are scaled to unit norm first, and
     directions the data do not excite are dropped, for conditioning.
     """
-    scale = np.sqrt(np.diag(gram))
+    # a Gram matrix formed from another's (T' G T) can hold diagonal entries that
+    # cancelled below zero for collinear columns (thresholds a few ulps apart): zero norm
+    diag = np.diag(gram)
+    scale = np.sqrt(np.where(diag > 0, diag, 0.0))
     scale[scale == 0] = 1.0
     gs = gram / np.outer(scale, scale)
+    if not np.all(np.isfinite(gs)):
+        raise IdentificationError("the fit's normal equations are not finite: rescale the data")
     d, V = np.linalg.eigh(gs)
     keep = d > d.max() * 1e-14
     root = np.sqrt(d[keep])

@@ -693,3 +693,19 @@ def test_flags_are_true_or_false():
     with pytest.raises(TypeError, match="offset must be True or False"):
         sopi.fit_play(v, y, offset=None)
     assert sopi.fit(v, y, model="kp", levels=5, linear=np.bool_(False)).model.q == 0.0
+
+
+def test_thresholds_next_to_each_other_fit_without_linalg_errors():
+    # collinear operator columns: a diagonal of the slope form's Gram matrix cancelled
+    # below zero, and numpy's eigh failed on the NaN of its square root
+    rng = np.random.default_rng(0)
+    knots = rng.uniform(-3000, 3000, 22)
+    v = np.interp(np.linspace(0, 21, 1000), np.arange(22), knots)
+    y = sopi.PlayModel([500.0, 1000.0], [0.5, 1.0], 1.0)(v)
+    close = [1.4554425309821815]
+    for k in range(40):
+        close.append(np.nextafter(close[-1], 3.0) if k % 2 else close[-1] + 4e-16)
+    for r in ([1e-6, 1e3], [1.0, 1.0 + 1e-9, 2.0], close + [1e3]):
+        f = sopi.fit_play(v, y, thresholds=r, input_offset=0.0)
+        assert np.all(np.isfinite(f.model.weights))
+        f.model.compensator()  # invertible, as every free fit
