@@ -160,3 +160,17 @@ def test_large_samples_keep_the_estimates_finite(scale):
     assert np.max(np.abs(errors[200:])) < 0.1 * scale
     comp = of.adaptive()
     assert np.isfinite(comp.step(0.5 * scale))
+
+
+@pytest.mark.parametrize(("gain", "min_slope"), [(1e11, 1e-6), (1e4, 1e-12)])
+def test_the_model_stays_invertible_when_min_slope_is_below_the_gains_rounding(gain, min_slope):
+    # a slope beyond the band below zero: projected to min_slope, which the weights
+    # p_j = a_j - a_{j-1} lost to the rounding of the large slope (q + p_1 came back 0)
+    v = 3 * np.sin(2 * np.pi * np.arange(2000) / 200)
+    y = sopi.PlayModel([1.0], [-1.1 * gain], gain)(v)
+    of = sopi.OnlineFit([1.0], min_slope=min_slope, input_offset=0.0)
+    of.update(v, y)
+    m = of.model
+    assert m.q + m.weights[0] > 0
+    of.compensator()
+    of.adaptive()

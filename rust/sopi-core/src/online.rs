@@ -285,10 +285,19 @@ impl OnlineFit {
         let mut theta = core::mem::take(&mut self.theta);
         theta.copy_from(&self.b);
         self.solve(&mut theta);
+        // The model holds weights p_j = a_j - a_{j-1}, whose partial sums carry the rounding
+        // of the largest slope: a floor below it (1e-6 under slopes of 1e11) would come
+        // back as a slope of 0, and the model as not invertible. So the floor is at least
+        // that rounding, with the margin the inverse's own test asks for.
+        let top = theta.as_slice()[..slopes]
+            .iter()
+            .fold(0.0f64, |m, a| m.max(a.abs()));
+        let k = slopes as f64;
+        let floor = self.floor.max(16.0 * k * k * f64::EPSILON * top);
         for _ in 0..3 {
             let mut moved = false;
             for j in 0..slopes {
-                let gap = self.floor - theta[j];
+                let gap = floor - theta[j];
                 if gap > 0.0 {
                     self.solve_unit(j);
                     if self.col[j] > 0.0 {
@@ -302,7 +311,7 @@ impl OnlineFit {
             }
         }
         for a in theta.as_mut_slice()[..slopes].iter_mut() {
-            *a = a.max(self.floor);
+            *a = a.max(floor);
         }
         self.theta = theta;
     }
