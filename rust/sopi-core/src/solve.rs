@@ -1084,16 +1084,23 @@ mod tests {
         }
     }
 
+    /// A staircase of unit steps at the integers, saturating at +-5, and its jumps: the
+    /// middle integer strictly inside (lo, hi).
+    fn staircase(x: f64) -> f64 {
+        x.floor().clamp(-5.0, 5.0)
+    }
+
+    fn staircase_jumps(lo: f64, hi: f64) -> Option<f64> {
+        let (a, b) = (lo.floor() + 1.0, hi.ceil() - 1.0);
+        (a <= b)
+            .then(|| ((a + b) / 2.0).floor())
+            .filter(|&j| lo < j && j < hi)
+    }
+
     #[test]
     fn known_jumps_close_in_a_few_steps() {
-        // a staircase of unit steps at the integers: targets inside a jump
-        let g = |x: f64| x.floor().clamp(-5.0, 5.0);
-        let jumps = |lo: f64, hi: f64| {
-            let (a, b) = (lo.floor() + 1.0, hi.ceil() - 1.0);
-            (a <= b)
-                .then(|| ((a + b) / 2.0).floor())
-                .filter(|&j| lo < j && j < hi)
-        };
+        // targets inside a jump
+        let (g, jumps) = (staircase, staircase_jumps);
         for target in [2.4, 2.6, -3.3, 0.5] {
             let sat = Some((-5.0, 5.0));
             let plain = solve(g, target, (0.5, 0.0), 0.0, sat, 1.0, tol());
@@ -1105,16 +1112,10 @@ mod tests {
 
     #[test]
     fn a_root_at_a_jump_moves_off_it_on_its_own_side() {
-        // the staircase above: a target inside a jump has its root at (or next to) the
+        // a target inside a jump of the staircase has its root at (or next to) the
         // integer where g jumps; moved off it by the margin, with the same output, so
         // that x0 + x - x0 (an offset's rounding) cannot cross the jump
-        let g = |x: f64| x.floor().clamp(-5.0, 5.0);
-        let jumps = |lo: f64, hi: f64| {
-            let (a, b) = (lo.floor() + 1.0, hi.ceil() - 1.0);
-            (a <= b)
-                .then(|| ((a + b) / 2.0).floor())
-                .filter(|&j| lo < j && j < hi)
-        };
+        let (g, jumps) = (staircase, staircase_jumps);
         let sat = Some((-5.0, 5.0));
         let margin = JUMP_MARGIN * 1.0;
         for target in [2.4, 2.6, -3.3, 3.0, -0.5] {
