@@ -9,6 +9,11 @@
  *
  *   compensate MODEL.json [SIGNAL.txt]
  *
+ * A fit with a sensor lag has no causal compensator (a delay cannot be undone): the
+ * library says so and this program stops. In a loop of your own, load the command path
+ * that `sopi compensate` writes (it leaves the lag out) and send it each target lag
+ * samples ahead.
+ *
  * SIGNAL.txt holds the desired outputs as numbers separated by white space; without it
  * the desired output is a sine of amplitude 10 over 1000 samples. Prints one line per
  * sample, "command output" with %.17g (so the numbers read back exactly), and the number
