@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _json
-from ._arrays import as_real, as_real_array, as_vector, frozen
+from ._arrays import as_count, as_real, as_real_array, as_vector, frozen
 from .errors import ParameterError
 
 
@@ -138,7 +138,8 @@ class Table(Envelope):
         if not callable(f):
             raise TypeError("Table.sample takes a callable")
         lo, hi = as_real(lo, "lo"), as_real(hi, "hi")
-        if not hi > lo or int(n) != n or not 2 <= n <= 10**7:
+        n = as_count(n, "n")
+        if not hi > lo or not 2 <= n <= 10**7:
             raise ParameterError(
                 f"Table.sample needs lo < hi and 2 <= n <= 10**7 points, got {lo}, {hi}, {n}"
             )

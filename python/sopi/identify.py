@@ -987,6 +987,12 @@ def relations(plant: PlayModel, comp: StopModel) -> Relations:
     r, s = plant.thresholds, comp.thresholds
     ratio = float(np.dot(s, r) / np.dot(r, r))
     p, g = plant.weights, comp.weights
+    if len(np.unique(p)) < 3:
+        # a quadratic through fewer distinct points is not determined (numpy's SVD fails)
+        raise ValueError(
+            "the quadratic fit (4.8) of g against p needs at least 3 distinct plant "
+            f"weights, got {np.unique(p).tolist()}"
+        )
     coef = np.polyfit(p, g, 2)
     resid = g - np.polyval(coef, p)
     total = float(np.sum((g - g.mean()) ** 2))

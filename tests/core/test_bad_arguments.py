@@ -48,6 +48,19 @@ ONE = (("PI", "play", {"n": 5}),)
         (lambda: sopi.io.write("x.csv", (V, Y)), TypeError, "Measurement"),
         (lambda: sopi.io.Measurement(V, Y).require("zz"), ValueError, "'zz'"),
         (lambda: sopi.KPModel([0.0, 1.0], [1e308] * 3, 1.0), sopi.ParameterError, "overflow"),
+        (
+            lambda: sopi.relations(
+                sopi.PlayModel([1.0, 2.0, 3.0], [0.0] * 3, 1.0),
+                sopi.StopModel([1.0, 2.0, 3.0], [0.5] * 3, 0.5),
+            ),
+            ValueError,
+            "3 distinct plant weights",
+        ),
+        (
+            lambda: sopi.envelopes.Table.sample(np.tanh, 0.0, 1.0, n="a"),
+            TypeError,
+            "n must be an integer",
+        ),
     ],
     ids=lambda x: getattr(x, "__name__", None) if isinstance(x, type) else None,
 )
