@@ -342,14 +342,18 @@ def test_stream_step_accepts_numbers(kind):
     np.testing.assert_array_equal(out, m(np.array([float(x) for x in seq])))
 
 
-@pytest.mark.parametrize("name", sorted(MODELS))
+def _has_compensator(name: str) -> bool:
+    try:
+        MODELS[name]().compensator()
+    except sopi.NotInvertibleError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("name", [n for n in sorted(MODELS) if _has_compensator(n)])
 def test_every_compensator_checks_tol_and_max_iter(name):
     # the closed-form compensators need neither, but refuse nonsense alike
     m = MODELS[name]()
-    try:
-        m.compensator()
-    except sopi.NotInvertibleError:
-        pytest.skip("no compensator")
     for kwargs, err in (
         ({"tol": np.nan}, sopi.NonFiniteError),
         ({"tol": -1.0}, sopi.ParameterError),
