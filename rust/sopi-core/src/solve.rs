@@ -487,18 +487,23 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
 
 /// A root at a jump point j of the map (within a few ulps: a target inside the jump)
 /// moved to j +- JUMP_MARGIN * scale on its own side, if the output there misses the
-/// target by no more than the root's output or the compensator's stated `accuracy`
-/// (with a linear part the move changes the output by its slope times the margin). At j
+/// target by no more than the root's output or the compensator's stated `accuracy`. At j
 /// itself the plant's switches sit on the edge: a command that goes through an offset and
 /// back (a fit's command path, x0 + x - x0) can round to the other side and cost the
 /// whole jump. The margin is far above such rounding and far below a grid's spacing.
+///
+/// Between its jumps the map is linear with slope `slope` (the Preisach staircase plus q
+/// v), so the output on the root's side is the root's plus slope times the move, without
+/// another evaluation. A root at j itself belongs to the side whose output it has: for
+/// relays that switch on reaching their level (`relays`: Some(rising), the input moving
+/// up to j or down to it) the side beyond j, else the one `g` tells (above first).
 pub(crate) fn off_the_jump<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
     g: G,
     jumps: J,
     root: Root,
-    target: f64,
-    accuracy: f64,
-    scale: f64,
+    (target, accuracy): (f64, f64),
+    (scale, slope): (f64, f64),
+    relays: Option<bool>,
 ) -> Root {
     let x = root.x;
     if !(x.is_finite() && scale.is_finite() && scale > 0.0) {
@@ -510,10 +515,10 @@ pub(crate) fn off_the_jump<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
     };
     let margin = JUMP_MARGIN * scale;
     let allowed = (root.y - target).abs().max(accuracy);
-    // x's own side of j; at j itself, whichever side gives j's output
-    let sides: &[f64] = if x > j {
+    let known = x != j || relays.is_some();
+    let sides: &[f64] = if x > j || (x == j && relays == Some(true)) {
         &[1.0]
-    } else if x < j {
+    } else if x < j || relays == Some(false) {
         &[-1.0]
     } else {
         &[1.0, -1.0]
@@ -525,9 +530,13 @@ pub(crate) fn off_the_jump<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
         if jumps(moved.min(j), moved.max(j)).is_some() {
             continue;
         }
-        let y = g(moved);
-        evaluations += 1;
-        if (y - target).abs() <= allowed {
+        let y = if known {
+            root.y + slope * (moved - x)
+        } else {
+            evaluations += 1;
+            g(moved)
+        };
+        if y.is_finite() && (y - target).abs() <= allowed {
             return Root {
                 x: moved,
                 y,
@@ -822,7 +831,12 @@ impl<M: Monotone> Solved<M> {
                 p.input_scale(),
                 self.tol,
             );
-            off_the_jump(g, jumps, root, target, self.accuracy(), p.input_scale())
+            let (accuracy, slope) = (self.accuracy(), p.min_slope());
+            // the staircase's relays switch on reaching their level (a rising input at a
+            // level holds what it holds above it); a root at the last input: ask g
+            let relays = (root.x != x0).then_some(root.x > x0);
+            let scales = (p.input_scale(), slope);
+            off_the_jump(g, jumps, root, (target, accuracy), scales, relays)
         })
     }
 
@@ -1120,7 +1134,8 @@ mod tests {
         let margin = JUMP_MARGIN * 1.0;
         for target in [2.4, 2.6, -3.3, 3.0, -0.5] {
             let root = solve_with_jumps(g, jumps, target, (0.5, 0.0), 0.0, sat, 1.0, tol());
-            let moved = off_the_jump(g, jumps, root, target, 0.5, 1.0);
+            // (the staircase has no memory: at an integer it holds what it holds above)
+            let moved = off_the_jump(g, jumps, root, (target, 0.5), (1.0, 0.0), None);
             assert_eq!(moved.y, root.y, "{target}");
             assert_eq!(g(moved.x), g(root.x), "{target}");
             assert_eq!(
@@ -1136,7 +1151,8 @@ mod tests {
         // a root away from every jump stays where it is
         let g = |x: f64| 0.5 * x;
         let root = solve_with_jumps(g, jumps, 1.3, (0.5, 0.25), 0.5, None, 1.0, tol());
-        assert_eq!(off_the_jump(g, jumps, root, 1.3, 0.0, 1.0).x, root.x);
+        let kept = off_the_jump(g, jumps, root, (1.3, 0.0), (1.0, 0.5), None);
+        assert_eq!(kept.x, root.x);
     }
 
     #[test]
