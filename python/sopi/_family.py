@@ -8,6 +8,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from ._arrays import as_count, as_vector
 
 
@@ -68,3 +70,14 @@ def operator_unknowns(extra: int, zones: bool = False) -> Callable[[Mapping[str,
         return k
 
     return count
+
+
+def unit_scales(u: np.ndarray, y: np.ndarray, warmup: int) -> tuple[float, float]:
+    """The scales a nonlinear fit divides its data by, so that its starting points, bounds
+    and floors hold in any units: the input's largest magnitude and the output's range past
+    the warmup (each 1 where it is 0 or not finite)."""
+    us, ys = float(np.max(np.abs(u))), float(np.ptp(y[warmup:]))
+    return (
+        us if np.isfinite(us) and us > 0 else 1.0,
+        ys if np.isfinite(ys) and ys > 0 else 1.0,
+    )

@@ -17,7 +17,7 @@ import numpy as np
 
 from . import _core, _json
 from ._arrays import as_real, as_vector, frozen
-from ._family import Family
+from ._family import Family, unit_scales
 from ._state import _FlatState
 from .models import CORE_KINDS, READERS, Model
 
@@ -139,11 +139,9 @@ def fit_bouc_wen(u: np.ndarray, y: np.ndarray, offset: bool, warmup: int) -> tup
     from scipy.optimize import least_squares
 
     u, y = as_vector(u, "u"), as_vector(y, "y")
-    span = float(np.max(np.abs(u))) or 1.0
     # y in units of its own range: d and the offset scale with y, alpha, beta and gamma do
     # not, so the start and the bounds below hold for outputs in metres or nanometres alike
-    ys = float(np.ptp(y[warmup:]))
-    ys = ys if np.isfinite(ys) and ys > 0 else 1.0
+    span, ys = unit_scales(u, y, warmup)
     y = y / ys
     slope = float(np.polyfit(u[warmup:], y[warmup:], 1)[0])
 

@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike
 
 from . import _json, metrics
 from ._arrays import MAX_COUNT, as_count, as_flag, as_rate, as_real, as_vector
-from ._family import Family, operator_unknowns
+from ._family import Family, operator_unknowns, unit_scales
 from ._state import State
 from .errors import (
     IdentificationError,
@@ -760,10 +760,7 @@ def _fit_exponential(
     parameters scaled back: its starting points and bounds then hold for inputs in kV or
     outputs in metres alike (sigma scales with u, beta with 1 / u, alpha and q with y / u,
     the offset with y)."""
-    us = float(np.max(np.abs(u)))
-    ys = float(np.ptp(y[warmup:]))
-    us = us if np.isfinite(us) and us > 0 else 1.0
-    ys = ys if np.isfinite(ys) and ys > 0 else 1.0
+    us, ys = unit_scales(u, y, warmup)
     (sigma, alpha, beta, q), c = _fit_exponential_unit(u / us, y / ys, n, offset, warmup)
     g = ys / us
     return PlayModel.exponential(sigma * us, alpha * g, beta / us, q * g, n), c * ys

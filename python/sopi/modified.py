@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike
 
 from . import _core, _json
 from ._arrays import as_count, as_flag, as_real_array, as_vector, frozen
-from ._family import Family, operator_unknowns
+from ._family import Family, operator_unknowns, unit_scales
 from ._state import PlayState, StopState
 from .errors import LengthMismatchError, NonFiniteError, NotInvertibleError, ParameterError
 from .identify import slope_design
@@ -325,10 +325,7 @@ def fit_modified(
     refine = as_flag(refine, "refine")
     u = as_vector(u, "u")
     y = as_vector(y, "y")
-    us = float(np.max(np.abs(u)))
-    ys = float(np.ptp(y[warmup:]))
-    us = us if np.isfinite(us) and us > 0 else 1.0
-    ys = ys if np.isfinite(ys) and ys > 0 else 1.0
+    us, ys = unit_scales(u, y, warmup)
     m, c = _fit_modified_unit(
         u / us,
         y / ys,
