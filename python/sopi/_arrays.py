@@ -63,6 +63,11 @@ def as_real(x: Any, name: str) -> float:
         raise ValueError(f"{name} is an integer too large for a float") from None
 
 
+#: The largest sample magnitude the fits (offline and online) take: least squares
+#: squares its data, and squares of samples beyond this overflow.
+LARGEST_SAMPLE = 1e150
+
+
 def as_real_array(x: Any, name: str) -> np.ndarray:
     """`x` (any shape) as a C-contiguous float64 array; TypeError for bools, complex
     numbers, text and objects, as for the input of a model."""

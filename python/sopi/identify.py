@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _json, metrics
-from ._arrays import MAX_COUNT, as_count, as_flag, as_rate, as_real, as_vector
+from ._arrays import LARGEST_SAMPLE, MAX_COUNT, as_count, as_flag, as_rate, as_real, as_vector
 from ._family import Family, operator_unknowns, unit_scales
 from ._state import State
 from .errors import (
@@ -74,9 +74,8 @@ def _measurement(v: Any, y: Any, warmup: Any, unknowns: int) -> tuple[np.ndarray
     return v, y, warmup
 
 
-#: The largest sample magnitude the fits take, and the least largest one: least squares
-#: squares its data, and squares of samples beyond (below) these overflow (underflow).
-LARGEST_SAMPLE = 1e150
+#: The least largest sample magnitude the fits take (LARGEST_SAMPLE the largest): squares
+#: of samples below it underflow.
 SMALLEST_SCALE = 1e-150
 
 

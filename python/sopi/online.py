@@ -24,28 +24,24 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core
-from ._arrays import as_count, as_real, as_vector
+from ._arrays import LARGEST_SAMPLE, as_count, as_real, as_vector
 from .models import PlayModel, StopModel
 
 if TYPE_CHECKING:
     from .identify import Fit
 
 
-#: The largest sample the recursive least squares takes: it squares its data.
-_LARGEST = 1e150
-
-
 def _too_large(v: np.ndarray, y: np.ndarray) -> None:
-    """ParameterError naming the first finite sample beyond _LARGEST, the fit left as it
+    """ParameterError naming the first finite sample beyond LARGEST_SAMPLE, the fit left as it
     was (NaN and inf are left to the core, which raises NonFiniteError)."""
     from .errors import ParameterError
 
     for name, a in (("v", v), ("y", y)):
-        big = np.flatnonzero(np.isfinite(a) & (np.abs(a) > _LARGEST))
+        big = np.flatnonzero(np.isfinite(a) & (np.abs(a) > LARGEST_SAMPLE))
         if big.size:
             raise ParameterError(
                 f"{name}[{big[0]}] = {a[big[0]]:.3g}: the online fit squares its data, which "
-                f"overflows beyond {_LARGEST:.0e}; rescale it (to V, um, ...)"
+                f"overflows beyond {LARGEST_SAMPLE:.0e}; rescale it (to V, um, ...)"
             )
 
 
@@ -130,7 +126,7 @@ class OnlineFit:
         (arrays). Returns the model's prediction error(s) before each update."""
         if np.ndim(v) == 0 and np.ndim(y) == 0:
             x, z = as_real(v, "v"), as_real(y, "y")
-            if abs(x) > _LARGEST or abs(z) > _LARGEST:
+            if abs(x) > LARGEST_SAMPLE or abs(z) > LARGEST_SAMPLE:
                 _too_large(np.array([x]), np.array([z]))
             return self._core.update(x, z)
         va, ya = as_vector(v, "v"), as_vector(y, "y")
@@ -138,7 +134,7 @@ class OnlineFit:
             from .errors import LengthMismatchError
 
             raise LengthMismatchError(f"length mismatch: v has {len(va)} samples, y has {len(ya)}")
-        if np.any(np.abs(va) > _LARGEST) or np.any(np.abs(ya) > _LARGEST):
+        if np.any(np.abs(va) > LARGEST_SAMPLE) or np.any(np.abs(ya) > LARGEST_SAMPLE):
             _too_large(va, ya)
         return self._core.update_block(va, ya)
 
