@@ -108,7 +108,7 @@ def fit(
     lag = _lag(lag, v, y, warmup)
     x0 = _input_offset(input_offset, v)
     u = delayed(v - x0, lag)
-    rate = {"fs": as_rate(fs)} if family.needs_fs else {}
+    rate = {"fs": fs} if family.needs_fs else {}
     m, c = family.fit(u, y, offset=offset, warmup=warmup, **rate, **options)
     return plant_fit(m, c, x0, u, v, y, warmup, lag, rate.get("fs"))
 
@@ -117,7 +117,7 @@ def _fit_with_creep(
     v: ArrayLike,
     y: ArrayLike,
     model: str,
-    fs: float | None,
+    fs: float | None,  # checked by fit
     offset: bool,
     warmup: int,
     input_offset: float | None,
@@ -139,7 +139,6 @@ def _fit_with_creep(
         raise TypeError(f"unknown options for the play fit with creep: {sorted(unknown)}")
     if fs is None:
         raise MissingSampleRateError("creep= needs the sample rate: pass fs= (Hz)")
-    fs = as_rate(fs)
     n = as_count(options.get("n", 10), "n")
     tau = options.get("time_constants")
     k = (
