@@ -644,10 +644,7 @@ class Stream:
     def step(self, x: float) -> float:
         """One input sample in, one output sample out. A NaN/inf sample raises ValueError
         and leaves the state untouched."""
-        try:
-            return self._core.step(x)
-        except TypeError:  # (the core's conversion does not name the argument)
-            raise TypeError(f"x must be a real number, got {type(x).__name__}") from None
+        return self._core.step(x)  # (the core checks x as Model.step does, naming it)
 
     def process(self, block: ArrayLike) -> np.ndarray:
         """A block of input samples; checked in full before any is applied."""
