@@ -37,10 +37,6 @@ class RateState(_PlayMemoryState):
     __slots__ = ()
 
 
-def _fs(fs: float) -> float:
-    return as_rate(fs)
-
-
 class _RateBase(Model):
     __slots__ = ("_thresholds", "_weights", "_q", "_gain", "_fs", "_at")
     _state_type = RateState
@@ -62,7 +58,7 @@ class _RateBase(Model):
         self._setup(thresholds, weights, q, rate_gain, fs)
 
     def _setup(self, thresholds: Any, weights: Any, q: Any, rate_gain: Any, fs: Any) -> None:
-        rate = None if fs is None else _fs(fs)
+        rate = None if fs is None else as_rate(fs)
         # built at 1 Hz when the model has no rate yet: that validates the parameters
         plant = _core.rate_model(
             as_vector(thresholds, "thresholds"),
@@ -141,7 +137,7 @@ class _RateBase(Model):
     def _with(self, fs: float | None) -> Self:
         if fs is None:
             return self
-        rate = _fs(fs)
+        rate = as_rate(fs)
         return self if rate == self._fs else self.at(rate)
 
     # -- evaluation: fs= per call, else the model's -------------------------------------
@@ -356,7 +352,7 @@ def fit_rate_dependent(
 
     from .identify import _SEARCH_ROWS, _auto_thresholds, _bounded_lstsq
 
-    fs = _fs(fs)
+    fs = as_rate(fs)
     u, y = as_vector(u, "u"), as_vector(y, "y")
     r = _auto_thresholds(u, n) if thresholds is None else as_vector(thresholds, "thresholds")
     zeros = np.zeros(len(r))
