@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._arrays import as_count, as_real, as_signals, as_vector, frozen
+from ._arrays import as_count, as_real, as_real_array, as_signals, as_vector, frozen
 from .errors import LengthMismatchError, NonFiniteError, ParameterError
 
 #: Design-matrix entries up to which NNLS runs on the matrix itself (else on its Gram matrix).
@@ -75,14 +75,12 @@ def check_weights(weights: Any, levels: int) -> np.ndarray:
     except ValueError:  # rows of different lengths: the triangle's, or a mistake
         a = _triangle_rows(weights, levels)
     if a.ndim == 2:
-        if a.dtype.kind not in "iuf":
-            raise TypeError(f"weights must hold real numbers, got dtype {a.dtype}")
+        a = as_real_array(a, "weights")
         if a.shape != (levels, levels):
             raise LengthMismatchError(
                 f"a 2-D weights array must be {levels} x {levels} (grid levels squared), "
                 f"got shape {a.shape}"
             )
-        a = np.asarray(a, dtype=np.float64)
         if np.any(np.triu(a, 1) != 0):
             raise ParameterError("weights above the diagonal (alpha < beta) must be 0")
         a = a[np.tril_indices(levels)]

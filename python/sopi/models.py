@@ -240,10 +240,8 @@ class Model:
             raise ValueError(f"x must be an array of real numbers: {e}") from None
         if a.ndim == 0:
             return self._core.output_state(raw, as_real(x, "x"))
-        if a.dtype.kind not in "iuf":
-            raise TypeError(f"x must hold real numbers, got dtype {a.dtype}")
-        flat = np.ascontiguousarray(a.ravel(), dtype=np.float64)
-        return self._core.outputs_state(raw, flat).reshape(a.shape)
+        a = as_real_array(a, "x")
+        return self._core.outputs_state(raw, a.ravel()).reshape(a.shape)
 
     def _state_bytes(self, state: State | None) -> bytes | None:
         """The core's flat state of `state` as bytes (None for None: the zero state)."""
