@@ -70,6 +70,15 @@ def _creep_output() -> sopi.CreepModel:
     return sopi.CreepModel(_play(), [0.02, 0.03, 0.01], [0.01, 0.2, 1.0], 1e3, on="output")
 
 
+def _creep_kp() -> sopi.CreepModel:
+    # a KP model rests at a nonzero output (its lags start settled there)
+    return sopi.CreepModel(_kp(), [0.02, 0.03, 0.01], [0.01, 0.5, 2.0], 1e3, on="output")
+
+
+def _creep_rate() -> sopi.CreepModel:
+    return sopi.CreepModel(_rate(), [0.04], [0.05], 1e4, on="output")
+
+
 def _creep_stack() -> sopi.CreepModel:
     return sopi.CreepModel(_play_stack(), [0.05], [0.05], 1e3)
 
@@ -99,6 +108,10 @@ MODELS = {
     "creep-compensator": lambda: _creep().compensator(),
     "creep-output": _creep_output,
     "creep-output-compensator": lambda: _creep_output().compensator(),
+    "creep-kp": _creep_kp,
+    "creep-kp-compensator": lambda: _creep_kp().compensator(),
+    "creep-rate": _creep_rate,
+    "creep-rate-compensator": lambda: _creep_rate().compensator(),
     "limits": lambda: sopi.Limits(-25.0, 20.0, slew=0.5),
     "offset": lambda: sopi.Offset(3.25),
     "delay": lambda: sopi.Delay(3),
@@ -121,6 +134,8 @@ PLANTS = {
     "creep": _creep,
     "creep-stack": _creep_stack,
     "creep-output": _creep_output,
+    "creep-kp": _creep_kp,
+    "creep-rate": _creep_rate,
     "offset": lambda: sopi.Offset(-2.0),
     "everything": lambda: sopi.series(_modified(), _bouc_wen(), _kp()),
 }

@@ -427,12 +427,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--creep",
         type=int,
         metavar="K",
-        help="fit K creep lags with the play model (needs the sample rate)",
+        help="fit K creep lags with the model (needs the sample rate)",
     )
     f.add_argument(
         "--creep-on",
         choices=("output", "input"),
-        help="what the creep lags follow: the hysteresis output (default) or the input",
+        help="what the creep lags follow: the hysteresis output (default) or the input "
+        "(play model only)",
     )
     _read_options(f)
     f.set_defaults(func=cmd_fit)

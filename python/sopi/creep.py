@@ -1,15 +1,16 @@
-"""Hysteresis with creep: a play model plus first-order creep lags of the input
-(on="input") or of the play model's output (on="output", h = PI[v]):
+"""Hysteresis with creep: a hysteresis model plus first-order creep lags of the input
+(on="input", with a play model) or of the hysteresis output (on="output", h = H[v], with a
+model of any family):
 
-    y_k = PI[v]_k + sum_i c_i x_{i,k},   x_{i,k} = a_i x_{i,k-1} + (1 - a_i) v_k   (or h_k),
+    y_k = H[v]_k + sum_i c_i x_{i,k},   x_{i,k} = a_i x_{i,k-1} + (1 - a_i) v_k   (or h_k),
 
 a_i = exp(-1 / (tau_i fs)), c_i >= 0. After a step of the input, a piezo stack's
 displacement keeps drifting for seconds, by 1-5 % of the step: that is the lags' slow part.
-The compensator is exact and closed-form: per sample it subtracts the lags' memory from the
-target and runs the exact inverse (4.10-4.14) of the play model with linear term
-q + sum c_i (1 - a_i) (on the input), or divides the rest by 1 + sum c_i (1 - a_i) and runs
-the play model's exact inverse (on the output). Both run in the Rust core
-(rust/sopi-core/src/creep.rs).
+The compensator is closed-form per sample: it subtracts the lags' memory from the target and
+runs the exact inverse (4.10-4.14) of the play model with linear term q + sum c_i (1 - a_i)
+(on the input), or divides the rest by 1 + sum c_i (1 - a_i) and runs the hysteresis
+model's own compensator (on the output): exact where that one is, else within
+(1 + sum c_i) times its accuracy. Both run in the Rust core (rust/sopi-core/src/creep.rs).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from ._arrays import as_rate, as_vector, frozen
 from ._state import _FlatState
 from .errors import ParameterError
 from .identify import _bounded_lstsq
-from .models import CORE_KINDS, READERS, Model, PlayModel
+from .models import CORE_KINDS, READERS, Model, PlayModel, _core_of, _wrap_core, solver_options
 
 
 class CreepState(_FlatState):
@@ -61,18 +62,18 @@ class _CreepBase(Model):
     __slots__ = ()
     _state_type = CreepState
 
-    def _parts(self) -> tuple[PlayModel, np.ndarray, np.ndarray, float]:
-        play, c, tau, fs = _core.creep_parts(self._core)
-        return PlayModel._wrap(play), frozen(c), frozen(tau), fs
+    def _parts(self) -> tuple[Model, np.ndarray, np.ndarray, float]:
+        h, c, tau, fs = _core.creep_parts(self._core)
+        return _wrap_core(h), frozen(c), frozen(tau), fs
 
     @property
     def on(self) -> str:
-        """What the creep lags follow: "input" (v) or "output" (the play model's output)."""
+        """What the creep lags follow: "input" (v) or "output" (the hysteresis output)."""
         return "output" if _core.creep_on_output(self._core) else "input"
 
     @property
-    def hysteresis(self) -> PlayModel:
-        """The rate-independent part."""
+    def hysteresis(self) -> Model:
+        """The hysteresis part H (a `PlayModel` when the lags follow the input)."""
         return self._parts()[0]
 
     @property
@@ -94,10 +95,10 @@ class _CreepBase(Model):
         return CreepState._from_flat(flat, len(self.weights))
 
     def _params(self) -> dict[str, Any]:
-        play, c, tau, fs = self._parts()
+        h, c, tau, fs = self._parts()
         return {
             "type": type(self).__name__,
-            "hysteresis": play._params(),
+            "hysteresis": h._params(),
             "weights": c.tolist(),
             "time_constants": tau.tolist(),
             "fs": fs,
@@ -116,70 +117,102 @@ class _CreepBase(Model):
 
 
 class CreepModel(_CreepBase):
-    """A play model `hysteresis` plus creep: first-order lags with time constants
+    """A hysteresis model `hysteresis` plus creep: first-order lags with time constants
     `time_constants` (s) and weights `weights` >= 0, at the sample rate `fs` (Hz), of the
-    input (`on="input"`) or of the play model's output (`on="output"`: a linear filter
-    after the hysteresis). Its compensator is exact (`compensator()`)."""
+    input (`on="input"`, with a `PlayModel`) or of the hysteresis output (`on="output"`: a
+    linear filter after the hysteresis, with a model of any family: play, Bouc-Wen,
+    rate-dependent, KP, Preisach, modified or generalized). A rate-dependent model without
+    a sample rate runs at `fs`. Its compensator is `compensator()`."""
 
     __slots__ = ()
 
     def __init__(
         self,
-        hysteresis: PlayModel,
+        hysteresis: Model,
         weights: ArrayLike,
         time_constants: ArrayLike,
         fs: float,
         on: str = "input",
     ) -> None:
-        if not isinstance(hysteresis, PlayModel):
-            raise TypeError(f"hysteresis must be a PlayModel, got {type(hysteresis).__name__}")
+        from .rate_dependent import RateDependentPlayModel
+
         if on not in ("input", "output"):
             raise ParameterError(f"on must be 'input' or 'output', got {on!r}")
+        rate = as_rate(fs)
+        if isinstance(hysteresis, RateDependentPlayModel):
+            if hysteresis.fs is None:
+                hysteresis = hysteresis.at(rate)
+            elif hysteresis.fs != rate:
+                raise ParameterError(
+                    f"the rate-dependent model runs at {hysteresis.fs} Hz and the creep lags "
+                    f"at fs = {rate} Hz: one model has one sample rate"
+                )
+        if not isinstance(hysteresis, Model):
+            raise TypeError(
+                f"hysteresis must be a sopi model (PlayModel, or with on='output' a model of "
+                f"any family), got {type(hysteresis).__name__}"
+            )
+        if on == "input" and not isinstance(hysteresis, PlayModel):
+            raise ParameterError(
+                f"creep lags of the input go with a PlayModel (its compensator is closed-"
+                f"form); with a {type(hysteresis).__name__} pass on='output'"
+            )
         self._set_core(
             _core.creep_new(
-                hysteresis._core,
+                _core_of(hysteresis, "CreepModel"),
                 as_vector(weights, "weights"),
                 as_vector(time_constants, "time_constants"),
-                as_rate(fs),
+                rate,
                 on == "output",
             )
         )
 
     def compensator(self, tol: float = 0.0, max_iter: int = 100) -> CreepCompensator:
-        """The exact inverse (closed-form per sample; tol and max_iter are not needed)."""
+        """The compensator: closed-form per sample, with the hysteresis model's own
+        compensator after the lags' exact inverse; `tol` and `max_iter` go to that one
+        where it is the generic solver (`.accuracy` states the result's)."""
         comp = super().compensator(tol, max_iter)
         assert isinstance(comp, CreepCompensator)
         return comp
 
 
 class CreepCompensator(_CreepBase):
-    """The exact compensator of a `CreepModel` (build it with `model.compensator()`)."""
+    """The compensator of a `CreepModel` (build it with `model.compensator()`)."""
 
     __slots__ = ()
 
     @property
     def plant(self) -> CreepModel:
-        play, c, tau, fs = self._parts()
-        return CreepModel(play, c, tau, fs, self.on)
+        h, c, tau, fs = self._parts()
+        return CreepModel(h, c, tau, fs, self.on)
+
+    def _params(self) -> dict[str, Any]:
+        d = super()._params()
+        options = _core.creep_tolerance(self._core)
+        if options is not None and options != (0.0, 100):
+            d.update(tol=options[0], max_iter=options[1])
+        return d
 
 
 def _read(d: dict[str, Any]) -> Model:
     from .models import _from_params
 
-    play = _json.within("hysteresis", _from_params, _json.obj(d, "hysteresis", "PlayModel"))
-    if not isinstance(play, PlayModel):
-        raise ValueError("field 'hysteresis' must hold a PlayModel")
+    h = _json.within("hysteresis", _from_params, _json.obj(d, "hysteresis"))
     on = _json.get(d, "on", "input")  # files written before "on" hold lags of the input
     if on not in ("input", "output"):
         raise ValueError(f"field 'on' must be 'input' or 'output', got {_json.describe(on)}")
     m = CreepModel(
-        play,
+        h,
         _json.vector(d, "weights"),
         _json.vector(d, "time_constants"),
         _json.number(d, "fs"),
         on,
     )
-    return m if d["type"] == "CreepModel" else m.compensator()
+    if d["type"] == "CreepModel":
+        return m
+    return m.compensator(
+        *solver_options(_json.number(d, "tol", 0.0), _json.count(d, "max_iter", 100))
+    )
 
 
 CORE_KINDS.update({"creep": CreepModel._wrap, "creep-inverse": CreepCompensator._wrap})
@@ -406,3 +439,64 @@ def fit_creep(
     weights = _within_holds(L, y, segs)  # H[u] is constant within a hold
     play, c, _ = _fit_free_with(u, y - L @ weights, n, thresholds, offset, warmup)
     return CreepModel(play, weights, tau, fs), c
+
+
+def fit_creep_family(
+    family_fit: Any,
+    u: np.ndarray,
+    y: np.ndarray,
+    offset: bool,
+    warmup: int,
+    fs: float,
+    tau: np.ndarray,
+    options: dict[str, Any],
+    rounds: int = 8,
+) -> tuple[CreepModel, float]:
+    """A model of any family and creep lags on its output, fitted in turn:
+    `family_fit(u, y, offset=, warmup=, **options) -> (model, output offset)` is the
+    family's own fit, so what it returns has a compensator, and so has the creep model.
+
+    Each round takes the creep weights from the hysteresis model of the round before
+    (within the holds where the record has them, else over the whole record, where they
+    also absorb some of the model's own error), turns the measured output into the
+    hysteresis output those lags imply (the lag filter's exact inverse, `h = F^-1[y - c]`,
+    its lags settled at the model's rest as the creep model's are),
+    and fits the family to that. It stops when the weights settle; of the rounds' pairs it
+    keeps the one with the smallest error on the measured output."""
+    segs = holds(u, fs, warmup)
+    k = len(tau)
+    identity = PlayModel([], [], 1.0)  # the lag filter alone: H = v
+    h_model, c = family_fit(u, y, offset=offset, warmup=warmup, **options)
+    w = np.zeros(k)
+    best: tuple[float, CreepModel, float] | None = None
+    for _ in range(rounds):
+        h = h_model(u)
+        # the lags start settled at H's output at rest (not 0 for every family)
+        rest = float(h_model(np.zeros(1))[0])
+        cols = rest + lag_design(h - rest, tau, fs)
+        if segs:
+            new = _within_holds(cols, y - h, segs)
+        else:
+            rest = (y - c - h)[warmup:]
+            A = cols[warmup:]
+            new = np.maximum(
+                _bounded_lstsq(A.T @ A, A.T @ rest, np.zeros(k), np.full(k, np.inf)), 0.0
+            )
+        # they converge by a factor of about 30 a round; to 1e-4 of their sum is well
+        # below what a fit of them can tell apart
+        settled = np.max(np.abs(new - w), initial=0.0) <= 1e-4 * max(1e-3, float(np.sum(new)))
+        w = new
+        # the hysteresis output these lags imply, from the rest where the model starts
+        lags = CreepModel(identity, w, tau, fs, "output").compensator()
+        target = rest + lags(y - c - (1.0 + float(np.sum(w))) * rest)
+        h_model, d = family_fit(u, target, offset=offset, warmup=warmup, **options)
+        # a constant d inside the filter is (1 + sum w) d at its output, once settled
+        c = c + (1.0 + float(np.sum(w))) * d
+        m = CreepModel(h_model, w, tau, fs, "output")
+        err = float(np.sqrt(np.mean((m(u) + c - y)[warmup:] ** 2)))
+        if best is None or err < best[0]:
+            best = (err, m, c)
+        if settled:
+            break
+    assert best is not None
+    return best[1], best[2]

@@ -72,10 +72,11 @@ def fit(
     non-negative least squares; "bouc-wen": the rate-independent Bouc-Wen model by
     nonlinear least squares. `sopi.select.FAMILIES` lists them.
 
-    creep=True | K (with model="play" and fs=): the play model plus K creep lags (True: 6)
-    on the hysteresis output (options creep_on="output", the default, or "input";
-    time_constants, n, thresholds), the lags' weights fitted where the input holds still
-    (`sopi.creep.fit_creep`): its compensator holds a step without drifting."""
+    creep=True | K (with fs=): the model plus K creep lags (True: 6) on the hysteresis
+    output (options creep_on="output", the default, or with the play model "input";
+    time_constants; the family's own options), the lags' weights fitted where the input
+    holds still (`sopi.creep.fit_creep` for the play model, `fit_creep_family` for the
+    others): its compensator holds a step without drifting."""
     offset = as_flag(offset, "offset")
     if fs is not None:
         fs = as_rate(fs)
@@ -126,43 +127,73 @@ def _fit_with_creep(
     creep: bool | int,
     options: dict[str, Any],
 ) -> Fit[Model]:
-    """`sopi.fit(..., creep=True | K)`: a play model and K creep lags, fitted together."""
-    if model != "play" or options.get("family", "free") != "free":
+    """`sopi.fit(..., creep=True | K)`: a model of the family and K creep lags, fitted
+    together (the play model's free weights and the lags in one fit, `fit_creep`; any
+    other family in turn with lags on its output, `fit_creep_family`)."""
+    if model == "play" and options.get("family", "free") != "free":
         # the lags are fitted as extra columns of the free PI fit, whose exact inverse the
-        # creep compensator extends: other families have neither
+        # creep compensator extends
         raise ParameterError(
-            f"creep= is fitted with the play model's free weights (model='play'), not "
-            f"with model={model!r}: fit model='play' with creep, or {model!r} without"
+            f"creep= with model='play' is fitted with the free weights, not "
+            f"family={options['family']!r}: drop family= or fit without creep"
         )
-    unknown = set(options) - {"n", "family", "thresholds", "time_constants", "creep_on"}
-    if unknown:
-        raise TypeError(f"unknown options for the play fit with creep: {sorted(unknown)}")
     if fs is None:
         raise MissingSampleRateError("creep= needs the sample rate: pass fs= (Hz)")
-    n = as_count(options.get("n", 10), "n")
+    family = FAMILIES[model]
+    creep_options = {"time_constants", "creep_on"}
+    own = {"n", "family", "thresholds"} if model == "play" else set(family.options)
+    unknown = set(options) - own - creep_options
+    if unknown:
+        raise TypeError(f"unknown options for the {model} fit with creep: {sorted(unknown)}")
+    on = options.get("creep_on", "output")
+    if model != "play" and on != "output":
+        raise ParameterError(
+            f"creep_on={on!r}: lags of the input are fitted with the play model only (its "
+            f"compensator inverts them in closed form); with model={model!r} the lags "
+            f"follow the hysteresis output (creep_on='output', the default)"
+        )
     tau = options.get("time_constants")
     k = (
         len(np.atleast_1d(tau))
         if tau is not None
         else (creep_module.DEFAULT_LAGS if creep is True else creep)
     )
+    k = as_count(k, "creep")
+    unknowns = (
+        as_count(options.get("n", 10), "n") + 1
+        if model == "play"
+        else family.unknowns({o: x for o, x in options.items() if o not in creep_options})
+    )
     warmup = _warmup(warmup, warmup_s, fs)
-    v, y, warmup = _measurement(v, y, warmup, n + 1 + as_count(k, "creep") + offset)
+    v, y, warmup = _measurement(v, y, warmup, unknowns + k + offset)
     lag = _lag(lag, v, y, warmup)
     x0 = _input_offset(input_offset, v)
     u = delayed(v - x0, lag)
-    m, c = creep_module.fit_creep(
-        u,
-        y,
-        offset,
-        warmup,
-        fs,
-        creep,
-        n,
-        options.get("thresholds"),
-        tau,
-        options.get("creep_on", "output"),
-    )
+    if model == "play":
+        m, c = creep_module.fit_creep(
+            u,
+            y,
+            offset,
+            warmup,
+            fs,
+            creep,
+            as_count(options.get("n", 10), "n"),
+            options.get("thresholds"),
+            tau,
+            on,
+        )
+    else:
+        times = (
+            creep_module.default_time_constants(k, len(u), fs)
+            if tau is None
+            else as_vector(tau, "time_constants")
+        )
+        own_options = {o: x for o, x in options.items() if o not in creep_options}
+        if family.needs_fs:
+            own_options["fs"] = fs
+        m, c = creep_module.fit_creep_family(
+            family.fit, u, y, offset, warmup, fs, times, own_options
+        )
     return plant_fit(m, c, x0, u, v, y, warmup, lag)
 
 

@@ -36,7 +36,9 @@ def hold_drift(fit: sopi.Fit, steps: list[tuple[float, float]], hold: float = 10
     parts = [np.zeros(int(0.2 * FS))]
     parts += [np.full(int(s * FS), level) for level, s in steps[:-1]]
     parts.append(np.full(int(hold * FS), steps[-1][0]))
-    target = fit.output_offset + np.concatenate(parts)
+    # levels above where the fitted model rests (its output offset and its zero state's output)
+    rest = float(fit.predict(np.full(10, fit.input_offset))[-1])
+    target = rest + np.concatenate(parts)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", sopi.RangeWarning)
         command = fit.compensate(target)
@@ -84,3 +86,33 @@ def test_the_creep_compensator_holds_a_step_after_another(fits, steps):
     print(f"\n  {steps}: hysteresis only {plain:+.3f} %, with creep {held:+.3f} %")
     assert abs(held) <= 0.2
     assert abs(held) < abs(plain) / 4
+
+
+@pytest.mark.parametrize(
+    "family", ["preisach", "modified", "generalized", "bouc-wen", "rate-dependent"]
+)
+def test_every_family_fitted_with_creep_holds_a_step(family):
+    """Creep is fitted with every family, its lags on the hysteresis output: the same
+    record, the family's own fit alternating with the lags' (`sopi.creep.fit_creep_family`).
+    A step from rest and a step down after a 10 s hold, each held 10 s, drift by at most
+    0.2 %, where the family's fit without creep drifts by the stage's creep (over 1 %)."""
+    v = record()
+    y = sopi.SimulatedActuator(seed=1, creep=CREEP).measure(v, FS)
+    fit = sopi.fit(v, y, model=family, fs=FS, creep=True)
+    assert isinstance(fit.model, sopi.CreepModel) and fit.model.on == "output"
+    assert (
+        type(fit.model.hysteresis).__name__
+        == {
+            "preisach": "PreisachModel",
+            "modified": "ModifiedPlayModel",
+            "generalized": "GeneralizedPlayModel",
+            "bouc-wen": "BoucWenModel",
+            "rate-dependent": "RateDependentPlayModel",
+        }[family]
+    )
+    # the stage's creep is 3 % of the static gain: the lags' weights add up to about that
+    assert 0.025 < float(np.sum(fit.model.weights)) < 0.04
+    for steps in ([(50.0, 0.0)], [(60.0, 10.0), (20.0, 0.0)]):
+        held = hold_drift(fit, steps)
+        print(f"\n  {family} {steps}: with creep {held:+.3f} %")
+        assert abs(held) <= 0.2

@@ -131,8 +131,15 @@ def test_save_load_and_errors(tmp_path):
         sopi.CreepModel(PLAY, [0.1], [1.0], -1.0)
     with pytest.raises(sopi.LengthMismatchError):
         sopi.CreepModel(PLAY, [0.1, 0.2], [1.0], FS)
-    with pytest.raises(TypeError, match="PlayModel"):
-        sopi.CreepModel(PLAY.as_stop(), [0.1], [1.0], FS)
+    with pytest.raises(sopi.ParameterError, match="input go with a PlayModel.*on='output'"):
+        sopi.CreepModel(sopi.BoucWenModel(1.0, 0.3, 0.02, 0.005), [0.1], [1.0], FS)
+    with pytest.raises(sopi.ParameterError, match="hysteresis model.*stop"):
+        sopi.CreepModel(PLAY.as_stop(), [0.1], [1.0], FS, on="output")
+    with pytest.raises(TypeError, match="sopi model"):
+        sopi.CreepModel(PLAY.__call__, [0.1], [1.0], FS, on="output")  # type: ignore[arg-type]
+    rate = sopi.RateDependentPlayModel(PLAY.thresholds, PLAY.weights, PLAY.q, 1e-4, fs=2 * FS)
+    with pytest.raises(sopi.ParameterError, match="one sample rate"):
+        sopi.CreepModel(rate, [0.1], [1.0], FS, on="output")
     not_invertible = sopi.PlayModel([1.0], [-1.0], 0.5)
     with pytest.raises(sopi.NotInvertibleError):
         sopi.CreepModel(not_invertible, [0.1], [1.0], FS).compensator()
@@ -196,7 +203,7 @@ def test_creep_cuts_the_tracking_error_of_a_creeping_stage():
     assert tracking(with_creep) < 0.5 * tracking(without)  # on a grid of time constants
 
 
-def test_fit_with_creep_needs_fs_and_the_play_family():
+def test_fit_with_creep_needs_fs_and_lags_of_the_output_with_other_families():
     u = record()[:5000]
     # a missing sample rate is a ParameterError (a ValueError) and a TypeError as before
     for err in (sopi.MissingSampleRateError, sopi.ParameterError, TypeError):
@@ -204,10 +211,74 @@ def test_fit_with_creep_needs_fs_and_the_play_family():
             sopi.fit(50 + u, MODEL(u), creep=True)
     with pytest.raises(sopi.MissingSampleRateError, match="sample rate"):
         sopi.fit(50 + u, MODEL(u), model="rate-dependent")
-    with pytest.raises(sopi.ParameterError, match="model='play'.*'kp' without"):
-        sopi.fit(50 + u, MODEL(u), model="kp", creep=True, fs=FS)
+    with pytest.raises(sopi.ParameterError, match="creep_on='input'.*model='kp'"):
+        sopi.fit(50 + u, MODEL(u), model="kp", creep=True, fs=FS, creep_on="input")
+    with pytest.raises(sopi.ParameterError, match="free weights.*'exponential'"):
+        sopi.fit(50 + u, MODEL(u), creep=True, fs=FS, family="exponential")
+    with pytest.raises(TypeError, match="unknown options for the kp fit with creep"):
+        sopi.fit(50 + u, MODEL(u), model="kp", creep=True, fs=FS, zones=3)
     with pytest.raises(TypeError, match="unknown options"):
         sopi.fit(50 + u, MODEL(u), creep=True, fs=FS, levels=3)
+
+
+def _families() -> dict[str, sopi.Model]:
+    """A model of each family besides the play model's, at the lags' sample rate."""
+    import zoo
+
+    r = zoo._rate()
+    return {
+        "bouc-wen": zoo._bouc_wen(),
+        "rate-dependent": r.at(FS),
+        "generalized": zoo._generalized(),
+        "modified": zoo._modified(),
+        "preisach": zoo._preisach(),
+        "kp": zoo._kp(),
+    }
+
+
+@pytest.mark.parametrize("family", list(_families()))
+def test_lags_on_the_output_of_any_family_match_the_equations(family):
+    """y = h + sum c_i x_i with h the family's output and the lags settled at its output
+    at rest (a KP or Preisach model rests at a nonzero output); the compensator meets
+    reachable targets within its stated accuracy, and its lags are the plant's."""
+    h = _families()[family]
+    m = sopi.CreepModel(h, C, TAU, FS, on="output")
+    u = piecewise_monotone(np.random.default_rng(4), n_samples=3000, scale=30.0, start=0.0)
+    a = np.exp(-1.0 / (np.asarray(TAU) * FS))
+    hv = h(u)
+    x = np.full(len(C), h(np.zeros(1))[0])
+    want = np.empty(len(u))
+    for k in range(len(u)):
+        x = a * x + (1 - a) * hv[k]
+        want[k] = hv[k] + np.dot(C, x)
+    np.testing.assert_allclose(m(u), want, rtol=0, atol=1e-11 * (1 + np.max(np.abs(want))))
+    comp = m.compensator()
+    target = m(piecewise_monotone(np.random.default_rng(5), n_samples=3000, scale=25.0))
+    command, s_comp = comp.simulate(target)
+    out, s_plant = m.simulate(command)
+    assert np.max(np.abs(out - target)) <= comp.accuracy + 1e-9 * np.max(np.abs(target))
+    if family in ("bouc-wen", "rate-dependent", "preisach", "kp"):
+        # the generic solver's state is the plant's, so is the creep compensator's
+        assert np.array_equal(s_plant.to_array(), s_comp.to_array())
+    np.testing.assert_allclose(s_plant.lags, s_comp.lags, rtol=1e-12, atol=1e-12)
+    for back in (sopi.from_dict(comp.to_dict()), pickle.loads(pickle.dumps(comp))):
+        np.testing.assert_array_equal(back(target), command)
+
+
+@pytest.mark.parametrize("family", ["preisach", "kp"])
+def test_fit_recovers_creep_with_another_family(family):
+    """Exact data from a creep model on a grid family's output: its fit on that grid
+    (alternating with the lags') finds the creep weights and meets the data."""
+    h = _families()[family]
+    u = record()
+    y = 5 + sopi.CreepModel(h, C, TAU, FS, on="output")(u)
+    grid = {"grid": h.grid, **({"a": h.a} if family == "kp" else {})}  # type: ignore[attr-defined]
+    f = sopi.fit(50 + u, y, model=family, creep=True, fs=FS, time_constants=TAU, **grid)
+    assert type(f.model.hysteresis) is type(h)
+    np.testing.assert_allclose(f.model.weights, C, rtol=1e-5)
+    assert f.peak_error < 1e-5
+    assert f.output_offset == pytest.approx(5.0, abs=1e-5)
+    assert np.all(np.isfinite(f.compensate(y)))
 
 
 def test_cli_fits_creep(tmp_path, capsys):
@@ -223,3 +294,8 @@ def test_cli_fits_creep(tmp_path, capsys):
         == 0
     )
     assert sopi.load(out).model.on == "input"
+    args = ["fit", str(tmp_path / "r.csv"), "-o", out, "--creep", "2", "--model", "preisach"]
+    assert main(args) == 0
+    fitted = sopi.load(out).model
+    assert isinstance(fitted, sopi.CreepModel)
+    assert isinstance(fitted.hysteresis, sopi.PreisachModel)

@@ -1,4 +1,4 @@
-//! Hysteresis with creep: a POPI model plus a linear creep operator, after Kuhnen's
+//! Hysteresis with creep: a hysteresis model plus a linear creep operator, after Kuhnen's
 //! creep model for piezo stacks: after a step of the input the displacement keeps drifting,
 //! slowly and in the direction of the step, for seconds.
 //!
@@ -24,18 +24,24 @@
 //! ```
 //!
 //! a linear filter after H, as the strain of a stack relaxes in proportion to the
-//! hysteretic displacement rather than to the voltage. Its inverse is closed-form as well:
+//! hysteretic displacement rather than to the voltage. H may then be a model of any
+//! hysteresis family. Its inverse is closed-form as well:
 //! y_k = (1 + b) h_k + sum_i c_i a_i x_{i,k-1}, so h_k = (target - memory) / (1 + b), and
-//! H's own exact inverse turns h_k into the command.
+//! H's own compensator turns h_k into the command. Where that compensator is the generic
+//! solver (accuracy e in H's output), H's output for the command misses h_k by at most e;
+//! the compensator's lags follow that output, as the plant's do (their states stay equal
+//! bit for bit), and the error of y is at most (1 + b) e.
 //!
-//! State layout: the play model's state, then x_1..x_K. Zero initially.
+//! State layout: H's state, then x_1..x_K. Initially H's zero state and the lags at rest:
+//! settled at 0 on the input, at H's output for input 0 on the output (not 0 for every
+//! family, and a stage at rest does not creep).
 
 use crate::check;
 use crate::error::{Error, Result};
-use crate::model::Hysteresis;
+use crate::model::{Hysteresis, Model};
 use crate::play::PlayModel;
 use crate::prelude::*;
-use crate::stop::StopModel;
+use crate::solve::Tolerance;
 
 /// The creep lags: weights c_i >= 0, time constants tau_i > 0 (seconds), sample rate fs.
 #[derive(Debug, Clone, PartialEq)]
@@ -110,35 +116,74 @@ pub enum CreepOn {
     Output,
 }
 
-/// A play model with creep.
+/// A hysteresis model with creep.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Creep {
-    play: PlayModel,
+    hysteresis: Box<Model>,
     lags: Lags,
     on: CreepOn,
 }
 
 impl Creep {
-    /// H = `play`, creep weights c_i >= 0 with time constants tau_i > 0 (s), at fs (Hz).
+    /// H = `play`, creep weights c_i >= 0 with time constants tau_i > 0 (s), at fs (Hz),
+    /// the lags following the input.
     pub fn new(
         play: PlayModel,
         weights: Vec<f64>,
         time_constants: Vec<f64>,
         fs: f64,
     ) -> Result<Self> {
-        Self::with(play, weights, time_constants, fs, CreepOn::Input)
+        Self::with(
+            Model::Play(play),
+            weights,
+            time_constants,
+            fs,
+            CreepOn::Input,
+        )
     }
 
-    /// As `new`, with the lags following `on` (the input or the hysteresis output).
+    /// H = `hysteresis` with the lags following `on` (the input or H's output). On the
+    /// input H is a play model (the compensator inverts H + b v in closed form); on the
+    /// output H is a model of any hysteresis family.
     pub fn with(
-        play: PlayModel,
+        hysteresis: Model,
         weights: Vec<f64>,
         time_constants: Vec<f64>,
         fs: f64,
         on: CreepOn,
     ) -> Result<Self> {
+        let family = matches!(
+            hysteresis,
+            Model::Play(_)
+                | Model::BoucWen(_)
+                | Model::RateDependent(_)
+                | Model::Kp(_)
+                | Model::Preisach(_)
+                | Model::Modified(_)
+                | Model::Generalized(_)
+        );
+        if !family {
+            return Err(Error::InvalidParameter {
+                what: "creep hysteresis",
+                reason: format!(
+                    "must be a hysteresis model (play, bouc-wen, rate-dependent, kp, preisach, \
+                     modified or generalized), got a {} model",
+                    hysteresis.kind()
+                ),
+            });
+        }
+        if on == CreepOn::Input && !matches!(hysteresis, Model::Play(_)) {
+            return Err(Error::InvalidParameter {
+                what: "creep hysteresis",
+                reason: format!(
+                    "lags of the input go with a play model (its compensator inverts H + b v \
+                     in closed form); with a {} model let the lags follow its output",
+                    hysteresis.kind()
+                ),
+            });
+        }
         Ok(Self {
-            play,
+            hysteresis: Box::new(hysteresis),
             lags: Lags::new(weights, time_constants, fs)?,
             on,
         })
@@ -149,8 +194,9 @@ impl Creep {
         self.on
     }
 
-    pub fn play(&self) -> &PlayModel {
-        &self.play
+    /// The hysteresis part H.
+    pub fn hysteresis(&self) -> &Model {
+        &self.hysteresis
     }
 
     pub fn weights(&self) -> &[f64] {
@@ -165,49 +211,52 @@ impl Creep {
         self.lags.fs
     }
 
-    /// The exact compensator (module docs); `NotInvertible` when H + b v is not invertible.
-    /// On the output: H's own exact inverse after the filter's (`NotInvertible` when H is not).
-    pub fn compensator(&self) -> Result<CreepInverse> {
+    /// The compensator (module docs): on the input the exact inverse of H + b v
+    /// (`NotInvertible` when it has none); on the output H's own compensator (`tol` for
+    /// the families that the generic solver inverts) after the filter's exact inverse.
+    pub fn compensator(&self, tol: Tolerance) -> Result<CreepInverse> {
         let b = self.lags.immediate();
-        let (inverse, gain) = match self.on {
-            CreepOn::Input => {
+        let (inverse, gain) = match (self.on, self.hysteresis.as_ref()) {
+            (CreepOn::Input, Model::Play(play)) => {
                 let fast = PlayModel::new(
-                    self.play.thresholds().to_vec(),
-                    self.play.weights().to_vec(),
-                    self.play.q() + b,
+                    play.thresholds().to_vec(),
+                    play.weights().to_vec(),
+                    play.q() + b,
                 )?;
-                (fast.compensator()?, 1.0)
+                (Model::Stop(fast.compensator()?), 1.0)
             }
-            CreepOn::Output => (self.play.compensator()?, 1.0 + b),
+            (CreepOn::Input, _) => unreachable!("`with` admits lags of the input with H = play"),
+            (CreepOn::Output, h) => (h.compensator(tol)?, 1.0 + b),
         };
         Ok(CreepInverse {
             plant: self.clone(),
-            inverse,
+            inverse: Box::new(inverse),
             gain,
         })
     }
 
     fn split<'a>(&self, state: &'a mut [f64]) -> (&'a mut [f64], &'a mut [f64]) {
-        let n = self.play.state_len();
+        let n = self.hysteresis.state_len();
         state.split_at_mut(n)
     }
 }
 
 impl Hysteresis for Creep {
     fn state_len(&self) -> usize {
-        self.play.state_len() + self.lags.c.len()
+        self.hysteresis.state_len() + self.lags.c.len()
     }
 
     fn check_state(&self, state: &[f64]) -> Result<()> {
         check::length("creep state", self.state_len(), state.len())?;
         check::finite("creep state", state)?;
-        self.play.check_state(&state[..self.play.state_len()])
+        self.hysteresis
+            .check_state(&state[..self.hysteresis.state_len()])
     }
 
     #[inline]
     fn advance(&self, state: &mut [f64], x: f64) -> f64 {
         let (p, lags) = self.split(state);
-        let h = self.play.advance(p, x);
+        let h = self.hysteresis.advance(p, x);
         match self.on {
             CreepOn::Input => h + self.lags.advance(lags, x),
             CreepOn::Output => h + self.lags.advance(lags, h),
@@ -215,17 +264,35 @@ impl Hysteresis for Creep {
     }
 
     fn sync_state(&self, state: &mut [f64]) {
-        let n = self.play.state_len();
-        self.play.sync_state(&mut state[..n]);
+        let n = self.hysteresis.state_len();
+        self.hysteresis.sync_state(&mut state[..n]);
+    }
+
+    fn zero_state(&self) -> Vec<f64> {
+        let mut s = self.hysteresis.zero_state();
+        s.resize(self.state_len(), self.rest());
+        s
     }
 }
 
-/// The exact compensator of a `Creep` model.
+impl Creep {
+    /// The lags' state at rest, before the first sample: settled at what they follow for
+    /// input 0 (0 on the input; H's output on the output, which is not 0 for every family
+    /// from its zero state). A stage at rest does not creep.
+    fn rest(&self) -> f64 {
+        match self.on {
+            CreepOn::Input => 0.0,
+            CreepOn::Output => self.hysteresis.peek(&self.hysteresis.zero_state(), 0.0),
+        }
+    }
+}
+
+/// The compensator of a `Creep` model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CreepInverse {
     plant: Creep,
-    // the exact inverse of H + b v (creep on the input) or of H (on the output)
-    inverse: StopModel,
+    // the exact inverse of H + b v (creep on the input) or H's compensator (on the output)
+    inverse: Box<Model>,
     // the filter's immediate gain 1 + b on the output, 1 on the input
     gain: f64,
 }
@@ -233,6 +300,17 @@ pub struct CreepInverse {
 impl CreepInverse {
     pub fn plant(&self) -> &Creep {
         &self.plant
+    }
+
+    /// The inverse of the hysteresis part it runs after the lags' (module docs).
+    pub fn inverse(&self) -> &Model {
+        &self.inverse
+    }
+
+    /// |plant(command) - target| at most this plus rounding (module docs): (1 + b) times
+    /// the accuracy of H's compensator, 0 where that is exact.
+    pub fn accuracy(&self) -> f64 {
+        self.inverse.accuracy() * self.gain
     }
 }
 
@@ -259,8 +337,11 @@ impl Hysteresis for CreepInverse {
             }
             CreepOn::Output => {
                 let h = rest / self.gain;
-                self.plant.lags.advance(lags, h);
-                self.inverse.advance(s, h)
+                // the lags follow what H gives for the command, as the plant's do: where
+                // H's compensator is the solver that is not exactly h
+                let (v, reached) = self.inverse.advance_with_output(s, h);
+                self.plant.lags.advance(lags, reached.unwrap_or(h));
+                v
             }
         }
     }
@@ -269,11 +350,19 @@ impl Hysteresis for CreepInverse {
         let n = self.inverse.state_len();
         self.inverse.sync_state(&mut state[..n]);
     }
+
+    fn zero_state(&self) -> Vec<f64> {
+        let mut s = self.inverse.zero_state();
+        s.resize(self.state_len(), self.plant.rest());
+        s
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bouc_wen::BoucWen;
+    use crate::preisach::Preisach;
     use crate::testing::random_input;
 
     fn model() -> Creep {
@@ -286,7 +375,7 @@ mod tests {
         let m = model();
         let v = random_input(1, 3000, 40.0);
         let y = m.simulate(&v).unwrap();
-        let h = m.play().simulate(&v).unwrap();
+        let h = m.hysteresis().simulate(&v).unwrap();
         let (mut x1, mut x2) = (0.0, 0.0);
         let (a1, a2) = ((-1.0f64 / 50.0).exp(), (-1.0f64 / 1500.0).exp());
         for k in 0..v.len() {
@@ -304,7 +393,7 @@ mod tests {
         v.extend(std::iter::repeat_n(10.0, 20_000));
         let y = m.simulate(&v).unwrap();
         assert!(y[11] < y[1000] && y[1000] < y[19_999]);
-        let h = m.play().simulate(&v).unwrap();
+        let h = m.hysteresis().simulate(&v).unwrap();
         assert!((y[20_009] - h[20_009] - 0.05 * 10.0).abs() < 1e-4);
     }
 
@@ -312,7 +401,7 @@ mod tests {
     /// and chunks of `chunk` samples give the whole run's commands bit for bit. Returns
     /// the targets and the commands.
     fn assert_exact_and_chunked(m: &Creep, seed: u64, chunk: usize) -> (Vec<f64>, Vec<f64>) {
-        let c = m.compensator().unwrap();
+        let c = m.compensator(Tolerance::default()).unwrap();
         let target = random_input(seed, 5000, 30.0);
         let v = c.simulate(&target).unwrap();
         let y = m.simulate(&v).unwrap();
@@ -338,7 +427,7 @@ mod tests {
     fn on_output() -> Creep {
         let m = model();
         let (c, tau) = (m.weights().to_vec(), m.time_constants().to_vec());
-        Creep::with(m.play().clone(), c, tau, m.fs(), CreepOn::Output).unwrap()
+        Creep::with(m.hysteresis().clone(), c, tau, m.fs(), CreepOn::Output).unwrap()
     }
 
     #[test]
@@ -347,7 +436,7 @@ mod tests {
         assert_eq!(m.on(), CreepOn::Output);
         let v = random_input(3, 3000, 40.0);
         let y = m.simulate(&v).unwrap();
-        let h = m.play().simulate(&v).unwrap();
+        let h = m.hysteresis().simulate(&v).unwrap();
         let (mut x1, mut x2) = (0.0, 0.0);
         let (a1, a2) = ((-1.0f64 / 50.0).exp(), (-1.0f64 / 1500.0).exp());
         for k in 0..v.len() {
@@ -362,7 +451,133 @@ mod tests {
     fn on_the_output_the_compensator_is_exact_and_chunks() {
         let (target, v) = assert_exact_and_chunked(&on_output(), 4, 777);
         // the input form's compensator differs: the placement is part of the model
-        assert!(model().compensator().unwrap().simulate(&target).unwrap() != v);
+        assert!(
+            model()
+                .compensator(Tolerance::default())
+                .unwrap()
+                .simulate(&target)
+                .unwrap()
+                != v
+        );
+    }
+
+    /// A creep model on the output of `h`, with the lags of `model()`.
+    fn after(h: Model) -> Creep {
+        let m = model();
+        let (c, tau) = (m.weights().to_vec(), m.time_constants().to_vec());
+        Creep::with(h, c, tau, m.fs(), CreepOn::Output).unwrap()
+    }
+
+    fn solver_families() -> Vec<Model> {
+        let preisach = Preisach::new(
+            &[-30.0, -10.0, 10.0, 30.0],
+            &[0.05, 0.1, 0.02, 0.3, 0.1, 0.05, 0.2, 0.1, 0.05, 0.02],
+            0.4,
+        )
+        .unwrap();
+        vec![
+            Model::BoucWen(BoucWen::new(1.0, 0.3, 0.02, 0.005).unwrap()),
+            Model::Preisach(preisach),
+        ]
+    }
+
+    #[test]
+    fn any_family_on_the_output_is_that_model_then_the_lag_filter() {
+        for h in solver_families() {
+            let m = after(h.clone());
+            let v = random_input(5, 3000, 40.0);
+            let y = m.simulate(&v).unwrap();
+            let hv = h.simulate(&v).unwrap();
+            // the lags start settled at H's output for input 0
+            let rest = h.simulate(&[0.0]).unwrap()[0];
+            let (mut x1, mut x2) = (rest, rest);
+            let (a1, a2) = ((-1.0f64 / 50.0).exp(), (-1.0f64 / 1500.0).exp());
+            for k in 0..v.len() {
+                x1 = a1 * x1 + (1.0 - a1) * hv[k];
+                x2 = a2 * x2 + (1.0 - a2) * hv[k];
+                let want = hv[k] + 0.02 * x1 + 0.03 * x2;
+                assert!(
+                    (y[k] - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                    "{}",
+                    h.kind()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn any_family_on_the_output_is_compensated_within_its_stated_accuracy() {
+        for h in solver_families() {
+            let m = after(h.clone());
+            let tol = Tolerance::new(1e-6, 100).unwrap();
+            let c = m.compensator(tol).unwrap();
+            let e = c.accuracy();
+            let of_h = h.compensator(tol).unwrap().accuracy();
+            // (1 + b) e_H, b the lags' immediate gain
+            let b: f64 = [(0.02, 50.0), (0.03, 1500.0)]
+                .iter()
+                .map(|(c, n): &(f64, f64)| c * (1.0 - (-1.0 / n).exp()))
+                .sum();
+            assert!(
+                e > 0.0 && (e - of_h * (1.0 + b)).abs() <= 1e-15 * e,
+                "{}",
+                h.kind()
+            );
+            // targets the plant reaches: its own outputs for a random input
+            let target = m.simulate(&random_input(6, 4000, 25.0)).unwrap();
+            let v = c.simulate(&target).unwrap();
+            let y = m.simulate(&v).unwrap();
+            let worst = crate::testing::max_abs_diff(&y, &target);
+            assert!(worst <= e + 1e-9, "{}: {worst} > {e}", h.kind());
+            let mut s = c.zero_state();
+            let mut again = Vec::new();
+            for part in target.chunks(313) {
+                let mut out = vec![0.0; part.len()];
+                c.simulate_into(part, &mut s, &mut out).unwrap();
+                again.extend(out);
+            }
+            assert_eq!(again, v, "{}", h.kind());
+            // the compensator's state is the plant's, as the commands drive it
+            let mut plant = m.zero_state();
+            let mut out = vec![0.0; v.len()];
+            m.simulate_into(&v, &mut plant, &mut out).unwrap();
+            assert_eq!(plant, s, "{}", h.kind());
+        }
+    }
+
+    #[test]
+    fn at_rest_nothing_creeps() {
+        // a Preisach model rests at a nonzero output: its lags start settled there
+        let h = solver_families().pop().unwrap();
+        let h0 = h.simulate(&[0.0]).unwrap()[0];
+        assert!(h0.abs() > 0.01, "{h0}");
+        let m = after(h.clone());
+        let mut want = h.zero_state();
+        want.extend([h0, h0]);
+        assert_eq!(m.zero_state(), want);
+        let y = m.simulate(&vec![0.0; 5000]).unwrap();
+        let settled = h0 * 1.05;
+        assert!(
+            y.iter().all(|y| (y - settled).abs() <= 1e-12),
+            "{:?}",
+            &y[..3]
+        );
+        let c = m.compensator(Tolerance::default()).unwrap();
+        let mut inv = h.compensator(Tolerance::default()).unwrap().zero_state();
+        inv.extend([h0, h0]);
+        assert_eq!(c.zero_state(), inv);
+    }
+
+    #[test]
+    fn lags_of_the_input_need_a_play_model_and_h_a_hysteresis_model() {
+        let m = model();
+        let (c, tau) = (m.weights().to_vec(), m.time_constants().to_vec());
+        let bw = solver_families().remove(0);
+        let e = Creep::with(bw, c.clone(), tau.clone(), 1e3, CreepOn::Input).unwrap_err();
+        assert!(e.to_string().contains("output"), "{e}");
+        let delay = Model::Delay(crate::delay::Delay::new(2).unwrap());
+        let e = Creep::with(delay, c, tau, 1e3, CreepOn::Output).unwrap_err();
+        assert!(e.to_string().contains("hysteresis model"), "{e}");
     }
 
     #[test]

@@ -273,9 +273,9 @@ models! {
     Offset(Offset) = "offset",
     /// A delay of k samples.
     Delay(Delay) = "delay",
-    /// A play model with creep (first-order lags of the input).
+    /// A hysteresis model with creep (first-order lags of its input or output).
     Creep(Creep) = "creep",
-    /// The creep model's exact compensator.
+    /// The creep model's compensator (exact where its hysteresis part's is).
     CreepInverse(CreepInverse) = "creep-inverse",
 }
 
@@ -302,7 +302,7 @@ impl Model {
             Model::GeneralizedStop(m) => Ok(Model::GeneralizedInverse(m.compensator()?)),
             Model::GeneralizedInverse(m) => Ok(Model::Generalized(m.plant().clone())),
             Model::Offset(m) => Ok(Model::Offset(m.inverse())),
-            Model::Creep(m) => Ok(Model::CreepInverse(m.compensator()?)),
+            Model::Creep(m) => Ok(Model::CreepInverse(m.compensator(tol)?)),
             Model::CreepInverse(m) => Ok(Model::Creep(m.plant().clone())),
             Model::Delay(d) if d.samples() == 0 => Ok(Model::Delay(d.clone())),
             Model::Delay(d) => Err(Error::NotInvertible {
@@ -340,8 +340,37 @@ impl Model {
             Model::RateDependentInverse(m) => m.accuracy(),
             Model::KpInverse(m) => m.accuracy(),
             Model::PreisachInverse(m) => m.accuracy(),
+            Model::CreepInverse(m) => m.accuracy(),
             Model::Series(s) => s.stages().iter().map(Model::accuracy).fold(0.0, f64::max),
             _ => 0.0,
+        }
+    }
+
+    /// One sample of this model as a compensator: the command for `target`, and where the
+    /// model is the generic solver, the plant's output for that command (bit for bit what
+    /// the plant gives from the same state); `None` for the closed forms.
+    #[inline]
+    pub fn advance_with_output(&self, state: &mut [f64], target: f64) -> (f64, Option<f64>) {
+        let solved = |(x, y): (f64, f64)| (x, Some(y));
+        match self {
+            Model::BoucWenInverse(m) => solved(m.advance_with_output(state, target)),
+            Model::RateDependentInverse(m) => solved(m.advance_with_output(state, target)),
+            Model::KpInverse(m) => solved(m.advance_with_output(state, target)),
+            Model::PreisachInverse(m) => solved(m.advance_with_output(state, target)),
+            _ => (self.advance(state, target), None),
+        }
+    }
+
+    /// The solver options of a numerical compensator (the generic solver's, or those of
+    /// the solver inside a creep compensator); `None` for closed-form models.
+    pub fn tolerance(&self) -> Option<Tolerance> {
+        match self {
+            Model::BoucWenInverse(m) => Some(m.tolerance()),
+            Model::RateDependentInverse(m) => Some(m.tolerance()),
+            Model::KpInverse(m) => Some(m.tolerance()),
+            Model::PreisachInverse(m) => Some(m.tolerance()),
+            Model::CreepInverse(m) => m.inverse().tolerance(),
+            _ => None,
         }
     }
 

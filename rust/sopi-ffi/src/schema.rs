@@ -124,17 +124,19 @@ fn model(obj: &Obj<'_>, fs: Option<f64>) -> Result<Model> {
         "Offset" => Model::Offset(Offset::new(obj.number("c")?)?),
         "Delay" => Model::Delay(Delay::new(obj.count("k")?)?),
         "CreepModel" | "CreepCompensator" => {
-            let play = play(&obj.object("hysteresis")?)?;
+            let rate = obj.number("fs")?;
+            // a rate-dependent hysteresis part without its own rate runs at the lags'
+            let h = model(&obj.object("hysteresis")?, Some(rate))?;
             let creep = Creep::with(
-                play,
+                h,
                 obj.numbers("weights")?,
                 obj.numbers("time_constants")?,
-                obj.number("fs")?,
+                rate,
                 creep_on(obj)?,
             )?;
             match ty {
                 "CreepModel" => Model::Creep(creep),
-                _ => Model::CreepInverse(creep.compensator()?),
+                _ => Model::CreepInverse(creep.compensator(tolerance(obj)?)?),
             }
         }
         "BoucWenModel" | "BoucWenCompensator" => {

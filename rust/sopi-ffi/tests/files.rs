@@ -281,7 +281,16 @@ fn creep_files_with_and_without_the_placement() {
     let lags = r#""weights": [0.02, 0.03], "time_constants": [0.3, 4.0], "fs": 1000.0"#;
     let body =
         |ty: &str, on: &str| format!(r#""type": "{ty}", "hysteresis": {{{PLAY}}}, {lags}{on}"#);
-    let creep = |on| Creep::with(play(), vec![0.02, 0.03], vec![0.3, 4.0], 1000.0, on).unwrap();
+    let creep = |on| {
+        Creep::with(
+            Model::Play(play()),
+            vec![0.02, 0.03],
+            vec![0.3, 4.0],
+            1000.0,
+            on,
+        )
+        .unwrap()
+    };
     // files written before the field "on" hold lags of the input
     assert_eq!(
         ok(&model_file(&body("CreepModel", ""))),
@@ -301,7 +310,7 @@ fn creep_files_with_and_without_the_placement() {
             "CreepCompensator",
             r#", "on": "output""#
         ))),
-        Model::CreepInverse(out.compensator().unwrap())
+        Model::CreepInverse(out.compensator(Default::default()).unwrap())
     );
     let (code, message) = err(&model_file(&body("CreepModel", r#", "on": "sideways""#)));
     assert_eq!(code, SOPI_ERR_FORMAT);

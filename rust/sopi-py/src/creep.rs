@@ -7,7 +7,7 @@ use sopi_core::{Creep, CreepOn, Model};
 
 use crate::{owned, value_error, PyModel};
 
-/// The play model, creep weights, time constants and sample rate.
+/// The hysteresis model, creep weights, time constants and sample rate.
 type Parts<'py> = (
     PyModel,
     Bound<'py, PyArray1<f64>>,
@@ -15,22 +15,17 @@ type Parts<'py> = (
     f64,
 );
 
-/// A play model with creep lags c_i >= 0 of time constants tau_i > 0 s at fs Hz, which
-/// follow the input or, with `on_output`, the play model's output.
+/// A hysteresis model with creep lags c_i >= 0 of time constants tau_i > 0 s at fs Hz,
+/// which follow the input (a play model's) or, with `on_output`, the model's output.
 #[pyfunction]
-#[pyo3(signature = (play, weights, time_constants, fs, on_output = false))]
+#[pyo3(signature = (hysteresis, weights, time_constants, fs, on_output = false))]
 pub(crate) fn creep_new(
-    play: &PyModel,
+    hysteresis: &PyModel,
     weights: PyReadonlyArray1<'_, f64>,
     time_constants: PyReadonlyArray1<'_, f64>,
     fs: f64,
     on_output: bool,
 ) -> PyResult<PyModel> {
-    let Model::Play(p) = &play.inner else {
-        return Err(PyTypeError::new_err(
-            "the hysteresis of a creep model is a play model",
-        ));
-    };
     let c = owned(&weights, "weights")?;
     let tau = owned(&time_constants, "time_constants")?;
     let on = if on_output {
@@ -38,11 +33,11 @@ pub(crate) fn creep_new(
     } else {
         CreepOn::Input
     };
-    let m = Creep::with(p.clone(), c, tau, fs, on).map_err(value_error)?;
+    let m = Creep::with(hysteresis.inner.clone(), c, tau, fs, on).map_err(value_error)?;
     Ok(PyModel::wrap(Model::Creep(m)))
 }
 
-/// (play model, weights, time constants, fs) of a creep model or of its compensator.
+/// (hysteresis model, weights, time constants, fs) of a creep model or of its compensator.
 #[pyfunction]
 pub(crate) fn creep_parts<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Parts<'py>> {
     let m = match &model.inner {
@@ -51,14 +46,14 @@ pub(crate) fn creep_parts<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Par
         _ => return Err(PyTypeError::new_err("not a creep model")),
     };
     Ok((
-        PyModel::wrap(Model::Play(m.play().clone())),
+        PyModel::wrap(m.hysteresis().clone()),
         PyArray1::from_slice(py, m.weights()),
         PyArray1::from_slice(py, m.time_constants()),
         m.fs(),
     ))
 }
 
-/// Whether a creep model's (or its compensator's) lags follow the play model's output.
+/// Whether a creep model's (or its compensator's) lags follow the hysteresis output.
 #[pyfunction]
 pub(crate) fn creep_on_output(model: &PyModel) -> PyResult<bool> {
     let m = match &model.inner {
@@ -67,4 +62,14 @@ pub(crate) fn creep_on_output(model: &PyModel) -> PyResult<bool> {
         _ => return Err(PyTypeError::new_err("not a creep model")),
     };
     Ok(m.on() == CreepOn::Output)
+}
+
+/// (tol, max_iter) of a creep compensator whose hysteresis part the generic solver
+/// inverts; `None` when the whole compensator is closed-form.
+#[pyfunction]
+pub(crate) fn creep_tolerance(model: &PyModel) -> PyResult<Option<(f64, u32)>> {
+    match &model.inner {
+        Model::CreepInverse(_) => Ok(model.inner.tolerance().map(|t| (t.abs, t.max_iter))),
+        _ => Err(PyTypeError::new_err("not a creep compensator")),
+    }
 }

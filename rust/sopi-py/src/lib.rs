@@ -191,6 +191,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(creep::creep_new, m)?)?;
     m.add_function(wrap_pyfunction!(creep::creep_parts, m)?)?;
     m.add_function(wrap_pyfunction!(creep::creep_on_output, m)?)?;
+    m.add_function(wrap_pyfunction!(creep::creep_tolerance, m)?)?;
     m.add_function(wrap_pyfunction!(limits::delay_new, m)?)?;
     m.add_function(wrap_pyfunction!(limits::delay_samples, m)?)?;
     m.add_function(wrap_pyfunction!(state::lazy_state, m)?)?;
