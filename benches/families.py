@@ -24,7 +24,7 @@ import sopi
 
 FS = 10_000.0
 
-#: label, family, fit options; rate-dependent gets fs.
+#: label, family, fit options; rate-dependent and creep get fs.
 FAMILIES = (
     ("play (PI), n = 10", "play", {"n": 10}),
     ("generalized PI, n = 10", "generalized", {"n": 10}),
@@ -34,6 +34,8 @@ FAMILIES = (
     ("Bouc-Wen", "bouc-wen", {}),
     ("Preisach, 40 levels", "preisach", {"levels": 40}),
     ("KP, 20 levels", "kp", {"levels": 20}),
+    ("play + 3 creep lags (output), n = 10", "play", {"n": 10, "creep": 3}),
+    ("Preisach, 40 levels + 3 creep lags", "preisach", {"levels": 40, "creep": 3}),
 )
 #: The linear-in-weights families, timed on 10^6 samples with `--long` (the modified and
 #: rate-dependent fits with their dead zones and gain searched as well, not given).
@@ -94,7 +96,7 @@ def main() -> None:
 
     rows = []
     for label, family, options in FAMILIES:
-        extra = {"fs": FS} if family == "rate-dependent" else {}
+        extra = {"fs": FS} if family == "rate-dependent" or "creep" in options else {}
         t0 = time.perf_counter()
         fit = sopi.fit(v_train, y_train, model=family, **extra, **options)
         t_fit = time.perf_counter() - t0

@@ -43,6 +43,9 @@ use crate::play::PlayModel;
 use crate::prelude::*;
 use crate::solve::Tolerance;
 
+/// Samples per tile of the compensator's block loop (on the stack).
+const TILE: usize = 256;
+
 /// The creep lags: weights c_i >= 0, time constants tau_i > 0 (seconds), sample rate fs.
 #[derive(Debug, Clone, PartialEq)]
 struct Lags {
@@ -263,6 +266,24 @@ impl Hysteresis for Creep {
         }
     }
 
+    /// H's own block kernel, then the lags over the block: they do not feed back into H.
+    fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+        let (p, lags) = self.split(state);
+        self.hysteresis.run(p, v, y);
+        match self.on {
+            CreepOn::Input => {
+                for (y, &x) in y.iter_mut().zip(v) {
+                    *y += self.lags.advance(lags, x);
+                }
+            }
+            CreepOn::Output => {
+                for y in y.iter_mut() {
+                    *y += self.lags.advance(lags, *y);
+                }
+            }
+        }
+    }
+
     fn sync_state(&self, state: &mut [f64]) {
         let n = self.hysteresis.state_len();
         self.hysteresis.sync_state(&mut state[..n]);
@@ -343,6 +364,29 @@ impl Hysteresis for CreepInverse {
                 self.plant.lags.advance(lags, reached.unwrap_or(h));
                 v
             }
+        }
+    }
+
+    /// On the output with a closed-form inverse of H, the lags follow the h_k asked for,
+    /// which the targets alone give: a tile of them first, then the inverse's own block
+    /// kernel over the tile. Otherwise (lags of the command, or of the output the solver
+    /// reaches) sample by sample.
+    fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
+        let (s, lags) = state.split_at_mut(self.inverse.state_len());
+        if self.plant.on == CreepOn::Output && self.inverse.tolerance().is_none() {
+            let mut tile = [0.0; TILE];
+            for (vin, yout) in v.chunks(TILE).zip(y.chunks_mut(TILE)) {
+                let h = &mut tile[..vin.len()];
+                for (h, &target) in h.iter_mut().zip(vin) {
+                    *h = (target - self.plant.lags.memory(lags)) / self.gain;
+                    self.plant.lags.advance(lags, *h);
+                }
+                self.inverse.run(s, h, yout);
+            }
+            return;
+        }
+        for (&x, out) in v.iter().zip(y.iter_mut()) {
+            *out = self.advance(state, x);
         }
     }
 
@@ -578,6 +622,27 @@ mod tests {
         let delay = Model::Delay(crate::delay::Delay::new(2).unwrap());
         let e = Creep::with(delay, c, tau, 1e3, CreepOn::Output).unwrap_err();
         assert!(e.to_string().contains("hysteresis model"), "{e}");
+    }
+
+    #[test]
+    fn block_runs_are_the_per_sample_steps_bit_for_bit() {
+        let mut models: Vec<Model> = vec![Model::Creep(model()), Model::Creep(on_output())];
+        models.extend(
+            solver_families()
+                .into_iter()
+                .map(|h| Model::Creep(after(h))),
+        );
+        for m in models {
+            let c = m.compensator(Tolerance::default()).unwrap();
+            // longer than a tile, with a ragged end
+            let v = random_input(7, 2 * TILE + 77, 30.0);
+            for model in [&m, &c] {
+                let whole = model.simulate(&v).unwrap();
+                let mut s = model.zero_state();
+                let stepped: Vec<f64> = v.iter().map(|&x| model.step(&mut s, x).unwrap()).collect();
+                assert_eq!(whole, stepped, "{}", model.kind());
+            }
+        }
     }
 
     #[test]
