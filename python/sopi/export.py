@@ -19,10 +19,10 @@ extreme inputs from cancelling; tested to 1e-12 of the output's scale).
 
 What exports: play and stop models, series, Offset, Limits, Delay, the modified PI model
 and its compensator, the generalized PI models (play and stop form) and their compensator
-with Linear or Tanh envelopes, and fit files (the map they predict, output_offset +
-model(x - input_offset) with the input delayed by the fit's lag, so the command path `sopi
-compensate` writes exports whole). Other families are refused with `ExportError` naming
-the kind.
+with Linear or Tanh envelopes, creep models (and their compensators) of those, and fit
+files (the map they predict, output_offset + model(x - input_offset) with the input delayed
+by the fit's lag, so the command path `sopi compensate` writes exports whole). Other
+families are refused with `ExportError` naming the kind.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ import numpy as np
 
 from . import _core
 from ._core import __version__
+from .creep import CreepCompensator, CreepModel
 from .envelopes import Envelope, Linear, Tanh
 from .generalized import GeneralizedCompensator, GeneralizedPlayModel, GeneralizedStopModel
 from .identify import _OffsetModel
@@ -198,7 +199,7 @@ class _Writer:
         )
 
     # -- stages -------------------------------------------------------------------------
-    def add(self, i: int, m: Model) -> None:
+    def add(self, i: int | str, m: Model) -> None:
         key = f"s{i}"
         if isinstance(m, PlayModel | StopModel):
             self.step.append(f"    u = {self.operators(key, m, isinstance(m, StopModel))};")
@@ -294,12 +295,89 @@ class _Writer:
                 "        u = v;",
                 "    }",
             ]
+        elif isinstance(m, CreepModel | CreepCompensator):
+            self.creep(key, m)
         else:
             raise ExportError(
                 f"a {type(m).__name__} has no C form in the export; it writes play and stop "
                 "models, series, Offset, Limits, Delay, the modified and the generalized PI models "
-                "and their compensators (use the C library, include/sopi.h, for the others)"
+                "and their compensators, and creep models of those (use the C library, "
+                "include/sopi.h, for the others)"
             )
+
+    def creep(self, key: str, m: CreepModel | CreepCompensator) -> None:
+        """The creep lags around the hysteresis part's (or its inverse's) own statements,
+        in the core's order of operations (rust/sopi-core/src/creep.rs)."""
+        h, c, tau, fs = m._parts()
+        if not isinstance(h, PlayModel | ModifiedPlayModel | GeneralizedPlayModel):
+            raise ExportError(
+                f"a {type(m).__name__} of a {type(h).__name__} has no C form in the export "
+                "(creep models export with play, modified and generalized PI models; use the "
+                "C library, include/sopi.h, for the others)"
+            )
+        a = np.exp(-1.0 / (tau * fs))
+        k = len(c)
+        b = 0.0
+        for ci, ai in zip(c, a, strict=True):
+            b += float(ci) * (1.0 - float(ai))
+        on_output = m.on == "output"
+        # the lags at rest: H's output for input 0 on the output, 0 on the input
+        rest = float(h(np.zeros(1))[0]) if on_output else 0.0
+        if isinstance(m, CreepModel):
+            inner: Model = h
+        elif on_output:
+            inner = h.compensator()
+        else:
+            assert isinstance(h, PlayModel)
+            inner = PlayModel(h.thresholds, h.weights, h.q + b).compensator()
+        if k == 0:
+            self.add_inner(key, inner)
+            return
+        cw, aw = self.array(f"{key}_c", c), self.array(f"{key}_a", a)
+        x = self.state("double", f"{key}_x", _literal(rest), count=k)
+
+        def lags(arg: str, total: str | None) -> list[str]:
+            out = [f"        for ({key}_j = 0; {key}_j < {k}; {key}_j++) {{"]
+            out.append(
+                f"            {x}[{key}_j] = {aw}[{key}_j] * {x}[{key}_j] + "
+                f"(1.0 - {aw}[{key}_j]) * {arg};"
+            )
+            if total is not None:
+                out.append(f"            {total} += {cw}[{key}_j] * {x}[{key}_j];")
+            return out + ["        }"]
+
+        self.step += ["    {", f"        int {key}_j;"]
+        if isinstance(m, CreepModel):
+            # y = H[v] + sum_i c_i x_i, the lags following v or H's output
+            self.step.append(
+                f"        double {key}_sum = 0.0;"
+                if on_output
+                else f"        double {key}_in = u, {key}_sum = 0.0;"
+            )
+            self.add_inner(key, inner)
+            self.step += lags("u" if on_output else f"{key}_in", f"{key}_sum")
+            self.step.append(f"        u = u + {key}_sum;")
+        else:
+            # the target less the lags' memory; on the output divided by 1 + b and the lags
+            # fed with that h, on the input the lags fed with the command
+            self.step.append(f"        double {key}_m = 0.0;")
+            self.step.append(
+                f"        for ({key}_j = 0; {key}_j < {k}; {key}_j++) "
+                f"{key}_m += {cw}[{key}_j] * {aw}[{key}_j] * {x}[{key}_j];"
+            )
+            self.step.append(f"        u = u - {key}_m;")
+            if on_output:
+                self.step.append(f"        u = u / {_literal(1.0 + b)};")
+                self.step += lags("u", None)
+                self.add_inner(key, inner)
+            else:
+                self.add_inner(key, inner)
+                self.step += lags("u", None)
+        self.step.append("    }")
+
+    def add_inner(self, key: str, m: Model) -> None:
+        """The statements of a creep model's hysteresis part (or its inverse)."""
+        self.add(f"{key[1:]}h", m)
 
     # -- the header ---------------------------------------------------------------------
     def render(self, what: str) -> str:

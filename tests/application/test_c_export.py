@@ -96,6 +96,11 @@ EXPORTABLE = [
     "generalized-compensator",
     "modified",
     "modified-compensator",
+    "creep",
+    "creep-stack",
+    "creep-compensator",
+    "creep-output",
+    "creep-output-compensator",
 ]
 
 
@@ -230,14 +235,36 @@ def test_two_headers_in_one_program(cc: str, tmp_path: Path) -> None:
     assert same_bits(got, sopi.series(plant.compensator(), plant)(x))
 
 
+@pytest.mark.parametrize("name", ["generalized", "modified"])
+def test_creep_models_of_other_exportable_families(cc: str, tmp_path: Path, name: str) -> None:
+    """Creep lags on the output of a generalized or modified PI model (which rests at its
+    output for input 0): model and compensator step like Python."""
+    m = sopi.CreepModel(MODELS[name](), [0.02, 0.03, 0.01], [0.01, 0.2, 1.0], 1e3, on="output")
+    x = noisy_input(4000, seed=12, amplitude=25.0)
+    for model in (m, m.compensator()):
+        got, _ = run_c(cc, c_header(model), x, tmp_path)
+        assert same_bits(got, model(x)), f"{name}: max diff {np.max(np.abs(got - model(x)))}"
+
+
 @pytest.mark.parametrize(
-    "name", ["bouc-wen", "rate-dependent", "preisach", "kp-compensator", "preisach-compensator"]
+    "name",
+    [
+        "bouc-wen",
+        "rate-dependent",
+        "preisach",
+        "kp-compensator",
+        "preisach-compensator",
+        "creep-kp",
+        "creep-rate-compensator",
+    ],
 )
 def test_families_without_a_c_form_are_refused_by_name(name: str) -> None:
     m = MODELS[name]()
-    with pytest.raises(ExportError, match=type(m).__name__):
+    # a creep model is refused by the name of its hysteresis part's family
+    kind = type(getattr(m, "hysteresis", m)).__name__
+    with pytest.raises(ExportError, match=kind):
         c_header(m)
-    with pytest.raises(ExportError, match=type(m).__name__):
+    with pytest.raises(ExportError, match=kind):
         c_header(sopi.series(MODELS["play"](), m))
 
 
