@@ -142,11 +142,18 @@ def cmd_fit(args: argparse.Namespace) -> None:
         )
     if args.model == "play":
         options["family"] = args.family
-    fs = args.fs if args.fs is not None else m.sample_rate
-    if family.needs_fs and fs is None:
+    if args.creep_on and not args.creep:
+        raise CliError(f"--creep-on {args.creep_on} needs --creep K (the lags to fit)")
+    if args.creep and args.model == "play" and args.family != "free":
         raise CliError(
-            f"{args.data}: the {args.model} fit needs the sample rate: a t column, a "
-            "'# fs = ...' line or --fs HZ"
+            f"--creep fits the play model's free weights: drop --family {args.family}, or "
+            "fit without --creep"
+        )
+    fs = args.fs if args.fs is not None else m.sample_rate
+    if (family.needs_fs or args.creep) and fs is None:
+        what = "creep lags need" if args.creep else f"the {args.model} fit needs"
+        raise CliError(
+            f"{args.data}: {what} the sample rate: a t column, a '# fs = ...' line or --fs HZ"
         )
     warmup, warmup_s = _warmup(args.warmup)
     if warmup_s is not None and fs is None:
@@ -427,13 +434,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--creep",
         type=int,
         metavar="K",
-        help="fit K creep lags with the model (needs the sample rate)",
+        help="fit K creep lags on the hysteresis output of any --model (0: none; needs the "
+        "sample rate: a t column, a '# fs = ...' line or --fs)",
     )
     f.add_argument(
         "--creep-on",
         choices=("output", "input"),
-        help="what the creep lags follow: the hysteresis output (default) or the input "
-        "(play model only)",
+        help="with --creep: what the lags follow, the hysteresis output (default) or the "
+        "input (play model only)",
     )
     _read_options(f)
     f.set_defaults(func=cmd_fit)

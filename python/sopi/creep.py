@@ -6,11 +6,13 @@ model of any family):
 
 a_i = exp(-1 / (tau_i fs)), c_i >= 0. After a step of the input, a piezo stack's
 displacement keeps drifting for seconds, by 1-5 % of the step: that is the lags' slow part.
-The compensator is closed-form per sample: it subtracts the lags' memory from the target and
-runs the exact inverse (4.10-4.14) of the play model with linear term q + sum c_i (1 - a_i)
-(on the input), or divides the rest by 1 + sum c_i (1 - a_i) and runs the hysteresis
-model's own compensator (on the output): exact where that one is, else within
-(1 + sum c_i) times its accuracy. Both run in the Rust core (rust/sopi-core/src/creep.rs).
+The compensator inverts the lag filter in closed form per sample: it subtracts the lags'
+memory from the target, then on the input runs the exact inverse (4.10-4.14) of the play
+model with linear term q + b, b = sum c_i (1 - a_i); on the output it divides the rest by
+1 + b and runs H's own compensator (closed-form for the play, modified, generalized and
+rate-dependent models, the core's solver for Bouc-Wen, KP and Preisach, then within
+(1 + b) times its accuracy, `.accuracy`). Both run in the Rust core
+(rust/sopi-core/src/creep.rs).
 """
 
 from __future__ import annotations
@@ -122,7 +124,9 @@ class CreepModel(_CreepBase):
     input (`on="input"`, with a `PlayModel`) or of the hysteresis output (`on="output"`: a
     linear filter after the hysteresis, with a model of any family: play, Bouc-Wen,
     rate-dependent, KP, Preisach, modified or generalized). A rate-dependent model without
-    a sample rate runs at `fs`. Its compensator is `compensator()`."""
+    a sample rate runs at `fs`. The lags start at rest, at what they follow for input 0.
+    Its compensator (`compensator()`) is exact where H's is, else within (1 + b) times H's
+    accuracy, b = sum c_i (1 - a_i)."""
 
     __slots__ = ()
 
@@ -152,7 +156,7 @@ class CreepModel(_CreepBase):
                 f"hysteresis must be a sopi model (PlayModel, or with on='output' a model of "
                 f"any family), got {type(hysteresis).__name__}"
             )
-        if on == "input" and not isinstance(hysteresis, PlayModel):
+        if on == "input" and isinstance(hysteresis, _families()[1:]):
             raise ParameterError(
                 f"creep lags of the input go with a PlayModel (its compensator is closed-"
                 f"form); with a {type(hysteresis).__name__} pass on='output'"
@@ -168,9 +172,16 @@ class CreepModel(_CreepBase):
         )
 
     def compensator(self, tol: float = 0.0, max_iter: int = 100) -> CreepCompensator:
-        """The compensator: closed-form per sample, with the hysteresis model's own
-        compensator after the lags' exact inverse; `tol` and `max_iter` go to that one
-        where it is the generic solver (`.accuracy` states the result's)."""
+        """The compensator: the lag filter's exact inverse per sample, then (on the input)
+        the exact inverse of the play model with linear term q + b, or (on the output) H's
+        own compensator; `tol` and `max_iter` go to that one where it is the core's solver
+        (Bouc-Wen, KP, Preisach; `.accuracy` states the result's), as in
+        `H.compensator(tol, max_iter)`."""
+        from .rate_dependent import RateDependentPlayModel
+
+        tol, max_iter = solver_options(tol, max_iter)
+        if isinstance(self.hysteresis, RateDependentPlayModel):
+            tol, max_iter = 0.0, 100  # its inverse is exact, as its own compensator says
         comp = super().compensator(tol, max_iter)
         assert isinstance(comp, CreepCompensator)
         return comp
@@ -192,6 +203,26 @@ class CreepCompensator(_CreepBase):
         if options is not None and options != (0.0, 100):
             d.update(tol=options[0], max_iter=options[1])
         return d
+
+
+def _families() -> tuple[type, ...]:
+    """The hysteresis families a creep model takes (the play model first)."""
+    from .bouc_wen import BoucWenModel
+    from .generalized import GeneralizedPlayModel
+    from .kp import KPModel
+    from .modified import ModifiedPlayModel
+    from .preisach import PreisachModel
+    from .rate_dependent import RateDependentPlayModel
+
+    return (
+        PlayModel,
+        BoucWenModel,
+        RateDependentPlayModel,
+        KPModel,
+        PreisachModel,
+        ModifiedPlayModel,
+        GeneralizedPlayModel,
+    )
 
 
 def _read(d: dict[str, Any]) -> Model:
@@ -219,9 +250,10 @@ CORE_KINDS.update({"creep": CreepModel._wrap, "creep-inverse": CreepCompensator.
 READERS.update(CreepModel=_read, CreepCompensator=_read)
 
 
-#: The creep lags `creep=True` fits: 6 hold a step of the simulated stage (creep 3 %, lags
-#: of 0.1, 1 and 10 s) within 0.2 % over 10 s also after a reversal, where 3 leave up to
-#: 1.5 % (docs/api.md, "Creep").
+#: The creep lags `creep=True` fits: with the play model 6 hold a step of the simulated
+#: stage (creep 3 %, lags of 0.1, 1 and 10 s) within 0.2 % over 10 s also after a
+#: reversal, where 3 leave up to 1.5 % (docs/api.md, "Creep"; other families hold as well
+#: as they fit the stage).
 DEFAULT_LAGS = 6
 
 

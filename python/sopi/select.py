@@ -76,7 +76,9 @@ def fit(
     output (options creep_on="output", the default, or with the play model "input";
     time_constants; the family's own options), the lags' weights fitted where the input
     holds still (`sopi.creep.fit_creep` for the play model, `fit_creep_family` for the
-    others): its compensator holds a step without drifting."""
+    others): its compensator cancels most of the creep after a step, as far as the
+    hysteresis model fits the stage (docs/api.md, "Creep"). Given `time_constants`, their
+    count is K (with creep=K it must be)."""
     offset = as_flag(offset, "offset")
     if fs is not None:
         fs = as_rate(fs)
@@ -146,6 +148,8 @@ def _fit_with_creep(
     if unknown:
         raise TypeError(f"unknown options for the {model} fit with creep: {sorted(unknown)}")
     on = options.get("creep_on", "output")
+    if on not in ("input", "output"):
+        raise ParameterError(f"creep_on must be 'input' or 'output', got {on!r}")
     if model != "play" and on != "output":
         raise ParameterError(
             f"creep_on={on!r}: lags of the input are fitted with the play model only (its "
@@ -153,12 +157,14 @@ def _fit_with_creep(
             f"follow the hysteresis output (creep_on='output', the default)"
         )
     tau = options.get("time_constants")
-    k = (
-        len(np.atleast_1d(tau))
-        if tau is not None
-        else (creep_module.DEFAULT_LAGS if creep is True else creep)
-    )
-    k = as_count(k, "creep")
+    k = as_count(creep_module.DEFAULT_LAGS if creep is True else creep, "creep")
+    if tau is not None:
+        given = len(as_vector(tau, "time_constants"))
+        if creep is not True and given != k:
+            raise LengthMismatchError(
+                f"creep={k} lags, but {given} time_constants: give one per lag (or creep=True)"
+            )
+        k = given
     unknowns = (
         as_count(options.get("n", 10), "n") + 1
         if model == "play"

@@ -299,3 +299,36 @@ def test_cli_fits_creep(tmp_path, capsys):
     fitted = sopi.load(out).model
     assert isinstance(fitted, sopi.CreepModel)
     assert isinstance(fitted.hysteresis, sopi.PreisachModel)
+
+
+def test_creep_options_are_checked_before_fitting(tmp_path, capsys):
+    u = record()[:5000]
+    y = MODEL(u)
+    with pytest.raises(sopi.LengthMismatchError, match="creep=3 lags, but 2 time_constants"):
+        sopi.fit(50 + u, y, creep=3, fs=FS, time_constants=[0.1, 1.0])
+    with pytest.raises(sopi.ParameterError, match="'input' or 'output', got 'side'"):
+        sopi.fit(50 + u, y, model="kp", creep=True, fs=FS, creep_on="side")
+    # the CLI says it in its own terms
+    sopi.io.write(tmp_path / "r.csv", sopi.io.Measurement(v=50 + u, y=y, fs=FS))
+    sopi.io.write(tmp_path / "no-fs.csv", sopi.io.Measurement(v=50 + u, y=y))
+    out = str(tmp_path / "f.json")
+    for data, args, needle in [
+        ("r.csv", ["--creep-on", "input"], "needs --creep K"),
+        ("r.csv", ["--creep", "2", "--family", "exponential"], "drop --family exponential"),
+        ("no-fs.csv", ["--creep", "2", "--model", "kp"], "creep lags need the sample rate"),
+    ]:
+        capsys.readouterr()
+        assert main(["fit", str(tmp_path / data), "-o", out, *args]) == 1
+        assert needle in capsys.readouterr().err
+
+
+def test_a_rate_dependent_part_is_inverted_exactly_whatever_tol():
+    """As `RateDependentPlayModel.compensator`, which is exact and takes no tolerance."""
+    rate = sopi.RateDependentPlayModel(PLAY.thresholds, PLAY.weights, PLAY.q, 2e-5, fs=FS)
+    m = sopi.CreepModel(rate, C, TAU, FS, on="output")
+    comp = m.compensator(tol=0.1)
+    assert comp.accuracy == 0.0 == rate.compensator(tol=0.1).accuracy
+    target = m(piecewise_monotone(np.random.default_rng(8), n_samples=3000, scale=25.0))
+    assert np.max(np.abs(m(comp(target)) - target)) <= 1e-9 * np.max(np.abs(target))
+    with pytest.raises(sopi.ParameterError, match="tol"):
+        m.compensator(tol=-1.0)

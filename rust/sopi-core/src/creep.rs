@@ -7,9 +7,9 @@
 //! ```
 //!
 //! with H a play model, the x_i first-order lags of the input with time constants tau_i
-//! (a_i = exp(-1 / (tau_i fs)) at the sample rate fs) and creep weights c_i >= 0. A step of
-//! the input moves y at once by H's step plus sum c_i (1 - a_i), then creeps on towards
-//! sum c_i more.
+//! (a_i = exp(-1 / (tau_i fs)) at the sample rate fs) and creep weights c_i >= 0. A step
+//! Delta of the input moves y at once by H's step plus b Delta, b = sum c_i (1 - a_i), then
+//! creeps on towards sum c_i Delta in all.
 //!
 //! The compensator is exact and closed-form: the sample's output is
 //! (H[v]_k + b v_k) + sum_i c_i a_i x_{i,k-1} with b = sum c_i (1 - a_i), and H + b v is the
@@ -25,9 +25,10 @@
 //!
 //! a linear filter after H, as the strain of a stack relaxes in proportion to the
 //! hysteretic displacement rather than to the voltage. H may then be a model of any
-//! hysteresis family. Its inverse is closed-form as well:
+//! hysteresis family. The filter's inverse is closed-form as well:
 //! y_k = (1 + b) h_k + sum_i c_i a_i x_{i,k-1}, so h_k = (target - memory) / (1 + b), and
-//! H's own compensator turns h_k into the command. Where that compensator is the generic
+//! H's own compensator (closed-form, or the generic solver) turns h_k into the command.
+//! Where that compensator is the generic
 //! solver (accuracy e in H's output), H's output for the command misses h_k by at most e;
 //! the compensator's lags follow that output, as the plant's do (their states stay equal
 //! bit for bit), and the error of y is at most (1 + b) e.
@@ -72,7 +73,7 @@ impl Lags {
         if let Some((i, w)) = c.iter().enumerate().find(|(_, w)| **w < 0.0) {
             return Err(bad(
                 "creep weights",
-                format!("must be >= 0 (creep follows the input), but element {i} is {w}"),
+                format!("must be >= 0 (creep moves with the step), but element {i} is {w}"),
             ));
         }
         if let Some((i, t)) = tau.iter().enumerate().find(|(_, t)| **t <= 0.0) {
