@@ -252,7 +252,7 @@ READERS.update(CreepModel=_read, CreepCompensator=_read)
 
 #: The creep lags `creep=True` fits: with the play model 6 hold a step of the simulated
 #: stage (creep 3 %, lags of 0.1, 1 and 10 s) within 0.2 % over 10 s also after a
-#: reversal, where 3 leave up to 1.5 % (docs/api.md, "Creep"; other families hold as well
+#: reversal, where 3 leave up to 1.5 % (docs/api.md, `sopi.fit`; other families hold as well
 #: as they fit the stage).
 DEFAULT_LAGS = 6
 

@@ -77,8 +77,8 @@ def fit(
     time_constants; the family's own options), the lags' weights fitted where the input
     holds still (`sopi.creep.fit_creep` for the play model, `fit_creep_family` for the
     others): its compensator cancels most of the creep after a step, as far as the
-    hysteresis model fits the stage (docs/api.md, "Creep"). Given `time_constants`, their
-    count is K (with creep=K it must be)."""
+    hysteresis model fits the stage (docs/api.md, `CreepModel` and `sopi.fit`). Given
+    `time_constants`, their count is K (with creep=K it must be)."""
     offset = as_flag(offset, "offset")
     if fs is not None:
         fs = as_rate(fs)
