@@ -20,6 +20,7 @@ from .bouc_wen import BoucWenCompensator, BoucWenModel, BoucWenState
 from .creep import CreepCompensator, CreepModel, CreepState
 from .errors import (
     IdentificationError,
+    IdentificationWarning,
     LengthMismatchError,
     MissingSampleRateError,
     NonFiniteError,
@@ -63,6 +64,7 @@ __all__ = [
     "NonFiniteError",
     "NotInvertibleError",
     "ParameterError",
+    "IdentificationWarning",
     "RangeWarning",
     "errors",
     "Delay",

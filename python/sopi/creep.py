@@ -25,7 +25,10 @@ from numpy.typing import ArrayLike
 from . import _core, _json
 from ._arrays import as_rate, as_vector, frozen
 from ._state import _FlatState
-from .errors import ParameterError
+from .errors import (
+    NonFiniteError,
+    ParameterError,
+)
 from .identify import _bounded_lstsq
 from .models import CORE_KINDS, READERS, Model, PlayModel, _core_of, _wrap_core, solver_options
 
@@ -177,11 +180,6 @@ class CreepModel(_CreepBase):
         own compensator; `tol` and `max_iter` go to that one where it is the core's solver
         (Bouc-Wen, KP, Preisach; `.accuracy` states the result's), as in
         `H.compensator(tol, max_iter)`."""
-        from .rate_dependent import RateDependentPlayModel
-
-        tol, max_iter = solver_options(tol, max_iter)
-        if isinstance(self.hysteresis, RateDependentPlayModel):
-            tol, max_iter = 0.0, 100  # its inverse is exact, as its own compensator says
         comp = super().compensator(tol, max_iter)
         assert isinstance(comp, CreepCompensator)
         return comp
@@ -191,6 +189,11 @@ class CreepCompensator(_CreepBase):
     """The compensator of a `CreepModel` (build it with `model.compensator()`)."""
 
     __slots__ = ()
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        raise TypeError(
+            "a CreepCompensator is built by its plant: CreepModel(...).compensator(tol, max_iter)"
+        )
 
     @property
     def plant(self) -> CreepModel:
@@ -232,6 +235,12 @@ def _read(d: dict[str, Any]) -> Model:
     on = _json.get(d, "on", "input")  # files written before "on" hold lags of the input
     if on not in ("input", "output"):
         raise ValueError(f"field 'on' must be 'input' or 'output', got {_json.describe(on)}")
+    if "on" not in d and not isinstance(h, PlayModel):
+        raise ValueError(
+            f"a file without the field 'on' holds lags of the input, which go with a "
+            f"PlayModel, not a {type(h).__name__}: a file of lags after the hysteresis says "
+            f'"on": "output"'
+        )
     m = CreepModel(
         h,
         _json.vector(d, "weights"),
@@ -257,6 +266,24 @@ READERS.update(CreepModel=_read, CreepCompensator=_read)
 DEFAULT_LAGS = 6
 
 
+#: The most creep lags a fit takes (each lag is a column of every design matrix).
+MOST_LAGS = 32
+
+
+def checked_time_constants(time_constants: ArrayLike) -> np.ndarray:
+    """Time constants given to a creep fit: at least one, each finite and > 0 s."""
+    tau = as_vector(time_constants, "time_constants")
+    if tau.size == 0:
+        raise ParameterError("time_constants must hold at least one time constant")
+    if not np.all(np.isfinite(tau)):
+        raise NonFiniteError(f"time_constants must be finite, got {tau.tolist()}")
+    if np.any(tau <= 0):
+        raise ParameterError(f"time_constants must be > 0 s, got {tau.tolist()}")
+    if tau.size > MOST_LAGS:
+        raise ParameterError(f"{tau.size} time_constants: at most {MOST_LAGS}")
+    return tau
+
+
 def default_time_constants(k: int, samples: int, fs: float) -> np.ndarray:
     """k creep time constants, spread logarithmically from 1/1000 of the record (at least
     20 samples) to a third of it: a record determines only the lags it lasts long enough
@@ -275,20 +302,28 @@ def lag_design(u: np.ndarray, time_constants: np.ndarray, fs: float) -> np.ndarr
     return np.column_stack([lfilter([1.0 - ai], [1.0, -ai], u) for ai in a])
 
 
+#: A hold's input may step by this share of the record's span from sample to sample and
+#: range over `HOLD_RANGE` of it: a measured input's noise (up to about 1e-5 of the span,
+#: a 16-bit converter's last bit) does not hide a hold, while a slow ramp or a sine's
+#: turn, which moves the hysteresis, is no hold.
+HOLD_STEP, HOLD_RANGE = 1e-4, 1e-3
+
+
 def holds(u: np.ndarray, fs: float, warmup: int = 0) -> list[tuple[int, int]]:
-    """The (start, stop) sample ranges where the input holds still: runs of constant u (to
-    rounding) at least 0.1 s long, each without its first 10 ms (the stage's ringing after
-    the step) and without the warmup. Rate-independent hysteresis is constant there, so
+    """The (start, stop) sample ranges where the input holds still: runs at least 0.1 s
+    long whose steps stay within `HOLD_STEP` of the record's span and whose values within
+    `HOLD_RANGE` of it, each without its first 10 ms (the stage's ringing after the step)
+    and without the warmup. Rate-independent hysteresis is (about) constant there, so
     whatever the output does within a hold is creep (and noise)."""
-    tol = 1e-9 * max(float(np.ptp(u)), 1e-300)
-    moves = np.flatnonzero(np.abs(np.diff(u)) > tol) + 1
+    span = max(float(np.ptp(u)), 1e-300) if len(u) else 1.0
+    moves = np.flatnonzero(np.abs(np.diff(u)) > HOLD_STEP * span) + 1
     edges = np.concatenate([[0], moves, [len(u)]])
     skip = max(1, round(0.01 * fs))
     shortest = max(10, round(0.1 * fs))
     out = []
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         a = max(int(a) + skip, warmup)
-        if b - a >= shortest - skip:
+        if b - a >= shortest - skip and float(np.ptp(u[a:b])) <= HOLD_RANGE * span:
             out.append((a, int(b)))
     return out
 
@@ -454,7 +489,7 @@ def fit_creep(
         k = DEFAULT_LAGS if creep is True else as_count(creep, "creep")
         tau = default_time_constants(k, len(u), fs)
     else:
-        tau = as_vector(time_constants, "time_constants")
+        tau = checked_time_constants(time_constants)
     segs = holds(u, fs, warmup)
     if on == "output":
         if thresholds is None:
@@ -509,10 +544,10 @@ def fit_creep_family(
         if segs:
             new = _within_holds(cols, y - h, segs)
         else:
-            rest = (y - c - h)[warmup:]
+            creep_part = (y - c - h)[warmup:]
             A = cols[warmup:]
             new = np.maximum(
-                _bounded_lstsq(A.T @ A, A.T @ rest, np.zeros(k), np.full(k, np.inf)), 0.0
+                _bounded_lstsq(A.T @ A, A.T @ creep_part, np.zeros(k), np.full(k, np.inf)), 0.0
             )
         # they converge by a factor of about 30 a round; to 1e-4 of their sum is well
         # below what a fit of them can tell apart

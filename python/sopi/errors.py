@@ -35,12 +35,18 @@ class MissingSampleRateError(ParameterError, TypeError):
     `ParameterError` (so a `ValueError`), and a `TypeError` as before."""
 
 
+class IdentificationWarning(UserWarning):
+    """A fit ran, but the record determines part of the model poorly (e.g. creep lags from
+    a record in which the input never holds still)."""
+
+
 class RangeWarning(UserWarning):
     """A desired trajectory leaves the output range the fit saw (the model is extrapolated
     there), or commands were clipped to the command limits."""
 
 
 __all__ = [
+    "IdentificationWarning",
     "MissingSampleRateError",
     "RangeWarning",
     "IdentificationError",

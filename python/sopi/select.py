@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -17,7 +18,13 @@ from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_depe
 from . import creep as creep_module
 from ._arrays import as_count, as_flag, as_rate, as_vector
 from ._family import Family
-from .errors import LengthMismatchError, MissingSampleRateError, ParameterError
+from .errors import (
+    IdentificationError,
+    IdentificationWarning,
+    LengthMismatchError,
+    MissingSampleRateError,
+    ParameterError,
+)
 from .identify import Fit, _input_offset, _lag, _measurement, _warmup, plant_fit
 from .lag import delayed
 from .models import Model
@@ -85,6 +92,9 @@ def fit(
     family = FAMILIES.get(model) if isinstance(model, str) else None
     if family is None:
         raise ValueError(f"unknown model family {model!r}; available: {', '.join(AVAILABLE)}")
+    if isinstance(creep, np.ndarray) or not isinstance(creep, bool | np.bool_ | int | np.integer):
+        if creep is not None:
+            raise TypeError(f"creep must be True, False or a count of lags, got {creep!r}")
     if creep is not False and creep is not None and creep != 0:
         return _fit_with_creep(
             v, y, model, fs, offset, warmup, input_offset, lag, warmup_s, creep, options
@@ -158,8 +168,14 @@ def _fit_with_creep(
         )
     tau = options.get("time_constants")
     k = as_count(creep_module.DEFAULT_LAGS if creep is True else creep, "creep")
+    if k > creep_module.MOST_LAGS:
+        raise ParameterError(
+            f"creep={k} lags: at most {creep_module.MOST_LAGS} (six cover a stage's creep "
+            "from milliseconds to the record's length)"
+        )
     if tau is not None:
-        given = len(as_vector(tau, "time_constants"))
+        tau = creep_module.checked_time_constants(tau)
+        given = len(tau)
         if creep is not True and given != k:
             raise LengthMismatchError(
                 f"creep={k} lags, but {given} time_constants: give one per lag (or creep=True)"
@@ -189,18 +205,42 @@ def _fit_with_creep(
             on,
         )
     else:
-        times = (
-            creep_module.default_time_constants(k, len(u), fs)
-            if tau is None
-            else as_vector(tau, "time_constants")
-        )
+        times = creep_module.default_time_constants(k, len(u), fs) if tau is None else tau
         own_options = {o: x for o, x in options.items() if o not in creep_options}
         if family.needs_fs:
             own_options["fs"] = fs
         m, c = creep_module.fit_creep_family(
             family.fit, u, y, offset, warmup, fs, times, own_options
         )
+    _check_creep(m, u, fs, warmup)
     return plant_fit(m, c, x0, u, v, y, warmup, lag)
+
+
+#: Creep weights adding up to more than this share of the static gain are refused: a
+#: piezo stack creeps by a few % to some 20 % of a step; more means the record did not tell
+#: creep from hysteresis (or from an offset).
+MOST_CREEP = 0.5
+
+
+def _check_creep(m: Any, u: np.ndarray, fs: float, warmup: int) -> None:
+    """A warning where the record holds the input still nowhere (the lags then come from
+    the whole record, where they trade with the hysteresis model), an error where the
+    fitted creep is implausibly large."""
+    total = float(np.sum(m.weights))
+    if total > MOST_CREEP:
+        raise IdentificationError(
+            f"the fitted creep weights add up to {total:.3g} (more than {MOST_CREEP} of the "
+            "static gain): the record does not tell creep from the hysteresis (or from an "
+            "offset). Record steps held 0.1 s or more, or fit without creep"
+        )
+    if not creep_module.holds(u, fs, warmup):
+        warnings.warn(
+            "the input holds still nowhere for 0.1 s past the warmup: the creep lags are "
+            "fitted over the whole record, where they absorb part of the hysteresis "
+            "model's error (record steps held 0.1 s or more to fit creep)",
+            IdentificationWarning,
+            stacklevel=4,
+        )
 
 
 #: What `compare` fits: label, family, options.
@@ -328,6 +368,9 @@ class Comparison:
     without_compensator: tuple[str, ...] = ()
     #: each family's compensator speed (Msamples/s, a rough figure)
     compensator_speed: dict[str, float] = field(default_factory=dict)
+    #: (label, why) of the candidates the record could not identify (e.g. creep lags
+    #: from a record without holds), left out of the rows
+    skipped: tuple[tuple[str, str], ...] = ()
 
     def table(self, speed: bool = True) -> str:
         """The comparison as a Markdown table; `speed=False` leaves out the compensators'
@@ -361,6 +404,7 @@ class Comparison:
                 lacking = label in self.without_compensator or rate is None
                 cells.append("none" if lacking else f"{rate:.3g}")
             lines.append("| " + " | ".join(cells) + " |")
+        lines += [f"\nnot identified: {label}: {why}" for label, why in self.skipped]
         return "\n".join(lines)
 
 
@@ -422,12 +466,23 @@ def compare(
     )
     rows: list[tuple[str, Fit, Score, Score | None]] = []
     lacking: list[str] = []
+    skipped: list[tuple[str, str]] = []
     speeds: dict[str, float] = {}
     for i, (label, family, options) in enumerate(candidates):
         started = time.perf_counter()
         if progress is not None:
             progress(f"[{i + 1}/{len(candidates)}] fitting {label} ...")
-        f = fit(v, y, model=family, warmup=warmup, fs=fs, lag=lag, **options)
+        try:
+            with warnings.catch_warnings():
+                # the holdout and the scores judge each fit; a hint about the record is
+                # for a user's own fit
+                warnings.simplefilter("ignore", IdentificationWarning)
+                f = fit(v, y, model=family, warmup=warmup, fs=fs, lag=lag, **options)
+        except IdentificationError as e:
+            if not options.get("creep"):
+                raise  # the record identifies no model of a family without creep either
+            skipped.append((label, str(e)))
+            continue
         train = Score.of(
             f.prediction, f.target, f.output_offset, f.warmup, segments, detrend, score
         )
@@ -447,7 +502,12 @@ def compare(
                 f"[{i + 1}/{len(candidates)}] {label}: RMS {train.rms:.4g} {units}, "
                 f"{time.perf_counter() - started:.1f} s"
             )
+    if not rows:
+        raise IdentificationError(
+            "the record identifies none of the candidates: "
+            + "; ".join(f"{label}: {why}" for label, why in skipped)
+        )
     usable = [r for r in rows if r[0] not in lacking] or rows
     key = (lambda r: r[3].value) if held is not None else (lambda r: r[2].value)
     best = min(usable, key=key)[0]
-    return Comparison(tuple(rows), best, units, tuple(lacking), speeds)
+    return Comparison(tuple(rows), best, units, tuple(lacking), speeds, tuple(skipped))

@@ -4,6 +4,7 @@ its fit, against a numpy reference written from the equations."""
 from __future__ import annotations
 
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -172,16 +173,17 @@ def test_fit_without_holds_recovers_creep_on_the_output(warmup):
     s = np.arange(60_000) / FS
     u = 40 * np.sin(2 * np.pi * 0.2 * s) * (1 - 0.6 * np.cos(2 * np.pi * 0.03 * s))
     assert not sopi.creep.holds(u, FS)
-    f = sopi.fit(
-        50 + u,
-        5 + MODEL_OUT(u),
-        creep=True,
-        fs=FS,
-        thresholds=PLAY.thresholds,
-        time_constants=TAU,
-        warmup=warmup,
-        input_offset=50.0,
-    )
+    with pytest.warns(sopi.IdentificationWarning, match="holds still nowhere"):
+        f = sopi.fit(
+            50 + u,
+            5 + MODEL_OUT(u),
+            creep=True,
+            fs=FS,
+            thresholds=PLAY.thresholds,
+            time_constants=TAU,
+            warmup=warmup,
+            input_offset=50.0,
+        )
     np.testing.assert_allclose(f.model.weights, C, rtol=1e-5)
     np.testing.assert_allclose(f.model.hysteresis.weights, PLAY.weights, rtol=1e-5)
     assert f.output_offset == pytest.approx(5.0, abs=1e-6)
@@ -332,3 +334,82 @@ def test_a_rate_dependent_part_is_inverted_exactly_whatever_tol():
     assert np.max(np.abs(m(comp(target)) - target)) <= 1e-9 * np.max(np.abs(target))
     with pytest.raises(sopi.ParameterError, match="tol"):
         m.compensator(tol=-1.0)
+
+
+def _no_holds() -> tuple[np.ndarray, np.ndarray]:
+    """4 s at 1 kHz of a stage with creep, its input never still."""
+    t = np.arange(4000) / FS
+    v = 40 - 40 * np.cos(2 * np.pi * 1.3 * t) * (0.6 + 0.4 * np.sin(2 * np.pi * 0.21 * t))
+    return v, sopi.SimulatedActuator(seed=1, creep=0.03).measure(v, FS)
+
+
+@pytest.mark.parametrize("family", ["kp", "bouc-wen"])
+def test_creep_fits_without_holds_warn_and_take_a_warmup(family):
+    """The lags then come from the whole record (a warning says so); with a warmup the
+    residual the weights are fitted to has the warmup's length, the model's rest value is
+    another quantity (once one variable, a broadcast error)."""
+    v, y = _no_holds()
+    with pytest.warns(sopi.IdentificationWarning, match="holds still nowhere"):
+        f = sopi.fit(v, y, model=family, fs=FS, creep=True, warmup=300)
+    assert f.warmup == 300 and isinstance(f.model, sopi.CreepModel)
+    assert float(np.sum(f.model.weights)) < 0.1
+    assert np.max(np.abs(f.predict(v)[300:] - y[300:])) < 0.05 * np.ptp(y)
+
+
+def test_implausible_creep_is_an_identification_error():
+    """Without an output offset the slow lag builds one (200 % creep): refused, not a
+    compensator that commands 1e5 V."""
+    v, y = _no_holds()
+    with pytest.raises(sopi.IdentificationError, match="add up to 2"):
+        sopi.fit(v, y, fs=FS, creep=3, offset=False)
+
+
+def test_a_measured_inputs_noise_does_not_hide_a_hold():
+    u = record()
+    noisy = u + 1e-6 * np.random.default_rng(3).standard_normal(len(u))
+    assert sopi.creep.holds(noisy, FS) == sopi.creep.holds(u, FS) != []
+    # a slow sine's turn is no hold, though its steps are small there
+    s = np.arange(60_000) / FS
+    assert sopi.creep.holds(40 * np.sin(2 * np.pi * 0.01 * s), FS) == []
+
+
+def test_creep_arguments_are_named():
+    u = record()[:5000]
+    y = MODEL(u)
+    with pytest.raises(sopi.ParameterError, match="at least one"):
+        sopi.fit(50 + u, y, model="kp", creep=True, fs=FS, time_constants=[])
+    with pytest.raises(sopi.NonFiniteError, match="time_constants"):
+        sopi.fit(50 + u, y, creep=True, fs=FS, time_constants=[np.nan, 1.0])
+    with pytest.raises(sopi.ParameterError, match="at most 32"):
+        sopi.fit(50 + u, y, creep=3000, fs=FS)
+    with pytest.raises(TypeError, match="creep must be"):
+        sopi.fit(50 + u, y, creep=np.array([3, 4]), fs=FS)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"compensator\(tol"):
+        sopi.CreepCompensator(PLAY, C, TAU, FS)
+    d = sopi.CreepModel(sopi.KPModel([0.0, 10.0], [1.0, 0.5, 1.0], 2.0, 0.2), C, TAU, FS, "output")
+    d = d.to_dict()
+    del d["on"]
+    with pytest.raises(ValueError, match="without the field 'on'.*KPModel"):
+        sopi.from_dict(d)
+
+
+def test_a_rate_dependent_stage_is_exact_whatever_tol_on_every_path():
+    rate = sopi.RateDependentPlayModel(PLAY.thresholds, PLAY.weights, PLAY.q, 2e-5, fs=FS)
+    m = sopi.CreepModel(rate, C, TAU, FS, on="output")
+    for comp in (sopi.series(m).compensator(tol=0.1), sopi.series(rate).compensator(tol=0.1)):
+        assert comp.accuracy == 0.0
+
+
+def test_compare_leaves_out_a_creep_candidate_the_record_cannot_identify():
+    v, y = _no_holds()
+    candidates = [
+        ("PI", "play", {"n": 10}),
+        ("PI + creep, no offset", "play", {"creep": 3, "offset": False}),
+    ]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", sopi.IdentificationWarning)  # not raised by compare
+        c = sopi.compare(v, y, fs=FS, candidates=candidates)
+    labels = [r[0] for r in c.rows]
+    assert "PI" in labels and "PI + creep, no offset" not in labels
+    assert c.skipped[0][0] == "PI + creep, no offset" and "add up to" in c.skipped[0][1]
+    assert "not identified: PI + creep, no offset" in c.table()

@@ -171,7 +171,7 @@ impl Creep {
                 what: "creep hysteresis",
                 reason: format!(
                     "must be a hysteresis model (play, bouc-wen, rate-dependent, kp, preisach, \
-                     modified or generalized), got a {} model",
+                     modified or generalized), not a model of kind {:?}",
                     hysteresis.kind()
                 ),
             });
@@ -181,7 +181,7 @@ impl Creep {
                 what: "creep hysteresis",
                 reason: format!(
                     "lags of the input go with a play model (its compensator inverts H + b v \
-                     in closed form); with a {} model let the lags follow its output",
+                     in closed form); with a model of kind {:?} let the lags follow its output",
                     hysteresis.kind()
                 ),
             });

@@ -282,17 +282,21 @@ models! {
 impl Model {
     /// The model's compensator: a model whose output, fed to this one, reproduces the
     /// desired output. Closed-form where the family has one (the play model's exact
-    /// inverse in stop form, 4.10-4.14), else the generic solver with tolerance `tol`. A
-    /// series is inverted stage by stage in reverse order. `NotInvertible` when the model
+    /// inverse in stop form, 4.10-4.14), else the generic solver with tolerance `tol` (not
+    /// for the rate-dependent model, whose pieces it walks exactly). A series is inverted
+    /// stage by stage in reverse order. `NotInvertible` when the model
     /// has no compensator.
     pub fn compensator(&self, tol: Tolerance) -> Result<Model> {
         match self {
             Model::Play(m) => Ok(Model::Stop(m.compensator()?)),
             Model::Stop(m) => Ok(Model::Stop(m.compensator()?)),
             Model::BoucWen(m) => Ok(Model::BoucWenInverse(Solved::new(m.clone(), tol)?)),
-            Model::RateDependent(m) => {
-                Ok(Model::RateDependentInverse(Solved::new(m.clone(), tol)?))
-            }
+            // its pieces are linear and walked exactly: no tolerance applies (as the
+            // binding's own compensator says), whichever way it is reached
+            Model::RateDependent(m) => Ok(Model::RateDependentInverse(Solved::new(
+                m.clone(),
+                Tolerance::default(),
+            )?)),
             Model::Kp(m) => Ok(Model::KpInverse(Solved::new(m.clone(), tol)?)),
             Model::Preisach(m) => Ok(Model::PreisachInverse(Solved::new(m.clone(), tol)?)),
             Model::Modified(m) => Ok(Model::ModifiedInverse(m.compensator()?)),

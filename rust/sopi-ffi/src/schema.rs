@@ -127,6 +127,15 @@ fn model(obj: &Obj<'_>, fs: Option<f64>) -> Result<Model> {
             let rate = obj.number("fs")?;
             // a rate-dependent hysteresis part without its own rate runs at the lags'
             let h = model(&obj.object("hysteresis")?, Some(rate))?;
+            if let Model::RateDependent(r) = &h {
+                if r.fs() != rate {
+                    return Err(obj.bad(format!(
+                        "the rate-dependent hysteresis runs at {} Hz and the creep lags at \
+                         \"fs\" = {rate} Hz: one model has one sample rate",
+                        r.fs()
+                    )));
+                }
+            }
             let creep = Creep::with(
                 h,
                 obj.numbers("weights")?,

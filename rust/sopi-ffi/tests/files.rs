@@ -316,3 +316,25 @@ fn creep_files_with_and_without_the_placement() {
     assert_eq!(code, SOPI_ERR_FORMAT);
     assert!(message.contains("\"on\""), "{message}");
 }
+
+#[test]
+fn a_creep_file_of_another_family_and_its_sample_rate() {
+    let rate = |fs: f64| {
+        format!(
+            r#""type": "RateDependentPlayModel", "thresholds": [0.0, 3.548], "weights": [0.097, 0.0861], "q": 0.65, "rate_gain": 1e-5, "fs": {fs}"#
+        )
+    };
+    let body = |h: &str| {
+        format!(
+            r#""type": "CreepModel", "hysteresis": {{{h}}}, "weights": [0.02], "time_constants": [0.3], "fs": 1000.0, "on": "output""#
+        )
+    };
+    let Model::Creep(m) = ok(&model_file(&body(&rate(1000.0)))) else {
+        panic!("not a creep model")
+    };
+    assert_eq!(m.hysteresis().kind(), "rate-dependent");
+    // the lags and the hysteresis run at one sample rate, as Python requires
+    let (code, message) = err(&model_file(&body(&rate(700.0))));
+    assert_eq!(code, SOPI_ERR_FORMAT);
+    assert!(message.contains("one sample rate"), "{message}");
+}
