@@ -17,6 +17,7 @@ import argparse
 import os
 import platform
 import time
+import warnings
 
 import numpy as np
 
@@ -86,6 +87,8 @@ def main() -> None:
     ap.add_argument("--markdown", action="store_true", help="print a Markdown table")
     ap.add_argument("--long", action="store_true", help="also fit 10^6 samples (linear fits)")
     args = ap.parse_args()
+    # the creep rows' data holds no step: the fit's hint about it is not a timing
+    warnings.simplefilter("ignore", sopi.IdentificationWarning)
     samples, repeats, train = (20_000, 1, 4_000) if args.quick else (400_000, 5, 20_000)
 
     plant = sopi.BoucWenModel(1.0, 0.35, 0.02, 0.006)
