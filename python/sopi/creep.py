@@ -387,9 +387,12 @@ def _fit_output_side(
     With H[u] = B @ slopes (`slope_design`) the model is G @ slopes with
     G = B + sum_i c_i L_i[B] = Z W, W = [I; c_1 I; ...; c_K I], so the slopes' normal
     equations for any weights come from one Gram matrix of Z (`_lagged_gram`)."""
-    from .identify import slope_design
+    from .identify import _moving, slope_design, with_still_operators
 
     a = np.exp(-1.0 / (tau * fs))
+    full = r
+    keep = _moving(PlayModel(r, np.zeros(len(r))).operators(u)[warmup:])
+    r = r[keep]  # operators still past the warmup: weight 0 (`_moving`)
     B = slope_design(u, r)  # H[u] = B @ slopes
     m = B.shape[1]
     M, Zy, Zs = _lagged_gram(B, y, a, warmup)
@@ -427,7 +430,7 @@ def _fit_output_side(
         if done:
             break
     slopes, c0 = play_step(w)  # the slopes and offset that go with the final weights
-    return PlayModel(r, np.diff(slopes), slopes[0]), c0, w
+    return with_still_operators(full, keep, PlayModel(r, np.diff(slopes), slopes[0])), c0, w
 
 
 def _profiled_weights(

@@ -715,8 +715,11 @@ def _fit_free_with(
     else:
         r = as_vector(thresholds, "thresholds")
         r = r[r > 0] if r.size and r[0] == 0 else r  # r = 0 is the linear term already
+    full = r
+    F = PlayModel(r, np.zeros(len(r))).operators(u)[warmup:]
+    keep = _moving(F)
+    r, F = r[keep], F[:, keep]
     m = len(r)
-    F = PlayModel(r, np.zeros(m)).operators(u)[warmup:]
     if extra is not None:
         F = np.hstack([F, extra[warmup:]])
     k = 0 if extra is None else extra.shape[1]
@@ -749,7 +752,28 @@ def _fit_free_with(
     x = _bounded_lstsq(T.T @ gram @ T, T.T @ rhs, lower, upper)
     slopes = x[: m + 1]
     c = float(x[-1]) if offset else 0.0
-    return PlayModel(r, np.diff(slopes), slopes[0]), c, np.maximum(x[m + 1 : mk + 1], 0.0)
+    model = with_still_operators(full, keep, PlayModel(r, np.diff(slopes), slopes[0]))
+    return model, c, np.maximum(x[m + 1 : mk + 1], 0.0)
+
+
+def _moving(F: np.ndarray) -> np.ndarray:
+    """Which play operators (columns of F, their outputs over the fitted samples) move
+    there. One held still is a constant to the fit, as the offset is: its weight is not
+    determined (every value fits alike), so the fit leaves it at 0 rather than at whatever
+    the solver's last step gave it (weights of 50 traded against an offset of -2000 after
+    a warmup that alone moved the operator)."""
+    if F.shape[0] == 0:
+        return np.ones(F.shape[1], dtype=bool)
+    return np.ptp(F, axis=0) > 0
+
+
+def with_still_operators(r: np.ndarray, keep: np.ndarray, model: PlayModel) -> PlayModel:
+    """`model` (on the thresholds r[keep]) on all of r, weight 0 where keep is False."""
+    if np.all(keep):
+        return model
+    p = np.zeros(len(r))
+    p[keep] = model.weights
+    return PlayModel(r, p, model.q)
 
 
 def _fit_exponential(

@@ -709,3 +709,26 @@ def test_thresholds_next_to_each_other_fit_without_linalg_errors():
         f = sopi.fit_play(v, y, thresholds=r, input_offset=0.0)
         assert np.all(np.isfinite(f.model.weights))
         f.model.compensator()  # invertible, as every free fit
+
+
+@pytest.mark.parametrize("creep", [False, True], ids=["play", "play-with-creep"])
+def test_operators_still_past_the_warmup_get_weight_zero(creep):
+    """After a warmup that alone moved them, operators held still are constants to the fit,
+    as the offset is: their weights are not determined, so the fit leaves them at 0 (the
+    creep fit had traded weights of 55 against an offset of -1974)."""
+    fs = 1000.0
+    t = np.arange(4000) / fs
+    v = np.zeros(4000)
+    v[200:1000], v[1000:2000], v[2000:3000] = 40.0, 80.0, 20.0
+    v[3000:] = np.clip(40 + 40 * np.sin(2 * np.pi * 2 * t[3000:]), 0, 80)
+    y = sopi.SimulatedActuator(seed=1, creep=0.03).measure(v, fs)
+    f = sopi.fit(v, y, fs=fs, warmup_s=1.0, creep=creep)
+    h = f.model.hysteresis if creep else f.model
+    still = np.ptp(h.operators(v - f.input_offset)[1000:], axis=0) == 0
+    assert still.sum() >= 3  # the record's shape: thresholds above 40 move only at first
+    assert np.all(h.weights[still] == 0.0) and np.all(h.weights[~still] != 0.0)
+    assert abs(f.output_offset) < 5.0
+    # thresholds no sample reaches are still everywhere: weight 0 as well
+    g = sopi.fit_play(v, y, thresholds=[0.0, 10.0, 20.0, 500.0])
+    assert g.model.thresholds[-1] == 500.0 and g.model.weights[-1] == 0.0
+    assert np.all(g.model.weights[:-1] != 0.0)
