@@ -248,10 +248,13 @@ _MARGIN = 1e-6
 
 
 def _zones_for(x: np.ndarray, zones: int) -> np.ndarray:
-    """`zones` thresholds on each side of 0, spread over the range of x on that side."""
+    """`zones` thresholds on each side of 0, spread over the range of x on that side; a
+    side that x reaches by less than 1e-3 of its reach (none, or a measured input's noise
+    about its start) gets them over the reach instead: zones a noise's width apart took
+    slopes of 1e12 and left the fit without an inverse."""
     reach = float(np.max(np.abs(x))) or 1.0
-    hi = float(np.max(x)) if np.max(x) > 0 else reach
-    lo = -float(np.min(x)) if np.min(x) < 0 else reach
+    hi = float(np.max(x)) if np.max(x) > 1e-3 * reach else reach
+    lo = -float(np.min(x)) if -np.min(x) > 1e-3 * reach else reach
     k = np.arange(1, zones + 1) / (zones + 1)
     return np.concatenate([-lo * k[::-1], [0.0], hi * k])
 
