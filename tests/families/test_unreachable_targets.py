@@ -100,3 +100,19 @@ def test_partial_reversal_after_unreachable_targets_is_met(name: str, sign: floa
         u, state = comp.simulate(np.array([t]), state)
         stepped.append(u[0])
     assert np.array_equal(np.array(stepped), cmd)
+
+
+@pytest.mark.parametrize("name", ["bouc-wen", "kp", "preisach"])
+def test_targets_a_float_range_apart_keep_their_sign(name):
+    """From 1e308 to -1e308 the distance overflows: the bracket now reaches the farthest
+    float (once, the Bouc-Wen command for -1e308 came out at +9.6e307; KP and Preisach,
+    with q > 0, stopped at commands of 1e20 instead of the reachable bound)."""
+    from zoo import PLANTS
+
+    plant = PLANTS[name]()
+    out = plant(plant.compensator()(np.array([0.0, 1e308, -1e308])))
+    assert out[1] > 3e307 and out[2] < -3e307
+    if name == "bouc-wen":  # unbounded: reached, to the solver's iterations
+        np.testing.assert_allclose(out[1:], [1e308, -1e308], rtol=1e-8)
+    else:  # the reachable bound: q times the largest float, plus the bounded part
+        assert out[1] == -out[2]

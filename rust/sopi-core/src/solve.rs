@@ -329,18 +329,28 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
         (None, None) => scale,
     };
     if !(step.is_finite() && step > 0.0) {
-        step = scale;
+        // a distance beyond the float range (a target 1e308 from the output) still has its
+        // command within it: probe the farthest float (below)
+        step = if by_slope == Some(f64::INFINITY) {
+            f64::INFINITY
+        } else {
+            scale
+        };
     }
     let mut tries = 0;
     loop {
         b = x0 + sign * step;
         if !b.is_finite() {
-            // No finite input reaches the target: the farthest finite one tried.
-            return Root {
-                x: a,
-                y: g(a),
-                evaluations,
-            };
+            let far = sign * f64::MAX;
+            if a == far {
+                // No finite input reaches the target: the farthest finite one tried.
+                return Root {
+                    x: a,
+                    y: g(a),
+                    evaluations,
+                };
+            }
+            b = far;
         }
         let yb = eval(b);
         rb = residual(yb);
@@ -386,6 +396,8 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
         let further = if has_slope { -rb / slope } else { 0.0 };
         step = if further > step * 1e-9 && further.is_finite() {
             step + further
+        } else if further == f64::INFINITY {
+            f64::INFINITY // beyond the float range: the farthest float next
         } else {
             2.0 * step
         };
@@ -398,13 +410,16 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
         };
     }
     // Refine: Illinois regula falsi with a bisection safeguard.
+    // half widths and midpoints by halves first: the same bits as 0.5 (b - a) for any
+    // bracket that fits the float range, and finite for one that does not (-MAX, MAX)
+    let half = |a: f64, b: f64| (0.5 * b - 0.5 * a).abs();
     let mut side = 0i8; // which end was kept last: -1 a, +1 b
-    let mut width = (b - a).abs();
+    let mut width = half(a, b);
     let mut iter = 0;
     let mut jumped: Option<f64> = None; // the jump point probed last
     while iter < tol.max_iter {
         let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-        let mid = lo + 0.5 * (hi - lo);
+        let mid = lo + (0.5 * hi - 0.5 * lo);
         if !(lo < mid && mid < hi) {
             break; // adjacent floats
         }
@@ -413,11 +428,11 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
         }
         // secant point, unless the bracket has not halved in the last two steps
         let mut x = a - ra * (b - a) / (rb - ra);
-        if iter % 2 == 1 && (b - a).abs() > 0.5 * width {
+        if iter % 2 == 1 && half(a, b) > 0.5 * width {
             x = mid;
         }
         if iter % 2 == 1 {
-            width = (b - a).abs();
+            width = half(a, b);
         }
         // A secant point at (or next to) an end, as when one residual is already tiny:
         // probe a few ulps inside from the better end instead, which either brackets the
