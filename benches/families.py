@@ -87,21 +87,27 @@ def main() -> None:
     ap.add_argument("--markdown", action="store_true", help="print a Markdown table")
     ap.add_argument("--long", action="store_true", help="also fit 10^6 samples (linear fits)")
     args = ap.parse_args()
-    # the creep rows' data holds no step: the fit's hint about it is not a timing
+    # a hint about the record is not a timing
     warnings.simplefilter("ignore", sopi.IdentificationWarning)
     samples, repeats, train = (20_000, 1, 4_000) if args.quick else (400_000, 5, 20_000)
 
     plant = sopi.BoucWenModel(1.0, 0.35, 0.02, 0.006)
     v_train = wave(train, 1, noise=0.0)
     y_train = plant(v_train)
+    held = int(0.2 * FS)
+    v_hold = np.concatenate([np.repeat([0.0, 30.0, -20.0, 35.0, -35.0], held), v_train])
+    y_hold = plant(v_hold)
     v = wave(samples, 2)
     steps = v[: min(50_000, samples)]
 
     rows = []
     for label, family, options in FAMILIES:
         extra = {"fs": FS} if family == "rate-dependent" or "creep" in options else {}
+        # creep needs holds to be told from hysteresis: the creep rows train on steps,
+        # each held 0.2 s, then the same wave
+        v_fit, y_fit = (v_hold, y_hold) if "creep" in options else (v_train, y_train)
         t0 = time.perf_counter()
-        fit = sopi.fit(v_train, y_train, model=family, **extra, **options)
+        fit = sopi.fit(v_fit, y_fit, model=family, **extra, **options)
         t_fit = time.perf_counter() - t0
         model = fit.model
         u = v - fit.input_offset

@@ -424,6 +424,9 @@ fn batch_allocates(m: &Model) -> bool {
         Model::Generalized(g) => g.inner().uses_stack(),
         Model::GeneralizedStop(g) => g.inner().uses_stack(),
         Model::GeneralizedInverse(c) => c.inner().uses_stack(),
+        // the lags run over the hysteresis part's block (or sample by sample) on the stack
+        Model::Creep(c) => batch_allocates(c.hysteresis()),
+        Model::CreepInverse(c) => batch_allocates(c.inverse()),
         Model::Offset(_)
         | Model::Limits(_)
         | Model::BoucWen(_)
