@@ -19,7 +19,6 @@ from . import creep as creep_module
 from ._arrays import as_count, as_flag, as_rate, as_vector
 from ._family import Family
 from .errors import (
-    IdentificationError,
     IdentificationWarning,
     LengthMismatchError,
     MissingSampleRateError,
@@ -212,32 +211,21 @@ def _fit_with_creep(
         m, c = creep_module.fit_creep_family(
             family.fit, u, y, offset, warmup, fs, times, own_options
         )
-    _check_creep(m, u, fs, warmup)
+    _check_creep(u, fs, warmup)
     return plant_fit(m, c, x0, u, v, y, warmup, lag)
 
 
-#: Creep weights adding up to more than this share of the static gain are refused: a
-#: piezo stack creeps by a few % to some 20 % of a step; more means the record did not tell
-#: creep from hysteresis (or from an offset).
-MOST_CREEP = 0.5
-
-
-def _check_creep(m: Any, u: np.ndarray, fs: float, warmup: int) -> None:
-    """A warning where the record holds the input still nowhere (the lags then come from
-    the whole record, where they trade with the hysteresis model), an error where the
-    fitted creep is implausibly large."""
-    total = float(np.sum(m.weights))
-    if total > MOST_CREEP:
-        raise IdentificationError(
-            f"the fitted creep weights add up to {total:.3g} (more than {MOST_CREEP} of the "
-            "static gain): the record does not tell creep from the hysteresis (or from an "
-            "offset). Record steps held 0.1 s or more, or fit without creep"
-        )
+def _check_creep(u: np.ndarray, fs: float, warmup: int) -> None:
+    """A warning where the record holds the input still nowhere: the lags then come from
+    the whole record, where they describe whatever slow linear dynamics it shows (creep,
+    or an amplifier's lag, which they may model well) together with part of the
+    hysteresis model's error."""
     if not creep_module.holds(u, fs, warmup):
         warnings.warn(
             "the input holds still nowhere for 0.1 s past the warmup: the creep lags are "
-            "fitted over the whole record, where they absorb part of the hysteresis "
-            "model's error (record steps held 0.1 s or more to fit creep)",
+            "fitted over the whole record, where they take up any slow linear dynamics "
+            "(creep, an amplifier's lag) and part of the hysteresis model's error (record "
+            "steps held 0.1 s or more to fit creep itself)",
             IdentificationWarning,
             stacklevel=4,
         )
@@ -368,9 +356,6 @@ class Comparison:
     without_compensator: tuple[str, ...] = ()
     #: each family's compensator speed (Msamples/s, a rough figure)
     compensator_speed: dict[str, float] = field(default_factory=dict)
-    #: (label, why) of the candidates the record could not identify (e.g. creep lags
-    #: from a record without holds), left out of the rows
-    skipped: tuple[tuple[str, str], ...] = ()
 
     def table(self, speed: bool = True) -> str:
         """The comparison as a Markdown table; `speed=False` leaves out the compensators'
@@ -404,7 +389,6 @@ class Comparison:
                 lacking = label in self.without_compensator or rate is None
                 cells.append("none" if lacking else f"{rate:.3g}")
             lines.append("| " + " | ".join(cells) + " |")
-        lines += [f"\nnot identified: {label}: {why}" for label, why in self.skipped]
         return "\n".join(lines)
 
 
@@ -466,23 +450,16 @@ def compare(
     )
     rows: list[tuple[str, Fit, Score, Score | None]] = []
     lacking: list[str] = []
-    skipped: list[tuple[str, str]] = []
     speeds: dict[str, float] = {}
     for i, (label, family, options) in enumerate(candidates):
         started = time.perf_counter()
         if progress is not None:
             progress(f"[{i + 1}/{len(candidates)}] fitting {label} ...")
-        try:
-            with warnings.catch_warnings():
-                # the holdout and the scores judge each fit; a hint about the record is
-                # for a user's own fit
-                warnings.simplefilter("ignore", IdentificationWarning)
-                f = fit(v, y, model=family, warmup=warmup, fs=fs, lag=lag, **options)
-        except IdentificationError as e:
-            if not options.get("creep"):
-                raise  # the record identifies no model of a family without creep either
-            skipped.append((label, str(e)))
-            continue
+        with warnings.catch_warnings():
+            # the holdout and the scores judge each fit; a hint about the record is for a
+            # user's own fit
+            warnings.simplefilter("ignore", IdentificationWarning)
+            f = fit(v, y, model=family, warmup=warmup, fs=fs, lag=lag, **options)
         train = Score.of(
             f.prediction, f.target, f.output_offset, f.warmup, segments, detrend, score
         )
@@ -502,12 +479,7 @@ def compare(
                 f"[{i + 1}/{len(candidates)}] {label}: RMS {train.rms:.4g} {units}, "
                 f"{time.perf_counter() - started:.1f} s"
             )
-    if not rows:
-        raise IdentificationError(
-            "the record identifies none of the candidates: "
-            + "; ".join(f"{label}: {why}" for label, why in skipped)
-        )
     usable = [r for r in rows if r[0] not in lacking] or rows
     key = (lambda r: r[3].value) if held is not None else (lambda r: r[2].value)
     best = min(usable, key=key)[0]
-    return Comparison(tuple(rows), best, units, tuple(lacking), speeds, tuple(skipped))
+    return Comparison(tuple(rows), best, units, tuple(lacking), speeds)

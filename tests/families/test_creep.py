@@ -356,14 +356,6 @@ def test_creep_fits_without_holds_warn_and_take_a_warmup(family):
     assert np.max(np.abs(f.predict(v)[300:] - y[300:])) < 0.05 * np.ptp(y)
 
 
-def test_implausible_creep_is_an_identification_error():
-    """Without an output offset the slow lag builds one (200 % creep): refused, not a
-    compensator that commands 1e5 V."""
-    v, y = _no_holds()
-    with pytest.raises(sopi.IdentificationError, match="add up to 2"):
-        sopi.fit(v, y, fs=FS, creep=3, offset=False)
-
-
 def test_a_measured_inputs_noise_does_not_hide_a_hold():
     u = record()
     noisy = u + 1e-6 * np.random.default_rng(3).standard_normal(len(u))
@@ -400,16 +392,11 @@ def test_a_rate_dependent_stage_is_exact_whatever_tol_on_every_path():
         assert comp.accuracy == 0.0
 
 
-def test_compare_leaves_out_a_creep_candidate_the_record_cannot_identify():
+def test_compare_keeps_its_creep_candidate_quiet():
+    """compare scores every fit on the holdout: the no-holds hint is for a user's own fit."""
     v, y = _no_holds()
-    candidates = [
-        ("PI", "play", {"n": 10}),
-        ("PI + creep, no offset", "play", {"creep": 3, "offset": False}),
-    ]
+    candidates = [("PI", "play", {"n": 10}), ("PI + creep", "play", {"creep": 3})]
     with warnings.catch_warnings():
-        warnings.simplefilter("error", sopi.IdentificationWarning)  # not raised by compare
+        warnings.simplefilter("error", sopi.IdentificationWarning)
         c = sopi.compare(v, y, fs=FS, candidates=candidates)
-    labels = [r[0] for r in c.rows]
-    assert "PI" in labels and "PI + creep, no offset" not in labels
-    assert c.skipped[0][0] == "PI + creep, no offset" and "add up to" in c.skipped[0][1]
-    assert "not identified: PI + creep, no offset" in c.table()
+    assert {"PI", "PI + creep"} <= {r[0] for r in c.rows}
