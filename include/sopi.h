@@ -138,9 +138,10 @@ void sopi_model_free(sopi_model *m);
 
 /* ---- streams ------------------------------------------------------------------------ */
 
-/* A stream of m from its zero state (every operator output 0 and the previous input 0,
- * as in Python's model.stream()). It holds its own copy of m. Returns a new stream (free
- * with sopi_stream_free), NULL on error. Thread-safe in m. */
+/* A stream of m from its zero state (the model's state before the first sample, as in
+ * Python's model.stream(): operator outputs and the previous input 0 for the PI family;
+ * Preisach and KP models start demagnetised, creep lags at rest). It holds its own copy of
+ * m. Returns a new stream (free with sopi_stream_free), NULL on error. Thread-safe in m. */
 sopi_stream *sopi_stream_new(const sopi_model *m);
 
 /* One sample: *y = the output for the input x. On error (x NaN or infinite:

@@ -9,9 +9,9 @@ displacement keeps drifting for seconds, by 1-5 % of the step: that is the lags'
 The compensator inverts the lag filter in closed form per sample: it subtracts the lags'
 memory from the target, then on the input runs the exact inverse (4.10-4.14) of the play
 model with linear term q + b, b = sum c_i (1 - a_i); on the output it divides the rest by
-1 + b and runs H's own compensator (closed-form for the play, modified, generalized and
-rate-dependent models, the core's solver for Bouc-Wen, KP and Preisach, then within
-(1 + b) times its accuracy, `.accuracy`). Both run in the Rust core
+1 + b and runs H's own compensator (exact for the play, modified, generalized and
+rate-dependent models, the core's solver to a tolerance for Bouc-Wen, KP and Preisach,
+then within (1 + b) times its accuracy, `.accuracy`). Both run in the Rust core
 (rust/sopi-core/src/creep.rs).
 """
 
@@ -302,29 +302,37 @@ def lag_design(u: np.ndarray, time_constants: np.ndarray, fs: float) -> np.ndarr
     return np.column_stack([lfilter([1.0 - ai], [1.0, -ai], u) for ai in a])
 
 
-#: A hold's input may step by this share of the record's span from sample to sample and
-#: range over `HOLD_RANGE` of it: a measured input's noise (up to about 1e-5 of the span,
-#: a 16-bit converter's last bit) does not hide a hold, while a slow ramp or a sine's
-#: turn, which moves the hysteresis, is no hold.
-HOLD_STEP, HOLD_RANGE = 1e-4, 1e-3
+#: A hold's input stays within this share of the record's span over every 10 ms around
+#: each of its samples and over the whole hold: a measured input's noise (up to about 1e-4
+#: of the span) does not hide a hold, while a ramp, however slow its steps, or a sine's
+#: turn, which move the hysteresis, is no hold.
+HOLD_RANGE = 1e-3
 
 
 def holds(u: np.ndarray, fs: float, warmup: int = 0) -> list[tuple[int, int]]:
     """The (start, stop) sample ranges where the input holds still: runs at least 0.1 s
-    long whose steps stay within `HOLD_STEP` of the record's span and whose values within
-    `HOLD_RANGE` of it, each without its first 10 ms (the stage's ringing after the step)
-    and without the warmup. Rate-independent hysteresis is (about) constant there, so
-    whatever the output does within a hold is creep (and noise)."""
-    span = max(float(np.ptp(u)), 1e-300) if len(u) else 1.0
-    moves = np.flatnonzero(np.abs(np.diff(u)) > HOLD_STEP * span) + 1
-    edges = np.concatenate([[0], moves, [len(u)]])
+    long of samples around which u ranges over at most `HOLD_RANGE` of the record's span
+    within 5 ms either side, the run itself too, each without its first 10 ms (the
+    stage's ringing after the step) and without the warmup. Rate-independent hysteresis is
+    (about) constant there, so whatever the output does within a hold is creep (and
+    noise)."""
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    if len(u) == 0:
+        return []
+    band = HOLD_RANGE * max(float(np.ptp(u)), 1e-300)
+    size = 2 * max(1, round(0.005 * fs)) + 1
+    near = maximum_filter1d(u, size, mode="nearest") - minimum_filter1d(u, size, mode="nearest")
+    still = np.concatenate([[False], near <= band, [False]])
+    starts = np.flatnonzero(still[1:] & ~still[:-1])
+    stops = np.flatnonzero(~still[1:] & still[:-1])
     skip = max(1, round(0.01 * fs))
     shortest = max(10, round(0.1 * fs))
     out = []
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        a = max(int(a) + skip, warmup)
-        if b - a >= shortest - skip and float(np.ptp(u[a:b])) <= HOLD_RANGE * span:
-            out.append((a, int(b)))
+    for first, end in zip(starts.tolist(), stops.tolist(), strict=True):
+        a = max(first + skip, warmup)
+        if end - a >= shortest - skip and float(np.ptp(u[a:end])) <= band:
+            out.append((a, end))
     return out
 
 
@@ -391,7 +399,7 @@ def _fit_output_side(
 
     a = np.exp(-1.0 / (tau * fs))
     full = r
-    keep = _moving(PlayModel(r, np.zeros(len(r))).operators(u)[warmup:])
+    keep = _moving(PlayModel(r, np.zeros(len(r))).operators(u)[warmup:], offset)
     r = r[keep]  # operators still past the warmup: weight 0 (`_moving`)
     B = slope_design(u, r)  # H[u] = B @ slopes
     m = B.shape[1]

@@ -27,6 +27,7 @@ families are refused with `ExportError` naming the kind.
 
 from __future__ import annotations
 
+import math
 import re
 from typing import Any
 
@@ -315,7 +316,8 @@ class _Writer:
                 "(creep models export with play, modified and generalized PI models; use the "
                 "C library, include/sopi.h, for the others)"
             )
-        a = np.exp(-1.0 / (tau * fs))
+        # math.exp is the C library's exp, as the core's: np.exp can differ by an ulp
+        a = np.array([math.exp(-1.0 / (float(t) * fs)) for t in tau])
         k = len(c)
         b = 0.0
         for ci, ai in zip(c, a, strict=True):
@@ -370,6 +372,14 @@ class _Writer:
                 self.step.append(f"        u = u / {_literal(1.0 + b)};")
                 self.step += lags("u", None)
                 self.add_inner(key, inner)
+                if isinstance(inner, GeneralizedCompensator) and any(
+                    isinstance(e, Tanh) for e in (inner.plant.rising, inner.plant.falling)
+                ):
+                    self.notes.append(
+                        f"{key}: the creep lags follow the output asked of the generalized "
+                        "model, where sopi's follow the one it reaches: after targets beyond "
+                        "a Tanh envelope's reach the two differ"
+                    )
             else:
                 self.add_inner(key, inner)
                 self.step += lags("u", None)

@@ -717,7 +717,7 @@ def _fit_free_with(
         r = r[r > 0] if r.size and r[0] == 0 else r  # r = 0 is the linear term already
     full = r
     F = PlayModel(r, np.zeros(len(r))).operators(u)[warmup:]
-    keep = _moving(F)
+    keep = _moving(F, offset)
     r, F = r[keep], F[:, keep]
     m = len(r)
     if extra is not None:
@@ -756,15 +756,21 @@ def _fit_free_with(
     return model, c, np.maximum(x[m + 1 : mk + 1], 0.0)
 
 
-def _moving(F: np.ndarray) -> np.ndarray:
-    """Which play operators (columns of F, their outputs over the fitted samples) move
-    there. One held still is a constant to the fit, as the offset is: its weight is not
-    determined (every value fits alike), so the fit leaves it at 0 rather than at whatever
-    the solver's last step gave it (weights of 50 traded against an offset of -2000 after
-    a warmup that alone moved the operator)."""
+def _moving(F: np.ndarray, offset: bool) -> np.ndarray:
+    """Which play operators (columns of F, their outputs over the fitted samples) the fit
+    keeps. One held still is a constant there: with an offset fitted, or beside another
+    still one, its weight is not determined (every value fits alike), so the fit leaves
+    it at 0 rather than at whatever the solver's last step gave it (weights of 50 traded
+    against an offset of -2000 after a warmup that alone moved the operator). Without an
+    offset the first still one that is not 0 stays: it is the fit's only constant."""
     if F.shape[0] == 0:
         return np.ones(F.shape[1], dtype=bool)
-    return np.ptp(F, axis=0) > 0
+    keep = np.ptp(F, axis=0) > 0
+    if not offset:
+        constant = np.flatnonzero(~keep & np.any(F != 0, axis=0))
+        if constant.size:
+            keep[constant[0]] = True
+    return keep
 
 
 def with_still_operators(r: np.ndarray, keep: np.ndarray, model: PlayModel) -> PlayModel:

@@ -91,9 +91,10 @@ def fit(
     family = FAMILIES.get(model) if isinstance(model, str) else None
     if family is None:
         raise ValueError(f"unknown model family {model!r}; available: {', '.join(AVAILABLE)}")
-    if isinstance(creep, np.ndarray) or not isinstance(creep, bool | np.bool_ | int | np.integer):
-        if creep is not None:
-            raise TypeError(f"creep must be True, False or a count of lags, got {creep!r}")
+    if isinstance(creep, np.bool_):
+        creep = bool(creep)
+    if creep is not None and not isinstance(creep, bool | int | np.integer):
+        raise TypeError(f"creep must be True, False or a count of lags, got {creep!r}")
     if creep is not False and creep is not None and creep != 0:
         return _fit_with_creep(
             v, y, model, fs, offset, warmup, input_offset, lag, warmup_s, creep, options

@@ -388,8 +388,42 @@ def test_creep_arguments_are_named():
 def test_a_rate_dependent_stage_is_exact_whatever_tol_on_every_path():
     rate = sopi.RateDependentPlayModel(PLAY.thresholds, PLAY.weights, PLAY.q, 2e-5, fs=FS)
     m = sopi.CreepModel(rate, C, TAU, FS, on="output")
-    for comp in (sopi.series(m).compensator(tol=0.1), sopi.series(rate).compensator(tol=0.1)):
+    for plant in (m, rate):
+        comp = sopi.series(plant).compensator(tol=0.1, max_iter=2)
         assert comp.accuracy == 0.0
+        target = plant(piecewise_monotone(np.random.default_rng(9), n_samples=2000, scale=25.0))
+        assert np.max(np.abs(plant(comp(target)) - target)) <= 1e-9 * np.max(np.abs(target))
+
+
+def test_the_lags_follow_what_a_saturating_generalized_model_reaches():
+    """Targets beyond a tanh envelope's reach, then reachable ones again: the lags follow
+    the output the plant gave, so the compensator is back on target at once (they had
+    followed the targets, and the error stayed 0.4 for seconds)."""
+    tanh = sopi.envelopes.Tanh(10.0, 0.1, 0.0, 0.0)
+    h = sopi.GeneralizedPlayModel(PLAY.thresholds, PLAY.weights, tanh, tanh, q=PLAY.q)
+    m = sopi.CreepModel(h, C, TAU, FS, on="output")
+    t = np.arange(4000) / FS
+    target = np.concatenate([3 * np.sin(t[:500] * 5), np.full(500, 40.0), 3 * np.sin(t * 7)])
+    out = m(m.compensator()(target))
+    np.testing.assert_allclose(out[1010:], target[1010:], rtol=0, atol=1e-9)
+
+
+def test_holds_between_slow_ramps_are_found():
+    """A quasi-static profile at 10 kHz: ramps whose steps are far below any noise level,
+    each followed by a hold. The holds count, the ramps do not."""
+    fs = 1e4
+    ramp = np.linspace(0, 80, 50_000)
+    u = np.concatenate([ramp, np.full(20_000, 80.0), ramp[::-1], np.full(20_000, 0.0)])
+    assert sopi.creep.holds(u, fs) == [(50_100, 70_000), (120_100, 140_000)]
+    noisy = u + 1e-3 * np.random.default_rng(4).standard_normal(len(u))
+    found = sopi.creep.holds(noisy, fs)
+    assert len(found) == 2 and all(abs(b - a - 19_900) <= 10 for a, b in found)
+
+
+def test_np_true_is_true():
+    u = record()[:5000]
+    f = sopi.fit(50 + u, MODEL(u), creep=np.True_, fs=FS, thresholds=PLAY.thresholds)
+    assert len(f.model.weights) == sopi.creep.DEFAULT_LAGS
 
 
 def test_compare_keeps_its_creep_candidate_quiet():

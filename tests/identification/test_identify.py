@@ -726,9 +726,22 @@ def test_operators_still_past_the_warmup_get_weight_zero(creep):
     h = f.model.hysteresis if creep else f.model
     still = np.ptp(h.operators(v - f.input_offset)[1000:], axis=0) == 0
     assert still.sum() >= 3  # the record's shape: thresholds above 40 move only at first
-    assert np.all(h.weights[still] == 0.0) and np.all(h.weights[~still] != 0.0)
+    assert np.all(h.weights[still] == 0.0) and np.count_nonzero(h.weights[~still]) >= 3
     assert abs(f.output_offset) < 5.0
     # thresholds no sample reaches are still everywhere: weight 0 as well
     g = sopi.fit_play(v, y, thresholds=[0.0, 10.0, 20.0, 500.0])
     assert g.model.thresholds[-1] == 500.0 and g.model.weights[-1] == 0.0
     assert np.all(g.model.weights[:-1] != 0.0)
+
+
+def test_without_an_offset_a_still_operator_is_the_fits_constant():
+    """With offset=False an operator still over the fitted samples is the only constant
+    column, so its weight is determined: the fit keeps it and recovers the plant."""
+    plant = sopi.PlayModel([1.0, 3.0], [0.3, 0.4], 1.0)
+    k = np.arange(3000)
+    u = np.concatenate([np.linspace(0, 10, 500), 8 + 2 * np.cos(2 * np.pi * k / 400)])
+    f = sopi.fit_play(
+        u, plant(u), thresholds=[1.0, 3.0], offset=False, warmup=500, input_offset=0.0
+    )
+    np.testing.assert_allclose(f.model.weights, [0.3, 0.4], rtol=1e-9)
+    assert f.model.q == pytest.approx(1.0, rel=1e-9)

@@ -42,10 +42,8 @@ use crate::error::{Error, Result};
 use crate::model::{Hysteresis, Model};
 use crate::play::PlayModel;
 use crate::prelude::*;
+use crate::series::TILE;
 use crate::solve::Tolerance;
-
-/// Samples per tile of the compensator's block loop (on the stack).
-const TILE: usize = 256;
 
 /// The creep lags: weights c_i >= 0, time constants tau_i > 0 (seconds), sample rate fs.
 #[derive(Debug, Clone, PartialEq)]
@@ -329,8 +327,8 @@ impl CreepInverse {
         &self.inverse
     }
 
-    /// |plant(command) - target| at most this plus rounding (module docs): (1 + b) times
-    /// the accuracy of H's compensator, 0 where that is exact.
+    /// |plant(command) - target| for reachable targets at most this plus rounding (module
+    /// docs): (1 + b) times the accuracy of H's compensator, 0 where that is exact.
     pub fn accuracy(&self) -> f64 {
         self.inverse.accuracy() * self.gain
     }
@@ -368,13 +366,15 @@ impl Hysteresis for CreepInverse {
         }
     }
 
-    /// On the output with a closed-form inverse of H, the lags follow the h_k asked for,
-    /// which the targets alone give: a tile of them first, then the inverse's own block
-    /// kernel over the tile. Otherwise (lags of the command, or of the output the solver
-    /// reaches) sample by sample.
+    /// On the output with an inverse of H that meets every target (the play and modified
+    /// models'), the lags follow the h_k asked for, which the targets alone give: a tile
+    /// of them first, then the inverse's own block kernel over the tile. Otherwise (lags
+    /// of the command, or of the output the solver or a saturating envelope reaches)
+    /// sample by sample.
     fn run(&self, state: &mut [f64], v: &[f64], y: &mut [f64]) {
         let (s, lags) = state.split_at_mut(self.inverse.state_len());
-        if self.plant.on == CreepOn::Output && self.inverse.tolerance().is_none() {
+        let exact = matches!(*self.inverse, Model::Stop(_) | Model::ModifiedInverse(_));
+        if self.plant.on == CreepOn::Output && exact {
             let mut tile = [0.0; TILE];
             for (vin, yout) in v.chunks(TILE).zip(y.chunks_mut(TILE)) {
                 let h = &mut tile[..vin.len()];
@@ -644,6 +644,32 @@ mod tests {
                 assert_eq!(whole, stepped, "{}", model.kind());
             }
         }
+    }
+
+    #[test]
+    fn the_lags_follow_what_a_saturating_envelope_reaches() {
+        // a generalized PI model with tanh envelopes saturates: a target beyond its reach
+        // gets the nearest reachable command, and the compensator's lags must follow the
+        // output the plant gives then, not the target, or it drifts once targets return
+        use crate::envelope::Envelope;
+        use crate::generalized::Generalized;
+        let env = Envelope::tanh(10.0, 0.1, 0.0, 0.0).unwrap();
+        let pi = PlayModel::new(vec![0.0, 1.0, 2.0], vec![0.6, 0.3, 0.2], 0.0).unwrap();
+        let g = Model::Generalized(Generalized::new(pi, env.clone(), env).unwrap());
+        let m = after(g);
+        let c = m.compensator(Tolerance::default()).unwrap();
+        let mut target: Vec<f64> = (0..200).map(|k| 3.0 * (k as f64 / 40.0).sin()).collect();
+        target.extend(std::iter::repeat_n(40.0, 300)); // out of reach
+        target.extend((0..2000).map(|k| 2.0 * (k as f64 / 30.0).sin()));
+        let v = c.simulate(&target).unwrap();
+        let y = m.simulate(&v).unwrap();
+        let back = &y[600..];
+        let worst = crate::testing::max_abs_diff(back, &target[600..]);
+        assert!(worst <= 1e-9, "{worst}");
+        // and the block run is the per-sample one
+        let mut s = c.zero_state();
+        let stepped: Vec<f64> = target.iter().map(|&t| c.step(&mut s, t).unwrap()).collect();
+        assert_eq!(stepped, v);
     }
 
     #[test]

@@ -331,14 +331,15 @@ impl GeneralizedInverse {
     /// One step the careful way: the target of S_0 from the one-step map of the PI
     /// inverse, read from the state before y; where the command saturates, the inverse is
     /// stepped to the output whose S_0 target the plant reaches. Allocation-free.
+    /// Returns the command and, where it saturated, the plant's output for it (y_star).
     #[inline(never)]
-    fn advance_settled(&self, state: &mut [f64], y: f64) -> f64 {
+    fn advance_settled(&self, state: &mut [f64], y: f64) -> (f64, Option<f64>) {
         let (w, v_prev) = (state[0], state[1]);
         // the operator outputs current (a memory stack holds them otherwise)
         self.comp.sync_state(&mut state[2..]);
         let u = self.one_step(&state[2..], y);
         if !(y.is_finite() && self.saturates(w, u)) {
-            return self.advance_plain(state, y);
+            return (self.advance_plain(state, y), None);
         }
         let v = self.command(w, v_prev, u);
         // the plant's S_0 after the saturated command: between w and u
@@ -347,7 +348,18 @@ impl GeneralizedInverse {
         self.comp.advance(&mut state[2..], y_star);
         state[0] = reached;
         state[1] = v;
-        v
+        (v, Some(y_star))
+    }
+
+    /// One step with the plant's output for the command where a target beyond the
+    /// envelopes' reach made it differ from the target (`None`: the target, to rounding);
+    /// what a creep compensator's lags follow.
+    #[inline]
+    pub fn advance_reaching(&self, state: &mut [f64], y: f64) -> (f64, Option<f64>) {
+        if self.may_saturate(state, y) {
+            return self.advance_settled(state, y);
+        }
+        (self.advance_plain(state, y), None)
     }
 
     /// The step with every target taken as reachable.
@@ -445,10 +457,7 @@ impl Hysteresis for GeneralizedInverse {
 
     #[inline]
     fn advance(&self, state: &mut [f64], y: f64) -> f64 {
-        if self.may_saturate(state, y) {
-            return self.advance_settled(state, y);
-        }
-        self.advance_plain(state, y)
+        self.advance_reaching(state, y).0
     }
 
     #[inline]

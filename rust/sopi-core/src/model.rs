@@ -350,9 +350,11 @@ impl Model {
         }
     }
 
-    /// One sample of this model as a compensator: the command for `target`, and where the
-    /// model is the generic solver, the plant's output for that command (bit for bit what
-    /// the plant gives from the same state); `None` for the closed forms.
+    /// One sample of this model as a compensator: the command for `target`, and the
+    /// plant's output for that command where it may differ from the target: from the
+    /// generic solver (bit for bit what the plant gives from the same state), and from
+    /// the generalized PI inverse for a target beyond its envelopes' reach (to rounding);
+    /// `None` where the closed form meets the target.
     #[inline]
     pub fn advance_with_output(&self, state: &mut [f64], target: f64) -> (f64, Option<f64>) {
         let solved = |(x, y): (f64, f64)| (x, Some(y));
@@ -361,6 +363,7 @@ impl Model {
             Model::RateDependentInverse(m) => solved(m.advance_with_output(state, target)),
             Model::KpInverse(m) => solved(m.advance_with_output(state, target)),
             Model::PreisachInverse(m) => solved(m.advance_with_output(state, target)),
+            Model::GeneralizedInverse(m) => m.advance_reaching(state, target),
             _ => (self.advance(state, target), None),
         }
     }

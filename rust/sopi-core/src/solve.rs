@@ -411,7 +411,8 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
     }
     // Refine: Illinois regula falsi with a bisection safeguard.
     // half widths and midpoints by halves first: the same bits as 0.5 (b - a) for any
-    // bracket that fits the float range, and finite for one that does not (-MAX, MAX)
+    // bracket of normal floats that fits the float range, and finite for one that does
+    // not (-MAX, MAX)
     let half = |a: f64, b: f64| (0.5 * b - 0.5 * a).abs();
     let mut side = 0i8; // which end was kept last: -1 a, +1 b
     let mut width = half(a, b);
