@@ -181,10 +181,9 @@ def _fit_with_creep(
                 f"creep={k} lags, but {given} time_constants: give one per lag (or creep=True)"
             )
         k = given
+    own_options = {o: x for o, x in options.items() if o not in creep_options}
     unknowns = (
-        as_count(options.get("n", 10), "n") + 1
-        if model == "play"
-        else family.unknowns({o: x for o, x in options.items() if o not in creep_options})
+        as_count(options.get("n", 10), "n") + 1 if model == "play" else family.unknowns(own_options)
     )
     warmup = _warmup(warmup, warmup_s, fs)
     v, y, warmup = _measurement(v, y, warmup, unknowns + k + offset)
@@ -206,7 +205,6 @@ def _fit_with_creep(
         )
     else:
         times = creep_module.default_time_constants(k, len(u), fs) if tau is None else tau
-        own_options = {o: x for o, x in options.items() if o not in creep_options}
         if family.needs_fs:
             own_options["fs"] = fs
         m, c = creep_module.fit_creep_family(
