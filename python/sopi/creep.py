@@ -399,9 +399,10 @@ def _fit_output_side(
 
     a = np.exp(-1.0 / (tau * fs))
     full = r
-    keep = _moving(PlayModel(r, np.zeros(len(r))).operators(u)[warmup:], offset)
+    F = PlayModel(r, np.zeros(len(r))).operators(u)
+    keep = _moving(F[warmup:], offset)
     r = r[keep]  # operators still past the warmup: weight 0 (`_moving`)
-    B = slope_design(u, r)  # H[u] = B @ slopes
+    B = slope_design(u, r, F[:, keep])  # H[u] = B @ slopes
     m = B.shape[1]
     M, Zy, Zs = _lagged_gram(B, y, a, warmup)
     count = len(u) - warmup

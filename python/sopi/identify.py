@@ -678,14 +678,15 @@ def plant_fit(
     )
 
 
-def slope_design(u: np.ndarray, r: np.ndarray) -> np.ndarray:
+def slope_design(u: np.ndarray, r: np.ndarray, F: np.ndarray | None = None) -> np.ndarray:
     """B with y = B a for a play model on the thresholds r in its slopes a_0 = q,
     a_j = q + p_1 + ... + p_j (the loading curve's, 2.26): y = a_0 (u - F_1) +
     a_1 (F_1 - F_2) + ... + a_n F_n, so invertibility (4.10-4.14) is the box a > 0. The
-    play outputs F come from the core."""
+    play outputs F come from the core (or are given, one column per threshold)."""
     if len(r) == 0:
         return u[:, None].copy()
-    F = PlayModel(r, np.zeros(len(r))).operators(u)
+    if F is None:
+        F = PlayModel(r, np.zeros(len(r))).operators(u)
     B = np.empty((len(u), len(r) + 1))
     B[:, 0] = u - F[:, 0]
     B[:, 1:-1] = F[:, :-1] - F[:, 1:]
