@@ -360,6 +360,10 @@ def cmd_export(args: argparse.Namespace) -> None:
         f"{describe_source(obj)}: C header with {args.name}_state, {args.name}_reset and "
         f"{args.name}_step ({len(text.encode())} bytes), wrote {args.output}"
     )
+    # the header's notes (where it departs from sopi) on the terminal too
+    for line in text.split("*/", 1)[0].splitlines():
+        if line.startswith(" * Note: "):
+            _say("note: " + line[len(" * Note: ") :])
 
 
 def _add_export(sub: Any) -> None:

@@ -302,36 +302,50 @@ def lag_design(u: np.ndarray, time_constants: np.ndarray, fs: float) -> np.ndarr
     return np.column_stack([lfilter([1.0 - ai], [1.0, -ai], u) for ai in a])
 
 
-#: A hold's input stays within this share of the record's span over every 10 ms around
-#: each of its samples and over the whole hold: a measured input's noise (up to about 1e-4
-#: of the span) does not hide a hold, while a ramp, however slow its steps, or a sine's
-#: turn, which move the hysteresis, is no hold.
-HOLD_RANGE = 1e-3
+#: A hold's input (smoothed over 5 ms) stays within `HOLD_WINDOW` of the record's span
+#: over the 0.1 s before or after each of its samples, and within `HOLD_RANGE` over the
+#: hold: a measured input's noise (up to about 1e-4 of the span) does not hide a hold,
+#: while a ramp or the turn of a sine, which move the hysteresis, is none.
+HOLD_WINDOW, HOLD_RANGE = 2.5e-4, 1e-3
 
 
 def holds(u: np.ndarray, fs: float, warmup: int = 0) -> list[tuple[int, int]]:
     """The (start, stop) sample ranges where the input holds still: runs at least 0.1 s
-    long of samples around which u ranges over at most `HOLD_RANGE` of the record's span
-    within 5 ms either side, the run itself too, each without its first 10 ms (the
-    stage's ringing after the step) and without the warmup. Rate-independent hysteresis is
-    (about) constant there, so whatever the output does within a hold is creep (and
-    noise)."""
-    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+    long over which u, smoothed over 5 ms (a measured input's noise), ranges over at most
+    `HOLD_RANGE` of the record's span, each without its first 10 ms (the stage's ringing
+    after the step) and without the warmup. Rate-independent hysteresis is (about)
+    constant there, so whatever the output does within a hold is creep (and noise).
 
-    if len(u) == 0:
+    A sample belongs to a run where the 0.1 s before it or the 0.1 s after it stay within
+    `HOLD_WINDOW`: every sample of a hold does, and a ramp faster than that per 0.1 s (a
+    full-span ramp shorter than 400 s) does not, so it is split from the hold beside it.
+    A run that ranges farther than `HOLD_RANGE` (a slower ramp) is no hold."""
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d, uniform_filter1d
+
+    x = np.asarray(u, dtype=np.float64)
+    if len(x) == 0:
         return []
-    band = HOLD_RANGE * max(float(np.ptp(u)), 1e-300)
-    size = 2 * max(1, round(0.005 * fs)) + 1
-    near = maximum_filter1d(u, size, mode="nearest") - minimum_filter1d(u, size, mode="nearest")
-    still = np.concatenate([[False], near <= band, [False]])
-    starts = np.flatnonzero(still[1:] & ~still[:-1])
-    stops = np.flatnonzero(~still[1:] & still[:-1])
     skip = max(1, round(0.01 * fs))
     shortest = max(10, round(0.1 * fs))
+    with np.errstate(all="ignore"):  # values near the float range's end: no hold, no error
+        # halves, so that ranges of values near the float range's end do not overflow
+        x = uniform_filter1d(0.5 * x, max(1, round(0.005 * fs)), mode="nearest")
+        span = float(np.max(x)) - float(np.min(x))
+        band = HOLD_RANGE * span
+
+        def spread(origin: int) -> np.ndarray:
+            hi = maximum_filter1d(x, shortest, origin=origin, mode="nearest")
+            return hi - minimum_filter1d(x, shortest, origin=origin, mode="nearest")
+
+        # the range over the 0.1 s ending at each sample, and over the 0.1 s starting there
+        near = np.minimum(spread((shortest - 1) // 2), spread(-(shortest // 2)))
+        still = np.concatenate([[False], near <= HOLD_WINDOW * span, [False]])
+    starts = np.flatnonzero(still[1:] & ~still[:-1]).tolist()
+    stops = np.flatnonzero(~still[1:] & still[:-1]).tolist()
     out = []
-    for first, end in zip(starts.tolist(), stops.tolist(), strict=True):
+    for first, end in zip(starts, stops, strict=True):
         a = max(first + skip, warmup)
-        if end - a >= shortest - skip and float(np.ptp(u[a:end])) <= band:
+        if end - a >= shortest - skip and float(np.ptp(x[a:end])) <= band:
             out.append((a, end))
     return out
 

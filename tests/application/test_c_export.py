@@ -281,3 +281,17 @@ def test_bad_names_and_table_envelopes_are_refused(tmp_path: Path) -> None:
     g.save(tmp_path / "g.json")
     assert cli_main(["export", str(tmp_path / "g.json"), "--c", "-o", str(tmp_path / "g.h")]) == 1
     assert not (tmp_path / "g.h").exists()
+
+
+def test_the_cli_says_where_a_header_departs_from_sopi(tmp_path: Path, capsys) -> None:
+    """A creep compensator of a tanh generalized model: the header's lags follow the
+    output asked for, sopi's the one reached; the CLI prints the header's note."""
+    from sopi.cli import main
+
+    m = sopi.CreepModel(MODELS["generalized"](), [0.02], [0.1], 1e3, on="output")
+    m.compensator().save(tmp_path / "c.json")
+    out = tmp_path / "c.h"
+    assert main(["export", str(tmp_path / "c.json"), "--c", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "note: " in err and "creep lags follow the output asked" in err
+    assert "creep lags follow the output asked" in out.read_text()

@@ -414,10 +414,17 @@ def test_holds_between_slow_ramps_are_found():
     fs = 1e4
     ramp = np.linspace(0, 80, 50_000)
     u = np.concatenate([ramp, np.full(20_000, 80.0), ramp[::-1], np.full(20_000, 0.0)])
-    assert sopi.creep.holds(u, fs) == [(50_100, 70_000), (120_100, 140_000)]
-    noisy = u + 1e-3 * np.random.default_rng(4).standard_normal(len(u))
-    found = sopi.creep.holds(noisy, fs)
-    assert len(found) == 2 and all(abs(b - a - 19_900) <= 10 for a, b in found)
+    for x in (u, u + 1e-3 * np.random.default_rng(4).standard_normal(len(u))):
+        found = sopi.creep.holds(x, fs)
+        # each hold, less its first 10 ms, give or take the 5 ms of smoothing
+        assert len(found) == 2, found
+        for (a, b), start in zip(found, (50_000, 120_000), strict=True):
+            assert abs(a - (start + 100)) <= 60 and abs(b - (start + 20_000)) <= 60
+    # a ramp over the full span in 200 s beside a hold: split from it (the last 0.05 s of
+    # it, within 2.5e-4 of the span of the hold's level, may join)
+    slow = np.linspace(0, 80, 2_000_000)
+    ((a, b),) = sopi.creep.holds(np.concatenate([slow, np.full(20_000, 80.0)]), fs)
+    assert abs(a - 2_000_100) <= 500 and b == 2_020_000
 
 
 def test_np_true_is_true():
