@@ -25,10 +25,7 @@ from numpy.typing import ArrayLike
 from . import _core, _json
 from ._arrays import as_rate, as_vector, frozen
 from ._state import _FlatState
-from .errors import (
-    NonFiniteError,
-    ParameterError,
-)
+from .errors import IdentificationWarning, NonFiniteError, ParameterError
 from .identify import _bounded_lstsq
 from .models import CORE_KINDS, READERS, Model, PlayModel, _core_of, _wrap_core, solver_options
 
@@ -350,6 +347,26 @@ def holds(u: np.ndarray, fs: float, warmup: int = 0) -> list[tuple[int, int]]:
     return out
 
 
+def _holds_for_fit(u: np.ndarray, fs: float, warmup: int) -> list[tuple[int, int]]:
+    """`holds` for a creep fit, with a warning where there are none: the lags then come
+    from the whole record, where they take up whatever slow linear dynamics it shows
+    (creep, or an amplifier's lag, which they may model well) and part of the hysteresis
+    model's error."""
+    import warnings
+
+    segs = holds(u, fs, warmup)
+    if not segs:
+        warnings.warn(
+            "the input holds still nowhere for 0.1 s past the warmup: the creep lags are "
+            "fitted over the whole record, where they take up any slow linear dynamics "
+            "(creep, an amplifier's lag) and part of the hysteresis model's error (record "
+            "steps held 0.1 s or more to fit creep itself)",
+            IdentificationWarning,
+            stacklevel=5,  # the caller of sopi.fit
+        )
+    return segs
+
+
 def _within_holds(cols: np.ndarray, y: np.ndarray, segs: list[tuple[int, int]]) -> np.ndarray:
     """Weights >= 0 of `cols` that best explain y's changes within the holds: each hold's
     mean is removed from both, so a constant error of the hysteresis model there (it is
@@ -516,7 +533,7 @@ def fit_creep(
         tau = default_time_constants(k, len(u), fs)
     else:
         tau = checked_time_constants(time_constants)
-    segs = holds(u, fs, warmup)
+    segs = _holds_for_fit(u, fs, warmup)
     if on == "output":
         if thresholds is None:
             r = _auto_thresholds(u, n)
@@ -556,7 +573,7 @@ def fit_creep_family(
     its lags settled at the model's rest as the creep model's are),
     and fits the family to that. It stops when the weights settle; of the rounds' pairs it
     keeps the one with the smallest error on the measured output."""
-    segs = holds(u, fs, warmup)
+    segs = _holds_for_fit(u, fs, warmup)
     k = len(tau)
     identity = PlayModel([], [], 1.0)  # the lag filter alone: H = v
     h_model, c = family_fit(u, y, offset=offset, warmup=warmup, **options)

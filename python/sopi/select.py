@@ -182,9 +182,8 @@ def _fit_with_creep(
             )
         k = given
     own_options = {o: x for o, x in options.items() if o not in creep_options}
-    unknowns = (
-        as_count(options.get("n", 10), "n") + 1 if model == "play" else family.unknowns(own_options)
-    )
+    n = as_count(options.get("n", 10), "n")
+    unknowns = n + 1 if model == "play" else family.unknowns(own_options)
     warmup = _warmup(warmup, warmup_s, fs)
     v, y, warmup = _measurement(v, y, warmup, unknowns + k + offset)
     lag = _lag(lag, v, y, warmup)
@@ -198,7 +197,7 @@ def _fit_with_creep(
             warmup,
             fs,
             creep,
-            as_count(options.get("n", 10), "n"),
+            n,
             options.get("thresholds"),
             tau,
             on,
@@ -210,24 +209,7 @@ def _fit_with_creep(
         m, c = creep_module.fit_creep_family(
             family.fit, u, y, offset, warmup, fs, times, own_options
         )
-    _check_creep(u, fs, warmup)
     return plant_fit(m, c, x0, u, v, y, warmup, lag)
-
-
-def _check_creep(u: np.ndarray, fs: float, warmup: int) -> None:
-    """A warning where the record holds the input still nowhere: the lags then come from
-    the whole record, where they describe whatever slow linear dynamics it shows (creep,
-    or an amplifier's lag, which they may model well) together with part of the
-    hysteresis model's error."""
-    if not creep_module.holds(u, fs, warmup):
-        warnings.warn(
-            "the input holds still nowhere for 0.1 s past the warmup: the creep lags are "
-            "fitted over the whole record, where they take up any slow linear dynamics "
-            "(creep, an amplifier's lag) and part of the hysteresis model's error (record "
-            "steps held 0.1 s or more to fit creep itself)",
-            IdentificationWarning,
-            stacklevel=4,
-        )
 
 
 #: What `compare` fits: label, family, options.

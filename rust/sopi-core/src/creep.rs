@@ -28,10 +28,10 @@
 //! hysteresis family. The filter's inverse is closed-form as well:
 //! y_k = (1 + b) h_k + sum_i c_i a_i x_{i,k-1}, so h_k = (target - memory) / (1 + b), and
 //! H's own compensator (closed-form, or the generic solver) turns h_k into the command.
-//! Where that compensator is the generic
-//! solver (accuracy e in H's output), H's output for the command misses h_k by at most e;
-//! the compensator's lags follow that output, as the plant's do (their states stay equal
-//! bit for bit), and the error of y is at most (1 + b) e.
+//! Where that compensator is the generic solver (accuracy e in H's output), H's output
+//! for the command misses h_k by at most e; the compensator's lags follow that output, as
+//! the plant's do (their states stay equal bit for bit), and the error of y is at most
+//! (1 + b) e.
 //!
 //! State layout: H's state, then x_1..x_K. Initially H's zero state and the lags at rest:
 //! settled at 0 on the input, at H's output for input 0 on the output (not 0 for every
@@ -241,6 +241,16 @@ impl Creep {
         let n = self.hysteresis.state_len();
         state.split_at_mut(n)
     }
+
+    /// The lags' state at rest, before the first sample: settled at what they follow for
+    /// input 0 (0 on the input; H's output on the output, which is not 0 for every family
+    /// from its zero state). A stage at rest does not creep.
+    fn rest(&self) -> f64 {
+        match self.on {
+            CreepOn::Input => 0.0,
+            CreepOn::Output => self.hysteresis.peek(&self.hysteresis.zero_state(), 0.0),
+        }
+    }
 }
 
 impl Hysteresis for Creep {
@@ -292,18 +302,6 @@ impl Hysteresis for Creep {
         let mut s = self.hysteresis.zero_state();
         s.resize(self.state_len(), self.rest());
         s
-    }
-}
-
-impl Creep {
-    /// The lags' state at rest, before the first sample: settled at what they follow for
-    /// input 0 (0 on the input; H's output on the output, which is not 0 for every family
-    /// from its zero state). A stage at rest does not creep.
-    fn rest(&self) -> f64 {
-        match self.on {
-            CreepOn::Input => 0.0,
-            CreepOn::Output => self.hysteresis.peek(&self.hysteresis.zero_state(), 0.0),
-        }
     }
 }
 
