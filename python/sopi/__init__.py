@@ -16,7 +16,12 @@ from . import envelopes, errors, export, io, metrics
 from ._core import __version__
 from ._state import PlayState, SeriesState, State, StopState
 from .actuator import ActuatorOptions, ActuatorStream, SimulatedActuator, Stage
-from .bouc_wen import BoucWenCompensator, BoucWenModel, BoucWenState
+from .bouc_wen import (
+    BoucWenCompensator,
+    BoucWenCompensatorState,
+    BoucWenModel,
+    BoucWenState,
+)
 from .creep import CreepCompensator, CreepModel, CreepState
 from .errors import (
     IdentificationError,
@@ -78,6 +83,7 @@ __all__ = [
     "Bank",
     "BoucWenCompensator",
     "BoucWenModel",
+    "BoucWenCompensatorState",
     "BoucWenState",
     "Comparison",
     "CreepCompensator",

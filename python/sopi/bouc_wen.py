@@ -23,8 +23,8 @@ from .models import CORE_KINDS, READERS, Model
 
 
 class BoucWenState(_FlatState):
-    """State of a Bouc-Wen model or of its inverse: the hysteretic part `h` and the
-    previous input `u_prev` of the plant. Zero initially."""
+    """State of a Bouc-Wen model: the hysteretic part `h` and the previous input
+    `u_prev`. Zero initially."""
 
     __slots__ = ()
 
@@ -47,12 +47,47 @@ class BoucWenState(_FlatState):
         return f"BoucWenState(h={self.h!r}, u_prev={self.u_prev!r})"
 
 
+class BoucWenCompensatorState(_FlatState):
+    """State of a `BoucWenCompensator`: the plant's `h` and `u_prev` as the commands drive
+    it, then `target`, the last target, from which the next command's first guess starts
+    (its check and any correction use the plant's state, so every finite `target` is a
+    valid state; the plant's output there, d u_prev - h, is the natural one). Zero
+    initially."""
+
+    __slots__ = ()
+
+    def __init__(self, h: float = 0.0, u_prev: float = 0.0, target: float = 0.0) -> None:
+        values = [as_real(h, "h"), as_real(u_prev, "u_prev"), as_real(target, "target")]
+        object.__setattr__(self, "_flat_values", frozen(np.array(values)))
+
+    @property
+    def h(self) -> float:
+        return float(self._flat_values[0])
+
+    @property
+    def u_prev(self) -> float:
+        return float(self._flat_values[1])
+
+    @property
+    def target(self) -> float:
+        return float(self._flat_values[2])
+
+    @property
+    def plant(self) -> BoucWenState:
+        """The plant's state: the one the commands so far leave a `BoucWenModel` in."""
+        return BoucWenState(self.h, self.u_prev)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (BoucWenCompensatorState, (self.h, self.u_prev, self.target))
+
+    def __repr__(self) -> str:
+        return (
+            f"BoucWenCompensatorState(h={self.h!r}, u_prev={self.u_prev!r}, target={self.target!r})"
+        )
+
+
 class _BoucWenBase(Model):
     __slots__ = ()
-    _state_type = BoucWenState
-
-    def _state_from_flat(self, flat: np.ndarray) -> BoucWenState:
-        return BoucWenState(flat[0], flat[1])
 
     @property
     def parameters(self) -> tuple[float, float, float, float]:
@@ -79,6 +114,10 @@ class BoucWenModel(_BoucWenBase):
     (beta + gamma), which the model's h never leaves."""
 
     __slots__ = ()
+    _state_type = BoucWenState
+
+    def _state_from_flat(self, flat: np.ndarray) -> BoucWenState:
+        return BoucWenState(flat[0], flat[1])
 
     def __init__(self, d: float, alpha: float, beta: float, gamma: float, n: float = 1.0) -> None:
         if as_real(n, "n") != 1.0:
@@ -110,9 +149,15 @@ class BoucWenModel(_BoucWenBase):
 
 
 class BoucWenCompensator(_BoucWenBase):
-    """The exact inverse of a `BoucWenModel` (build it with `plant.compensator()`)."""
+    """The exact inverse of a `BoucWenModel` (build it with `plant.compensator()`). Its
+    state (`BoucWenCompensatorState`) is the plant's, as the commands drive it, and the
+    last target."""
 
     __slots__ = ()
+    _state_type = BoucWenCompensatorState
+
+    def _state_from_flat(self, flat: np.ndarray) -> BoucWenCompensatorState:
+        return BoucWenCompensatorState(flat[0], flat[1], flat[2])
 
     @property
     def plant(self) -> BoucWenModel:

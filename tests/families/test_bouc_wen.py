@@ -73,9 +73,18 @@ def test_states_chunks_streams_and_files(tmp_path):
         assert type(back) is type(model) and np.array_equal(back(v), whole)
     _, s_plant = m.simulate(v[:333])
     assert isinstance(s_plant, sopi.BoucWenState) and s_plant.u_prev == v[332]
-    # the compensator's state is the plant's as driven by the commands
+    # the compensator's state is the plant's as driven by the commands, and the last
+    # target (any finite one is a state: it only seeds the next guess)
     commands, s_comp = comp.simulate(v[:333])
-    assert s_comp.u_prev == commands[-1] and s_comp == m.simulate(commands)[1]
+    assert isinstance(s_comp, sopi.BoucWenCompensatorState)
+    assert s_comp.u_prev == commands[-1] and s_comp.plant == m.simulate(commands)[1]
+    assert s_comp.target == v[332]
+    for target in (s_comp.target, 0.0, -1e6):
+        s = sopi.BoucWenCompensatorState(s_comp.h, s_comp.u_prev, target)
+        y, _ = comp.simulate(v[333:], s)
+        assert np.max(np.abs(m.simulate(y, s_comp.plant)[0] - v[333:])) < 1e-12
+    with pytest.raises(TypeError, match="BoucWenCompensatorState"):
+        comp.simulate(v, s_plant)
 
 
 @pytest.mark.parametrize(

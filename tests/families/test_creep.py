@@ -259,9 +259,13 @@ def test_lags_on_the_output_of_any_family_match_the_equations(family):
     command, s_comp = comp.simulate(target)
     out, s_plant = m.simulate(command)
     assert np.max(np.abs(out - target)) <= comp.accuracy + 1e-9 * np.max(np.abs(target))
-    if family in ("bouc-wen", "rate-dependent", "preisach", "kp"):
+    if family in ("rate-dependent", "preisach", "kp"):
         # the generic solver's state is the plant's, so is the creep compensator's
         assert np.array_equal(s_plant.to_array(), s_comp.to_array())
+    if family == "bouc-wen":
+        # the plant's, then the last target (Bouc-Wen's own inverse keeps it), then lags
+        assert np.array_equal(s_plant.hysteresis, s_comp.hysteresis[:2])
+        assert np.array_equal(s_plant.lags, s_comp.lags)
     np.testing.assert_allclose(s_plant.lags, s_comp.lags, rtol=1e-12, atol=1e-12)
     for back in (sopi.from_dict(comp.to_dict()), pickle.loads(pickle.dumps(comp))):
         np.testing.assert_array_equal(back(target), command)

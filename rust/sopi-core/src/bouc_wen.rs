@@ -8,11 +8,15 @@
 //! crosses zero, so the model is exactly rate independent and needs no time step.
 //!
 //! The compensator inverts each sample itself (`BoucWen::run_inverse`): a series for the
-//! inverse of the one-step map from the state's own derivatives gives a command, the
-//! plant's step there (the state update in any case) checks it, and up to two Newton
-//! steps mend a miss; the generic Halley solver takes what is left.
+//! inverse of the one-step map gives a command, the plant's step there (the state update
+//! in any case) checks it, and up to two Newton steps mend a miss; the generic Halley
+//! solver takes what is left. The series starts from the h that the last target implies
+//! (d u_prev minus it), not the plant's h, so that it need not wait for the plant's step
+//! for the last sample: the compensator keeps that target.
 //!
-//! State layout: `[h, u_prev]`, zero initially.
+//! State layout: `[h, u_prev]`, zero initially; the compensator's `[h, u_prev, target]`,
+//! the plant's state as its commands drive it and the last target (initially the
+//! plant's output there, 0).
 
 use crate::check;
 use crate::error::{Error, Result};
@@ -247,13 +251,16 @@ impl BoucWen {
     }
 
     /// The compensator's block loop ([`Monotone::run_inverse`]). Per sample, from the
-    /// state (h, v): the output there, the branch the target's side takes, the slope s =
-    /// d - h' and h' of the one-step map at v, and from them the inverse series of that
-    /// branch, u = sum b_n(lambda) D^n in D = k delta / s and lambda = h' / s (`guess`),
-    /// accurate to rounding for the usual small steps. The plant's step there (on the
-    /// guess's side: one exponential) is the state update if its output meets the
-    /// target; else up to two Newton steps from it (`mend`), each checked by the plant's
-    /// step. What misses still (the generic solver's) ends the block.
+    /// state (h, v, last target): the h the last target implies, hg = d v - last (h to
+    /// rounding where the last sample met its target), the branch the target's side
+    /// takes from there, the slope s = d - h' and h' of the one-step map at v, and from
+    /// them the inverse series of that branch, u = sum b_n(lambda) D^n in D = k delta /
+    /// s and lambda = h' / s (`series`), accurate to rounding for the usual small steps.
+    /// The plant's step there from its own h (on the guess's side: one exponential) is
+    /// the state update if its output meets the target (`meets`); else up to two Newton
+    /// steps from it (`mend`), each checked by the plant's step. What misses still (the
+    /// generic solver's) ends the block. The command waits for the last command only,
+    /// not for the plant's step (the check runs beside the next sample's series).
     #[inline(always)]
     fn inverse_body(
         &self,
@@ -263,26 +270,34 @@ impl BoucWen {
         tol: Tolerance,
     ) -> usize {
         let (d, a) = (self.d, self.a);
-        let (mut h, mut v) = (state[0], state[1]);
+        let (mut h, mut v, mut last) = (state[0], state[1], state[2]);
         let mut done = 0;
         for (&target, out) in targets.iter().zip(commands.iter_mut()) {
-            let delta = target - (d * v - h);
+            // The guess starts from the state the last target implies, hg = d v - last,
+            // which is h to rounding where the last sample met its target: it is known
+            // with the last command, not only after the plant's step for it, so the
+            // guess and that step (for the check) run side by side.
+            let hg = d.mul_add(v, -last);
+            let delta = target - last;
             // blends, not branches: the side changes unpredictably with a noisy target
-            // same_side(h, delta), by a blend in the float registers (`pick_eq`)
-            let side = h.copysign(delta);
-            // k = +-c on that side; the slope s = d - h' at v there (h' = a - k h), lambda =
-            // h' / s: both sides' reciprocals, each from delta's sign alone, so that the
-            // divisions need not wait for the side's test (the one picked is the one side's,
-            // bit for bit)
-            let (k_same, k_opp) = (self.c_same.copysign(delta), self.c_opp.copysign(delta));
-            let k = pick_eq(side, h, k_same, k_opp);
+            // same_side(hg, delta), by a blend in the float registers (`pick_eq`)
+            let side = hg.copysign(delta);
+            // k = +-c on that side; the slope s = d - h' at v there (h' = a - k hg),
+            // lambda = h' / s: both sides' reciprocals, from |hg| alone (k hg is
+            // c_same |hg| on h's side, -c_opp |hg| against it), so that the divisions
+            // need not wait for delta or the side's test
+            let c = pick_eq(side, hg, self.c_same, self.c_opp);
             let (inv_same, inv_opp) = (
-                1.0 / k_same.mul_add(h, d - a),
-                1.0 / k_opp.mul_add(h, d - a),
+                1.0 / self.c_same.mul_add(hg.abs(), d - a),
+                1.0 / (-self.c_opp).mul_add(hg.abs(), d - a),
             );
-            let inv = pick_eq(side, h, inv_same, inv_opp);
+            let inv = pick_eq(side, hg, inv_same, inv_opp);
             let scaled = delta * inv;
-            let x = scaled.mul_add(guess(k * scaled, d.mul_add(inv, -1.0)), v);
+            // D = k delta / s = c |delta| / s (k has delta's sign, and s > 0), and x = v +
+            // scaled (1 + l D q) as (v + scaled) + (scaled l D) q: the terms beside the
+            // series run beside it
+            let (l, dd) = (d.mul_add(inv, -1.0), (c * delta.abs()) * inv);
+            let x = (scaled * (l * dd)).mul_add(series(dd, l), v + scaled);
             let x = if delta.abs() <= tol.abs { v } else { x };
             // the plant's step there, on the side the guess took (the only one that
             // step can take unless rounding put x on the other side of v)
@@ -291,8 +306,7 @@ impl BoucWen {
             } else {
                 self.advance_h(h, x - v)
             };
-            let slope = self.slope_after(v, h1, x);
-            let (x, h1) = if self.close(tol, x, d * x - h1, target, slope, h1) {
+            let (x, h1) = if self.meets(tol, x, h1, target) {
                 (x, h1)
             } else {
                 match self.mend(h, v, x, h1, target, tol) {
@@ -302,11 +316,13 @@ impl BoucWen {
             };
             h = h1;
             v = x;
+            last = target;
             *out = x;
             done += 1;
         }
         state[0] = h;
         state[1] = v;
+        state[2] = last;
         done
     }
 
@@ -345,6 +361,19 @@ impl BoucWen {
         None
     }
 
+    /// The block loop's check of the output d x - h at the command x against `target`:
+    /// within the tolerance or within two ulps of |d x| + |h|, the terms whose rounding
+    /// the output carries (and so of the target, which is their difference to rounding,
+    /// and of what an ulp of x changes, at a slope <= d); never for a command or output
+    /// that is not finite. `close` without the slope: a sample it leaves goes to `mend`.
+    #[inline(always)]
+    fn meets(&self, tol: Tolerance, x: f64, h: f64, target: f64) -> bool {
+        let dx = self.d * x;
+        let miss = ((dx - h) - target).abs();
+        let bound = (2.0 * f64::EPSILON) * (dx.abs() + h.abs());
+        x.is_finite() & (miss < f64::INFINITY) & ((miss <= tol.abs) | (miss <= bound))
+    }
+
     /// Whether output `y` = d x - h at the command x meets `target`: within the tolerance,
     /// or off by no more than two ulps of the target and of what two ulps of x change, or
     /// of |d x| + |h|, the terms whose rounding the output carries; never for a command
@@ -372,11 +401,12 @@ impl BoucWen {
 /// reversion, exact rationals). The error, about b_9 D^8, is below rounding for D up to
 /// about 0.02 (a step of 0.6 at beta + gamma = 0.03; to D^5, one sample in five of a
 /// noisy command missed) and leaves one Newton step from the plant's own output where it
-/// is not.
+/// is not. Returns q = sum_{n >= 2} P_n(lambda) D^(n-2), b_n = lambda P_n: u / D = 1 +
+/// lambda D q (the caller adds the 1 and the factor beside the series).
 #[inline(always)]
-fn guess(dd: f64, lam: f64) -> f64 {
+fn series(dd: f64, lam: f64) -> f64 {
     // b_n = l P_n(l): the P_n by Estrin in l with fused multiply-adds, then
-    // 1 + l D sum_n P_n D^(n-2), Estrin in D
+    // sum_n P_n D^(n-2), Estrin in D
     let f = |a: f64, b: f64, c: f64| a.mul_add(b, c);
     let (l, l2) = (lam, lam * lam);
     let l4 = l2 * l2;
@@ -412,12 +442,11 @@ fn guess(dd: f64, lam: f64) -> f64 {
         ),
     );
     let (d2, d4) = (dd * dd, dd * dd * (dd * dd));
-    let q = f(
+    f(
         d4,
         f(d2, p8, f(dd, p7, p6)),
         f(d2, f(dd, p5, p4), f(dd, p3, p2)),
-    );
-    f(l * dd, q, 1.0)
+    )
 }
 
 /// Whether h has the sign of the motion du or is 0 (h moves on the branch of decay rate
@@ -431,12 +460,12 @@ fn same_side(h: f64, du: f64) -> bool {
 
 /// Whether a step against h (whose end on that branch is `h_opp`) takes h past zero:
 /// both nonzero and of opposite signs, by their bits (no product to underflow). A step
-/// with h on the motion's side never does: its h_opp keeps h's sign. Integer tests
-/// combined into one rare branch.
+/// with h on the motion's side never does: its h_opp keeps h's sign. The signs first,
+/// one rare branch (the compiler made the three tests combined into several).
 #[inline(always)]
 fn crosses(h: f64, h_opp: f64) -> bool {
     let (a, b) = (h.to_bits(), h_opp.to_bits());
-    ((a ^ b) >> 63 != 0) & (a << 1 != 0) & (b << 1 != 0)
+    ((a ^ b) as i64) < 0 && (a << 1 != 0) & (b << 1 != 0)
 }
 
 /// `a` where `x == y`, else `b`. On x86_64 by a comparison mask and bit operations in
@@ -790,6 +819,15 @@ impl Monotone for BoucWen {
 
     const OWN_INVERSE: bool = true;
 
+    /// The last target (see `inverse_body`).
+    const INVERSE_SLOTS: usize = 1;
+
+    /// The output at the last input, d u_prev - h: the target a sample that met it
+    /// would have had.
+    fn inverse_slots(&self, state: &[f64], slots: &mut [f64]) {
+        slots[0] = self.d * state[1] - state[0];
+    }
+
     /// The inverse series from the state's derivatives, checked by the plant's step, one
     /// Newton step where it misses (see `inverse_body`).
     fn run_inverse(
@@ -823,8 +861,9 @@ impl Monotone for BoucWen {
 }
 
 /// The exact inverse of a Bouc-Wen plant as a model: desired output in, input out. Its
-/// state is the plant's, `[h, u_prev]`, tracked as the plant would see the commands; the
-/// one-step map is continuous and increasing, so targets are met to rounding.
+/// state is the plant's, `[h, u_prev]`, tracked as the plant would see the commands,
+/// then the last target (where its next guess starts); the one-step map is continuous
+/// and increasing, so targets are met to rounding.
 pub type BoucWenInverse = Solved<BoucWen>;
 
 #[cfg(test)]
@@ -1016,7 +1055,9 @@ mod tests {
                 let rounding = 4.0 * f64::EPSILON * (t.abs() + (d * x).abs() + h.abs());
                 assert!((y - t).abs() <= rounding, "{y} vs {t}");
             }
-            assert_eq!(plant_state, st);
+            // the compensator's state: the plant's, then the last target
+            assert_eq!(plant_state[..], st[..2]);
+            assert_eq!(st[2], targets[targets.len() - 1]);
         }
     }
 
@@ -1077,7 +1118,7 @@ mod tests {
             targets.extend(rough(72, 2000, 30.0));
             let tol = Tolerance::default();
             let inv = BoucWenInverse::new(plant.clone(), tol).unwrap();
-            let (mut s1, mut s2) = (plant.zero_state(), plant.zero_state());
+            let (mut s1, mut s2) = (inv.zero_state(), inv.zero_state());
             let (mut c1, mut c2) = (vec![0.0; targets.len()], vec![0.0; targets.len()]);
             let (mut k, mut own) = (0, 0);
             while k < targets.len() {

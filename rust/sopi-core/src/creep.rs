@@ -580,11 +580,14 @@ mod tests {
                 again.extend(out);
             }
             assert_eq!(again, v, "{}", h.kind());
-            // the compensator's state is the plant's, as the commands drive it
+            // the compensator's state is the plant's, as the commands drive it (H's, with
+            // the slots of H's own inverse after it, then the lags)
             let mut plant = m.zero_state();
             let mut out = vec![0.0; v.len()];
             m.simulate_into(&v, &mut plant, &mut out).unwrap();
-            assert_eq!(plant, s, "{}", h.kind());
+            let (n, slots) = (h.state_len(), c.state_len() - m.state_len());
+            assert_eq!(plant[..n], s[..n], "{}", h.kind());
+            assert_eq!(plant[n..], s[n + slots..], "{}", h.kind());
         }
     }
 

@@ -150,9 +150,9 @@ impl Hysteresis for Series {
             let (lo, mid) = (self.offsets[i], self.offsets[i + 1]);
             if self.paired[i] {
                 let (inverse, plant) = state[lo..self.offsets[i + 2]].split_at_mut(mid - lo);
-                if same_bits(inverse, plant) {
+                if same_bits(&inverse[..plant.len()], plant) {
                     if let Some((_, y)) = compensate(&self.stages[i], inverse, u) {
-                        plant.copy_from_slice(inverse);
+                        plant.copy_from_slice(&inverse[..plant.len()]);
                         u = y;
                         i += 2;
                         continue;
@@ -188,7 +188,7 @@ impl Hysteresis for Series {
                 // compensator's steps with the plant's outputs (as in `advance`)
                 let pair = self.paired[i] && {
                     let (inverse, plant) = state[lo..self.offsets[i + 2]].split_at(mid - lo);
-                    same_bits(inverse, plant)
+                    same_bits(&inverse[..plant.len()], plant)
                 };
                 let (end, from) = if pair {
                     (i + 1, self.offsets[i + 2])
@@ -213,7 +213,7 @@ impl Hysteresis for Series {
                             None => self.stages[i + 1].advance(plant, stage.advance(inverse, x)),
                         };
                     }
-                    plant.copy_from_slice(inverse);
+                    plant.copy_from_slice(&inverse[..plant.len()]);
                 } else {
                     stage.run(st, input, output);
                 }

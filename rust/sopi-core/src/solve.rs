@@ -162,8 +162,18 @@ pub trait Monotone: Hysteresis {
     /// default) leaves every sample to the generic solver without a call.
     const OWN_INVERSE: bool = false;
 
+    /// How many values the plant's own inverse keeps after the plant's state in the
+    /// compensator's (0, the default: the compensator's state is the plant's). Bouc-Wen's
+    /// keeps its last target, from which its next command's guess starts before the
+    /// plant's step for the last one is done.
+    const INVERSE_SLOTS: usize = 0;
+
+    /// The values of those slots that go with the plant state `state`: in the zero state,
+    /// and after each sample the generic solver takes (the default has none to set).
+    fn inverse_slots(&self, _state: &[f64], _slots: &mut [f64]) {}
+
     /// The plant's own inverse over a block, for a plant with one faster than the generic
-    /// solver: from `state` (the plant's), the commands for `targets` into `commands`, the
+    /// solver: from `state` (the plant's, then its [`Monotone::INVERSE_SLOTS`]), the commands for `targets` into `commands`, the
     /// state advanced by each as `advance` would, for as many samples as it answers to
     /// rounding ([`Tolerance::meets`]) or, for a target no finite command reaches, with the command
     /// of the nearest reachable output. Returns that count, stopping before the first
@@ -675,7 +685,8 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
 
 /// The numerical compensator of a monotone plant: desired output in, plant input out.
 /// Its state is the plant's, as the commands drive it, so a compensator and its plant
-/// in series stay in step exactly.
+/// in series stay in step exactly; then, for a plant whose own inverse keeps some
+/// ([`Monotone::INVERSE_SLOTS`]), that inverse's values.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Solved<M> {
     plant: M,
@@ -703,7 +714,7 @@ impl<M: Monotone> Solved<M> {
         self.tol.abs.max(self.plant.jump_accuracy())
     }
 
-    /// The command for `target` from `state` (the plant's), without changing the state.
+    /// The command for `target` from `state` (the compensator's), without changing it.
     /// A plant with linear pieces ([`Monotone::segment`]) is solved by walking them and
     /// checking the linear answer with one evaluation; where that answer misses by more
     /// than rounding, or the plant has no pieces, by [`Solved::command_bracketed`].
@@ -724,11 +735,12 @@ impl<M: Monotone> Solved<M> {
             if self.plant.run_inverse(copy, &[target], &mut x, self.tol) == 1 {
                 return Root {
                     x: x[0],
-                    y: self.plant.peek(state, x[0]),
+                    y: self.plant.peek(self.of_plant(state), x[0]),
                     evaluations: 1,
                 };
             }
         }
+        let state = self.of_plant(state);
         match self.walk(state, target) {
             Walk::Done(root) => return root,
             Walk::Linear { x, slope, steps } => {
@@ -758,10 +770,29 @@ impl<M: Monotone> Solved<M> {
         if M::OWN_INVERSE {
             let mut x = [0.0];
             if self.plant.run_inverse(state, &[target], &mut x, self.tol) == 1 {
-                return (x[0], self.plant.output_after(state));
+                return (x[0], self.plant.output_after(self.of_plant(state)));
             }
         }
         self.advance_generic(state, target)
+    }
+
+    /// The plant's part of a compensator state.
+    #[inline(always)]
+    pub fn of_plant<'a>(&self, state: &'a [f64]) -> &'a [f64] {
+        &state[..state.len() - M::INVERSE_SLOTS]
+    }
+
+    /// The generic step on the plant's part of `state`, then the own inverse's slots for
+    /// the state it leaves.
+    #[inline]
+    fn advance_generic(&self, state: &mut [f64], target: f64) -> (f64, f64) {
+        let n = state.len() - M::INVERSE_SLOTS;
+        let (plant, slots) = state.split_at_mut(n);
+        let answer = self.advance_plant(plant, target);
+        if M::INVERSE_SLOTS > 0 {
+            self.plant.inverse_slots(plant, slots);
+        }
+        answer
     }
 
     /// The generic step with the plant's output: the plant's own step
@@ -769,7 +800,7 @@ impl<M: Monotone> Solved<M> {
     /// its linear answer checked by advancing the plant with it, else the bracketing or
     /// Halley solver.
     #[inline]
-    fn advance_generic(&self, state: &mut [f64], target: f64) -> (f64, f64) {
+    fn advance_plant(&self, state: &mut [f64], target: f64) -> (f64, f64) {
         if target.is_nan() {
             // a NaN target (from an earlier stage of a series) has no command: it must
             // reach the output, not become whatever the search stops at
@@ -814,7 +845,8 @@ impl<M: Monotone> Solved<M> {
     }
 
     /// The command without the walk over linear pieces: Halley steps for a plant with
-    /// derivatives, else the bracket and regula falsi of [`solve_with_jumps`].
+    /// derivatives, else the bracket and regula falsi of [`solve_with_jumps`]. `state` is
+    /// the plant's.
     pub fn command_bracketed(&self, state: &[f64], target: f64) -> Root {
         let p = &self.plant;
         let x0 = p.last_input(state);
@@ -963,15 +995,25 @@ enum Walk {
 
 impl<M: Monotone> Hysteresis for Solved<M> {
     fn state_len(&self) -> usize {
-        self.plant.state_len()
+        self.plant.state_len() + M::INVERSE_SLOTS
     }
 
+    /// The plant's state, then finite slots (any finite values are a state: they steer
+    /// the own inverse's first guess only).
     fn check_state(&self, state: &[f64]) -> Result<()> {
-        self.plant.check_state(state)
+        check::length("compensator state", self.state_len(), state.len())?;
+        let (plant, slots) = state.split_at(state.len() - M::INVERSE_SLOTS);
+        self.plant.check_state(plant)?;
+        check::finite("compensator state", slots)
     }
 
     fn zero_state(&self) -> Vec<f64> {
-        self.plant.zero_state()
+        let mut state = self.plant.zero_state();
+        let n = state.len();
+        state.resize(n + M::INVERSE_SLOTS, 0.0);
+        let (plant, slots) = state.split_at_mut(n);
+        self.plant.inverse_slots(plant, slots);
+        state
     }
 
     /// The plant's own inverse where it has one ([`Monotone::run_inverse`]), else (or
@@ -1012,7 +1054,8 @@ impl<M: Monotone> Hysteresis for Solved<M> {
     }
 
     fn sync_state(&self, state: &mut [f64]) {
-        self.plant.sync_state(state)
+        let n = state.len() - M::INVERSE_SLOTS;
+        self.plant.sync_state(&mut state[..n])
     }
 }
 
