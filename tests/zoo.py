@@ -79,6 +79,11 @@ def _creep_rate() -> sopi.CreepModel:
     return sopi.CreepModel(_rate(), [0.04], [0.05], 1e4, on="output")
 
 
+def _creep_bouc_wen() -> sopi.CreepModel:
+    # Kuhnen's form (lags of the input) with another family: H + b v is a Bouc-Wen model
+    return sopi.CreepModel(_bouc_wen(), [0.02, 0.03, 0.01], [0.01, 0.5, 2.0], 1e3)
+
+
 def _creep_stack() -> sopi.CreepModel:
     return sopi.CreepModel(_play_stack(), [0.05], [0.05], 1e3)
 
@@ -112,6 +117,8 @@ MODELS = {
     "creep-kp-compensator": lambda: _creep_kp().compensator(),
     "creep-rate": _creep_rate,
     "creep-rate-compensator": lambda: _creep_rate().compensator(),
+    "creep-bouc-wen": _creep_bouc_wen,
+    "creep-bouc-wen-compensator": lambda: _creep_bouc_wen().compensator(),
     "limits": lambda: sopi.Limits(-25.0, 20.0, slew=0.5),
     "offset": lambda: sopi.Offset(3.25),
     "delay": lambda: sopi.Delay(3),
@@ -136,6 +143,7 @@ PLANTS = {
     "creep-output": _creep_output,
     "creep-kp": _creep_kp,
     "creep-rate": _creep_rate,
+    "creep-bouc-wen": _creep_bouc_wen,
     "offset": lambda: sopi.Offset(-2.0),
     "everything": lambda: sopi.series(_modified(), _bouc_wen(), _kp()),
 }

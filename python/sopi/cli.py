@@ -445,7 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--creep-on",
         choices=("output", "input"),
         help="with --creep: what the lags follow, the hysteresis output (default) or the "
-        "input (play model only)",
+        "input (every --model but modified and generalized)",
     )
     _read_options(f)
     f.set_defaults(func=cmd_fit)

@@ -1,17 +1,20 @@
 """Hysteresis with creep: a hysteresis model plus first-order creep lags of the input
-(on="input", with a play model) or of the hysteresis output (on="output", h = H[v], with a
-model of any family):
+(on="input", with a play, rate-dependent, KP, Preisach or Bouc-Wen model) or of the
+hysteresis output (on="output", h = H[v], with a model of any family):
 
     y_k = H[v]_k + sum_i c_i x_{i,k},   x_{i,k} = a_i x_{i,k-1} + (1 - a_i) v_k   (or h_k),
 
 a_i = exp(-1 / (tau_i fs)), c_i >= 0. After a step of the input, a piezo stack's
 displacement keeps drifting for seconds, by 1-5 % of the step: that is the lags' slow part.
 The compensator inverts the lag filter in closed form per sample: it subtracts the lags'
-memory from the target, then on the input runs the exact inverse (4.10-4.14) of the play
-model with linear term q + b, b = sum c_i (1 - a_i); on the output it divides the rest by
-1 + b and runs H's own compensator (exact for the play, modified, generalized and
-rate-dependent models, the core's solver to a tolerance for Bouc-Wen, KP and Preisach,
-then within (1 + b) times its accuracy, `.accuracy`). Both run in the Rust core
+memory from the target, then on the input runs the compensator of H + b v, b = sum c_i
+(1 - a_i), a model of H's family (the linear term q + b; for Bouc-Wen d + b with h's
+dynamics unchanged), for the play model the exact inverse (4.10-4.14) in stop form; on the
+output it divides the rest by 1 + b and runs H's own compensator. Each is exact for the
+play, modified, generalized and rate-dependent models, the core's solver to a tolerance for
+Bouc-Wen, KP and Preisach (`.accuracy`: on the output (1 + b) times H's). The modified and
+generalized models have no linear term in v (theirs acts after the dead zones or the
+envelopes), so their lags follow the output. Both run in the Rust core
 (rust/sopi-core/src/creep.rs).
 """
 
@@ -75,7 +78,7 @@ class _CreepBase(Model):
 
     @property
     def hysteresis(self) -> Model:
-        """The hysteresis part H (a `PlayModel` when the lags follow the input)."""
+        """The hysteresis part H."""
         return self._parts()[0]
 
     @property
@@ -121,12 +124,13 @@ class _CreepBase(Model):
 class CreepModel(_CreepBase):
     """A hysteresis model `hysteresis` plus creep: first-order lags with time constants
     `time_constants` (s) and weights `weights` >= 0, at the sample rate `fs` (Hz), of the
-    input (`on="input"`, with a `PlayModel`) or of the hysteresis output (`on="output"`: a
-    linear filter after the hysteresis, with a model of any family: play, Bouc-Wen,
-    rate-dependent, KP, Preisach, modified or generalized). A rate-dependent model without
-    a sample rate runs at `fs`. The lags start at rest, at what they follow for input 0.
-    Its compensator (`compensator()`) is exact where H's is, else within (1 + b) times H's
-    accuracy, b = sum c_i (1 - a_i)."""
+    input (`on="input"`, Kuhnen's form, with a play, Bouc-Wen, rate-dependent, KP or
+    Preisach model: H + b v is then a model of its family) or of the hysteresis output
+    (`on="output"`: a linear filter after the hysteresis, with a model of any family: also
+    modified or generalized). A rate-dependent model without a sample rate runs at `fs`.
+    The lags start at rest, at what they follow for input 0. Its compensator
+    (`compensator()`) is exact where H's is, else within H's accuracy (on the output (1 + b)
+    times it), b = sum c_i (1 - a_i)."""
 
     __slots__ = ()
 
@@ -153,13 +157,14 @@ class CreepModel(_CreepBase):
                 )
         if not isinstance(hysteresis, Model):
             raise TypeError(
-                f"hysteresis must be a sopi model (PlayModel, or with on='output' a model of "
-                f"any family), got {type(hysteresis).__name__}"
+                f"hysteresis must be a sopi model of a hysteresis family (PlayModel, "
+                f"BoucWenModel, ...), got {type(hysteresis).__name__}"
             )
-        if on == "input" and isinstance(hysteresis, _families()[1:]):
+        if on == "input" and isinstance(hysteresis, _families()[-2:]):
             raise ParameterError(
-                f"creep lags of the input go with a PlayModel (its compensator is closed-"
-                f"form); with a {type(hysteresis).__name__} pass on='output'"
+                f"creep lags of the input go with a model whose linear term is in the input "
+                f"(play, Bouc-Wen, rate-dependent, KP, Preisach: H + b v is then a model of "
+                f"its family); a {type(hysteresis).__name__} has none: pass on='output'"
             )
         self._set_core(
             _core.creep_new(
@@ -173,10 +178,10 @@ class CreepModel(_CreepBase):
 
     def compensator(self, tol: float = 0.0, max_iter: int = 100) -> CreepCompensator:
         """The compensator: the lag filter's exact inverse per sample, then (on the input)
-        the exact inverse of the play model with linear term q + b, or (on the output) H's
-        own compensator; `tol` and `max_iter` go to that one where it is the core's solver
-        (Bouc-Wen, KP, Preisach; `.accuracy` states the result's), as in
-        `H.compensator(tol, max_iter)`."""
+        the compensator of H + b v (for the play model the exact inverse with linear term
+        q + b), or (on the output) H's own compensator; `tol` and `max_iter` go to that one
+        where it is the core's solver (Bouc-Wen, KP, Preisach; `.accuracy` states the
+        result's), as in `H.compensator(tol, max_iter)`."""
         comp = super().compensator(tol, max_iter)
         assert isinstance(comp, CreepCompensator)
         return comp
@@ -206,7 +211,8 @@ class CreepCompensator(_CreepBase):
 
 
 def _families() -> tuple[type, ...]:
-    """The hysteresis families a creep model takes (the play model first)."""
+    """The hysteresis families a creep model takes (the play model first; the last two
+    have no linear term in the input, so their lags follow the output)."""
     from .bouc_wen import BoucWenModel
     from .generalized import GeneralizedPlayModel
     from .kp import KPModel
@@ -232,10 +238,10 @@ def _read(d: dict[str, Any]) -> Model:
     on = _json.get(d, "on", "input")  # files written before "on" hold lags of the input
     if on not in ("input", "output"):
         raise ValueError(f"field 'on' must be 'input' or 'output', got {_json.describe(on)}")
-    if "on" not in d and not isinstance(h, PlayModel):
+    if "on" not in d and isinstance(h, _families()[-2:]):
         raise ValueError(
-            f"a file without the field 'on' holds lags of the input, which go with a "
-            f"PlayModel, not a {type(h).__name__}: a file of lags after the hysteresis says "
+            f"a file without the field 'on' holds lags of the input, which a "
+            f"{type(h).__name__} does not take: a file of lags after the hysteresis says "
             f'"on": "output"'
         )
     m = CreepModel(
@@ -561,10 +567,17 @@ def fit_creep_family(
     tau: np.ndarray,
     options: dict[str, Any],
     rounds: int = 8,
+    on: str = "output",
 ) -> tuple[CreepModel, float]:
-    """A model of any family and creep lags on its output, fitted in turn:
-    `family_fit(u, y, offset=, warmup=, **options) -> (model, output offset)` is the
-    family's own fit, so what it returns has a compensator, and so has the creep model.
+    """A model of any family and creep lags on its output (or, `on="input"`, on its
+    input), fitted in turn: `family_fit(u, y, offset=, warmup=, **options) -> (model,
+    output offset)` is the family's own fit, so what it returns has a compensator, and so
+    has the creep model.
+
+    On the input the lags' outputs are known columns: where the record holds still the
+    weights come from the holds alone (H is constant there), then the family is fitted to
+    the output less the lags' part; without holds the two are fitted in turn over the
+    whole record.
 
     Each round takes the creep weights from the hysteresis model of the round before
     (within the holds where the record has them, else over the whole record, where they
@@ -575,6 +588,8 @@ def fit_creep_family(
     keeps the one with the smallest error on the measured output."""
     segs = _holds_for_fit(u, fs, warmup)
     k = len(tau)
+    if on == "input":
+        return _fit_input_side(family_fit, u, y, offset, warmup, fs, tau, options, segs, rounds)
     identity = PlayModel([], [], 1.0)  # the lag filter alone: H = v
     h_model, c = family_fit(u, y, offset=offset, warmup=warmup, **options)
     w = np.zeros(k)
@@ -608,5 +623,43 @@ def fit_creep_family(
             best = (err, m, c)
         if settled:
             break
+    assert best is not None
+    return best[1], best[2]
+
+
+def _fit_input_side(
+    family_fit: Any,
+    u: np.ndarray,
+    y: np.ndarray,
+    offset: bool,
+    warmup: int,
+    fs: float,
+    tau: np.ndarray,
+    options: dict[str, Any],
+    segs: list[tuple[int, int]],
+    rounds: int,
+) -> tuple[CreepModel, float]:
+    """`fit_creep_family` with the lags on the input: y = H[u] + L w (+ offset), L the
+    lags' outputs for u (`lag_design`)."""
+    L = lag_design(u, tau, fs)
+    k = len(tau)
+    if segs:
+        w = _within_holds(L, y, segs)  # H[u] is constant within a hold
+        h_model, c = family_fit(u, y - L @ w, offset=offset, warmup=warmup, **options)
+        return CreepModel(h_model, w, tau, fs, "input"), c
+    A = L[warmup:]
+    gram, w = A.T @ A, np.zeros(k)
+    best: tuple[float, CreepModel, float] | None = None
+    for _ in range(rounds):
+        h_model, c = family_fit(u, y - L @ w, offset=offset, warmup=warmup, **options)
+        m = CreepModel(h_model, w, tau, fs, "input")
+        err = float(np.sqrt(np.mean((m(u) + c - y)[warmup:] ** 2)))
+        if best is None or err < best[0]:
+            best = (err, m, c)
+        rest = (y - c - h_model(u))[warmup:]
+        new = np.maximum(_bounded_lstsq(gram, A.T @ rest, np.zeros(k), np.full(k, np.inf)), 0.0)
+        if np.max(np.abs(new - w), initial=0.0) <= 1e-4 * max(1e-3, float(np.sum(new))):
+            break
+        w = new
     assert best is not None
     return best[1], best[2]

@@ -79,7 +79,8 @@ def fit(
     nonlinear least squares. `sopi.select.FAMILIES` lists them.
 
     creep=True | K (with fs=): the model plus K creep lags (True: 6) on the hysteresis
-    output (options creep_on="output", the default, or with the play model "input";
+    output (options creep_on="output", the default, or "input", Kuhnen's form, with the
+    families whose linear term is in the input: all but modified and generalized;
     time_constants; the family's own options), the lags' weights fitted where the input
     holds still (`sopi.creep.fit_creep` for the play model, `fit_creep_family` for the
     others): its compensator cancels most of the creep after a step, as far as the
@@ -141,7 +142,7 @@ def _fit_with_creep(
 ) -> Fit[Model]:
     """`sopi.fit(..., creep=True | K)`: a model of the family and K creep lags, fitted
     together (the play model's free weights and the lags in one fit, `fit_creep`; any
-    other family in turn with lags on its output, `fit_creep_family`)."""
+    other family in turn with lags on its output or input, `fit_creep_family`)."""
     if model == "play" and options.get("family", "free") != "free":
         # the lags are fitted as extra columns of the free PI fit, whose exact inverse the
         # creep compensator extends
@@ -160,11 +161,12 @@ def _fit_with_creep(
     on = options.get("creep_on", "output")
     if on not in ("input", "output"):
         raise ParameterError(f"creep_on must be 'input' or 'output', got {on!r}")
-    if model != "play" and on != "output":
+    if model in ("modified", "generalized") and on != "output":
         raise ParameterError(
-            f"creep_on={on!r}: lags of the input are fitted with the play model only (its "
-            f"compensator inverts them in closed form); with model={model!r} the lags "
-            f"follow the hysteresis output (creep_on='output', the default)"
+            f"creep_on={on!r}: lags of the input go with a family whose linear term is in "
+            f"the input (play, bouc-wen, rate-dependent, kp, preisach); with "
+            f"model={model!r} the lags follow the hysteresis output (creep_on='output', the "
+            f"default)"
         )
     tau = options.get("time_constants")
     k = as_count(creep_module.DEFAULT_LAGS if creep is True else creep, "creep")
@@ -207,7 +209,7 @@ def _fit_with_creep(
         if family.needs_fs:
             own_options["fs"] = fs
         m, c = creep_module.fit_creep_family(
-            family.fit, u, y, offset, warmup, fs, times, own_options
+            family.fit, u, y, offset, warmup, fs, times, own_options, on=on
         )
     return plant_fit(m, c, x0, u, v, y, warmup, lag)
 

@@ -132,8 +132,10 @@ def test_save_load_and_errors(tmp_path):
         sopi.CreepModel(PLAY, [0.1], [1.0], -1.0)
     with pytest.raises(sopi.LengthMismatchError):
         sopi.CreepModel(PLAY, [0.1, 0.2], [1.0], FS)
-    with pytest.raises(sopi.ParameterError, match="input go with a PlayModel.*on='output'"):
-        sopi.CreepModel(sopi.BoucWenModel(1.0, 0.3, 0.02, 0.005), [0.1], [1.0], FS)
+    tanh = sopi.envelopes.Tanh(10.0, 0.1, 0.0, 0.0)
+    generalized = sopi.GeneralizedPlayModel(PLAY.thresholds, PLAY.weights, tanh, tanh)
+    with pytest.raises(sopi.ParameterError, match="GeneralizedPlayModel has none.*on='output'"):
+        sopi.CreepModel(generalized, [0.1], [1.0], FS)
     with pytest.raises(sopi.ParameterError, match="hysteresis model.*stop"):
         sopi.CreepModel(PLAY.as_stop(), [0.1], [1.0], FS, on="output")
     with pytest.raises(TypeError, match="sopi model"):
@@ -205,7 +207,7 @@ def test_creep_cuts_the_tracking_error_of_a_creeping_stage():
     assert tracking(with_creep) < 0.5 * tracking(without)  # on a grid of time constants
 
 
-def test_fit_with_creep_needs_fs_and_lags_of_the_output_with_other_families():
+def test_fit_with_creep_needs_fs_and_lags_of_the_output_without_a_linear_term():
     u = record()[:5000]
     # a missing sample rate is a ParameterError (a ValueError) and a TypeError as before
     for err in (sopi.MissingSampleRateError, sopi.ParameterError, TypeError):
@@ -213,8 +215,9 @@ def test_fit_with_creep_needs_fs_and_lags_of_the_output_with_other_families():
             sopi.fit(50 + u, MODEL(u), creep=True)
     with pytest.raises(sopi.MissingSampleRateError, match="sample rate"):
         sopi.fit(50 + u, MODEL(u), model="rate-dependent")
-    with pytest.raises(sopi.ParameterError, match="creep_on='input'.*model='kp'"):
-        sopi.fit(50 + u, MODEL(u), model="kp", creep=True, fs=FS, creep_on="input")
+    for family in ("modified", "generalized"):
+        with pytest.raises(sopi.ParameterError, match=f"creep_on='input'.*model='{family}'"):
+            sopi.fit(50 + u, MODEL(u), model=family, creep=True, fs=FS, creep_on="input")
     with pytest.raises(sopi.ParameterError, match="free weights.*'exponential'"):
         sopi.fit(50 + u, MODEL(u), creep=True, fs=FS, family="exponential")
     with pytest.raises(TypeError, match="unknown options for the kp fit with creep"):
@@ -269,6 +272,56 @@ def test_lags_on_the_output_of_any_family_match_the_equations(family):
     np.testing.assert_allclose(s_plant.lags, s_comp.lags, rtol=1e-12, atol=1e-12)
     for back in (sopi.from_dict(comp.to_dict()), pickle.loads(pickle.dumps(comp))):
         np.testing.assert_array_equal(back(target), command)
+
+
+@pytest.mark.parametrize("family", ["bouc-wen", "rate-dependent", "preisach", "kp"])
+def test_lags_on_the_input_of_a_family_with_a_linear_term_match_the_equations(family):
+    """Kuhnen's form, y = H[u] + sum c_i x_i with the lags of the input, for each family
+    whose H + b v is a model of its family; the compensator (H + b v's) meets reachable
+    targets within its stated accuracy, its lags are the plant's bit for bit, and it
+    round-trips through files and pickles."""
+    h = _families()[family]
+    m = sopi.CreepModel(h, C, TAU, FS, on="input")
+    assert m.on == "input" and type(m.hysteresis) is type(h)
+    u = piecewise_monotone(np.random.default_rng(4), n_samples=3000, scale=30.0, start=0.0)
+    want = reference(u, h, C, TAU, FS, on="input")
+    np.testing.assert_allclose(m(u), want, rtol=0, atol=1e-11 * (1 + np.max(np.abs(want))))
+    comp = m.compensator()
+    assert comp.accuracy == h.compensator().accuracy
+    target = m(piecewise_monotone(np.random.default_rng(5), n_samples=3000, scale=25.0))
+    command, s_comp = comp.simulate(target)
+    out, s_plant = m.simulate(command)
+    assert np.max(np.abs(out - target)) <= comp.accuracy + 1e-9 * np.max(np.abs(target))
+    assert np.array_equal(s_plant.lags, s_comp.lags)
+    first, s = comp.simulate(target[:1111])
+    assert np.array_equal(np.concatenate([first, comp.simulate(target[1111:], s)[0]]), command)
+    for back in (sopi.from_dict(comp.to_dict()), pickle.loads(pickle.dumps(comp))):
+        np.testing.assert_array_equal(back(target), command)
+    assert sopi.from_dict(m.to_dict()).on == "input"
+
+
+@pytest.mark.parametrize("family", ["bouc-wen", "preisach"])
+def test_fit_recovers_creep_on_the_input_with_another_family(family):
+    """Exact data from Kuhnen's form with a Bouc-Wen or Preisach model: the weights come
+    from the holds (H is constant there), the family's fit then meets the rest."""
+    h = _families()[family]
+    u = record()
+    y = 5 + sopi.CreepModel(h, C, TAU, FS, on="input")(u)
+    options = {"grid": h.grid} if family == "preisach" else {}  # type: ignore[attr-defined]
+    f = sopi.fit(
+        50 + u,
+        y,
+        model=family,
+        creep=True,
+        fs=FS,
+        time_constants=TAU,
+        creep_on="input",
+        **options,
+    )
+    assert f.model.on == "input" and type(f.model.hysteresis) is type(h)
+    np.testing.assert_allclose(f.model.weights, C, rtol=1e-6)
+    assert f.peak_error < 1e-5 * np.ptp(y)
+    assert np.all(np.isfinite(f.compensate(y)))
 
 
 @pytest.mark.parametrize("family", ["preisach", "kp"])
@@ -382,11 +435,13 @@ def test_creep_arguments_are_named():
         sopi.fit(50 + u, y, creep=np.array([3, 4]), fs=FS)  # type: ignore[arg-type]
     with pytest.raises(TypeError, match=r"compensator\(tol"):
         sopi.CreepCompensator(PLAY, C, TAU, FS)
-    d = sopi.CreepModel(sopi.KPModel([0.0, 10.0], [1.0, 0.5, 1.0], 2.0, 0.2), C, TAU, FS, "output")
-    d = d.to_dict()
+    zones = sopi.ModifiedPlayModel(PLAY, [0.0], [1.0])
+    d = sopi.CreepModel(zones, C, TAU, FS, "output").to_dict()
     del d["on"]
-    with pytest.raises(ValueError, match="without the field 'on'.*KPModel"):
+    with pytest.raises(ValueError, match="without the field 'on'.*ModifiedPlayModel"):
         sopi.from_dict(d)
+    with pytest.raises(sopi.ParameterError, match="ModifiedPlayModel has none.*on='output'"):
+        sopi.CreepModel(zones, C, TAU, FS, "input")
 
 
 def test_a_rate_dependent_stage_is_exact_whatever_tol_on_every_path():

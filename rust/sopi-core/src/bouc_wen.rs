@@ -126,6 +126,28 @@ impl BoucWen {
         })
     }
 
+    /// This model plus b u (b >= 0): d + b, with alpha d kept (alpha becomes alpha d /
+    /// (d + b)), so that h and its step are this model's bit for bit. Its least slope is
+    /// this model's plus b.
+    pub fn plus_linear(&self, b: f64) -> Result<Self> {
+        check::finite_scalar("linear term", b)?;
+        let d = self.d + b;
+        if b < 0.0 || !d.is_finite() {
+            return Err(Error::InvalidParameter {
+                what: "linear term",
+                reason: format!(
+                    "must be >= 0 and keep d + b finite, got {b} (d = {})",
+                    self.d
+                ),
+            });
+        }
+        Ok(Self {
+            d,
+            alpha: self.a / d,
+            ..self.clone()
+        })
+    }
+
     pub fn d(&self) -> f64 {
         self.d
     }

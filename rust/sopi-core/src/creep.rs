@@ -6,16 +6,22 @@
 //! y_k = H[v]_k + sum_i c_i x_{i,k},   x_{i,k} = a_i x_{i,k-1} + (1 - a_i) v_k
 //! ```
 //!
-//! with H a play model, the x_i first-order lags of the input with time constants tau_i
+//! with H a hysteresis model (a play model in Kuhnen's form), the x_i first-order lags of the input with time constants tau_i
 //! (a_i = exp(-1 / (tau_i fs)) at the sample rate fs) and creep weights c_i >= 0. A step
 //! Delta of the input moves y at once by H's step plus b Delta, b = sum c_i (1 - a_i), then
 //! creeps on towards sum c_i Delta in all.
 //!
-//! The compensator is exact and closed-form: the sample's output is
-//! (H[v]_k + b v_k) + sum_i c_i a_i x_{i,k-1} with b = sum c_i (1 - a_i), and H + b v is the
-//! play model with linear term q + b, whose exact inverse (4.10-4.14) is a stop model. So
-//! per sample the compensator subtracts the creep's memory from the target and runs the
-//! stop model on the rest; the play operators of H and of H + b v move alike.
+//! The compensator: the sample's output is (H[v]_k + b v_k) + sum_i c_i a_i x_{i,k-1} with
+//! b = sum c_i (1 - a_i), so per sample it subtracts the creep's memory from the target
+//! and runs the compensator of H + b v on the rest. For a play model H + b v is the play
+//! model with linear term q + b, whose exact inverse (4.10-4.14) is a stop model; the
+//! play operators of H and of H + b v move alike. H may also be a rate-dependent PI, KP
+//! or Preisach model (H + b v: the same model with linear term q + b) or a Bouc-Wen model
+//! (d + b, with the same alpha d, so that h moves as H's does, bit for bit); its
+//! compensator is then that family's (exact, or the generic solver with its stated
+//! accuracy). The lags follow the commands, as the plant's do. The modified and the
+//! generalized PI models have no such linear term in v (theirs acts after the dead zones
+//! or the envelopes): lags of their input are refused.
 //!
 //! The lags may instead act on the hysteresis output (`CreepOn::Output`):
 //!
@@ -39,9 +45,12 @@
 
 use crate::check;
 use crate::error::{Error, Result};
+use crate::kp::Kp;
 use crate::model::{Hysteresis, Model};
 use crate::play::PlayModel;
+use crate::preisach::Preisach;
 use crate::prelude::*;
+use crate::rate::RatePlay;
 use crate::series::TILE;
 use crate::solve::Tolerance;
 
@@ -145,8 +154,9 @@ impl Creep {
     }
 
     /// H = `hysteresis` with the lags following `on` (the input or H's output). On the
-    /// input H is a play model (the compensator inverts H + b v in closed form); on the
-    /// output H is a model of any hysteresis family.
+    /// input H is a play, rate-dependent, KP, Preisach or Bouc-Wen model (the compensator
+    /// inverts H + b v, a model of the same family: `plus_linear`); on the output H is a
+    /// model of any hysteresis family.
     pub fn with(
         hysteresis: Model,
         weights: Vec<f64>,
@@ -174,12 +184,15 @@ impl Creep {
                 ),
             });
         }
-        if on == CreepOn::Input && !matches!(hysteresis, Model::Play(_)) {
+        if on == CreepOn::Input && matches!(hysteresis, Model::Modified(_) | Model::Generalized(_))
+        {
             return Err(Error::InvalidParameter {
                 what: "creep hysteresis",
                 reason: format!(
-                    "lags of the input go with a play model (its compensator inverts H + b v \
-                     in closed form); with a model of kind {:?} let the lags follow its output",
+                    "lags of the input go with a play, rate-dependent, kp, preisach or \
+                     bouc-wen model (H + b v is then a model of its family, which the \
+                     compensator inverts); a {:?} model has no linear term in its input: let \
+                     the lags follow its output",
                     hysteresis.kind()
                 ),
             });
@@ -213,22 +226,14 @@ impl Creep {
         self.lags.fs
     }
 
-    /// The compensator (module docs): on the input the exact inverse of H + b v
-    /// (`NotInvertible` when it has none); on the output H's own compensator (`tol` for
-    /// the families that the generic solver inverts) after the filter's exact inverse.
+    /// The compensator (module docs): on the input the compensator of H + b v
+    /// (`NotInvertible` when it has none), on the output H's own after the filter's exact
+    /// inverse; `tol` for the families that the generic solver inverts.
     pub fn compensator(&self, tol: Tolerance) -> Result<CreepInverse> {
         let b = self.lags.immediate();
-        let (inverse, gain) = match (self.on, self.hysteresis.as_ref()) {
-            (CreepOn::Input, Model::Play(play)) => {
-                let fast = PlayModel::new(
-                    play.thresholds().to_vec(),
-                    play.weights().to_vec(),
-                    play.q() + b,
-                )?;
-                (Model::Stop(fast.compensator()?), 1.0)
-            }
-            (CreepOn::Input, _) => unreachable!("`with` admits lags of the input with H = play"),
-            (CreepOn::Output, h) => (h.compensator(tol)?, 1.0 + b),
+        let (inverse, gain) = match self.on {
+            CreepOn::Input => (plus_linear(&self.hysteresis, b)?.compensator(tol)?, 1.0),
+            CreepOn::Output => (self.hysteresis.compensator(tol)?, 1.0 + b),
         };
         Ok(CreepInverse {
             plant: self.clone(),
@@ -303,6 +308,39 @@ impl Hysteresis for Creep {
         s.resize(self.state_len(), self.rest());
         s
     }
+}
+
+/// H + b v for a model H whose family has a linear term in v (`Creep::with` admits no
+/// other on the input): q + b, or for Bouc-Wen d + b with h's dynamics kept bit for bit.
+fn plus_linear(h: &Model, b: f64) -> Result<Model> {
+    Ok(match h {
+        Model::Play(m) => Model::Play(PlayModel::new(
+            m.thresholds().to_vec(),
+            m.weights().to_vec(),
+            m.q() + b,
+        )?),
+        Model::RateDependent(m) => Model::RateDependent(RatePlay::new(
+            m.thresholds().to_vec(),
+            m.weights().to_vec(),
+            m.q() + b,
+            m.rate_gain(),
+            m.fs(),
+        )?),
+        Model::Kp(m) => Model::Kp(Kp::new(
+            m.grid().to_vec(),
+            m.weights().to_vec(),
+            m.a(),
+            m.q() + b,
+        )?),
+        Model::Preisach(m) => Model::Preisach(Preisach::new(m.grid(), m.weights(), m.q() + b)?),
+        Model::BoucWen(m) => Model::BoucWen(m.plus_linear(b)?),
+        other => {
+            return Err(Error::InvalidParameter {
+                what: "creep hysteresis",
+                reason: format!("a {:?} model has no linear term in its input", other.kind()),
+            })
+        }
+    })
 }
 
 /// The compensator of a `Creep` model.
@@ -614,12 +652,95 @@ mod tests {
         assert_eq!(c.zero_state(), inv);
     }
 
+    /// The families whose H + b v is a model of the family: lags of their input.
+    fn linear_families() -> Vec<Model> {
+        let kp = Kp::new(
+            vec![-30.0, 0.0, 30.0],
+            vec![0.1, 0.2, 0.05, 0.1, 0.3, 0.1],
+            4.0,
+            0.3,
+        );
+        let rate = RatePlay::new(vec![0.0, 5.0, 15.0], vec![0.4, 0.2, 0.1], 0.3, 1e-4, 1e3);
+        let mut all = solver_families();
+        all.push(Model::Kp(kp.unwrap()));
+        all.push(Model::RateDependent(rate.unwrap()));
+        all
+    }
+
     #[test]
-    fn lags_of_the_input_need_a_play_model_and_h_a_hysteresis_model() {
+    fn lags_of_the_input_with_any_family_that_has_a_linear_term() {
+        // y = H[v] + sum c_i x_i with the lags of the input (the equations, for each
+        // family); the compensator (H + b v's) meets reachable targets within its stated
+        // accuracy, chunks as the whole run, and its lags are the plant's bit for bit
+        let (c, tau) = (vec![0.02, 0.03], vec![0.05, 1.5]);
+        for h in linear_families() {
+            let m = Creep::with(h.clone(), c.clone(), tau.clone(), 1e3, CreepOn::Input).unwrap();
+            let v = random_input(11, 3000, 25.0);
+            let (y, hv) = (m.simulate(&v).unwrap(), h.simulate(&v).unwrap());
+            let (a1, a2) = ((-1.0f64 / 50.0).exp(), (-1.0f64 / 1500.0).exp());
+            let (mut x1, mut x2) = (0.0, 0.0);
+            for k in 0..v.len() {
+                x1 = a1 * x1 + (1.0 - a1) * v[k];
+                x2 = a2 * x2 + (1.0 - a2) * v[k];
+                let want = hv[k] + 0.02 * x1 + 0.03 * x2;
+                assert!(
+                    (y[k] - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                    "{}",
+                    h.kind()
+                );
+            }
+            let comp = m.compensator(Tolerance::default()).unwrap();
+            let e = h.compensator(Tolerance::default()).unwrap().accuracy();
+            assert_eq!(comp.accuracy(), e, "{}", h.kind());
+            let target = m.simulate(&random_input(12, 4000, 25.0)).unwrap();
+            let cmd = comp.simulate(&target).unwrap();
+            let back = m.simulate(&cmd).unwrap();
+            let worst = crate::testing::max_abs_diff(&back, &target);
+            assert!(worst <= e + 1e-11, "{}: {worst} > {e}", h.kind());
+            let mut s = comp.zero_state();
+            let mut again = Vec::new();
+            for part in target.chunks(277) {
+                let mut out = vec![0.0; part.len()];
+                comp.simulate_into(part, &mut s, &mut out).unwrap();
+                again.extend(out);
+            }
+            assert_eq!(again, cmd, "{}", h.kind());
+            let mut plant = m.zero_state();
+            m.simulate_into(&cmd, &mut plant, &mut vec![0.0; cmd.len()])
+                .unwrap();
+            let lags = |st: &[f64]| st[st.len() - 2..].to_vec();
+            assert_eq!(lags(&plant), lags(&s), "{}", h.kind());
+        }
+    }
+
+    #[test]
+    fn bouc_wen_plus_a_linear_term_moves_h_as_the_model_does() {
+        let m = BoucWen::new(1.0, 0.3, 0.02, 0.005).unwrap();
+        let p = m.plus_linear(0.25).unwrap();
+        assert_eq!(p.d(), 1.25);
+        assert!((p.min_slope() - (m.min_slope() + 0.25)).abs() <= 1e-15);
+        let (mut s, mut sp) = (m.zero_state(), p.zero_state());
+        for x in random_input(13, 3000, 30.0) {
+            let (y, yp) = (m.advance(&mut s, x), p.advance(&mut sp, x));
+            assert_eq!(s, sp); // h and the last input
+            assert_eq!(yp.to_bits(), (1.25 * x - sp[0]).to_bits());
+            assert_eq!(y.to_bits(), (1.0 * x - s[0]).to_bits());
+        }
+        assert!(m.plus_linear(-0.1).is_err() && m.plus_linear(f64::NAN).is_err());
+    }
+
+    #[test]
+    fn lags_of_the_input_need_a_linear_term_and_h_a_hysteresis_model() {
         let m = model();
         let (c, tau) = (m.weights().to_vec(), m.time_constants().to_vec());
-        let bw = solver_families().remove(0);
-        let e = Creep::with(bw, c.clone(), tau.clone(), 1e3, CreepOn::Input).unwrap_err();
+        let Model::Play(play) = m.hysteresis() else {
+            unreachable!("model() is a play model's")
+        };
+        let modified = Model::Modified(crate::modified::ModifiedPlay::new(
+            play.clone(),
+            crate::modified::DeadZone::new(vec![0.0], vec![1.0]).unwrap(),
+        ));
+        let e = Creep::with(modified, c.clone(), tau.clone(), 1e3, CreepOn::Input).unwrap_err();
         assert!(e.to_string().contains("output"), "{e}");
         let delay = Model::Delay(crate::delay::Delay::new(2).unwrap());
         let e = Creep::with(delay, c, tau, 1e3, CreepOn::Output).unwrap_err();
