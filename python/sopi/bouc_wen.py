@@ -49,15 +49,15 @@ class BoucWenState(_FlatState):
 
 class BoucWenCompensatorState(_FlatState):
     """State of a `BoucWenCompensator`: the plant's `h` and `u_prev` as the commands drive
-    it, then `target`, the last target, from which the next command's first guess starts
-    (its check and any correction use the plant's state, so every finite `target` is a
-    valid state; the plant's output there, d u_prev - h, is the natural one). Zero
-    initially."""
+    it, then `output`, the output at u_prev from which the next command's first guess
+    starts (the last target less that guess's error of h; its check and any correction use
+    the plant's state, so every value but NaN is a valid state, the plant's output there,
+    d u_prev - h, the natural one). Zero initially."""
 
     __slots__ = ()
 
-    def __init__(self, h: float = 0.0, u_prev: float = 0.0, target: float = 0.0) -> None:
-        values = [as_real(h, "h"), as_real(u_prev, "u_prev"), as_real(target, "target")]
+    def __init__(self, h: float = 0.0, u_prev: float = 0.0, output: float = 0.0) -> None:
+        values = [as_real(h, "h"), as_real(u_prev, "u_prev"), as_real(output, "output")]
         object.__setattr__(self, "_flat_values", frozen(np.array(values)))
 
     @property
@@ -69,7 +69,7 @@ class BoucWenCompensatorState(_FlatState):
         return float(self._flat_values[1])
 
     @property
-    def target(self) -> float:
+    def output(self) -> float:
         return float(self._flat_values[2])
 
     @property
@@ -78,11 +78,11 @@ class BoucWenCompensatorState(_FlatState):
         return BoucWenState(self.h, self.u_prev)
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (BoucWenCompensatorState, (self.h, self.u_prev, self.target))
+        return (BoucWenCompensatorState, (self.h, self.u_prev, self.output))
 
     def __repr__(self) -> str:
         return (
-            f"BoucWenCompensatorState(h={self.h!r}, u_prev={self.u_prev!r}, target={self.target!r})"
+            f"BoucWenCompensatorState(h={self.h!r}, u_prev={self.u_prev!r}, output={self.output!r})"
         )
 
 
@@ -151,7 +151,7 @@ class BoucWenModel(_BoucWenBase):
 class BoucWenCompensator(_BoucWenBase):
     """The exact inverse of a `BoucWenModel` (build it with `plant.compensator()`). Its
     state (`BoucWenCompensatorState`) is the plant's, as the commands drive it, and the
-    last target."""
+    output at u_prev where its next command's guess starts."""
 
     __slots__ = ()
     _state_type = BoucWenCompensatorState

@@ -73,18 +73,20 @@ def test_states_chunks_streams_and_files(tmp_path):
         assert type(back) is type(model) and np.array_equal(back(v), whole)
     _, s_plant = m.simulate(v[:333])
     assert isinstance(s_plant, sopi.BoucWenState) and s_plant.u_prev == v[332]
-    # the compensator's state is the plant's as driven by the commands, and the last
-    # target (any finite one is a state: it only seeds the next guess)
+    # the compensator's state is the plant's as driven by the commands, and the output
+    # there that the next guess starts from (any value but NaN: it only seeds the guess)
     commands, s_comp = comp.simulate(v[:333])
     assert isinstance(s_comp, sopi.BoucWenCompensatorState)
     assert s_comp.u_prev == commands[-1] and s_comp.plant == m.simulate(commands)[1]
-    assert s_comp.target == v[332]
-    for target in (s_comp.target, 0.0, -1e6):
-        s = sopi.BoucWenCompensatorState(s_comp.h, s_comp.u_prev, target)
+    assert abs(s_comp.output - v[332]) < 1e-13
+    for output in (s_comp.output, 0.0, -1e6, 1e308, -np.inf):
+        s = sopi.BoucWenCompensatorState(s_comp.h, s_comp.u_prev, output)
         y, _ = comp.simulate(v[333:], s)
         assert np.max(np.abs(m.simulate(y, s_comp.plant)[0] - v[333:])) < 1e-12
     with pytest.raises(TypeError, match="BoucWenCompensatorState"):
         comp.simulate(v, s_plant)
+    with pytest.raises(sopi.NonFiniteError, match="element 2"):
+        comp.state_from_array([0.0, 0.0, np.nan])
 
 
 @pytest.mark.parametrize(

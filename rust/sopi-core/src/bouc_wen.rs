@@ -12,11 +12,12 @@
 //! in any case) checks it, and up to two Newton steps mend a miss; the generic Halley
 //! solver takes what is left. The series starts from the h that the last target implies
 //! (d u_prev minus it), not the plant's h, so that it need not wait for the plant's step
-//! for the last sample: the compensator keeps that target.
+//! for the last sample: the compensator keeps that output (the last target less the last
+//! guess's error of h).
 //!
-//! State layout: `[h, u_prev]`, zero initially; the compensator's `[h, u_prev, target]`,
-//! the plant's state as its commands drive it and the last target (initially the
-//! plant's output there, 0).
+//! State layout: `[h, u_prev]`, zero initially; the compensator's `[h, u_prev, output]`,
+//! the plant's state as its commands drive it and the output its next guess starts from
+//! (initially the plant's output there, 0; any value but NaN is a state).
 
 use crate::check;
 use crate::error::{Error, Result};
@@ -273,8 +274,9 @@ impl BoucWen {
     }
 
     /// The compensator's block loop ([`Monotone::run_inverse`]). Per sample, from the
-    /// state (h, v, last target): the h the last target implies, hg = d v - last (h to
-    /// rounding where the last sample met its target), the branch the target's side
+    /// state (h, v, last): the h that the output `last` at v implies, hg = d v - last
+    /// (last: the last target less the last guess's error of h, so hg is h to about one
+    /// rounding; after a mend or the generic solver the output reached), the branch the target's side
     /// takes from there, the slope s = d - h' and h' of the one-step map at v, and from
     /// them the inverse series of that branch, u = sum b_n(lambda) D^n in D = k delta /
     /// s and lambda = h' / s (`series`), accurate to rounding for the usual small steps.
@@ -295,10 +297,10 @@ impl BoucWen {
         let (mut h, mut v, mut last) = (state[0], state[1], state[2]);
         let mut done = 0;
         for (&target, out) in targets.iter().zip(commands.iter_mut()) {
-            // The guess starts from the state the last target implies, hg = d v - last,
-            // which is h to rounding where the last sample met its target: it is known
-            // with the last command, not only after the plant's step for it, so the
-            // guess and that step (for the check) run side by side.
+            // The guess starts from the h that the output `last` at v implies, hg = d v -
+            // last, h to about one rounding: it is known with the last command, not only
+            // after the plant's step for it, so the guess and that step (for the check)
+            // run side by side.
             let hg = d.mul_add(v, -last);
             let delta = target - last;
             // blends, not branches: the side changes unpredictably with a noisy target
@@ -328,17 +330,24 @@ impl BoucWen {
             } else {
                 self.advance_h(h, x - v)
             };
-            let (x, h1) = if self.meets(tol, x, h1, target) {
-                (x, h1)
+            // The next guess's output at this command: the target less this guess's error
+            // of h, which the output misses by about as much (its h moves on from h's
+            // error times e^(-c |x - v|), about 1), so that the next error of h is this
+            // sample's rounding, not the sum of all since the last mend. After a mend,
+            // the output reached.
+            // (a far-off guess from an odd state can overflow it to +-inf, never to NaN:
+            // the next guess is then NaN, and the check sends it to the mend)
+            let (x, h1, next) = if self.meets(tol, x, h1, target) {
+                (x, h1, target - (h - hg))
             } else {
                 match self.mend(h, v, x, h1, target, tol) {
-                    Some(answer) => answer,
+                    Some((x, h1)) => (x, h1, d * x - h1),
                     None => break, // the generic solver's
                 }
             };
             h = h1;
             v = x;
-            last = target;
+            last = next;
             *out = x;
             done += 1;
         }
@@ -841,11 +850,11 @@ impl Monotone for BoucWen {
 
     const OWN_INVERSE: bool = true;
 
-    /// The last target (see `inverse_body`).
+    /// The output the next guess starts from (see `inverse_body`).
     const INVERSE_SLOTS: usize = 1;
 
     /// The output at the last input, d u_prev - h: the target a sample that met it
-    /// would have had.
+    /// would have had (+-inf where d u_prev overflows).
     fn inverse_slots(&self, state: &[f64], slots: &mut [f64]) {
         slots[0] = self.d * state[1] - state[0];
     }
@@ -884,7 +893,7 @@ impl Monotone for BoucWen {
 
 /// The exact inverse of a Bouc-Wen plant as a model: desired output in, input out. Its
 /// state is the plant's, `[h, u_prev]`, tracked as the plant would see the commands,
-/// then the last target (where its next guess starts); the one-step map is continuous
+/// then the output at u_prev where its next guess starts; the one-step map is continuous
 /// and increasing, so targets are met to rounding.
 pub type BoucWenInverse = Solved<BoucWen>;
 
@@ -1077,9 +1086,11 @@ mod tests {
                 let rounding = 4.0 * f64::EPSILON * (t.abs() + (d * x).abs() + h.abs());
                 assert!((y - t).abs() <= rounding, "{y} vs {t}");
             }
-            // the compensator's state: the plant's, then the last target
+            // the compensator's state: the plant's, then the output the next guess takes
             assert_eq!(plant_state[..], st[..2]);
-            assert_eq!(st[2], targets[targets.len() - 1]);
+            // (the last target to about one rounding of h)
+            let (last, t) = (st[2], targets[targets.len() - 1]);
+            assert!((last - t).abs() <= 8.0 * f64::EPSILON * (t.abs() + st[0].abs()));
         }
     }
 

@@ -375,10 +375,20 @@ impl Hysteresis for CreepInverse {
         self.inverse.state_len() + self.plant.lags.c.len()
     }
 
+    /// The inverse's state as it checks it (a Bouc-Wen inverse's target slot may be
+    /// infinite), then finite lags.
     fn check_state(&self, state: &[f64]) -> Result<()> {
         check::length("creep compensator state", self.state_len(), state.len())?;
-        check::finite("creep compensator state", state)?;
-        self.inverse.check_state(&state[..self.inverse.state_len()])
+        let n = self.inverse.state_len();
+        self.inverse.check_state(&state[..n])?;
+        match state[n..].iter().position(|x| !x.is_finite()) {
+            None => Ok(()),
+            Some(i) => Err(Error::NonFinite {
+                what: "creep compensator state",
+                index: n + i,
+                value: state[n + i],
+            }),
+        }
     }
 
     #[inline]

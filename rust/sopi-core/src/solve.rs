@@ -164,8 +164,8 @@ pub trait Monotone: Hysteresis {
 
     /// How many values the plant's own inverse keeps after the plant's state in the
     /// compensator's (0, the default: the compensator's state is the plant's). Bouc-Wen's
-    /// keeps its last target, from which its next command's guess starts before the
-    /// plant's step for the last one is done.
+    /// keeps the output from which its next command's guess starts before the plant's
+    /// step for the last one is done.
     const INVERSE_SLOTS: usize = 0;
 
     /// The values of those slots that go with the plant state `state`: in the zero state,
@@ -998,13 +998,21 @@ impl<M: Monotone> Hysteresis for Solved<M> {
         self.plant.state_len() + M::INVERSE_SLOTS
     }
 
-    /// The plant's state, then finite slots (any finite values are a state: they steer
-    /// the own inverse's first guess only).
+    /// The plant's state, then slots that are not NaN (any other values are a state,
+    /// infinite ones too: they steer the own inverse's first guess only, which its check
+    /// against the plant's state then sends to the mend or the generic solver).
     fn check_state(&self, state: &[f64]) -> Result<()> {
         check::length("compensator state", self.state_len(), state.len())?;
-        let (plant, slots) = state.split_at(state.len() - M::INVERSE_SLOTS);
-        self.plant.check_state(plant)?;
-        check::finite("compensator state", slots)
+        let n = state.len() - M::INVERSE_SLOTS;
+        self.plant.check_state(&state[..n])?;
+        match state[n..].iter().position(|x| x.is_nan()) {
+            None => Ok(()),
+            Some(i) => Err(Error::NonFinite {
+                what: "compensator state",
+                index: n + i,
+                value: f64::NAN,
+            }),
+        }
     }
 
     fn zero_state(&self) -> Vec<f64> {
