@@ -7,8 +7,8 @@ fit), then its model, its compensator, `Stream.step` from Python and the series
 compensator + model run on the same noisy 400 000-sample command (a multi-tone wave plus
 white noise of 0.2 % of its range), in turns, so the ratios see the same machine state.
 The play model (n = 10) is the reference row. `--long` also times the linear-in-weights
-fits on 10^6 samples. Absolute numbers on a shared machine vary; the ratios to the play
-model are what to read.
+fits on 10^6 samples (the best of two; not the creep rows, whose fits alternate).
+Absolute numbers on a shared machine vary; the ratios to the play model are what to read.
 """
 
 from __future__ import annotations
@@ -129,12 +129,13 @@ def main() -> None:
             times["series"].append(best(lambda m=pair, x=y_target: m(x), 1))
         err = float(np.max(np.abs(pair(y_target) - y_target)))
         t_long = None
-        if args.long and family in LINEAR and label not in GAINED:
+        if args.long and family in LINEAR and label not in GAINED and "creep" not in options:
             v_long = wave(1_000_000, 3, noise=0.0)
             y_long = plant(v_long)
-            t0 = time.perf_counter()
-            sopi.fit(v_long, y_long, model=family, **extra, **options)
-            t_long = time.perf_counter() - t0
+            # the best of two: a process's first fit of that size pays one-time costs
+            # (up to 2 s more for the play fit here)
+            kw = {"model": family, **extra, **options}
+            t_long = best(lambda v=v_long, y=y_long, kw=kw: sopi.fit(v, y, **kw), 2)
         rows.append(
             (
                 label,
