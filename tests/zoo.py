@@ -97,6 +97,8 @@ MODELS = {
     "series": lambda: sopi.series(_play().compensator(), _play()),
     "bouc-wen": _bouc_wen,
     "bouc-wen-compensator": lambda: _bouc_wen().compensator(),
+    # a tolerance (and so commands) of its own, which files and the C library must keep
+    "bouc-wen-compensator-tol": lambda: _bouc_wen().compensator(tol=1e-3, max_iter=3),
     "rate-dependent": _rate,
     "rate-dependent-compensator": lambda: _rate().compensator(),
     "generalized": _generalized,

@@ -19,7 +19,7 @@ from . import _core, _json
 from ._arrays import as_real, as_vector, frozen
 from ._family import Family, unit_scales
 from ._state import _FlatState
-from .models import CORE_KINDS, READERS, Model
+from .models import CORE_KINDS, READERS, Model, solver_options
 
 
 class BoucWenState(_FlatState):
@@ -163,14 +163,35 @@ class BoucWenCompensator(_BoucWenBase):
     def plant(self) -> BoucWenModel:
         return BoucWenModel(*self.parameters)
 
+    @property
+    def tolerance(self) -> tuple[float, int]:
+        """(tol, max_iter) of its solver steps (where the series misses)."""
+        options = self._core.solver_tolerance()
+        assert options is not None
+        return options
+
     def _params(self) -> dict[str, Any]:
         d, a, b, g = self.parameters
-        return {"type": "BoucWenCompensator", "d": d, "alpha": a, "beta": b, "gamma": g}
+        out: dict[str, Any] = {
+            "type": "BoucWenCompensator",
+            "d": d,
+            "alpha": a,
+            "beta": b,
+            "gamma": g,
+        }
+        tol, max_iter = self.tolerance
+        if (tol, max_iter) != (0.0, 100):
+            out.update(tol=tol, max_iter=max_iter)
+        return out
 
 
 def _read(d: dict[str, Any]) -> Model:
     plant = BoucWenModel(*(_json.number(d, k) for k in ("d", "alpha", "beta", "gamma")))
-    return plant if d["type"] == "BoucWenModel" else plant.compensator()
+    if d["type"] == "BoucWenModel":
+        return plant
+    return plant.compensator(
+        *solver_options(_json.number(d, "tol", 0.0), _json.count(d, "max_iter", 100))
+    )
 
 
 CORE_KINDS.update({"bouc-wen": BoucWenModel._wrap, "bouc-wen-inverse": BoucWenCompensator._wrap})

@@ -159,3 +159,22 @@ def test_the_fit_does_not_depend_on_the_data_units(v_scale, y_scale):
     assert d == pytest.approx(d0 * y_scale / v_scale, rel=1e-3)
     assert alpha == pytest.approx(alpha0, rel=1e-3)
     assert (beta, gamma) == pytest.approx((beta0 / v_scale, gamma0 / v_scale), rel=1e-3)
+
+
+def test_a_compensators_tolerance_survives_files_and_pickles(tmp_path):
+    """tol and max_iter go into the file (the C library reads them) and the pickle: they
+    had been dropped, and the reloaded compensator met its targets more closely than the
+    one saved, the C library's other commands than Python's."""
+    m = sopi.BoucWenModel(1.2, 0.3, 0.05, 0.01)
+    c = m.compensator(tol=1e-3, max_iter=3)
+    target = m(piecewise_monotone(np.random.default_rng(7), n_samples=2000, scale=20.0))
+    c.save(tmp_path / "c.json")
+    for back in (
+        sopi.from_dict(c.to_dict()),
+        pickle.loads(pickle.dumps(c)),
+        sopi.load(tmp_path / "c.json"),
+    ):
+        assert back.tolerance == (1e-3, 3) and back.accuracy == c.accuracy == 1e-3
+        assert np.array_equal(back(target), c(target))
+    assert not np.array_equal(c(target), m.compensator()(target))
+    assert "tol" not in m.compensator().to_dict() and m.compensator().tolerance == (0.0, 100)

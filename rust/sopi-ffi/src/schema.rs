@@ -158,7 +158,7 @@ fn model(obj: &Obj<'_>, fs: Option<f64>) -> Result<Model> {
             let plant = Model::BoucWen(plant);
             match ty {
                 "BoucWenModel" => plant,
-                _ => plant.compensator(Tolerance::default())?,
+                _ => plant.compensator(tolerance(obj)?)?,
             }
         }
         "GeneralizedPlayModel" => {

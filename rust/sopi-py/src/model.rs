@@ -383,6 +383,12 @@ impl PyModel {
         self.inner.accuracy()
     }
 
+    /// (tol, max_iter) of a compensator whose model the core's solver inverts (or of a
+    /// series holding one); `None` for the others.
+    fn solver_tolerance(&self) -> Option<(f64, u32)> {
+        self.inner.tolerance().map(|t| (t.abs, t.max_iter))
+    }
+
     /// (d, alpha, beta, gamma) of a Bouc-Wen model or of its inverse.
     fn bouc_wen_parameters(&self) -> PyResult<(f64, f64, f64, f64)> {
         let m = match &self.inner {
