@@ -178,3 +178,12 @@ def test_a_compensators_tolerance_survives_files_and_pickles(tmp_path):
         assert np.array_equal(back(target), c(target))
     assert not np.array_equal(c(target), m.compensator()(target))
     assert "tol" not in m.compensator().to_dict() and m.compensator().tolerance == (0.0, 100)
+
+
+def test_targets_after_a_jump_across_the_float_range_are_met():
+    """A jump of 1e300 takes h to its bound, where the map is linear: the command for
+    -1e-5 after 1e300 had come out as -7.4e270."""
+    m = sopi.BoucWenModel(1.0, 0.35, 0.02, 0.006)
+    targets = np.array([1e300, -1e-5, 3.0, 1e308, 3.0, -1e300, 1e-300])
+    out = m(m.compensator()(targets))
+    np.testing.assert_allclose(out, targets, rtol=4e-16, atol=1e-14)

@@ -367,8 +367,12 @@ impl BoucWen {
     /// Where the guess x (with h1 the plant's h there) misses `target`: Newton steps from
     /// the plant's output, two at most (a step that takes h across zero leaves the
     /// series' branch), each checked by the plant's step; None where they still miss.
-    /// Out of line, so that the loop keeps its registers (no fused operations: the same
-    /// bits in every build).
+    /// First, for a target so far from the output that the step takes h to its bound
+    /// (c_same |x - v| > 40: h then rounds to +-a / c_same), the answer of the map's
+    /// linear part there, (target +- a / c_same) / d: a jump of 1e300 had defeated the
+    /// series, Newton's steps and the generic solver's bracket alike. Out of line, so
+    /// that the loop keeps its registers (no fused operations: the same bits in every
+    /// build).
     #[cold]
     #[inline(never)]
     fn mend(
@@ -380,6 +384,20 @@ impl BoucWen {
         target: f64,
         tol: Tolerance,
     ) -> Option<(f64, f64)> {
+        let up = target > self.d * v - h;
+        let mut far = (target + if up { self.t_same } else { -self.t_same }) / self.d;
+        if !(self.d * far).is_finite() {
+            // d (target / d) rounded up past the float range (or target / d past it): an
+            // ulp nearer 0, by the bits (the largest float for an infinite one)
+            far = f64::from_bits(far.to_bits() - 1);
+        }
+        if self.c_same * (far - v).abs() > 40.0 {
+            let h_far = self.advance_h(h, far - v);
+            let slope = self.slope_after(v, h_far, far);
+            if self.close(tol, far, self.d * far - h_far, target, slope, h_far) {
+                return Some((far, h_far));
+            }
+        }
         let (mut x, mut h1) = (x, h1);
         for _ in 0..2 {
             x -= ((self.d * x - h1) - target) / self.slope_after(v, h1, x);
@@ -1116,6 +1134,31 @@ mod tests {
             let back = m.simulate(&u).unwrap();
             for (a, b) in back.iter().zip(&y) {
                 assert!((a - b).abs() <= 1e-12 * b.abs().max(d), "{a} {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn targets_a_float_range_apart_are_met() {
+        // a jump of 1e300 or more takes h to its bound, where the map is linear: the
+        // series, Newton's steps and the generic solver's bracket had all missed (the
+        // command for -1e-5 after 1e300 came out as -7e270)
+        for &(d, a, b, g) in &MODELS {
+            let plant = BoucWen::new(d, a, b, g).unwrap();
+            let comp = crate::Model::BoucWenInverse(
+                BoucWenInverse::new(plant.clone(), Default::default()).unwrap(),
+            );
+            // (f64::MAX is reachable where d >= 1)
+            let top = if d >= 1.0 { f64::MAX } else { 1e308 };
+            let targets = [
+                1e300, -1e-5, 3.0, 1e308, 3.0, -1e308, 1e-300, top, -2.5, -top, 7.0,
+            ];
+            let commands = comp.simulate(&targets).unwrap();
+            let mut st = plant.zero_state();
+            for (&x, &t) in commands.iter().zip(&targets) {
+                let y = plant.advance(&mut st, x);
+                let bound = 4.0 * f64::EPSILON * ((d * x).abs() + st[0].abs());
+                assert!((y - t).abs() <= bound, "{d} {a} {b} {g}: {y} for {t}");
             }
         }
     }
