@@ -22,15 +22,10 @@ from ._state import _FlatState
 from .models import CORE_KINDS, READERS, Model, solver_options
 
 
-class BoucWenState(_FlatState):
-    """State of a Bouc-Wen model: the hysteretic part `h` and the previous input
-    `u_prev`. Zero initially."""
+class _BoucWenValues(_FlatState):
+    """The plant's values a Bouc-Wen state starts with: h, then the previous input."""
 
     __slots__ = ()
-
-    def __init__(self, h: float = 0.0, u_prev: float = 0.0) -> None:
-        values = np.array([as_real(h, "h"), as_real(u_prev, "u_prev")])
-        object.__setattr__(self, "_flat_values", frozen(values))
 
     @property
     def h(self) -> float:
@@ -40,6 +35,17 @@ class BoucWenState(_FlatState):
     def u_prev(self) -> float:
         return float(self._flat_values[1])
 
+
+class BoucWenState(_BoucWenValues):
+    """State of a Bouc-Wen model: the hysteretic part `h` and the previous input
+    `u_prev`. Zero initially."""
+
+    __slots__ = ()
+
+    def __init__(self, h: float = 0.0, u_prev: float = 0.0) -> None:
+        values = np.array([as_real(h, "h"), as_real(u_prev, "u_prev")])
+        object.__setattr__(self, "_flat_values", frozen(values))
+
     def __reduce__(self) -> tuple[Any, ...]:
         return (BoucWenState, (self.h, self.u_prev))
 
@@ -47,7 +53,7 @@ class BoucWenState(_FlatState):
         return f"BoucWenState(h={self.h!r}, u_prev={self.u_prev!r})"
 
 
-class BoucWenCompensatorState(_FlatState):
+class BoucWenCompensatorState(_BoucWenValues):
     """State of a `BoucWenCompensator`: the plant's `h` and `u_prev` as the commands drive
     it, then `output`, the output at u_prev from which the next command's first guess
     starts (the last target less that guess's error of h; its check and any correction use
@@ -59,14 +65,6 @@ class BoucWenCompensatorState(_FlatState):
     def __init__(self, h: float = 0.0, u_prev: float = 0.0, output: float = 0.0) -> None:
         values = [as_real(h, "h"), as_real(u_prev, "u_prev"), as_real(output, "output")]
         object.__setattr__(self, "_flat_values", frozen(np.array(values)))
-
-    @property
-    def h(self) -> float:
-        return float(self._flat_values[0])
-
-    @property
-    def u_prev(self) -> float:
-        return float(self._flat_values[1])
 
     @property
     def output(self) -> float:
