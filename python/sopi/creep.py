@@ -576,8 +576,8 @@ def fit_creep_family(
 
     On the input the lags' outputs are known columns: where the record holds still the
     weights come from the holds alone (H is constant there), then the family is fitted to
-    the output less the lags' part; without holds the two are fitted in turn over the
-    whole record.
+    the output less the lags' part; without holds the weights come from two Gauss-Newton
+    steps on the residual of the family's fit (`_fit_input_side`).
 
     Each round takes the creep weights from the hysteresis model of the round before
     (within the holds where the record has them, else over the whole record, where they
@@ -640,26 +640,44 @@ def _fit_input_side(
     rounds: int,
 ) -> tuple[CreepModel, float]:
     """`fit_creep_family` with the lags on the input: y = H[u] + L w (+ offset), L the
-    lags' outputs for u (`lag_design`)."""
+    lags' outputs for u (`lag_design`). Without holds: k + 1 family fits a step, two
+    steps, and the final fit."""
     L = lag_design(u, tau, fs)
     k = len(tau)
     if segs:
         w = _within_holds(L, y, segs)  # H[u] is constant within a hold
         h_model, c = family_fit(u, y - L @ w, offset=offset, warmup=warmup, **options)
         return CreepModel(h_model, w, tau, fs, "input"), c
-    A = L[warmup:]
-    gram, w = A.T @ A, np.zeros(k)
+    # Without holds, H and the lags share what the record cannot tell apart, and fitting
+    # them in turn creeps along that direction for dozens of rounds. The residual after
+    # the family's fit is (nearly) linear in the weights instead: its derivative along
+    # each lag from one fit with that weight nudged, then the weights by nonnegative
+    # least squares on it (a Gauss-Newton step; exact for a fit linear in its own
+    # weights), twice, then the family fitted once more.
+    gain = np.ptp(y) / max(float(np.ptp(u)), 1e-300)
+    nudge = 1e-3 * (gain if gain > 0 else 1.0)
+    w = np.zeros(k)
     best: tuple[float, CreepModel, float] | None = None
-    for _ in range(rounds):
-        h_model, c = family_fit(u, y - L @ w, offset=offset, warmup=warmup, **options)
-        m = CreepModel(h_model, w, tau, fs, "input")
-        err = float(np.sqrt(np.mean((m(u) + c - y)[warmup:] ** 2)))
+
+    def residual(weights: np.ndarray) -> tuple[np.ndarray, Model, float]:
+        h_model, c = family_fit(u, y - L @ weights, offset=offset, warmup=warmup, **options)
+        return (y - L @ weights - c - h_model(u))[warmup:], h_model, c
+
+    for _ in range(min(rounds, 2)):
+        r0, h_model, c = residual(w)
+        err = float(np.sqrt(np.mean(r0**2)))
         if best is None or err < best[0]:
-            best = (err, m, c)
-        rest = (y - c - h_model(u))[warmup:]
-        new = np.maximum(_bounded_lstsq(gram, A.T @ rest, np.zeros(k), np.full(k, np.inf)), 0.0)
-        if np.max(np.abs(new - w), initial=0.0) <= 1e-4 * max(1e-3, float(np.sum(new))):
-            break
-        w = new
+            best = (err, CreepModel(h_model, w, tau, fs, "input"), c)
+        J = np.empty((len(r0), k))
+        for i in range(k):
+            e = np.zeros(k)
+            e[i] = nudge
+            J[:, i] = (residual(w + e)[0] - r0) / nudge
+        step = _bounded_lstsq(J.T @ J, -(J.T @ r0), -w, np.full(k, np.inf))
+        w = np.maximum(w + step, 0.0)
+    r0, h_model, c = residual(w)
+    err = float(np.sqrt(np.mean(r0**2)))
+    if best is None or err < best[0]:
+        best = (err, CreepModel(h_model, w, tau, fs, "input"), c)
     assert best is not None
     return best[1], best[2]

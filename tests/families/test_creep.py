@@ -324,6 +324,31 @@ def test_fit_recovers_creep_on_the_input_with_another_family(family):
     assert np.all(np.isfinite(f.compensate(y)))
 
 
+@pytest.mark.parametrize("family", ["bouc-wen", "kp"])
+def test_fit_without_holds_recovers_creep_on_the_input_with_another_family(family):
+    """No sample holds still: the weights from Gauss-Newton steps on the family fit's
+    residual (fitting the two in turn had crept along their shared direction and stopped
+    at weights of [0.002, 0.095] for [0.02, 0.03], peak error 0.15)."""
+    h = _families()[family]
+    t = np.arange(10_000) / FS
+    v = 40 * np.sin(2 * np.pi * 0.7 * t) * (0.6 + 0.4 * np.sin(2 * np.pi * 0.11 * t))
+    y = 5 + sopi.CreepModel(h, C, TAU, FS)(v)
+    options = {"grid": h.grid, "a": h.a} if family == "kp" else {}  # type: ignore[attr-defined]
+    with pytest.warns(sopi.IdentificationWarning, match="holds still nowhere"):
+        f = sopi.fit(
+            50 + v,
+            y,
+            model=family,
+            creep=True,
+            fs=FS,
+            time_constants=TAU,
+            creep_on="input",
+            **options,
+        )
+    np.testing.assert_allclose(f.model.weights, C, rtol=0.02)
+    assert f.peak_error < 2e-3 * np.ptp(y)
+
+
 @pytest.mark.parametrize("family", ["preisach", "kp"])
 def test_fit_recovers_creep_with_another_family(family):
     """Exact data from a creep model on a grid family's output: its fit on that grid
@@ -442,6 +467,9 @@ def test_creep_arguments_are_named():
         sopi.from_dict(d)
     with pytest.raises(sopi.ParameterError, match="ModifiedPlayModel has none.*on='output'"):
         sopi.CreepModel(zones, C, TAU, FS, "input")
+    # weights whose immediate gain overflows are named at construction
+    with pytest.raises(sopi.ParameterError, match=r"immediate gain b = sum c_i \(1 - a_i\)"):
+        sopi.CreepModel(PLAY, [1e308, 1e308], [1e-9, 1e-9], FS)
 
 
 def test_a_rate_dependent_stage_is_exact_whatever_tol_on_every_path():

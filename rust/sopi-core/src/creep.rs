@@ -90,7 +90,21 @@ impl Lags {
             ));
         }
         let a = tau.iter().map(|t| (-1.0 / (t * fs)).exp()).collect();
-        Ok(Self { c, tau, fs, a })
+        let lags = Self { c, tau, fs, a };
+        // the lags' gains must stay floats: b, which the compensator adds to H's linear
+        // term or divides by, and sum c_i, their output's bound per unit of what they follow
+        let total: f64 = lags.c.iter().sum();
+        if !(lags.immediate().is_finite() && total.is_finite()) {
+            return Err(bad(
+                "creep weights",
+                format!(
+                    "their sum ({total:e}) or immediate gain b = sum c_i (1 - a_i) ({:e}) \
+                     overflows",
+                    lags.immediate()
+                ),
+            ));
+        }
+        Ok(lags)
     }
 
     /// The immediate gain b = sum c_i (1 - a_i) of the creep's response to this sample.
@@ -347,7 +361,8 @@ fn plus_linear(h: &Model, b: f64) -> Result<Model> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CreepInverse {
     plant: Creep,
-    // the exact inverse of H + b v (creep on the input) or H's compensator (on the output)
+    // the compensator of H + b v (creep on the input) or H's (on the output): exact, or the
+    // generic solver with its stated accuracy
     inverse: Box<Model>,
     // the filter's immediate gain 1 + b on the output, 1 on the input
     gain: f64,
@@ -364,7 +379,8 @@ impl CreepInverse {
     }
 
     /// |plant(command) - target| for reachable targets at most this plus rounding (module
-    /// docs): (1 + b) times the accuracy of H's compensator, 0 where that is exact.
+    /// docs): the accuracy of the inverse it runs (H + b v's on the input), times 1 + b on
+    /// the output; 0 where that inverse is exact.
     pub fn accuracy(&self) -> f64 {
         self.inverse.accuracy() * self.gain
     }

@@ -136,12 +136,23 @@ fn model(obj: &Obj<'_>, fs: Option<f64>) -> Result<Model> {
                     )));
                 }
             }
+            let on = creep_on(obj)?;
+            if obj.opt_str("on")?.is_none()
+                && matches!(h, Model::Modified(_) | Model::Generalized(_))
+            {
+                return Err(obj.bad(format!(
+                    "a file without the field \"on\" holds lags of the input, which a {:?} \
+                     model does not take: a file of lags after the hysteresis says \"on\": \
+                     \"output\"",
+                    h.kind()
+                )));
+            }
             let creep = Creep::with(
                 h,
                 obj.numbers("weights")?,
                 obj.numbers("time_constants")?,
                 rate,
-                creep_on(obj)?,
+                on,
             )?;
             match ty {
                 "CreepModel" => Model::Creep(creep),

@@ -315,6 +315,15 @@ fn creep_files_with_and_without_the_placement() {
     let (code, message) = err(&model_file(&body("CreepModel", r#", "on": "sideways""#)));
     assert_eq!(code, SOPI_ERR_FORMAT);
     assert!(message.contains("\"on\""), "{message}");
+    // a modified model takes lags of its output only: a file without "on" names the field
+    let zones = format!(
+        r#""type": "ModifiedPlayModel", "plant": {{{PLAY}}}, "thresholds": [0.0], "weights": [1.0]"#
+    );
+    let modified = format!(r#""type": "CreepModel", "hysteresis": {{{zones}}}, {lags}"#);
+    let (code, message) = err(&model_file(&modified));
+    assert_ne!(code, 0);
+    assert!(message.contains("without the field \"on\""), "{message}");
+    assert!(ok(&model_file(&format!(r#"{modified}, "on": "output""#))).kind() == "creep");
 }
 
 #[test]
