@@ -576,16 +576,19 @@ def fit_creep_family(
 
     On the input the lags' outputs are known columns: where the record holds still the
     weights come from the holds alone (H is constant there), then the family is fitted to
-    the output less the lags' part; without holds the weights come from two Gauss-Newton
-    steps on the residual of the family's fit (`_fit_input_side`).
+    the output less the lags' part.
 
-    Each round takes the creep weights from the hysteresis model of the round before
-    (within the holds where the record has them, else over the whole record, where they
-    also absorb some of the model's own error), turns the measured output into the
-    hysteresis output those lags imply (the lag filter's exact inverse, `h = F^-1[y - c]`,
-    its lags settled at the model's rest as the creep model's are),
-    and fits the family to that. It stops when the weights settle; of the rounds' pairs it
-    keeps the one with the smallest error on the measured output."""
+    On the output, where the record holds still, each round takes the creep weights from
+    the hysteresis model of the round before (within the holds), turns the measured output
+    into the hysteresis output those lags imply (the lag filter's exact inverse, `h =
+    F^-1[y - c]`, its lags settled at the model's rest as the creep model's are), and fits
+    the family to that. It stops when the weights settle; of the rounds' pairs it keeps the
+    one with the smallest error on the measured output.
+
+    Without holds, on either side, the weights minimise the whole record's error, where
+    they also absorb some of the model's own error: two Gauss-Newton steps on the error of
+    the family's fit (`_gauss_newton_weights`; fitting the two in turn had crept for
+    dozens of rounds along what the record cannot tell apart)."""
     segs = _holds_for_fit(u, fs, warmup)
     k = len(tau)
     if on == "input":
@@ -594,19 +597,31 @@ def fit_creep_family(
     h_model, c = family_fit(u, y, offset=offset, warmup=warmup, **options)
     w = np.zeros(k)
     best: tuple[float, CreepModel, float] | None = None
+    if not segs:
+        start = (float(h_model(np.zeros(1))[0]), c)
+
+        def output_residual(
+            weights: np.ndarray, rest_c: tuple[float, float]
+        ) -> tuple[np.ndarray, CreepModel, float]:
+            # the hysteresis output these lags imply (from the rest and offset given),
+            # the family fitted to it, and the creep model's error on the record
+            rest, c0 = rest_c
+            lags = CreepModel(identity, weights, tau, fs, "output").compensator()
+            gain = 1.0 + float(np.sum(weights))
+            fitted, d = family_fit(
+                u, rest + lags(y - c0 - gain * rest), offset=offset, warmup=warmup, **options
+            )
+            m = CreepModel(fitted, weights, tau, fs, "output")
+            c1 = c0 + gain * d
+            return (m(u) + c1 - y)[warmup:], m, c1
+
+        return _gauss_newton_weights(output_residual, start, u, y, k)
     for _ in range(rounds):
         h = h_model(u)
         # the lags start settled at H's output at rest (not 0 for every family)
         rest = float(h_model(np.zeros(1))[0])
         cols = rest + lag_design(h - rest, tau, fs)
-        if segs:
-            new = _within_holds(cols, y - h, segs)
-        else:
-            creep_part = (y - c - h)[warmup:]
-            A = cols[warmup:]
-            new = np.maximum(
-                _bounded_lstsq(A.T @ A, A.T @ creep_part, np.zeros(k), np.full(k, np.inf)), 0.0
-            )
+        new = _within_holds(cols, y - h, segs)
         # they converge by a factor of about 30 a round; to 1e-4 of their sum is well
         # below what a fit of them can tell apart
         settled = np.max(np.abs(new - w), initial=0.0) <= 1e-4 * max(1e-3, float(np.sum(new)))
@@ -648,36 +663,46 @@ def _fit_input_side(
         w = _within_holds(L, y, segs)  # H[u] is constant within a hold
         h_model, c = family_fit(u, y - L @ w, offset=offset, warmup=warmup, **options)
         return CreepModel(h_model, w, tau, fs, "input"), c
-    # Without holds, H and the lags share what the record cannot tell apart, and fitting
-    # them in turn creeps along that direction for dozens of rounds. The residual after
-    # the family's fit is (nearly) linear in the weights instead: its derivative along
-    # each lag from one fit with that weight nudged, then the weights by nonnegative
-    # least squares on it (a Gauss-Newton step; exact for a fit linear in its own
-    # weights), twice, then the family fitted once more.
+
+    def input_residual(weights: np.ndarray, _: object) -> tuple[np.ndarray, CreepModel, float]:
+        fitted, c = family_fit(u, y - L @ weights, offset=offset, warmup=warmup, **options)
+        m = CreepModel(fitted, weights, tau, fs, "input")
+        return (m(u) + c - y)[warmup:], m, c
+
+    return _gauss_newton_weights(input_residual, None, u, y, k)
+
+
+def _gauss_newton_weights(
+    residual: Any, context: Any, u: np.ndarray, y: np.ndarray, k: int, steps: int = 2
+) -> tuple[CreepModel, float]:
+    """Creep weights for a record without holds, where H and the lags share what the
+    record cannot tell apart (fitting the two in turn creeps along that direction for
+    dozens of rounds): `residual(w, context) -> (error past the warmup, creep model,
+    offset)` runs the family's fit for the lags w; its error is (nearly) linear in w, so
+    its derivative along each lag comes from one fit with that weight nudged, and the
+    weights from nonnegative least squares on it (a Gauss-Newton step; exact for a family
+    fit linear in its own weights). `steps` steps (k + 1 fits each), then one more fit;
+    `context` (the output side's rest and offset) is refreshed from the latest model
+    before each step. Returns the pair with the smallest error."""
     gain = np.ptp(y) / max(float(np.ptp(u)), 1e-300)
     nudge = 1e-3 * (gain if gain > 0 else 1.0)
     w = np.zeros(k)
     best: tuple[float, CreepModel, float] | None = None
-
-    def residual(weights: np.ndarray) -> tuple[np.ndarray, Model, float]:
-        h_model, c = family_fit(u, y - L @ weights, offset=offset, warmup=warmup, **options)
-        return (y - L @ weights - c - h_model(u))[warmup:], h_model, c
-
-    for _ in range(min(rounds, 2)):
-        r0, h_model, c = residual(w)
+    for step in range(steps + 1):
+        r0, m, c = residual(w, context)
         err = float(np.sqrt(np.mean(r0**2)))
         if best is None or err < best[0]:
-            best = (err, CreepModel(h_model, w, tau, fs, "input"), c)
+            best = (err, m, c)
+        if step == steps:
+            break
         J = np.empty((len(r0), k))
         for i in range(k):
             e = np.zeros(k)
             e[i] = nudge
-            J[:, i] = (residual(w + e)[0] - r0) / nudge
-        step = _bounded_lstsq(J.T @ J, -(J.T @ r0), -w, np.full(k, np.inf))
-        w = np.maximum(w + step, 0.0)
-    r0, h_model, c = residual(w)
-    err = float(np.sqrt(np.mean(r0**2)))
-    if best is None or err < best[0]:
-        best = (err, CreepModel(h_model, w, tau, fs, "input"), c)
+            J[:, i] = (residual(w + e, context)[0] - r0) / nudge
+        delta = _bounded_lstsq(J.T @ J, -(J.T @ r0), -w, np.full(k, np.inf))
+        w = np.maximum(w + delta, 0.0)
+        if context is not None:
+            context = (float(m.hysteresis(np.zeros(1))[0]), c)
     assert best is not None
     return best[1], best[2]
