@@ -163,7 +163,9 @@ class BoucWenCompensator(_BoucWenBase):
 
     @property
     def tolerance(self) -> tuple[float, int]:
-        """(tol, max_iter) of its solver steps (where the series misses)."""
+        """(tol, max_iter): every command meets its target within tol (0: to rounding);
+        max_iter bounds the generic solver's steps where the series and its Newton steps
+        miss."""
         options = self._core.solver_tolerance()
         assert options is not None
         return options

@@ -592,7 +592,7 @@ def fit_creep_family(
     segs = _holds_for_fit(u, fs, warmup)
     k = len(tau)
     if on == "input":
-        return _fit_input_side(family_fit, u, y, offset, warmup, fs, tau, options, segs, rounds)
+        return _fit_input_side(family_fit, u, y, offset, warmup, fs, tau, options, segs)
     identity = PlayModel([], [], 1.0)  # the lag filter alone: H = v
     h_model, c = family_fit(u, y, offset=offset, warmup=warmup, **options)
     w = np.zeros(k)
@@ -615,7 +615,8 @@ def fit_creep_family(
             c1 = c0 + gain * d
             return (m(u) + c1 - y)[warmup:], m, c1
 
-        return _gauss_newton_weights(output_residual, start, u, y, k)
+        # a weight on the output has no unit (output per output)
+        return _gauss_newton_weights(output_residual, start, k, 1e-3)
     for _ in range(rounds):
         h = h_model(u)
         # the lags start settled at H's output at rest (not 0 for every family)
@@ -652,7 +653,6 @@ def _fit_input_side(
     tau: np.ndarray,
     options: dict[str, Any],
     segs: list[tuple[int, int]],
-    rounds: int,
 ) -> tuple[CreepModel, float]:
     """`fit_creep_family` with the lags on the input: y = H[u] + L w (+ offset), L the
     lags' outputs for u (`lag_design`). Without holds: k + 1 family fits a step, two
@@ -669,11 +669,13 @@ def _fit_input_side(
         m = CreepModel(fitted, weights, tau, fs, "input")
         return (m(u) + c - y)[warmup:], m, c
 
-    return _gauss_newton_weights(input_residual, None, u, y, k)
+    # a weight here is output per input unit: nudged by a thousandth of the record's gain
+    gain = np.ptp(y) / max(float(np.ptp(u)), 1e-300)
+    return _gauss_newton_weights(input_residual, None, k, 1e-3 * (gain if gain > 0 else 1.0))
 
 
 def _gauss_newton_weights(
-    residual: Any, context: Any, u: np.ndarray, y: np.ndarray, k: int, steps: int = 2
+    residual: Any, context: Any, k: int, nudge: float, steps: int = 2
 ) -> tuple[CreepModel, float]:
     """Creep weights for a record without holds, where H and the lags share what the
     record cannot tell apart (fitting the two in turn creeps along that direction for
@@ -681,11 +683,10 @@ def _gauss_newton_weights(
     offset)` runs the family's fit for the lags w; its error is (nearly) linear in w, so
     its derivative along each lag comes from one fit with that weight nudged, and the
     weights from nonnegative least squares on it (a Gauss-Newton step; exact for a family
-    fit linear in its own weights). `steps` steps (k + 1 fits each), then one more fit;
+    fit linear in its own weights), each nudged by `nudge` (in the weights' own units).
+    `steps` steps (k + 1 fits each), then one more fit;
     `context` (the output side's rest and offset) is refreshed from the latest model
     before each step. Returns the pair with the smallest error."""
-    gain = np.ptp(y) / max(float(np.ptp(u)), 1e-300)
-    nudge = 1e-3 * (gain if gain > 0 else 1.0)
     w = np.zeros(k)
     best: tuple[float, CreepModel, float] | None = None
     for step in range(steps + 1):

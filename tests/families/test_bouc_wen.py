@@ -85,7 +85,7 @@ def test_states_chunks_streams_and_files(tmp_path):
         assert np.max(np.abs(m.simulate(y, s_comp.plant)[0] - v[333:])) < 1e-12
     with pytest.raises(TypeError, match="BoucWenCompensatorState"):
         comp.simulate(v, s_plant)
-    with pytest.raises(sopi.NonFiniteError, match="element 2"):
+    with pytest.raises(sopi.ParameterError, match="element 2 is NaN"):
         comp.state_from_array([0.0, 0.0, np.nan])
 
 

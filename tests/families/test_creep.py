@@ -349,6 +349,25 @@ def test_fit_without_holds_recovers_creep_on_the_input_with_another_family(famil
     assert f.peak_error < 2e-3 * np.ptp(y)
 
 
+@pytest.mark.parametrize("on", ["output", "input"])
+def test_creep_fits_without_holds_do_not_depend_on_the_units(on):
+    """The same record in other units of the output: the same weights on the output (they
+    have none), a thousand times them on the input (output per input), and the same
+    relative error. The output side's derivative had been taken with a step in the
+    input side's units."""
+    v, y = _no_holds()
+    with pytest.warns(sopi.IdentificationWarning, match="holds still nowhere"):
+        fits = [
+            sopi.fit(v, scale * y, model="kp", fs=FS, creep=2, creep_on=on, warmup=300)
+            for scale in (1.0, 1000.0)
+        ]
+    factor = 1000.0 if on == "input" else 1.0
+    np.testing.assert_allclose(
+        fits[1].model.weights, factor * fits[0].model.weights, rtol=1e-4, atol=1e-9
+    )
+    assert fits[1].norm_percent_error == pytest.approx(fits[0].norm_percent_error, rel=1e-4)
+
+
 @pytest.mark.parametrize("family", ["preisach", "kp"])
 def test_fit_recovers_creep_with_another_family(family):
     """Exact data from a creep model on a grid family's output: its fit on that grid

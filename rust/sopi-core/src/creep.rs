@@ -391,7 +391,7 @@ impl Hysteresis for CreepInverse {
         self.inverse.state_len() + self.plant.lags.c.len()
     }
 
-    /// The inverse's state as it checks it (a Bouc-Wen inverse's target slot may be
+    /// The inverse's state as it checks it (a Bouc-Wen inverse's output slot may be
     /// infinite), then finite lags.
     fn check_state(&self, state: &[f64]) -> Result<()> {
         check::length("creep compensator state", self.state_len(), state.len())?;

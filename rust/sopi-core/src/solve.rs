@@ -1007,10 +1007,13 @@ impl<M: Monotone> Hysteresis for Solved<M> {
         self.plant.check_state(&state[..n])?;
         match state[n..].iter().position(|x| x.is_nan()) {
             None => Ok(()),
-            Some(i) => Err(Error::NonFinite {
+            Some(i) => Err(Error::InvalidParameter {
                 what: "compensator state",
-                index: n + i,
-                value: f64::NAN,
+                reason: format!(
+                    "element {} is NaN: the values after the plant's state may be any \
+                     number, infinite too, but not NaN",
+                    n + i
+                ),
             }),
         }
     }
