@@ -300,6 +300,13 @@ def test_lags_on_the_input_of_a_family_with_a_linear_term_match_the_equations(fa
     assert sopi.from_dict(m.to_dict()).on == "input"
 
 
+def _fit_on_the_input(v: np.ndarray, y: np.ndarray, family: str, options: dict) -> sopi.Fit:
+    """`family` with creep lags of the input at the true time constants."""
+    return sopi.fit(
+        v, y, model=family, creep=True, fs=FS, time_constants=TAU, creep_on="input", **options
+    )
+
+
 @pytest.mark.parametrize("family", ["bouc-wen", "preisach"])
 def test_fit_recovers_creep_on_the_input_with_another_family(family):
     """Exact data from Kuhnen's form with a Bouc-Wen or Preisach model: the weights come
@@ -308,16 +315,7 @@ def test_fit_recovers_creep_on_the_input_with_another_family(family):
     u = record()
     y = 5 + sopi.CreepModel(h, C, TAU, FS, on="input")(u)
     options = {"grid": h.grid} if family == "preisach" else {}  # type: ignore[attr-defined]
-    f = sopi.fit(
-        50 + u,
-        y,
-        model=family,
-        creep=True,
-        fs=FS,
-        time_constants=TAU,
-        creep_on="input",
-        **options,
-    )
+    f = _fit_on_the_input(50 + u, y, family, options)
     assert f.model.on == "input" and type(f.model.hysteresis) is type(h)
     np.testing.assert_allclose(f.model.weights, C, rtol=1e-6)
     assert f.peak_error < 1e-5 * np.ptp(y)
@@ -335,16 +333,7 @@ def test_fit_without_holds_recovers_creep_on_the_input_with_another_family(famil
     y = 5 + sopi.CreepModel(h, C, TAU, FS)(v)
     options = {"grid": h.grid, "a": h.a} if family == "kp" else {}  # type: ignore[attr-defined]
     with pytest.warns(sopi.IdentificationWarning, match="holds still nowhere"):
-        f = sopi.fit(
-            50 + v,
-            y,
-            model=family,
-            creep=True,
-            fs=FS,
-            time_constants=TAU,
-            creep_on="input",
-            **options,
-        )
+        f = _fit_on_the_input(50 + v, y, family, options)
     np.testing.assert_allclose(f.model.weights, C, rtol=0.02)
     assert f.peak_error < 2e-3 * np.ptp(y)
 
