@@ -19,7 +19,7 @@ from . import _core, _json
 from ._arrays import as_real, as_vector, frozen
 from ._family import Family, unit_scales
 from ._state import _FlatState
-from .models import CORE_KINDS, READERS, Model, solver_options
+from .models import CORE_KINDS, READERS, Model, solver_fields, solver_options
 
 
 class _BoucWenValues(_FlatState):
@@ -172,17 +172,14 @@ class BoucWenCompensator(_BoucWenBase):
 
     def _params(self) -> dict[str, Any]:
         d, a, b, g = self.parameters
-        out: dict[str, Any] = {
+        return {
             "type": "BoucWenCompensator",
             "d": d,
             "alpha": a,
             "beta": b,
             "gamma": g,
+            **solver_fields(self._core),
         }
-        tol, max_iter = self.tolerance
-        if (tol, max_iter) != (0.0, 100):
-            out.update(tol=tol, max_iter=max_iter)
-        return out
 
 
 def _read(d: dict[str, Any]) -> Model:

@@ -30,7 +30,16 @@ from ._arrays import as_rate, as_vector, frozen
 from ._state import _FlatState
 from .errors import IdentificationWarning, NonFiniteError, ParameterError
 from .identify import _bounded_lstsq
-from .models import CORE_KINDS, READERS, Model, PlayModel, _core_of, _wrap_core, solver_options
+from .models import (
+    CORE_KINDS,
+    READERS,
+    Model,
+    PlayModel,
+    _core_of,
+    _wrap_core,
+    solver_fields,
+    solver_options,
+)
 
 
 class CreepState(_FlatState):
@@ -203,11 +212,7 @@ class CreepCompensator(_CreepBase):
         return CreepModel(h, c, tau, fs, self.on)
 
     def _params(self) -> dict[str, Any]:
-        d = super()._params()
-        options = _core.creep_tolerance(self._core)
-        if options is not None and options != (0.0, 100):
-            d.update(tol=options[0], max_iter=options[1])
-        return d
+        return {**super()._params(), **solver_fields(self._core)}
 
 
 def _families() -> tuple[type, ...]:
@@ -595,8 +600,6 @@ def fit_creep_family(
         return _fit_input_side(family_fit, u, y, offset, warmup, fs, tau, options, segs)
     identity = PlayModel([], [], 1.0)  # the lag filter alone: H = v
     h_model, c = family_fit(u, y, offset=offset, warmup=warmup, **options)
-    w = np.zeros(k)
-    best: tuple[float, CreepModel, float] | None = None
     if not segs:
         start = (float(h_model(np.zeros(1))[0]), c)
 
@@ -617,6 +620,8 @@ def fit_creep_family(
 
         # a weight on the output has no unit (output per output)
         return _gauss_newton_weights(output_residual, start, k, 1e-3)
+    w = np.zeros(k)
+    best: tuple[float, CreepModel, float] | None = None
     for _ in range(rounds):
         h = h_model(u)
         # the lags start settled at H's output at rest (not 0 for every family)

@@ -223,7 +223,9 @@ class KPCompensator(_KPBase):
     @property
     def tolerance(self) -> tuple[float, int]:
         """(tol, max_iter) of the solver."""
-        return _core.kp_tolerance(self._core)
+        options = self._core.solver_tolerance()
+        assert options is not None
+        return options
 
     def _params(self) -> dict[str, Any]:
         tol, max_iter = self.tolerance

@@ -77,6 +77,15 @@ def _model_list(models: Iterable[Model], what: str) -> tuple[Model, ...]:
     return tuple(models)
 
 
+def solver_fields(core: Any) -> dict[str, Any]:
+    """A file's "tol" and "max_iter" for a compensator whose core (or whose creep
+    lags' hysteresis part) is the solver, where they are not the defaults; else none."""
+    options = core.solver_tolerance()
+    if options is None or options == (0.0, 100):
+        return {}
+    return {"tol": options[0], "max_iter": options[1]}
+
+
 def solver_options(tol: Any, max_iter: Any) -> tuple[float, int]:
     """A compensator's `tol` (a finite float >= 0) and `max_iter` (1 to 2**31 - 1),
     checked for every family, the closed-form ones too (which need neither)."""

@@ -59,7 +59,7 @@ from ._grid import (
 )
 from ._state import State
 from .errors import ParameterError
-from .models import CORE_KINDS, READERS, Model, solver_options
+from .models import CORE_KINDS, READERS, Model, solver_fields, solver_options
 
 
 # -- the Preisach model (core-backed) -----------------------------------------------------
@@ -283,11 +283,11 @@ class PreisachCompensator(_PreisachBase):
         return self._core.accuracy
 
     def _params(self) -> dict[str, Any]:
-        d: dict[str, Any] = {"type": "PreisachCompensator", "plant": self.plant._params()}
-        tol, max_iter = _core.preisach_tolerance(self._core)
-        if (tol, max_iter) != (0.0, 100):
-            d.update(tol=tol, max_iter=max_iter)
-        return d
+        return {
+            "type": "PreisachCompensator",
+            "plant": self.plant._params(),
+            **solver_fields(self._core),
+        }
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (_read, (self._params(),))

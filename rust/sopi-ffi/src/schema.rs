@@ -136,17 +136,7 @@ fn model(obj: &Obj<'_>, fs: Option<f64>) -> Result<Model> {
                     )));
                 }
             }
-            let on = creep_on(obj)?;
-            if obj.opt_str("on")?.is_none()
-                && matches!(h, Model::Modified(_) | Model::Generalized(_))
-            {
-                return Err(obj.bad(format!(
-                    "a file without the field \"on\" holds lags of the input, which a {:?} \
-                     model does not take: a file of lags after the hysteresis says \"on\": \
-                     \"output\"",
-                    h.kind()
-                )));
-            }
+            let on = creep_on(obj, &h)?;
             let creep = Creep::with(
                 h,
                 obj.numbers("weights")?,
@@ -248,9 +238,15 @@ fn play(obj: &Obj<'_>) -> Result<PlayModel> {
     Ok(PlayModel::new(r, p, q)?)
 }
 
-/// What a creep model's lags follow: field "on", "input" when absent (files before it).
-fn creep_on(obj: &Obj<'_>) -> Result<CreepOn> {
+/// What a creep model's lags follow: field "on", "input" when absent (files before it,
+/// which held no hysteresis part `h` without a linear term in its input).
+fn creep_on(obj: &Obj<'_>, h: &Model) -> Result<CreepOn> {
     match obj.opt_str("on")? {
+        None if matches!(h, Model::Modified(_) | Model::Generalized(_)) => Err(obj.bad(format!(
+            "a file without the field \"on\" holds lags of the input, which a {:?} model \
+             does not take: a file of lags after the hysteresis says \"on\": \"output\"",
+            h.kind()
+        ))),
         None | Some("input") => Ok(CreepOn::Input),
         Some("output") => Ok(CreepOn::Output),
         Some(other) => Err(obj.bad(format!(

@@ -63,13 +63,3 @@ pub(crate) fn creep_on_output(model: &PyModel) -> PyResult<bool> {
     };
     Ok(m.on() == CreepOn::Output)
 }
-
-/// (tol, max_iter) of a creep compensator whose hysteresis part the generic solver
-/// inverts; `None` when the whole compensator is closed-form.
-#[pyfunction]
-pub(crate) fn creep_tolerance(model: &PyModel) -> PyResult<Option<(f64, u32)>> {
-    match &model.inner {
-        Model::CreepInverse(_) => Ok(model.inner.tolerance().map(|t| (t.abs, t.max_iter))),
-        _ => Err(PyTypeError::new_err("not a creep compensator")),
-    }
-}

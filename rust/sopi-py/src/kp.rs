@@ -57,15 +57,6 @@ pub(crate) fn kp_parameters<'py>(
     ))
 }
 
-/// (tol, max_iter) of a KP compensator.
-#[pyfunction]
-pub(crate) fn kp_tolerance(model: &PyModel) -> PyResult<(f64, u32)> {
-    match &model.inner {
-        Model::KpInverse(m) => Ok((m.tolerance().abs, m.tolerance().max_iter)),
-        _ => Err(PyTypeError::new_err("not a KP compensator")),
-    }
-}
-
 /// (kernel outputs of shape (len(v), n), final state) from `state` (`None`: zero).
 #[pyfunction]
 #[pyo3(signature = (model, v, state=None))]

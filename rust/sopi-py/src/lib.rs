@@ -167,12 +167,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(portable::simulate_portable, m)?)?;
     m.add_function(wrap_pyfunction!(kp::kp_new, m)?)?;
     m.add_function(wrap_pyfunction!(kp::kp_parameters, m)?)?;
-    m.add_function(wrap_pyfunction!(kp::kp_tolerance, m)?)?;
     m.add_function(wrap_pyfunction!(kp::kp_operators, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_new, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_parameters, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_state, m)?)?;
-    m.add_function(wrap_pyfunction!(preisach::preisach_tolerance, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_relays, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::preisach_gram, m)?)?;
     m.add_function(wrap_pyfunction!(preisach::gram_factor, m)?)?;
@@ -191,7 +189,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(creep::creep_new, m)?)?;
     m.add_function(wrap_pyfunction!(creep::creep_parts, m)?)?;
     m.add_function(wrap_pyfunction!(creep::creep_on_output, m)?)?;
-    m.add_function(wrap_pyfunction!(creep::creep_tolerance, m)?)?;
     m.add_function(wrap_pyfunction!(limits::delay_new, m)?)?;
     m.add_function(wrap_pyfunction!(limits::delay_samples, m)?)?;
     m.add_function(wrap_pyfunction!(state::lazy_state, m)?)?;

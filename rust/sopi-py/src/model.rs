@@ -384,7 +384,7 @@ impl PyModel {
     }
 
     /// (tol, max_iter) of a compensator whose model the core's solver inverts (or of a
-    /// series holding one); `None` for the others.
+    /// creep compensator whose hysteresis part it inverts); `None` for the others.
     fn solver_tolerance(&self) -> Option<(f64, u32)> {
         self.inner.tolerance().map(|t| (t.abs, t.max_iter))
     }

@@ -74,15 +74,6 @@ pub(crate) fn preisach_parameters<'py>(py: Python<'py>, m: &PyModel) -> PyResult
     ))
 }
 
-/// (tol, max_iter) of a Preisach compensator.
-#[pyfunction]
-pub(crate) fn preisach_tolerance(m: &PyModel) -> PyResult<(f64, u32)> {
-    match &m.inner {
-        Model::PreisachInverse(c) => Ok((c.tolerance().abs, c.tolerance().max_iter)),
-        _ => Err(PyTypeError::new_err("not a Preisach compensator")),
-    }
-}
-
 /// The state (core layout) whose staircase has the given extrema, merged where no grid
 /// level separates them.
 #[pyfunction]
