@@ -277,9 +277,10 @@ impl BoucWen {
     /// state (h, v, last): the h that the output `last` at v implies, hg = d v - last
     /// (last: the last target less the last guess's error of h, so hg is h to about one
     /// rounding; after a mend or the generic solver the output reached), the branch the target's side
-    /// takes from there, the slope s = d - h' and h' of the one-step map at v, and from
-    /// them the inverse series of that branch, u = sum b_n(lambda) D^n in D = k delta /
-    /// s and lambda = h' / s (`series`), accurate to rounding for the usual small steps.
+    /// takes from there, the slope s = d - h' of the one-step map at v and y = d / s,
+    /// and from them the inverse series of that branch, u = sum b_n D^n in D = k delta /
+    /// s with b_n polynomials in y (`series`), accurate to rounding for the usual small
+    /// steps.
     /// The plant's step there from its own h (on the guess's side: one exponential) is
     /// the state update if its output meets the target (`meets`); else up to two Newton
     /// steps from it (`mend`), each checked by the plant's step. What misses still (the
@@ -294,6 +295,7 @@ impl BoucWen {
         tol: Tolerance,
     ) -> usize {
         let (d, a) = (self.d, self.a);
+        let rd = 1.0 / d;
         let (mut h, mut v, mut last) = (state[0], state[1], state[2]);
         let mut done = 0;
         for (&target, out) in targets.iter().zip(commands.iter_mut()) {
@@ -302,27 +304,32 @@ impl BoucWen {
             // after the plant's step for it, so the guess and that step (for the check)
             // run side by side.
             let hg = d.mul_add(v, -last);
+            // within the tolerance the command stays at v: a step of 0 (x = v + 0), by a
+            // select on delta, known early, not on x at the chain's end
             let delta = target - last;
+            let delta = if delta.abs() <= tol.abs { 0.0 } else { delta };
             // blends, not branches: the side changes unpredictably with a noisy target
             // same_side(hg, delta), by a blend in the float registers (`pick_eq`)
             let side = hg.copysign(delta);
-            // k = +-c on that side; the slope s = d - h' at v there (h' = a - k hg),
-            // lambda = h' / s: both sides' reciprocals, from |hg| alone (k hg is
-            // c_same |hg| on h's side, -c_opp |hg| against it), so that the divisions
-            // need not wait for delta or the side's test
+            // k = +-c on that side; the slope s = d - h' at v there (h' = a - k hg) and
+            // y = d / s: both sides' quotients, from |hg| alone (k hg is c_same |hg| on
+            // h's side, -c_opp |hg| against it), so that the divisions need not wait for
+            // the side's test. The series' coefficients are polynomials in y itself, so
+            // that they start as the division ends (in lambda = h' / s = y - 1 they
+            // waited for one more operation on the chain from command to command).
             let c = pick_eq(side, hg, self.c_same, self.c_opp);
-            let (inv_same, inv_opp) = (
-                1.0 / self.c_same.mul_add(hg.abs(), d - a),
-                1.0 / (-self.c_opp).mul_add(hg.abs(), d - a),
+            let (y_same, y_opp) = (
+                d / self.c_same.mul_add(hg.abs(), d - a),
+                d / (-self.c_opp).mul_add(hg.abs(), d - a),
             );
-            let inv = pick_eq(side, hg, inv_same, inv_opp);
-            let scaled = delta * inv;
-            // D = k delta / s = c |delta| / s (k has delta's sign, and s > 0), and x = v +
-            // scaled (1 + l D q) as (v + scaled) + (scaled l D) q: the terms beside the
+            let y = pick_eq(side, hg, y_same, y_opp);
+            // delta / s and D = k delta / s = c |delta| / s (k has delta's sign, s > 0),
+            // as y / d times what is known before the division; x = v + scaled (1 +
+            // lambda D q) as (v + scaled) + (scaled lambda D) q: the terms beside the
             // series run beside it
-            let (l, dd) = (d.mul_add(inv, -1.0), (c * delta.abs()) * inv);
-            let x = (scaled * (l * dd)).mul_add(series(dd, l), v + scaled);
-            let x = if delta.abs() <= tol.abs { v } else { x };
+            let scaled = (delta * rd) * y;
+            let (l, dd) = (y - 1.0, ((c * delta.abs()) * rd) * y);
+            let x = (scaled * (l * dd)).mul_add(series(dd, y), v + scaled);
             // the plant's step there, on the side the guess took (the only one that
             // step can take unless rounding put x on the other side of v)
             let h1 = if (x - v) * delta >= 0.0 {
@@ -446,48 +453,55 @@ impl BoucWen {
 
 /// The inverse series of one branch of the one-step map, u / D = 1 + sum_{n >= 2} b_n
 /// D^(n-1), for D = k u + lambda (e^(-k u) - 1 + k u) (the map's equation in the scaled
-/// step k du and target k delta / s), to D^7: b_n are polynomials in lambda (series
-/// reversion, exact rationals). The error, about b_9 D^8, is below rounding for D up to
-/// about 0.02 (a step of 0.6 at beta + gamma = 0.03; to D^5, one sample in five of a
-/// noisy command missed) and leaves one Newton step from the plant's own output where it
-/// is not. Returns q = sum_{n >= 2} P_n(lambda) D^(n-2), b_n = lambda P_n: u / D = 1 +
-/// lambda D q (the caller adds the 1 and the factor beside the series).
+/// step k du and target k delta / s, lambda = h' / s), to D^7: b_n = lambda P_n(lambda)
+/// with P_n polynomials (series reversion, exact rationals), here written in y = d / s
+/// = 1 + lambda, R_n(y) = P_n(y - 1), whose coefficients are exact rationals too. The
+/// error, about b_9 D^8 (b_9 grows like lambda^7), is below rounding for lambda D up to
+/// about 0.005 (D = 0.02, a step of 0.6 at beta + gamma = 0.03, at the lambda of about
+/// 0.3 of a fitted piezo; to D^5, one sample in five of a noisy command missed) and
+/// leaves one Newton step from the plant's own output where it is not. Returns q =
+/// sum_{n >= 2} R_n(y) D^(n-2): u / D = 1 + lambda D q (the caller adds the 1 and the
+/// factor beside the series).
 #[inline(always)]
-fn series(dd: f64, lam: f64) -> f64 {
-    // b_n = l P_n(l): the P_n by Estrin in l with fused multiply-adds, then
-    // sum_n P_n D^(n-2), Estrin in D
+fn series(dd: f64, y: f64) -> f64 {
+    // the R_n by Estrin in y with fused multiply-adds, then sum_n R_n D^(n-2), Estrin in
+    // D. (Near y = 1, the small lambda, R_n's terms cancel to P_n(0): a few ulps of their
+    // sizes, at most about 2^n, lost in a term of order D^(n-2).)
     let f = |a: f64, b: f64, c: f64| a.mul_add(b, c);
-    let (l, l2) = (lam, lam * lam);
-    let l4 = l2 * l2;
+    let (y2, y4) = (y * y, y * y * (y * y));
     let p2 = -0.5;
-    let p3 = f(0.5, l, 1.0 / 6.0);
-    let p4 = -f(l2, 5.0 / 8.0, f(l, 5.0 / 12.0, 1.0 / 24.0));
+    let p3 = f(y, 1.0 / 2.0, -1.0 / 3.0);
+    let p4 = f(y2, -5.0 / 8.0, f(y, 5.0 / 6.0, -1.0 / 4.0));
     let p5 = f(
-        l2,
-        f(l, 7.0 / 8.0, 7.0 / 8.0),
-        f(l, 5.0 / 24.0, 1.0 / 120.0),
+        y2,
+        f(y, 7.0 / 8.0, -7.0 / 4.0),
+        f(y, 13.0 / 12.0, -1.0 / 5.0),
     );
-    let p6 = -f(
-        l2,
-        f(l2, 21.0 / 16.0, f(l, 7.0 / 4.0, 49.0 / 72.0)),
-        f(l, 7.0 / 90.0, 1.0 / 720.0),
-    );
-    let p7 = f(
-        l4,
-        f(l, 33.0 / 16.0, 55.0 / 16.0),
+    let p6 = f(
+        y4,
+        -21.0 / 16.0,
         f(
-            l2,
-            f(l, 15.0 / 8.0, 137.0 / 360.0),
-            f(l, 17.0 / 720.0, 1.0 / 5040.0),
+            y2,
+            f(y, 7.0 / 2.0, -119.0 / 36.0),
+            f(y, 77.0 / 60.0, -1.0 / 6.0),
         ),
     );
-    let p8 = -f(
-        l4,
-        f(l2, 429.0 / 128.0, f(l, 429.0 / 64.0, 605.0 / 128.0)),
+    let p7 = f(
+        y4,
+        f(y, 33.0 / 16.0, -55.0 / 8.0),
         f(
-            l2,
-            f(l, 407.0 / 288.0, 65.0 / 384.0),
-            f(l, 41.0 / 6720.0, 1.0 / 40320.0),
+            y2,
+            f(y, 35.0 / 4.0, -236.0 / 45.0),
+            f(y, 29.0 / 20.0, -1.0 / 7.0),
+        ),
+    );
+    let p8 = f(
+        y4,
+        f(y2, -429.0 / 128.0, f(y, 429.0 / 32.0, -1375.0 / 64.0)),
+        f(
+            y2,
+            f(y, 2519.0 / 144.0, -241.0 / 32.0),
+            f(y, 223.0 / 140.0, -1.0 / 8.0),
         ),
     );
     let (d2, d4) = (dd * dd, dd * dd * (dd * dd));
@@ -977,6 +991,79 @@ mod tests {
             assert!((e - -(-y).exp_m1()).abs() <= 2.0 * f64::EPSILON * e);
             assert!((m - (-y).exp()).abs() <= 2.0 * f64::EPSILON * m);
         }
+    }
+
+    /// The series in lambda = y - 1, as it was written first (P_n(lambda)), for the test.
+    fn series_in_lambda(dd: f64, l: f64) -> f64 {
+        let f = |a: f64, b: f64, c: f64| a.mul_add(b, c);
+        let (l2, l4) = (l * l, l * l * (l * l));
+        let p = [
+            -0.5,
+            f(0.5, l, 1.0 / 6.0),
+            -f(l2, 5.0 / 8.0, f(l, 5.0 / 12.0, 1.0 / 24.0)),
+            f(
+                l2,
+                f(l, 7.0 / 8.0, 7.0 / 8.0),
+                f(l, 5.0 / 24.0, 1.0 / 120.0),
+            ),
+            -f(
+                l2,
+                f(l2, 21.0 / 16.0, f(l, 7.0 / 4.0, 49.0 / 72.0)),
+                f(l, 7.0 / 90.0, 1.0 / 720.0),
+            ),
+            f(
+                l4,
+                f(l, 33.0 / 16.0, 55.0 / 16.0),
+                f(
+                    l2,
+                    f(l, 15.0 / 8.0, 137.0 / 360.0),
+                    f(l, 17.0 / 720.0, 1.0 / 5040.0),
+                ),
+            ),
+            -f(
+                l4,
+                f(l2, 429.0 / 128.0, f(l, 429.0 / 64.0, 605.0 / 128.0)),
+                f(
+                    l2,
+                    f(l, 407.0 / 288.0, 65.0 / 384.0),
+                    f(l, 41.0 / 6720.0, 1.0 / 40320.0),
+                ),
+            ),
+        ];
+        p.iter().rev().fold(0.0, |acc, &pn| f(acc, dd, pn))
+    }
+
+    /// The inverse series solves the one-step map's scaled equation
+    /// D = w + lambda (e^(-w) - 1 + w) for w = k u: to rounding for small lambda D,
+    /// beyond it to its truncation (about b_9 D^9, b_9 = lambda P_9(lambda), which leaves
+    /// a miss to the mend), over the lambda of monotone models (y = d / s = 1 + lambda,
+    /// 1 to 5 here); and its coefficients in y are those in lambda, P_n(y - 1), to
+    /// rounding.
+    #[test]
+    fn inverse_series_solves_the_scaled_map() {
+        for lam in [0.0, 1e-3, 0.1, 0.35, 0.6, 1.0, 2.0, 4.0] {
+            let y = 1.0 + lam;
+            for dd in [1e-6, 1e-4, 1e-3, 4e-3, 0.01, 0.02] {
+                let w = dd * (1.0 + lam * dd * series(dd, y));
+                let map = w + lam * ((-w).exp_m1() + w);
+                let allowed =
+                    4.0 * f64::EPSILON * dd + 40.0 * lam * (1.0 + lam).powi(6) * dd.powi(9);
+                assert!(
+                    (map - dd).abs() <= allowed,
+                    "lambda {lam}, D {dd}: map {map}, off by {:e}",
+                    map - dd
+                );
+                let w_lambda = dd * (1.0 + lam * dd * series_in_lambda(dd, lam));
+                assert!(
+                    (w - w_lambda).abs() <= 4.0 * f64::EPSILON * w,
+                    "lambda {lam}, D {dd}: {w} in y, {w_lambda} in lambda"
+                );
+            }
+        }
+        // a step with lambda D = 0.002 (D = 0.02, lambda 0.1) is met to rounding
+        let (lam, dd) = (0.1, 0.02);
+        let w = dd * (1.0 + lam * dd * series(dd, 1.0 + lam));
+        assert!((w + lam * ((-w).exp_m1() + w) - dd).abs() <= 4.0 * f64::EPSILON * dd);
     }
 
     #[test]
