@@ -276,16 +276,16 @@ impl BoucWen {
     /// The compensator's block loop ([`Monotone::run_inverse`]). Per sample, from the
     /// state (h, v, last): the h that the output `last` at v implies, hg = d v - last
     /// (last: the last target less the last guess's error of h, so hg is h to about one
-    /// rounding; after a mend or the generic solver the output reached), the branch the target's side
-    /// takes from there, the slope s = d - h' of the one-step map at v and y = d / s,
-    /// and from them the inverse series of that branch, u = sum b_n D^n in D = k delta /
-    /// s with b_n polynomials in y (`series`), accurate to rounding for the usual small
-    /// steps.
-    /// The plant's step there from its own h (on the guess's side: one exponential) is
-    /// the state update if its output meets the target (`meets`); else up to two Newton
-    /// steps from it (`mend`), each checked by the plant's step. What misses still (the
-    /// generic solver's) ends the block. The command waits for the last command only,
-    /// not for the plant's step (the check runs beside the next sample's series).
+    /// rounding; after a mend or the generic solver the output reached), the branch the
+    /// target's side takes from there, the slope s = d - h' of the one-step map at v and
+    /// y = d / s, and from them the inverse series of that branch, u = sum b_n D^n in D =
+    /// k delta / s with b_n polynomials in y (`series`), accurate to rounding for the
+    /// usual small steps. The plant's step there from its own h (on the guess's side:
+    /// one exponential) is the state update if its output meets the target (`meets`);
+    /// else up to two Newton steps from it (`mend`), each checked by the plant's step.
+    /// What misses still (the generic solver's) ends the block. The command waits for
+    /// the last command only, not for the plant's step (the check runs beside the next
+    /// sample's series).
     #[inline(always)]
     fn inverse_body(
         &self,
