@@ -304,8 +304,9 @@ impl BoucWen {
             // after the plant's step for it, so the guess and that step (for the check)
             // run side by side.
             let hg = d.mul_add(v, -last);
-            // within the tolerance the command stays at v: a step of 0 (x = v + 0), by a
-            // select on delta, known early, not on x at the chain's end
+            // within the tolerance the command stays at v: a step of 0 (x = v + 0, so
+            // +0 for v = -0), by a select on delta, known early, not on x at the chain's
+            // end
             let delta = target - last;
             let delta = if delta.abs() <= tol.abs { 0.0 } else { delta };
             // blends, not branches: the side changes unpredictably with a noisy target
@@ -391,6 +392,17 @@ impl BoucWen {
         target: f64,
         tol: Tolerance,
     ) -> Option<(f64, f64)> {
+        // An estimate of h rounded past its bound (at a least slope of a few ulps) can
+        // take the slope against h to 0 and the guess to NaN, a step of 0 included:
+        // then the last command, checked as the loop checks (it meets a repeated
+        // target), and Newton's steps from there.
+        let (x, h1) = if x.is_finite() {
+            (x, h1)
+        } else if self.meets(tol, v, h, target) {
+            return Some((v, h));
+        } else {
+            (v, h)
+        };
         let up = target > self.d * v - h;
         let mut far = (target + if up { self.t_same } else { -self.t_same }) / self.d;
         if !(self.d * far).is_finite() {
@@ -1046,8 +1058,12 @@ mod tests {
             for dd in [1e-6, 1e-4, 1e-3, 4e-3, 0.01, 0.02] {
                 let w = dd * (1.0 + lam * dd * series(dd, y));
                 let map = w + lam * ((-w).exp_m1() + w);
-                let allowed =
-                    4.0 * f64::EPSILON * dd + 40.0 * lam * (1.0 + lam).powi(6) * dd.powi(9);
+                // to rounding where lambda D <= 0.005, as `series` states
+                let allowed = if lam * dd <= 0.005 {
+                    4.0 * f64::EPSILON * dd
+                } else {
+                    4.0 * f64::EPSILON * dd + 40.0 * lam * (1.0 + lam).powi(6) * dd.powi(9)
+                };
                 assert!(
                     (map - dd).abs() <= allowed,
                     "lambda {lam}, D {dd}: map {map}, off by {:e}",
@@ -1057,6 +1073,22 @@ mod tests {
                 assert!(
                     (w - w_lambda).abs() <= 4.0 * f64::EPSILON * w,
                     "lambda {lam}, D {dd}: {w} in y, {w_lambda} in lambda"
+                );
+            }
+        }
+        // to rounding over a finer grid of lambda D <= 0.005
+        for i in 0..=80 {
+            let lam = 0.05 * f64::from(i);
+            for j in 0..=40 {
+                let dd = 1e-5 * 2000f64.powf(f64::from(j) / 40.0); // 1e-5 to 0.02
+                if lam * dd > 0.005 {
+                    continue;
+                }
+                let w = dd * (1.0 + lam * dd * series(dd, 1.0 + lam));
+                let miss = w + lam * ((-w).exp_m1() + w) - dd;
+                assert!(
+                    miss.abs() <= 4.0 * f64::EPSILON * dd,
+                    "{lam} {dd}: {miss:e}"
                 );
             }
         }
@@ -1087,6 +1119,24 @@ mod tests {
             assert!(s >= m.min_slope() - 1e-12 && s <= Monotone::max_slope(&m) + 1e-12);
             assert!(c.abs() <= m.max_curvature() + 1e-12, "{c}");
         }
+    }
+
+    /// At the largest accepted alpha the least slope is a few ulps; an estimate of h
+    /// rounded past its bound takes the slope against h to 0 there, and the guess to
+    /// NaN. A repeated target from that state is still met by the loop, at the last
+    /// command (it went to the generic solver).
+    #[test]
+    fn a_slope_rounded_to_zero_still_meets_a_repeated_target() {
+        let m = BoucWen::new(1.0, 0.75 - 2f64.powi(-53), 0.5, 0.25).unwrap();
+        let target = 1.5 + 2f64.powi(-51);
+        let mut state = [-(1.0 - 2f64.powi(-53)), 0.5, target];
+        // the estimate d v - last = -(1 + 2^-51) is past h's bound: the slope against
+        // it, d - a - c_opp |hg|, rounds to 0
+        let hg = m.d * state[1] - state[2];
+        assert_eq!((-m.c_opp).mul_add(hg.abs(), m.d - m.a), 0.0);
+        let mut command = [f64::NAN];
+        let done = m.run_inverse(&mut state, &[target], &mut command, Tolerance::default());
+        assert_eq!((done, command[0]), (1, 0.5));
     }
 
     #[test]
