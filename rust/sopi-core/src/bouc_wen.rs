@@ -375,7 +375,8 @@ impl BoucWen {
     /// Where the guess x (with h1 the plant's h there) misses `target`: Newton steps from
     /// the plant's output, two at most (a step that takes h across zero leaves the
     /// series' branch), each checked by the plant's step; None where they still miss.
-    /// First, for a target so far from the output that the step takes h to its bound
+    /// A guess that is not finite is replaced by the last command (see below). Then, for
+    /// a target so far from the output that the step takes h to its bound
     /// (c_same |x - v| > 40: h then rounds to +-a / c_same), the answer of the map's
     /// linear part there, (target +- a / c_same) / d: a jump of 1e300 had defeated the
     /// series, Newton's steps and the generic solver's bracket alike. Out of line, so
