@@ -233,8 +233,9 @@ class PreisachModel(_PreisachBase):
         level (by up to twice the weight on that grid line), so an exact inverse does not
         exist: fed to this model, the compensator's output reproduces a reachable desired
         output to within `compensator().accuracy`, half the largest jump on a grid line
-        (the largest total weight of a row alpha = x_k or a column beta = x_k), or `tol`
-        if larger, plus rounding. With q = 0 the reachable range is [-sum mu, +sum mu];
+        (the largest total weight of a row alpha = x_k or a column beta = x_k; two levels
+        that are neighbouring floats, with no input between them, count as one line), or
+        `tol` if larger, plus rounding. With q = 0 the reachable range is [-sum mu, +sum mu];
         beyond it the command saturates at the outermost grid level. NotInvertibleError
         (a ValueError) for negative weights or q < 0 (not monotone)."""
         return PreisachCompensator(self, tol, max_iter)
@@ -278,8 +279,8 @@ class PreisachCompensator(_PreisachBase):
     @property
     def accuracy(self) -> float:
         """The bound on |plant(comp(y)) - y| for reachable y (to rounding): half the
-        largest output jump (the largest total weight on one grid line), or the solver's
-        tolerance if larger."""
+        largest output jump (the largest total weight on one grid line, two levels that
+        are neighbouring floats counting as one), or the solver's tolerance if larger."""
         return self._core.accuracy
 
     def _params(self) -> dict[str, Any]:

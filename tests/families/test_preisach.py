@@ -308,6 +308,24 @@ def test_compensator_within_its_documented_accuracy(q):
     assert comp.accuracy < 0.15 * total
 
 
+def test_levels_that_are_neighbouring_floats_count_as_one_line_in_the_accuracy():
+    # No input lies between two such levels, so a target between the outputs on either
+    # side of both is missed by up to half their joint jump: the stated accuracy covers
+    # it (it was half of one line's jump, exceeded up to 1.6 times on these models).
+    rng = np.random.default_rng(1)
+    for trial in range(200):
+        grid = np.sort(rng.uniform(-1, 1, rng.integers(2, 8)))
+        i = rng.integers(0, len(grid))
+        grid = np.unique(np.concatenate([grid, [np.nextafter(grid[i], 2)]]))
+        n = len(grid)
+        w = rng.uniform(0, 1, n * (n + 1) // 2) * (rng.uniform(size=n * (n + 1) // 2) < 0.7)
+        plant = PreisachModel(grid, w, q=(0.0, 0.1)[trial % 2])
+        comp = plant.compensator()
+        y_d = rng.uniform(-0.99, 0.99, 400) * np.sum(w)
+        miss = np.max(np.abs(plant(comp(y_d)) - y_d))
+        assert miss <= comp.accuracy * (1 + 1e-12), (trial, miss, comp.accuracy)
+
+
 @pytest.mark.parametrize("x0", [0.0, 50.0, 1234.5])
 def test_a_fits_command_path_keeps_the_stated_accuracy_through_its_offsets(x0):
     # a target inside a jump puts the command at a grid level, where the relays switch;

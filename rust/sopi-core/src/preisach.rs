@@ -111,12 +111,19 @@ impl Preisach {
         }
         let total = table[n * w];
         // Half the largest jump on a grid line: the largest total weight of a row
-        // alpha = x_k or a column beta = x_k.
+        // alpha = x_k or a column beta = x_k. Two levels that are neighbouring floats
+        // count as one line: no input lies between them, and a move of one float from
+        // the lower to the upper (or back) switches both rows (or both columns).
         let mut jump = 0.0f64;
+        let mut last = (0.0f64, 0.0f64);
         for k in 0..n {
             let row: f64 = weights[tri(k)..tri(k) + k + 1].iter().sum();
             let col: f64 = (k..n).map(|i| weights[tri(i) + k]).sum();
             jump = jump.max(row).max(col);
+            if k > 0 && grid[k] == crate::solve::next_float(grid[k - 1], true) {
+                jump = jump.max(last.0 + row).max(last.1 + col);
+            }
+            last = (row, col);
         }
         let mut m = Self {
             grid: alloc::copy("grid", grid)?,
@@ -812,7 +819,8 @@ impl Monotone for Preisach {
         }
     }
 
-    /// Half the largest jump: the largest total weight on one grid line.
+    /// Half the largest jump: the largest total weight on one grid line (two levels
+    /// that are neighbouring floats counting as one).
     fn jump_accuracy(&self) -> f64 {
         self.jump
     }
@@ -838,7 +846,8 @@ impl Monotone for Preisach {
 }
 
 /// The numerical compensator of a Preisach model (the generic solver on its one-step
-/// map): it meets reachable targets to within half the largest jump on a grid line.
+/// map): it meets reachable targets to within half the largest jump on a grid line (two
+/// levels that are neighbouring floats making one line).
 pub type PreisachInverse = Solved<Preisach>;
 
 #[cfg(test)]
@@ -1149,6 +1158,35 @@ mod tests {
         assert!(PreisachInverse::new(m, Default::default()).is_err());
         let m = random_model(10, 4, true, -0.2);
         assert!(PreisachInverse::new(m, Default::default()).is_err());
+    }
+
+    /// Two levels that are neighbouring floats: no input lies between them, so the jump
+    /// across both is one, and the stated accuracy is half of it (it was half of the
+    /// larger line's alone, which a target between the two outputs missed).
+    #[test]
+    fn neighbouring_levels_make_one_jump() {
+        let g0 = -0.789_320_181_618_479_f64;
+        let g1 = f64::from_bits(g0.to_bits() - 1); // the float above (g0 < 0)
+        assert!(g1 > g0 && g1 == crate::solve::next_float(g0, true));
+        // weight on the two diagonal relays only (tril order: (0,0), (1,0), (1,1), ...)
+        let w = [0.875, 0.0, 0.5, 0.0, 0.0, 0.0];
+        let plant = Preisach::new(&[g0, g1, 0.45], &w, 0.0).unwrap();
+        let inv = PreisachInverse::new(plant.clone(), Default::default()).unwrap();
+        assert_eq!(inv.accuracy(), 1.375);
+        // rising to g1 switches both rows on; the next float down, g0, both columns off
+        let mut s = plant.zero_state();
+        assert_eq!(plant.advance(&mut s, -1.0), -1.375);
+        assert_eq!(plant.advance(&mut s, g1), 1.375);
+        assert_eq!(plant.peek(&s, g0), -1.375);
+        for t in [-1.0, -0.0135, 0.0, 0.5, 1.0] {
+            let x = inv.command(&s, t).x;
+            let y = plant.peek(&s, x);
+            assert!((y - t).abs() <= inv.accuracy(), "target {t}: {y} at {x}");
+        }
+        // levels further apart do not merge
+        let apart = Preisach::new(&[g0, 0.0, 0.45], &w, 0.0).unwrap();
+        let inv = PreisachInverse::new(apart, Default::default()).unwrap();
+        assert_eq!(inv.accuracy(), 0.875);
     }
 
     #[test]
