@@ -26,7 +26,7 @@ use crate::error::{Error, Result};
 use crate::kernel::{max, min};
 use crate::model::Hysteresis;
 use crate::prelude::*;
-use crate::solve::{Monotone, Piece, Solved, Tolerance};
+use crate::solve::{next_float, Monotone, Piece, Solved, Tolerance};
 
 /// Operators, weights, linear term, rate gain and sample rate.
 #[derive(Debug, Clone, PartialEq)]
@@ -436,11 +436,6 @@ fn close(
         || (x.is_finite()
             && miss < f64::INFINITY
             && miss <= SNAP * f64::EPSILON * min(size(), f64::MAX))
-}
-
-/// The float next to the finite `x`, above it if `up`, else below.
-fn next_float(x: f64, up: bool) -> f64 {
-    unkey(key(x) + if up { 1 } else { -1 })
 }
 
 /// The floats as integers in the same order (-0 and +0 one apart), for bisection.
