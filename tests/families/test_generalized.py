@@ -114,7 +114,10 @@ def test_fit_recovers_its_own_family():
     assert np.max(np.abs(3 + plant(f.compensate(y_d) - 50) - y_d)) < 1e-3 * np.ptp(y_d)
     # every model the fit searches has a compensator: even unreachable targets (beyond
     # the envelope's saturation) get finite commands instead of an error
-    assert np.all(np.isfinite(f.compensate(3 + 10 * (y_d - 3))))
+    with pytest.warns(sopi.RangeWarning) as caught:
+        assert np.all(np.isfinite(f.compensate(3 + 10 * (y_d - 3))))
+    said = " ".join(str(w.message) for w in caught)
+    assert "leave the output range" in said and "clipped to the limits" in said
 
 
 def test_bad_envelopes():
