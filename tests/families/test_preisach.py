@@ -326,6 +326,27 @@ def test_levels_that_are_neighbouring_floats_count_as_one_line_in_the_accuracy()
         assert miss <= comp.accuracy * (1 + 1e-12), (trial, miss, comp.accuracy)
 
 
+@pytest.mark.parametrize(
+    ("grid", "weights", "targets", "outputs"),
+    [
+        # a grid 0.002 wide at 1000: the move off a jump, 2^-36 of the span, was below an
+        # ulp of the level and left the command on the jump (output 6 for a target 0.25)
+        ([1000.0, 1000.001, 1000.002], [1.0] * 6, [-6.0, 0.25], [-6.0, 0.0]),
+        # levels that are neighbouring floats: the move crossed the other one
+        ([-1.0, np.nextafter(-1.0, 0)], [0.63, 0.0, 0.92], [0.0, 1.5], [-0.29, 1.55]),
+        ([1.0, 1 + 2**-52, 1 + 2**-51], [1.0] * 6, [-6.0, 6.0], [-6.0, 6.0]),
+    ],
+    ids=["narrow-far-from-0", "two-neighbours", "three-neighbours"],
+)
+def test_a_root_at_a_jump_stays_on_its_side_of_it(grid, weights, targets, outputs):
+    plant = PreisachModel(grid, weights)
+    comp = plant.compensator()
+    y = plant(comp(targets))
+    # the output nearest each target that an input reaches from the state
+    np.testing.assert_allclose(y, outputs, atol=1e-12)
+    assert np.max(np.abs(y - targets)) <= comp.accuracy
+
+
 @pytest.mark.parametrize("x0", [0.0, 50.0, 1234.5])
 def test_a_fits_command_path_keeps_the_stated_accuracy_through_its_offsets(x0):
     # a target inside a jump puts the command at a grid level, where the relays switch;

@@ -512,11 +512,13 @@ pub fn solve_with_jumps<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
 }
 
 /// A root at a jump point j of the map (within a few ulps: a target inside the jump)
-/// moved to j +- JUMP_MARGIN * scale on its own side, if the output there misses the
-/// target by no more than the root's output or the compensator's stated `accuracy`. At j
-/// itself the plant's switches sit on the edge: a command that goes through an offset and
-/// back (a fit's command path, x0 + x - x0) can round to the other side and cost the
-/// whole jump. The margin is far above such rounding and far below a grid's spacing.
+/// moved to j +- JUMP_MARGIN * max(scale, |j|) on its own side, if the output there
+/// misses the target by no more than the root's output or the compensator's stated
+/// `accuracy`. At j itself the plant's switches sit on the edge: a command that goes
+/// through an offset and back (a fit's command path, x0 + x - x0) can round to the other
+/// side and cost the whole jump. The margin is far above such rounding and, on a usual
+/// grid, far below its spacing; where another jump lies within it (levels closer than
+/// the margin, neighbouring floats among them) the root stays where it is.
 ///
 /// Between its jumps the map is linear with slope `slope` (the Preisach staircase plus q
 /// v), so the output on the root's side is the root's plus slope times the move, without
@@ -539,7 +541,10 @@ pub(crate) fn off_the_jump<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
     let Some(j) = jumps(x - near, x + near) else {
         return root;
     };
-    let margin = JUMP_MARGIN * scale;
+    // relative to the jump's own level where that is the larger: the move must stay far
+    // above the rounding of the command there (a grid 0.002 wide at 1000 would move by
+    // less than an ulp, onto the jump)
+    let margin = JUMP_MARGIN * scale.max(j.abs());
     let allowed = (root.y - target).abs().max(accuracy);
     let known = x != j || relays.is_some();
     let sides: &[f64] = if x > j || (x == j && relays == Some(true)) {
@@ -552,8 +557,11 @@ pub(crate) fn off_the_jump<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
     let mut evaluations = root.evaluations;
     for &side in sides {
         let moved = j + side * margin;
-        // no other jump between: the move stays on the piece the root found
-        if jumps(moved.min(j), moved.max(j)).is_some() {
+        // no other jump between (levels closer than the margin: the root stays), and
+        // strictly on the root's side of j: the move stays on the piece the root found
+        if !(moved.is_finite() && (moved - j) * side > 0.0)
+            || jumps(moved.min(j), moved.max(j)).is_some()
+        {
             continue;
         }
         let y = if known {
@@ -577,7 +585,7 @@ pub(crate) fn off_the_jump<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
 }
 
 /// How far [`off_the_jump`] moves a command from a jump point, relative to the input's
-/// scale: 2^-36 (about 1.5e-11), some seventy times the rounding of an offset a thousand
+/// scale (or to the jump's level where that is larger): 2^-36 (about 1.5e-11), some seventy times the rounding of an offset a thousand
 /// times the input's scale added and taken off, and far below any grid's spacing.
 pub(crate) const JUMP_MARGIN: f64 = 1.0 / (1u64 << 36) as f64;
 
@@ -1201,13 +1209,14 @@ mod tests {
         // that x0 + x - x0 (an offset's rounding) cannot cross the jump
         let (g, jumps) = (staircase, staircase_jumps);
         let sat = Some((-5.0, 5.0));
-        let margin = JUMP_MARGIN * 1.0;
         for target in [2.4, 2.6, -3.3, 3.0, -0.5] {
             let root = solve_with_jumps(g, jumps, target, (0.5, 0.0), 0.0, sat, 1.0, tol());
             // (the staircase has no memory: at an integer it holds what it holds above)
             let moved = off_the_jump(g, jumps, root, (target, 0.5), (1.0, 0.0), None);
             assert_eq!(moved.y, root.y, "{target}");
             assert_eq!(g(moved.x), g(root.x), "{target}");
+            // the margin relative to the scale (1) or the jump's level, the larger
+            let margin = JUMP_MARGIN * moved.x.round().abs().max(1.0);
             assert_eq!(
                 (moved.x - moved.x.round()).abs(),
                 margin,
