@@ -151,8 +151,10 @@ class KPModel(_KPBase):
     grid: the levels x_0 < ... < x_K; kernel ij has alpha = x_i >= beta = x_j (i >= j).
     weights: the density rho, (K+1)(K+2)/2 values in `numpy.tril_indices` order (as for
     `PreisachModel`), a lower-triangular (K+1) x (K+1) array, or its rows. a > 0: the
-    ramp width of (1.4). q: a linear term. Any sign of rho and q for the model; the
-    compensator needs rho >= 0 and q >= 0. The reading of (1.5), the zero state and the
+    ramp width of (1.4), at least 64 ulps of the largest |level| (a narrower ramp is lost
+    to the levels' rounding: ParameterError; for relays use `PreisachModel`). q: a
+    linear term. Any sign of rho and q for the model; the compensator needs rho >= 0 and
+    q >= 0. The reading of (1.5), the zero state and the
     evaluation are described in the module docstring.
     """
 

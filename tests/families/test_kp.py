@@ -397,6 +397,11 @@ def test_bad_input_gets_typed_errors():
         m.operators([0.0, np.inf])
     with pytest.raises(sopi.ParameterError, match="too wide"):
         KPModel([-1e308, 1e308], np.ones(3), 1.0)
+    # a ramp below the levels' rounding had its sums ramp over the whole cell
+    with pytest.raises(sopi.ParameterError, match="below the rounding of the grid's levels"):
+        KPModel([10.0, 11.0], np.ones(3), 3e-14)
+    narrow = KPModel([10.0, 11.0], np.ones(3), 64 * 2.0**-52 * 11.0)
+    assert narrow([10.05])[0] == pytest.approx(narrow.operators([10.05])[0] @ narrow.weights)
     with pytest.raises(sopi.ParameterError, match="constant"):
         fit_kp(np.ones(100), np.arange(100.0))
     with pytest.raises(sopi.NonFiniteError):

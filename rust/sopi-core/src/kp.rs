@@ -33,6 +33,10 @@ use crate::model::Hysteresis;
 use crate::prelude::*;
 use crate::solve::{next_float, Monotone, OwnStep, Piece, Solved, Tolerance};
 
+/// The least ramp width relative to the largest |level|: 64 ulps, so that a kernel's two
+/// breakpoints stay apart where `tabulate` counts breakpoints 16 ulps apart as one.
+pub const MIN_RAMP: f64 = 64.0 * f64::EPSILON;
+
 /// Distances to a breakpoint below this many ulps of the input count as 0 (the walk of
 /// the solver then crosses a breakpoint in one step).
 const SNAP: f64 = 4.0;
@@ -146,6 +150,22 @@ impl Kp {
                 ),
             });
         }
+        // A ramp narrower than the rounding of the levels cannot be tabulated (its two
+        // breakpoints c and c + a count as one, as breakpoints a few ulps apart do, and
+        // the sum would ramp over a whole cell instead); such a kernel is a relay: the
+        // Preisach model's.
+        let span = grid[0].abs().max(grid[levels - 1].abs());
+        if a < MIN_RAMP * span {
+            return Err(Error::InvalidParameter {
+                what: "ramp width",
+                reason: format!(
+                    "the ramp width a = {a:e} is below the rounding of the grid's levels: \
+                     it must be >= {:.3e} here (64 ulps of the largest |level|, {span}); \
+                     for relays that switch at once use a Preisach model",
+                    MIN_RAMP * span
+                ),
+            });
+        }
         let mut half = Vec::with_capacity(weights.len());
         let mut centre = Vec::with_capacity(weights.len());
         for i in 0..levels {
@@ -157,7 +177,6 @@ impl Kp {
         // Half-widths equal but for the rounding of the grid (as on an equally spaced grid
         // of floats) share one play, the smallest of them: the kernels then differ from
         // (1.5) by that rounding only, and a sample costs one play per true half-width.
-        let span = grid[0].abs().max(grid[levels - 1].abs());
         let tol = 16.0 * f64::EPSILON * span;
         let mut r = half.clone();
         r.sort_by(f64::total_cmp);
@@ -961,6 +980,22 @@ mod tests {
             .collect();
         let a = 0.2 + 3.0 * rng.uniform();
         Kp::new(grid, w, a, if positive { 0.3 } else { -0.2 }).unwrap()
+    }
+
+    #[test]
+    fn a_ramp_below_the_levels_rounding_is_refused() {
+        // at a = 3e-14 on levels 10 and 11 the kernel sums ramped over the whole cell
+        // (c and c + a counted as one breakpoint): refused, naming the least width
+        let err = Kp::new(vec![10.0, 11.0], vec![1.0; 3], 3e-14, 0.0).unwrap_err();
+        assert!(err.to_string().contains("ramp width a = 3e-14"), "{err}");
+        let least = MIN_RAMP * 11.0;
+        assert!(Kp::new(vec![10.0, 11.0], vec![1.0; 3], least / 2.0, 0.0).is_err());
+        // at the least width the table holds both ends of every ramp
+        let m = Kp::new(vec![10.0, 11.0], vec![1.0; 3], least, 0.0).unwrap();
+        let mut s = m.zero_state();
+        assert_eq!(m.advance(&mut s, 9.0), -3.0);
+        // past kernel (0, 0)'s ramp at 10 (and short of the others at 10.5 and 11)
+        assert!((m.advance(&mut s, 10.25) + 1.0).abs() < 1e-9);
     }
 
     #[test]
