@@ -1302,6 +1302,42 @@ mod tests {
     }
 
     #[test]
+    fn the_generic_solver_converges_at_extreme_scales() {
+        // outputs at 1e-201 (beta = 1e200): the Newton bound's r^2 underflowed to 0 and
+        // passed an unconverged step (-3.2e-201 for -2.5e-201); a least slope of 1e276
+        // (d = 1e292, alpha at the monotone limit): s^2 overflowed in Halley's step and
+        // the solver ran out of steps at an output 4 times short (9.8e291 for 4e292)
+        let cases: [(f64, f64, f64, f64, &[f64]); 2] = [
+            (1.0, 0.25, 1e200, 0.0, &[2.5e-201, -2.5e-201, 1.25e-201]),
+            (
+                1e292,
+                1.0 - f64::EPSILON / 2.0,
+                5.457e-6,
+                5.457e-6,
+                &[0.0, 4e292],
+            ),
+        ];
+        for (d, a, b, g, targets) in cases {
+            let plant = BoucWen::new(d, a, b, g).unwrap();
+            let comp = crate::Model::BoucWenInverse(
+                BoucWenInverse::new(plant.clone(), Default::default()).unwrap(),
+            );
+            let commands = comp.simulate(targets).unwrap();
+            let mut st = plant.zero_state();
+            for (&x, &t) in commands.iter().zip(targets) {
+                let y = plant.advance(&mut st, x);
+                // rounding of the output's terms, and of what an ulp of x changes
+                let slope = plant.max_slope();
+                let bound = 4.0 * f64::EPSILON * ((d * x).abs() + st[0].abs() + x.abs() * slope);
+                assert!(
+                    (y - t).abs() <= bound,
+                    "{d:e} {a} {b:e} {g:e}: {y:e} for {t:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn narrow_loops_cross_zero_where_they_should() {
         // beta + gamma tiny: h' = a all but exactly, so y = (d - a) u
         let m = BoucWen::new(1.0, 0.35, 1e-300, 1e-301).unwrap();

@@ -635,7 +635,7 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
     let (mut x, [mut y, mut s, mut c]) = (x0, at_x0);
     let mut evaluations = 0u32;
     // divisions are slow: the bound's constant once, and 1 / s off the Halley step's path
-    let half_m_over_m2 = 0.5 * curvature / (m * m);
+    let (half_m_over_m, inv_m) = (0.5 * curvature / m, 1.0 / m);
     loop {
         if !(y.is_finite() && s.is_finite() && s > 0.0 && c.is_finite()) {
             return fallback(evaluations);
@@ -644,8 +644,12 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
         let inv_s = 1.0 / s;
         let newton = x - r * inv_s;
         let inside = |t: f64| t > a && t < b;
-        // |root - newton| <= M r^2 / (2 m^2 s): g' >= m between x and the root
-        let bound = half_m_over_m2 * (r * r) * inv_s;
+        // |root - newton| <= M r^2 / (2 m^2 s): g' >= m between x and the root. As
+        // (M / 2m) (|r| / m) (|r| / s), each factor near the scale of x or of the map:
+        // r^2 underflowed to 0 for |r| < 1e-162 (outputs of a model at the scale 1e-201)
+        // and m^2 overflowed for m > 1e154 (a least slope of 1e276), and either way the
+        // bound passed a step that had not converged.
+        let bound = (half_m_over_m * (r.abs() * inv_m)) * (r.abs() * inv_s);
         if bound <= f64::EPSILON * newton.abs() && inside(newton) {
             return Root {
                 x: newton,
@@ -656,10 +660,13 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
         if evaluations >= tol.max_iter {
             break;
         }
-        // Halley, with its own division (not after 1 / s: the two run side by side)
-        let denom = 2.0 * s * s - r * c;
+        // Halley, x - (r / s) / (1 - (r / s) (c / s) / 2): in ratios to s, not as
+        // 2 r s / (2 s^2 - r c), whose s^2 overflowed for s > 1e154 (then the step was
+        // NaN and Newton's overshoot took the solver to where the output overflows)
+        let step = r * inv_s;
+        let denom = 1.0 - 0.5 * step * (c * inv_s);
         let mut next = if denom > 0.0 {
-            x - 2.0 * r * s / denom
+            x - step / denom
         } else {
             newton
         };
