@@ -154,8 +154,8 @@ class KPModel(_KPBase):
     ramp width of (1.4), at least 64 ulps of the largest |level| (a narrower ramp is lost
     to the levels' rounding: ParameterError; for relays use `PreisachModel`). q: a
     linear term. Any sign of rho and q for the model; the compensator needs rho >= 0 and
-    q >= 0. The reading of (1.5), the zero state and the
-    evaluation are described in the module docstring.
+    q >= 0. The reading of (1.5), the zero state and the evaluation are described in
+    the module docstring.
     """
 
     __slots__ = ()
