@@ -211,9 +211,11 @@ def test_compensator_is_exact_to_rounding(q):
     assert s == plant.simulate(cmd)[1]
     assert np.array_equal(comp.simulate(y_d[100:], s)[0], commands[100:])
     assert np.array_equal(comp.stream().process(y_d[:50]), commands[:50])
-    if q == 0.0:  # beyond the reachable range the command saturates
+    if q == 0.0:  # beyond the reachable range the command saturates (a few ulps out)
         out = comp([2 * total, -2 * total])
-        assert out[0] == plant.grid[-1] + plant.a and out[1] == plant.grid[0]
+        top, bottom = plant.grid[-1] + plant.a, plant.grid[0]
+        ulps = 8 * np.finfo(float).eps * max(abs(top), abs(bottom))
+        assert top < out[0] <= top + ulps and bottom - ulps <= out[1] < bottom
         assert np.allclose(plant(out), [total, -total], rtol=0, atol=1e-12 * total)
     else:
         far = np.array([3 * total, -4 * total])

@@ -77,6 +77,20 @@ def test_saturating_command_is_the_grid_edge(name: str) -> None:
     assert plant(u)[-1] == pytest.approx(plant(np.array([top + 100.0]))[-1], abs=1e-12)
 
 
+def test_a_saturating_kp_command_reaches_the_full_output_on_a_steep_ramp() -> None:
+    # a ramp of 1.4e-13 on levels near 0.1: at x_K + a itself the kernels' rounded ends
+    # left the output an ulp's share of the ramp (5e-5) short of the full sum; the
+    # saturation edges now sit a few ulps farther out
+    plant = sopi.KPModel(
+        [0.012523985447417849, 0.09919346617836049],
+        [0.632593993356869, 0.5196662199260424, 0.46265764374302243],
+        a=1.4096239365579845e-13,
+    )
+    total = float(np.sum(plant.weights))
+    y = plant(plant.compensator()(np.array([-total, 1.5 * total, -1.5 * total])))
+    assert y.tolist() == [-total, total, -total]
+
+
 @pytest.mark.parametrize("name", ["generalized (tanh)", "generalized (tanh), q > 0"])
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_partial_reversal_after_unreachable_targets_is_met(name: str, sign: float) -> None:

@@ -692,9 +692,14 @@ impl Monotone for Kp {
         self.q
     }
 
-    /// Below x_0 every kernel is at -1, above x_K + a at +1.
+    /// Below x_0 every kernel is at -1, above x_K + a at +1: each by a few ulps of the
+    /// largest |level| farther out, the rounding of the kernels' centres, half-widths and
+    /// play outputs (at x_K + a itself a kernel could still be an ulp short of +1, and a
+    /// target at the full output then missed by that ulp's share of the ramp, 3e-5).
     fn saturation(&self) -> Option<(f64, f64)> {
-        Some((self.grid[0], self.grid[self.grid.len() - 1] + self.a))
+        let (lo, hi) = (self.grid[0], self.grid[self.grid.len() - 1] + self.a);
+        let margin = 8.0 * f64::EPSILON * lo.abs().max(hi.abs());
+        Some((lo - margin, hi + margin))
     }
 
     fn input_scale(&self) -> f64 {
@@ -1067,12 +1072,17 @@ mod tests {
                 assert!((out - y).abs() <= 1e-12 * (1.0 + total), "{out} vs {y}");
             }
             assert_eq!(si, sp);
-            // out of reach with q = 0: the saturation levels
+            // out of reach with q = 0: the saturation levels, a few ulps farther out
             if q == 0.0 {
                 let s = m.zero_state();
-                let hi = m.grid[m.grid.len() - 1] + m.a;
-                assert_eq!(inv.peek(&s, 2.0 * total), hi);
-                assert_eq!(inv.peek(&s, -2.0 * total), m.grid[0]);
+                let (lo, hi) = (m.grid[0], m.grid[m.grid.len() - 1] + m.a);
+                let ulps = 8.0 * f64::EPSILON * lo.abs().max(hi.abs());
+                let (up, down) = (inv.peek(&s, 2.0 * total), inv.peek(&s, -2.0 * total));
+                assert!(hi < up && up <= hi + ulps, "{up} beyond {hi}");
+                assert!(lo - ulps <= down && down < lo, "{down} below {lo}");
+                let (mut s_up, mut s_down) = (s.clone(), s);
+                assert!((m.advance(&mut s_up, up) - total).abs() <= 1e-12 * total);
+                assert!((m.advance(&mut s_down, down) + total).abs() <= 1e-12 * total);
             }
         }
         let m = random_kp(13, 4, true, false);
