@@ -168,13 +168,18 @@ impl BoucWen {
     /// The least slope dy/du over every reachable state: d (1 - 2 alpha beta / (beta +
     /// gamma)), positive in the monotone range (h stays within alpha d / (beta + gamma)).
     pub fn min_slope(&self) -> f64 {
+        self.d * (1.0 - self.share())
+    }
+
+    /// The largest h' / d on reachable states, 2 alpha beta / (beta + gamma) (< 1 in the
+    /// monotone range); as a ratio where 2 alpha beta leaves the normal range.
+    fn share(&self) -> f64 {
         let twice = 2.0 * self.alpha * self.beta;
-        let share = if twice.is_normal() || twice == 0.0 {
+        if twice.is_normal() || twice == 0.0 {
             twice / (self.beta + self.gamma)
         } else {
             self.alpha * (2.0 / (1.0 + self.gamma / self.beta))
-        };
-        self.d * (1.0 - share)
+        }
     }
 
     /// The largest slope dy/du over every reachable state: d (h' = dh/du >= 0 there).
@@ -888,6 +893,13 @@ impl Monotone for BoucWen {
         2.0 * self.a * self.beta
     }
 
+    /// 2 alpha beta / (1 - 2 alpha beta / (beta + gamma)): d cancels, which alone leaves
+    /// the float range (d = 1e-200 with beta = 1e-200 underflowed the curvature bound
+    /// to 0). beta / (1 - share) first: it is normal where beta is, and 2 alpha <= 2.
+    fn curvature_per_slope(&self) -> f64 {
+        (2.0 * self.alpha) * (self.beta / (1.0 - self.share()))
+    }
+
     #[inline]
     fn peek_derivatives(&self, state: &[f64], x: f64, rising: bool) -> Option<[f64; 3]> {
         Some(self.derivatives(state[0], state[1], x, rising))
@@ -1306,9 +1318,12 @@ mod tests {
         // outputs at 1e-201 (beta = 1e200): the Newton bound's r^2 underflowed to 0 and
         // passed an unconverged step (-3.2e-201 for -2.5e-201); a least slope of 1e276
         // (d = 1e292, alpha at the monotone limit): s^2 overflowed in Halley's step and
-        // the solver ran out of steps at an output 4 times short (9.8e291 for 4e292)
-        let cases: [(f64, f64, f64, f64, &[f64]); 2] = [
+        // the solver ran out of steps at an output 4 times short (9.8e291 for 4e292); d
+        // = beta = 1e-200: the curvature bound 2 alpha d beta underflowed to 0 (25 % off)
+        let cases: [(f64, f64, f64, f64, &[f64]); 3] = [
             (1.0, 0.25, 1e200, 0.0, &[2.5e-201, -2.5e-201, 1.25e-201]),
+            // d beta underflowed in the curvature bound: the map taken for linear
+            (1e-200, 0.25, 1e-200, 0.0, &[3.0, -2.0, 5.0]),
             (
                 1e292,
                 1.0 - f64::EPSILON / 2.0,

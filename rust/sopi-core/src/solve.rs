@@ -110,6 +110,14 @@ pub trait Monotone: Hysteresis {
         f64::INFINITY
     }
 
+    /// `max_curvature / min_slope`, the solver's use of the two, computed where each
+    /// alone leaves the float range (both of order d for a Bouc-Wen model with d =
+    /// 1e-200, whose curvature bound d 2 alpha beta then underflowed to 0 and the solver
+    /// took the map for linear).
+    fn curvature_per_slope(&self) -> f64 {
+        self.max_curvature() / self.min_slope()
+    }
+
     /// Inputs below `lo` or above `hi` change the output only through its linear part
     /// (the relays or kernels saturate): where the doubling search may stop when the slope
     /// bound is 0. `None`: no such levels.
@@ -603,14 +611,15 @@ pub(crate) fn next_float(x: f64, up: bool) -> f64 {
 /// [g, g', g''] and `at_x0` is g3 at x0 (the current input). Halley steps from x0, kept
 /// inside the bracket that the evaluations build (bisection where a step leaves it); it
 /// stops once the Newton step's error bound M r^2 / (2 m^2 g') (m the least slope, M the
-/// bound on |g''|, r = g - target) is below the last bit of x, so a smooth map needs no
-/// evaluation at the root itself, whose output is then given as the target. Falls back
-/// to the secant solver [`solve`] when the derivatives fail (not finite, slope <= 0).
+/// bound on |g''|, given as M / m, r = g - target) is below the last bit of x, so a
+/// smooth map needs no evaluation at the root itself, whose output is then given as the
+/// target. Falls back to the secant solver [`solve`] when the derivatives fail (not
+/// finite, slope <= 0).
 pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
     g3: G,
     target: f64,
     (x0, at_x0): (f64, [f64; 3]),
-    (m, curvature): (f64, f64),
+    (m, curvature_per_m): (f64, f64),
     tol: Tolerance,
 ) -> Root {
     let [y0, ..] = at_x0;
@@ -635,7 +644,7 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
     let (mut x, [mut y, mut s, mut c]) = (x0, at_x0);
     let mut evaluations = 0u32;
     // divisions are slow: the bound's constant once, and 1 / s off the Halley step's path
-    let (half_m_over_m, inv_m) = (0.5 * curvature / m, 1.0 / m);
+    let (half_m_over_m, inv_m) = (0.5 * curvature_per_m, 1.0 / m);
     loop {
         if !(y.is_finite() && s.is_finite() && s > 0.0 && c.is_finite()) {
             return fallback(evaluations);
@@ -878,7 +887,7 @@ impl<M: Monotone> Solved<M> {
                 },
                 target,
                 (x0, at_x0),
-                (p.min_slope(), p.max_curvature()),
+                (p.min_slope(), p.curvature_per_slope()),
                 self.tol,
             );
         }
