@@ -1320,8 +1320,19 @@ mod tests {
         // (d = 1e292, alpha at the monotone limit): s^2 overflowed in Halley's step and
         // the solver ran out of steps at an output 4 times short (9.8e291 for 4e292); d
         // = beta = 1e-200: the curvature bound 2 alpha d beta underflowed to 0 (25 % off)
-        let cases: [(f64, f64, f64, f64, &[f64]); 3] = [
+        let near_limit = 0.999_999_999_999_997;
+        const BETA: f64 = 1.069_610_290_812_597_5e-112;
+        let cases: [(f64, f64, f64, f64, &[f64]); 4] = [
             (1.0, 0.25, 1e200, 0.0, &[2.5e-201, -2.5e-201, 1.25e-201]),
+            // a least slope 3e-15 of d: Halley's steps reached the root to rounding, the
+            // bound from that slope never said so, and the solver started over
+            (
+                0.210_509_741_584_457_48,
+                near_limit,
+                BETA,
+                BETA,
+                &[1.310_098_639_885_514_6e109],
+            ),
             // d beta underflowed in the curvature bound: the map taken for linear
             (1e-200, 0.25, 1e-200, 0.0, &[3.0, -2.0, 5.0]),
             (

@@ -666,6 +666,13 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
                 evaluations,
             };
         }
+        if newton == x {
+            // Newton's step is below half an ulp of x: x is the root to rounding, where
+            // the bound (from the least slope, which can be 1e-14 of this one) is far
+            // too loose to say so; going on, the bracket's open end took the solver to
+            // its fallback, which started over and ran out of steps
+            return Root { x, y, evaluations };
+        }
         if evaluations >= tol.max_iter {
             break;
         }
