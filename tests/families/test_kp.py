@@ -402,6 +402,10 @@ def test_bad_input_gets_typed_errors():
     # a ramp below the levels' rounding had its sums ramp over the whole cell
     with pytest.raises(sopi.ParameterError, match="below the rounding of the grid's levels"):
         KPModel([10.0, 11.0], np.ones(3), 3e-14)
+    with pytest.raises(sopi.ParameterError, match="below the rounding"):
+        KPModel([-1e-323, 1e-323], np.ones(3), 5e-324)  # subnormal levels
+    with pytest.raises(sopi.ParameterError, match="slope 2 rho / a overflows"):
+        KPModel([-2.66, -2.0], np.full(3, 1e296), 1e-13)  # NaN outputs on its ramps
     narrow = KPModel([10.0, 11.0], np.ones(3), 64 * 2.0**-52 * 11.0)
     assert narrow([10.05])[0] == pytest.approx(narrow.operators([10.05])[0] @ narrow.weights)
     with pytest.raises(sopi.ParameterError, match="constant"):

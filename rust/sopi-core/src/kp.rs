@@ -155,14 +155,15 @@ impl Kp {
         // the sum would ramp over a whole cell instead); such a kernel is a relay: the
         // Preisach model's.
         let span = grid[0].abs().max(grid[levels - 1].abs());
-        if a < MIN_RAMP * span {
+        // (64 ulps of the largest |level|, or of the smallest float on a subnormal grid)
+        let least = (MIN_RAMP * span).max(64.0 * f64::from_bits(1));
+        if a < least {
             return Err(Error::InvalidParameter {
                 what: "ramp width",
                 reason: format!(
                     "the ramp width a = {a:e} is below the rounding of the grid's levels: \
-                     it must be >= {:.3e} here (64 ulps of the largest |level|, {span}); \
-                     for relays that switch at once use a Preisach model",
-                    MIN_RAMP * span
+                     it must be >= {least:.3e} here (64 ulps of the largest |level|, \
+                     {span}); for relays that switch at once use a Preisach model"
                 ),
             });
         }
@@ -202,6 +203,17 @@ impl Kp {
         let slack = 1e-9 * (1.0 + size);
         m.outputs = [-size - slack, size + slack];
         m.tabulate();
+        // a ramp's slope 2 rho / a beyond the float range: every output on it would be
+        // NaN (inf times a zero distance), so refused here, by name
+        if m.segments.iter().any(|seg| !seg.slope.is_finite()) {
+            return Err(Error::InvalidParameter {
+                what: "weights",
+                reason: format!(
+                    "the weights are too large for the ramp width a = {a:e}: a ramp's \
+                     slope 2 rho / a overflows (smaller weights or a wider ramp)"
+                ),
+            });
+        }
         Ok(m)
     }
 
@@ -995,6 +1007,14 @@ mod tests {
         assert!(err.to_string().contains("ramp width a = 3e-14"), "{err}");
         let least = MIN_RAMP * 11.0;
         assert!(Kp::new(vec![10.0, 11.0], vec![1.0; 3], least / 2.0, 0.0).is_err());
+        // on a subnormal grid, 64 of the smallest floats
+        assert!(Kp::new(vec![-1e-323, 1e-323], vec![1.0; 3], 5e-324, 0.0).is_err());
+        // weights whose ramp slope overflows (NaN outputs on the ramp): refused
+        let err = Kp::new(vec![-2.66, -2.0], vec![1e296; 3], 1e-13, 0.0).unwrap_err();
+        assert!(
+            err.to_string().contains("slope 2 rho / a overflows"),
+            "{err}"
+        );
         // at the least width the table holds both ends of every ramp
         let m = Kp::new(vec![10.0, 11.0], vec![1.0; 3], least, 0.0).unwrap();
         let mut s = m.zero_state();
