@@ -53,6 +53,28 @@ def test_state_from_array_refuses_bad_arrays(model):
             model.state_from_array(bad)
 
 
+@pytest.mark.parametrize("family", ["play", "stop"])
+def test_operator_outputs_that_disagree_with_the_memory_stack_are_refused(family):
+    # 64 operators and more run on the memory stack, which holds the profile of the
+    # operator outputs: an edited output was accepted and then ignored (-2.25 where the
+    # state said -2.17), in Python and through the C interface alike
+    play = sopi.PlayModel(np.arange(1.0, 65.0), np.full(64, 0.01), 1.0)
+    model = play if family == "play" else play.as_stop()
+    _, state = model.simulate(np.array([30.0, -30.0]))
+    a = state.to_array()
+    assert np.array_equal(model.state_from_array(a).to_array(), a)
+    a[40] = 8.0  # operator 41's output, 0 in the profile
+    with pytest.raises(sopi.ParameterError, match="memory stack"):
+        model.state_from_array(a)
+    # states after single steps and streams are handed out in full, and pass the check
+    s = model.stream()
+    for x in noisy_input(200, seed=5) * 40:
+        s.step(x)
+    assert model.state_from_array(s.state.to_array()) == s.state
+    _, after_step = model.step(state, 3.0)
+    assert model.state_from_array(after_step.to_array()) == after_step
+
+
 def test_step_has_no_side_effects_and_matches_the_stream(model):
     v = noisy_input(400, seed=4)
     s0 = _after(model, v[:200])

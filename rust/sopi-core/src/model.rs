@@ -85,6 +85,8 @@ pub trait Hysteresis {
         self.check_state(state)?;
         check::finite_scalar("input sample", x)?;
         let y = self.advance(state, x);
+        // the state as the caller sees it, and as the next step's check expects it
+        self.sync_state(state);
         check::outputs(&[y], 0)?;
         Ok(y)
     }

@@ -179,7 +179,9 @@ impl Hysteresis for PlayModel {
         check::length("play state", self.state_len(), state.len())?;
         check::finite("play state", state)?;
         match &self.stack {
-            Some(s) if !s.memory_ok(&state[self.n()..]) => Err(corrupted_stack()),
+            Some(s) if !s.state_ok(&state[..self.n()], &state[self.n()..]) => {
+                Err(corrupted_stack())
+            }
             _ => Ok(()),
         }
     }
@@ -220,8 +222,9 @@ impl Hysteresis for PlayModel {
 pub(crate) fn corrupted_stack() -> crate::error::Error {
     crate::error::Error::InvalidParameter {
         what: "state",
-        reason: "the memory stack after the operator outputs is corrupted (pass a state \
-                 returned by sopi, or the operator outputs alone)"
+        reason: "the memory stack after the operator outputs is corrupted, or it holds \
+                 other outputs than those before it (pass a state returned by sopi, or the \
+                 operator outputs alone)"
             .into(),
     }
 }

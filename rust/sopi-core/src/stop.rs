@@ -189,7 +189,9 @@ impl Hysteresis for StopModel {
         check::length("stop state", self.state_len(), state.len())?;
         check::finite("stop state", state)?;
         match &self.stack {
-            Some(s) if !s.memory_ok(&state[self.n() + 1..]) => Err(corrupted_stack()),
+            Some(s) if !s.state_ok(&state[..self.n()], &state[self.n() + 1..]) => {
+                Err(corrupted_stack())
+            }
             _ => Ok(()),
         }
     }

@@ -295,6 +295,37 @@ fn states_round_trip_and_are_checked() {
 }
 
 #[test]
+fn a_state_whose_outputs_disagree_with_its_memory_stack_is_refused() {
+    // 64 operators run on the memory stack: an edited operator output was accepted and
+    // then ignored (the next output -2.25 where the state said -2.17)
+    let r: Vec<f64> = (1..=64).map(f64::from).collect();
+    let p = vec![0.01; 64];
+    unsafe {
+        let m = sopi_model_play_new(r.as_ptr(), p.as_ptr(), 64, 1.0);
+        assert!(!m.is_null(), "{}", last_error());
+        let s = sopi_stream_new(m);
+        let v = [30.0, -30.0];
+        let mut y = [0.0; 2];
+        assert_eq!(
+            sopi_stream_process(s, v.as_ptr(), y.as_mut_ptr(), 2),
+            SOPI_OK
+        );
+        let n = sopi_stream_state_len(s);
+        let mut saved = vec![0.0; n];
+        assert_eq!(sopi_stream_get_state(s, saved.as_mut_ptr(), n), SOPI_OK);
+        assert_eq!(sopi_stream_set_state(s, saved.as_ptr(), n), SOPI_OK);
+        saved[40] = 8.0;
+        assert_eq!(
+            sopi_stream_set_state(s, saved.as_ptr(), n),
+            SOPI_ERR_PARAMETER
+        );
+        assert!(last_error().contains("memory stack"), "{}", last_error());
+        sopi_stream_free(s);
+        sopi_model_free(m);
+    }
+}
+
+#[test]
 fn models_from_arrays_series_compensators_and_clip_counts() {
     let v = signal(2000);
     unsafe {

@@ -168,6 +168,13 @@ impl Stack {
         mem.len() == memory_len(self.r.len()) && self.tail.memory_ok(mem)
     }
 
+    /// `memory_ok`, and the operator outputs z agree with the profile the stack holds,
+    /// bit for bit: the kernel takes the tail's outputs from the stack, so a state whose z
+    /// says otherwise would run on silently as another state (a user's edited array).
+    pub fn state_ok(&self, z: &[f64], mem: &[f64]) -> bool {
+        self.memory_ok(mem) && self.tail.profile_ok(&z[self.head..], mem)
+    }
+
     /// Thresholds and weights of the head.
     pub(crate) fn head_parts(&self) -> (&[f64], &[f64]) {
         (&self.r[..self.head], &self.g[..self.head])
@@ -826,6 +833,24 @@ impl Tail {
             st.set_last(x);
             st.set_depth(depth);
         }
+    }
+
+    /// Whether z holds the profile held by the stack (`materialise`'s values; true for
+    /// depth 0, where the next step rebuilds the stack from z). `mem` passed
+    /// `memory_ok`.
+    fn profile_ok(&self, z: &[f64], mem: &[f64]) -> bool {
+        // entry i covers the operators from its start to the start of the one beneath it
+        // (the bottom one to n), as `memory_ok` walks them
+        let mut end = self.n();
+        for i in 0..mem[1] as usize {
+            let e = &mem[MEM_HEAD + ENTRY * i..MEM_HEAD + ENTRY * (i + 1)];
+            let (start, c, kind) = (e[0] as usize, e[1], e[2]);
+            if !(start..end).all(|j| z[j].to_bits() == self.value(j, c, kind).to_bits()) {
+                return false;
+            }
+            end = start;
+        }
+        true
     }
 
     /// Write the profile held by the stack into z (no-op without a stack).
