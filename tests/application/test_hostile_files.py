@@ -69,6 +69,22 @@ def test_deeply_nested_json_is_a_value_error_naming_the_file(tmp_path, capsys):
         one_line_error(capsys, ["compensate", path, "-o", tmp_path / "c.json"], name, "nested")
 
 
+def test_a_key_given_twice_is_refused_as_the_c_reader_refuses_it(tmp_path):
+    # json's default kept the last value silently ("q": 2 read as the model's q)
+    raw = (
+        '{"schema": "sopi-model", "version": 1, "type": "PlayModel", '
+        '"thresholds": [0.0], "weights": [1.0], "q": 1, "q": 2}'
+    )
+    path = write_json(tmp_path / "twice.json", raw=raw)
+    with pytest.raises(ValueError, match="the key 'q' appears twice"):
+        sopi.load(path)
+    nested = raw.replace('"q": 1, "q": 2}', '"q": 1}').replace(
+        '"type": "PlayModel",', '"type": "PlayModel", "type": "PlayModel",'
+    )
+    with pytest.raises(ValueError, match="the key 'type' appears twice"):
+        sopi.load(write_json(tmp_path / "type.json", raw=nested))
+
+
 def test_a_series_nested_past_the_recursion_limit(tmp_path, capsys):
     # valid JSON (shallower than the parser's limit) of series in series in series ...
     inner = json.dumps(PLAY.to_dict())

@@ -163,25 +163,26 @@ fn model(obj: &Obj<'_>, fs: Option<f64>) -> Result<Model> {
             }
         }
         "GeneralizedPlayModel" => {
-            let (inner, lo, hi) = generalized_parts(obj)?;
+            let (inner, lo, hi) = generalized_parts(obj, "PlayModel")?;
             let (r, p, q) = operators(&inner)?;
             Model::Generalized(Generalized::new(PlayModel::new(r, p, q)?, lo, hi)?)
         }
         "GeneralizedStopModel" => {
-            let (inner, lo, hi) = generalized_parts(obj)?;
+            let (inner, lo, hi) = generalized_parts(obj, "StopModel")?;
             let (s, g, q) = operators(&inner)?;
             Model::GeneralizedStop(Generalized::new(StopModel::new(s, g, q)?, lo, hi)?)
         }
         "GeneralizedCompensator" => {
-            let plant = obj.object("plant")?;
-            let (inner, lo, hi) = generalized_parts(&plant)?;
+            let plant = obj.nested("plant", "GeneralizedPlayModel")?;
+            let (inner, lo, hi) = generalized_parts(&plant, "PlayModel")?;
             let (r, p, q) = operators(&inner)?;
             let plant = Generalized::new(PlayModel::new(r, p, q)?, lo, hi)?;
             Model::GeneralizedInverse(plant.compensator()?)
         }
         "ModifiedPlayModel" => Model::Modified(modified(obj)?),
         "ModifiedCompensator" => {
-            Model::ModifiedInverse(modified(&obj.object("model")?)?.compensator()?)
+            let model = obj.nested("model", "ModifiedPlayModel")?;
+            Model::ModifiedInverse(modified(&model)?.compensator()?)
         }
         "RateDependentPlayModel" | "RateDependentCompensator" => {
             let (r, p, q) = operators(obj)?;
@@ -203,12 +204,12 @@ fn model(obj: &Obj<'_>, fs: Option<f64>) -> Result<Model> {
         }
         "PreisachModel" => Model::Preisach(preisach(obj)?),
         "PreisachCompensator" => {
-            let plant = Model::Preisach(preisach(&obj.object("plant")?)?);
+            let plant = Model::Preisach(preisach(&obj.nested("plant", "PreisachModel")?)?);
             plant.compensator(tolerance(obj)?)?
         }
         "KPModel" => Model::Kp(kp(obj)?),
         "KPCompensator" => {
-            let plant = Model::Kp(kp(&obj.object("plant")?)?);
+            let plant = Model::Kp(kp(&obj.nested("plant", "KPModel")?)?);
             plant.compensator(tolerance(obj)?)?
         }
         other => {
@@ -256,7 +257,7 @@ fn creep_on(obj: &Obj<'_>, h: &Model) -> Result<CreepOn> {
 }
 
 fn modified(obj: &Obj<'_>) -> Result<ModifiedPlay> {
-    let plant = play(&obj.object("plant")?)?;
+    let plant = play(&obj.nested("plant", "PlayModel")?)?;
     let zone = DeadZone::new(obj.numbers("thresholds")?, obj.numbers("weights")?)?;
     Ok(ModifiedPlay::new(plant, zone))
 }
@@ -294,10 +295,10 @@ fn tolerance(obj: &Obj<'_>) -> Result<Tolerance> {
     Ok(Tolerance::new(tol, max_iter)?)
 }
 
-/// (the inner PI model's object, rising envelope, falling envelope).
-fn generalized_parts<'a>(obj: &Obj<'a>) -> Result<(Obj<'a>, Envelope, Envelope)> {
+/// (the inner PI model's object, of type `inner`, rising envelope, falling envelope).
+fn generalized_parts<'a>(obj: &Obj<'a>, inner: &str) -> Result<(Obj<'a>, Envelope, Envelope)> {
     Ok((
-        obj.object("inner")?,
+        obj.nested("inner", inner)?,
         envelope(&obj.object("rising")?)?,
         envelope(&obj.object("falling")?)?,
     ))
@@ -428,6 +429,24 @@ impl<'a> Obj<'a> {
     fn object(&self, key: &str) -> Result<Obj<'a>> {
         let path = Cow::Owned(format!("{}.{key}", self.path));
         Obj::new(self.field(key)?, path)
+    }
+
+    /// The object in field `key`, whose "type", where it has one, must be `expected`
+    /// (as Python's reader has it): a file that says another model is not read as this
+    /// one, its other fields dropped.
+    fn nested(&self, key: &str, expected: &str) -> Result<Obj<'a>> {
+        let inner = self.object(key)?;
+        match inner.get("type") {
+            None => Ok(inner),
+            Some(Value::String(t)) if t == expected => Ok(inner),
+            Some(other) => Err(self.bad(format!(
+                "field {key:?} must hold a {expected}, got type {}",
+                match other {
+                    Value::String(t) => format!("{t:?}"),
+                    other => other.kind().to_string(),
+                }
+            ))),
+        }
     }
 
     /// The schema version must be 1 (the only one there is).
