@@ -593,8 +593,9 @@ pub(crate) fn off_the_jump<G: Fn(f64) -> f64, J: Fn(f64, f64) -> Option<f64>>(
 }
 
 /// How far [`off_the_jump`] moves a command from a jump point, relative to the input's
-/// scale (or to the jump's level where that is larger): 2^-36 (about 1.5e-11), some seventy times the rounding of an offset a thousand
-/// times the input's scale added and taken off, and far below any grid's spacing.
+/// scale (or to the jump's level where that is larger): 2^-36 (about 1.5e-11), some
+/// seventy times the rounding of an offset a thousand times the input's scale added and
+/// taken off, and far below a usual grid's spacing.
 pub(crate) const JUMP_MARGIN: f64 = 1.0 / (1u64 << 36) as f64;
 
 /// The float next to the finite `x`, above it if `up`, else below.
@@ -643,7 +644,7 @@ pub fn solve_smooth<G: Fn(f64) -> [f64; 3]>(
     };
     let (mut x, [mut y, mut s, mut c]) = (x0, at_x0);
     let mut evaluations = 0u32;
-    // divisions are slow: the bound's constant once, and 1 / s off the Halley step's path
+    // divisions are slow: 1 / m once, 1 / s once a step (for the bound, Newton and Halley)
     let (half_m_over_m, inv_m) = (0.5 * curvature_per_m, 1.0 / m);
     loop {
         if !(y.is_finite() && s.is_finite() && s > 0.0 && c.is_finite()) {
