@@ -20,6 +20,10 @@ pub enum Value {
     Null,
     Bool(bool),
     Number(f64),
+    /// A number written without a fraction or an exponent (`3`, `-0`): what Python's
+    /// json reads as an int, so that the fields Python wants as integers (a version, a
+    /// count) can be told from `3.0`.
+    Integer(f64),
     String(String),
     Array(Vec<Value>),
     Object(Vec<(String, Value)>),
@@ -40,6 +44,7 @@ impl Value {
             Value::Null => "null",
             Value::Bool(_) => "a boolean",
             Value::Number(_) => "a number",
+            Value::Integer(_) => "an integer",
             Value::String(_) => "a string",
             Value::Array(_) => "an array",
             Value::Object(_) => "an object",
@@ -144,7 +149,10 @@ impl<'a> Parser<'a> {
             Some(b't') => self.expect_literal("true").map(|_| Value::Bool(true)),
             Some(b'f') => self.expect_literal("false").map(|_| Value::Bool(false)),
             Some(b'n') => self.expect_literal("null").map(|_| Value::Null),
-            Some(b'-' | b'0'..=b'9') => self.number().map(Value::Number),
+            Some(b'-' | b'0'..=b'9') => self.number().map(|(x, integer)| match integer {
+                true => Value::Integer(x),
+                false => Value::Number(x),
+            }),
             Some(b'N' | b'I') => {
                 Err(self
                     .error("NaN and Infinity are not JSON (a model's parameters must be finite)"))
@@ -241,8 +249,10 @@ impl<'a> Parser<'a> {
         self.pos - start
     }
 
-    fn number(&mut self) -> Result<f64, ParseError> {
+    /// The number and whether it was written as an integer (no fraction, no exponent).
+    fn number(&mut self) -> Result<(f64, bool), ParseError> {
         let start = self.pos;
+        let mut integer = true;
         if self.peek() == Some(b'-') {
             self.pos += 1;
         }
@@ -265,12 +275,14 @@ impl<'a> Parser<'a> {
         }
         if self.peek() == Some(b'.') {
             self.pos += 1;
+            integer = false;
             if self.digits() == 0 {
                 return Err(self.error("expected a digit after the decimal point"));
             }
         }
         if let Some(b'e' | b'E') = self.peek() {
             self.pos += 1;
+            integer = false;
             if let Some(b'+' | b'-') = self.peek() {
                 self.pos += 1;
             }
@@ -286,7 +298,7 @@ impl<'a> Parser<'a> {
             self.pos = start;
             return Err(self.error(format!("the number {text} is beyond the range of a double")));
         }
-        Ok(x)
+        Ok((x, integer))
     }
 
     fn hex4(&mut self) -> Result<u32, ParseError> {
@@ -398,7 +410,7 @@ mod tests {
         assert_eq!(
             v.get("a"),
             Some(&Value::Array(vec![
-                Value::Number(1.0),
+                Value::Integer(1.0),
                 Value::Number(-2.5),
                 Value::Number(300.0),
                 Value::Bool(true),
@@ -412,8 +424,9 @@ mod tests {
         );
         assert_eq!(v.get("d"), Some(&Value::Array(vec![])));
         assert_eq!(ok("{}"), Value::Object(vec![]));
-        assert_eq!(ok("0"), Value::Number(0.0));
-        assert_eq!(ok("-0").kind(), "a number");
+        assert_eq!(ok("0"), Value::Integer(0.0));
+        assert_eq!(ok("-0").kind(), "an integer");
+        assert_eq!(ok("1.0"), Value::Number(1.0));
     }
 
     #[test]
@@ -447,7 +460,7 @@ mod tests {
                 // Rust's {:?} may print "1e300"-style or "0.1"; both are JSON numbers
                 // once a missing leading digit is impossible (Rust always writes one)
                 let got = match ok(&text) {
-                    Value::Number(g) => g,
+                    Value::Number(g) | Value::Integer(g) => g,
                     other => panic!("{other:?}"),
                 };
                 assert_eq!(got.to_bits(), f.to_bits(), "{text}");

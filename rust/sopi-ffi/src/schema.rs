@@ -282,15 +282,17 @@ fn kp(obj: &Obj<'_>) -> Result<Kp> {
 /// A numerical compensator's (tol, max_iter), defaults 0 and 100 as in Python.
 fn tolerance(obj: &Obj<'_>) -> Result<Tolerance> {
     let tol = obj.opt_number("tol")?.unwrap_or(0.0);
-    let max_iter = match obj.opt_number("max_iter")? {
+    let max_iter = match obj.get("max_iter") {
         None => 100,
-        Some(x) if x.fract() == 0.0 && (1.0..=f64::from(u32::MAX)).contains(&x) => x as u32,
-        Some(x) => {
-            return Err(obj.bad(format!(
-                "field \"max_iter\" must be a whole number from 1 to {}, got {x}",
-                u32::MAX
-            )))
-        }
+        Some(v) => match obj.integer("max_iter", v)? {
+            x if (1.0..=f64::from(u32::MAX)).contains(&x) => x as u32,
+            x => {
+                return Err(obj.bad(format!(
+                    "field \"max_iter\" must be a whole number from 1 to {}, got {x}",
+                    u32::MAX
+                )))
+            }
+        },
     };
     Ok(Tolerance::new(tol, max_iter)?)
 }
@@ -382,7 +384,7 @@ impl<'a> Obj<'a> {
 
     fn number(&self, key: &str) -> Result<f64> {
         match self.field(key)? {
-            Value::Number(x) => Ok(*x),
+            Value::Number(x) | Value::Integer(x) => Ok(*x),
             other => Err(self.wrong(key, "a number", other)),
         }
     }
@@ -390,17 +392,25 @@ impl<'a> Obj<'a> {
     /// A number, or `None` when the field is missing or null.
     /// A non-negative integer field (a count of samples).
     fn count(&self, key: &str) -> Result<usize> {
-        let x = self.number(key)?;
-        if !(x >= 0.0 && x.fract() == 0.0 && x <= 1e15) {
+        let x = self.integer(key, self.field(key)?)?;
+        if !(0.0..=1e15).contains(&x) {
             return Err(self.bad(format!("field {key:?} must be a count, got {x}")));
         }
         Ok(x as usize)
     }
 
+    /// An integer, written as one (`3`, not `3.0`), as Python's reader wants it.
+    fn integer(&self, key: &str, value: &Value) -> Result<f64> {
+        match value {
+            Value::Integer(x) => Ok(*x),
+            other => Err(self.wrong(key, "an integer", other)),
+        }
+    }
+
     fn opt_number(&self, key: &str) -> Result<Option<f64>> {
         match self.get(key) {
             None | Some(Value::Null) => Ok(None),
-            Some(Value::Number(x)) => Ok(Some(*x)),
+            Some(Value::Number(x) | Value::Integer(x)) => Ok(Some(*x)),
             Some(other) => Err(self.wrong(key, "a number or null", other)),
         }
     }
@@ -417,7 +427,7 @@ impl<'a> Obj<'a> {
             .iter()
             .enumerate()
             .map(|(i, v)| match v {
-                Value::Number(x) => Ok(*x),
+                Value::Number(x) | Value::Integer(x) => Ok(*x),
                 other => Err(self.bad(format!(
                     "field {key:?} must hold numbers, but element {i} is {}",
                     other.kind()
@@ -452,9 +462,9 @@ impl<'a> Obj<'a> {
     /// The schema version must be 1 (the only one there is).
     fn version(&self) -> Result<()> {
         match self.get("version") {
-            Some(Value::Number(v)) if *v == VERSION => Ok(()),
-            Some(Value::Number(v)) => Err(self.bad(format!(
-                "unsupported version {v} (this sopi reads version 1)"
+            Some(Value::Integer(v)) if *v == VERSION => Ok(()),
+            Some(Value::Number(v) | Value::Integer(v)) => Err(self.bad(format!(
+                "unsupported version {v:?} (this sopi reads version 1)"
             ))),
             Some(other) => Err(self.wrong("version", "a number", other)),
             None => Err(self.bad("lacks the field \"version\"".into())),

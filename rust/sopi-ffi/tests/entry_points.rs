@@ -119,6 +119,10 @@ fn bad_json_and_bad_files_are_errors_with_a_message() {
         ("{\"schema\": \"sopi-model\", \"version\": 1, \"type\": \"PlayModel\", \"thresholds\": [1, 0.5], \"weights\": [1, 1], \"q\": 1}", SOPI_ERR_PARAMETER, "increasing"),
         ("{\"schema\": \"sopi-model\", \"version\": 1, \"type\": \"PlayModel\", \"thresholds\": [NaN], \"weights\": [1], \"q\": 1}", SOPI_ERR_FORMAT, "NaN"),
         ("{\"schema\": \"sopi-model\", \"version\": 1, \"type\": \"PlayModel\", \"thresholds\": [\"1\"], \"weights\": [1], \"q\": 1}", SOPI_ERR_FORMAT, "element 0"),
+        // integers written as integers, as Python's reader wants them
+        ("{\"schema\": \"sopi-model\", \"version\": 1.0, \"type\": \"Delay\", \"k\": 3}", SOPI_ERR_FORMAT, "unsupported version 1.0"),
+        ("{\"schema\": \"sopi-model\", \"version\": 1, \"type\": \"Delay\", \"k\": -0.0}", SOPI_ERR_FORMAT, "\"k\" must be an integer"),
+        ("{\"schema\": \"sopi-model\", \"version\": 1, \"type\": \"Delay\", \"k\": 3e0}", SOPI_ERR_FORMAT, "\"k\" must be an integer"),
         // a nested model of another type than its field holds (it was read as that
         // field's type, the other fields dropped), as Python refuses it
         ("{\"schema\": \"sopi-model\", \"version\": 1, \"type\": \"PreisachCompensator\", \"plant\": {\"type\": \"KPModel\", \"a\": 5.0, \"grid\": [-10.0, 0.0, 10.0], \"weights\": [0.1, 0.2, 0.3, 0.1, 0.2, 0.3], \"q\": 0.5}}", SOPI_ERR_FORMAT, "must hold a PreisachModel, got type \"KPModel\""),
