@@ -725,6 +725,11 @@ def _fit_free_with(
         F = np.hstack([F, extra[warmup:]])
     k = 0 if extra is None else extra.shape[1]
     uw, yw = u[warmup:], y[warmup:]
+    # With an offset fitted, y about its mean (the offset takes the mean back): the
+    # normal equations below square y's size, so an output zero 1e12 times its span
+    # (1e6 um with a span of 1e-6) had left nothing of the span in them
+    y_mean = float(np.mean(yw)) if offset and len(yw) else 0.0
+    yw = yw - y_mean
     # The Gram matrix of X = [u, F_1..F_n, E_1..E_k, 1], without copying the tall matrix.
     mk = m + k
     cols = mk + 1 + bool(offset)
@@ -752,7 +757,7 @@ def _fit_free_with(
         lower[-1] = -np.inf
     x = _bounded_lstsq(T.T @ gram @ T, T.T @ rhs, lower, upper)
     slopes = x[: m + 1]
-    c = float(x[-1]) if offset else 0.0
+    c = float(x[-1]) + y_mean if offset else 0.0
     model = with_still_operators(full, keep, PlayModel(r, np.diff(slopes), slopes[0]))
     return model, c, np.maximum(x[m + 1 : mk + 1], 0.0)
 

@@ -333,6 +333,22 @@ def test_fit_attributes(family):
     assert 0 < fit.norm_percent_error <= fit.peak_percent_error * math.sqrt(len(pred))
 
 
+def test_an_output_zero_far_beyond_its_span_keeps_the_free_fit():
+    # 1e6 (um, say) with a span of 8e-7: the free fit's normal equations squared the
+    # offset and lost the span (relative residual 0.66, every slope about 1e-15); about
+    # the output's mean it fits as without the offset, to the data's own rounding
+    plant = sopi.PlayModel.exponential(sigma=3.548, alpha=0.097, beta=0.034, q=0.65, n=10)
+    t = np.arange(0, 4, 1 / 2000.0)
+    v = 50 + 40 * np.sin(2 * np.pi * t) * (0.6 + 0.4 * np.sin(2 * np.pi * 0.25 * t))
+    for offset in (0.0, 1e6):
+        y = offset + 1e-9 * plant(v - 50)
+        fit = sopi.fit(v, y, model="play")
+        residual = np.sqrt(np.mean((fit.prediction - y) ** 2)) / np.std(y)
+        assert residual < 2e-3, (offset, residual)
+        assert fit.model.q == pytest.approx(0.65e-9, rel=1e-3)
+        assert fit.output_offset == pytest.approx(offset, abs=1e-8)
+
+
 def test_input_offset_default_and_explicit():
     plant = table_plant()
     u = training_input()
