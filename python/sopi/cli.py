@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -141,10 +142,15 @@ def cmd_fit(args: argparse.Namespace) -> None:
             "its own grid"
         )
     if args.model == "play":
-        options["family"] = args.family
+        options["family"] = args.family or "free"
+    elif args.family is not None:
+        raise CliError(
+            f"--family {args.family} (the play model's weights) does not apply to --model "
+            f"{args.model}"
+        )
     if args.creep_on and not args.creep:
         raise CliError(f"--creep-on {args.creep_on} needs --creep K (the lags to fit)")
-    if args.creep and args.model == "play" and args.family != "free":
+    if args.creep and args.model == "play" and (args.family or "free") != "free":
         raise CliError(
             f"--creep fits the play model's free weights: drop --family {args.family}, or "
             "fit without --creep"
@@ -422,8 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument(
         "--family",
         choices=["free", "exponential"],
-        default="free",
-        help="weights of the play model: free (default) or the paper's exponential",
+        default=None,
+        help="weights of the play model (--model play): free (default) or the paper's exponential",
     )
     f.add_argument(
         "--warmup",
@@ -526,8 +532,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     args = parser.parse_args(argv)
+
+    def one_line(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: Any = None,
+        line: str | None = None,
+    ) -> None:
+        # a warning as one line of its own, not Python's two (file, line and source)
+        _say(f"sopi {args.command}: {category.__name__}: {message}")
+
     try:
-        args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = one_line
+            args.func(args)
     except (CliError, ValueError, TypeError, OSError) as e:
         _say(f"sopi {args.command}: error: {e}")
         return 1

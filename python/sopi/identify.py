@@ -61,6 +61,11 @@ def _measurement(v: Any, y: Any, warmup: Any, unknowns: int) -> tuple[np.ndarray
     _finite(y, "y")
     warmup = as_count(warmup, "warmup", minimum=0)
     used = len(v) - warmup
+    if warmup >= len(v):
+        raise ValueError(
+            f"the warmup of {warmup} samples leaves none of the {len(v)} to fit: it must be "
+            f"shorter than the record (by at least {unknowns + 2} samples for this fit)"
+        )
     if used < unknowns + 2:
         raise ValueError(
             f"too few samples: {used} after a warmup of {warmup}, but the fit has "

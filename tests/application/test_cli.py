@@ -547,6 +547,16 @@ def test_compensate_takes_a_bare_model_file_of_any_family(tmp_path, name):
     assert code == 1 and "compensator already" in err and "Traceback" not in err
 
 
+def test_a_warning_is_one_line_of_the_command(pipeline, tmp_path):
+    # creep lags on a record without holds warn; Python's own format printed the file,
+    # the line and the source line of the call as well
+    code, out, err = run(["fit", pipeline["data"], "-o", tmp_path / "m.json", "--creep", "1"])
+    assert code == 0, err
+    lines = [line for line in err.splitlines() if "IdentificationWarning" in line]
+    assert len(lines) == 1 and lines[0].startswith("sopi fit: IdentificationWarning: ")
+    assert "holds still nowhere" in lines[0] and ".py:" not in err
+
+
 def test_fit_refuses_n_for_a_family_without_operators(pipeline, tmp_path):
     # -n was silently ignored for the grid families and Bouc-Wen
     for family in ("preisach", "kp", "bouc-wen"):
@@ -554,5 +564,23 @@ def test_fit_refuses_n_for_a_family_without_operators(pipeline, tmp_path):
             ["fit", pipeline["data"], "-o", tmp_path / "m.json", "--model", family, "-n", "5"]
         )
         assert code == 1 and "-n (play operators) does not apply" in err, err
+    # --family (the play model's weights) was silently dropped for the other families
+    code, out, err = run(
+        [
+            "fit",
+            pipeline["data"],
+            "-o",
+            tmp_path / "m.json",
+            "--model",
+            "kp",
+            "--family",
+            "exponential",
+        ]
+    )
+    assert code == 1 and "--family exponential (the play model's weights)" in err, err
+    code, out, err = run(
+        ["fit", pipeline["data"], "-o", tmp_path / "m.json", "--family", "exponential"]
+    )
+    assert code == 0, err
     with pytest.raises(sopi.ParameterError, match="fs"):
         sopi.fit_play(np.arange(10.0), np.arange(10.0), fs=-1.0)

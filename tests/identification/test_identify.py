@@ -566,6 +566,10 @@ def test_too_few_samples():
     # the warmup does not count
     with pytest.raises(ValueError, match=r"(?i)too few samples"):
         sopi.fit_play(v, y, n=10, warmup=len(v) - 5)
+    # a warmup as long as the record or longer: said so, not as a negative count
+    for warmup in (len(v), 4 * len(v)):
+        with pytest.raises(ValueError, match=f"warmup of {warmup} samples leaves none of"):
+            sopi.fit_play(v, y, n=10, warmup=warmup)
     with pytest.raises(ValueError, match=r"(?i)warmup"):
         sopi.fit_play(v, y, warmup=-1)
     with pytest.raises(ValueError, match=r"(?i)\bn\b"):
