@@ -137,6 +137,15 @@ class Measurement:
             raise ValueError(f"fs must be a positive sample rate, got {self.fs}")
         if self.t is not None and len(self.t) > 1 and np.any(np.diff(self.t) <= 0):
             raise ValueError("column 't' must be strictly increasing")
+        if self.fs is not None and self.t is not None and len(self.t) > 1:
+            # both given: they must tell the same rate (as `read` has it for a file, by
+            # the clock through the first and last samples)
+            t_rate = float((len(self.t) - 1) / (self.t[-1] - self.t[0]))
+            if abs(self.fs - t_rate) > FS_TOLERANCE * self.fs:
+                raise ValueError(
+                    f"the sample rate fs = {self.fs:g} Hz disagrees with the t column, "
+                    f"sampled at {t_rate:.9g} Hz"
+                )
 
     def __len__(self) -> int:
         for a in (self.v, self.y, self.t):

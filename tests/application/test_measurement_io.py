@@ -78,6 +78,14 @@ def test_csv_layout_is_plain_csv(tmp_path, data):
     assert np.array_equal(loaded, np.column_stack([v, y]))
 
 
+def test_a_sample_rate_that_disagrees_with_t_is_refused_as_read_refuses_it():
+    # fs = 10 Hz beside t sampled at 1 kHz had been taken, fs winning silently
+    t = np.arange(100) / 1000.0
+    with pytest.raises(ValueError, match="fs = 10 Hz disagrees with the t column"):
+        Measurement(np.zeros(100), np.zeros(100), fs=10.0, t=t)
+    assert Measurement(np.zeros(100), np.zeros(100), fs=1000.0, t=t).sample_rate == 1000.0
+
+
 def test_write_rejects_an_unknown_suffix(tmp_path, data):
     v, y, _ = data
     with pytest.raises(ValueError, match="unknown file type"):
