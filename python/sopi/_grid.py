@@ -18,6 +18,14 @@ from .errors import LengthMismatchError, NonFiniteError, ParameterError
 #: Design-matrix entries up to which NNLS runs on the matrix itself (else on its Gram matrix).
 DIRECT_NNLS = 4_000_000
 
+#: A ridge on the kernels' weights (the columns scaled to unit norm) against none on the
+#: linear term: where kernels and the linear term fit the record alike (the kernels of
+#: one half-width on the default KP grid sum to a function linear in the input over all
+#: of its range), the fit takes the linear term. Without it, non-negative least squares
+#: took whichever vertex rounding favoured: q = 0.30, 0 or 0.64 for the same record in V,
+#: shifted by 1e-9 or in kV, models that agree in the record and part beyond it.
+TIE_BREAK = 1e-12
+
 
 def finite_vector(x: Any, name: str) -> np.ndarray:
     """`x` as a 1-D float64 array, every element finite (NonFiniteError names the first bad one)."""
@@ -172,7 +180,15 @@ def fit_nonneg(
         if keep.any():
             Ak = A[:, keep]
             scale = np.linalg.norm(Ak, axis=0)
-            sol, _ = nnls(Ak / scale, b, maxiter=50 * total + 100)
+            # the kernels' tie-break (see TIE_BREAK): rows sqrt(l) e_j below the matrix
+            tied = np.flatnonzero(keep[:columns]) if columns else np.zeros(0, dtype=int)
+            rows = np.zeros((len(tied), Ak.shape[1]))
+            rows[np.arange(len(tied)), np.arange(len(tied))] = np.sqrt(TIE_BREAK)
+            sol, _ = nnls(
+                np.vstack([Ak / scale, rows]),
+                np.concatenate([b, np.zeros(len(tied))]),
+                maxiter=50 * total + 100,
+            )
             x[keep] = sol / scale
         c = mean_b - float(mean_a @ x) if offset else 0.0
     else:
@@ -202,7 +218,8 @@ def fit_nonneg(
             keep = col_max - col_min > np.append(np.full(columns, min_range), [0.0] * linear)
         else:
             keep = (col_max != 0) | (col_min != 0)
-        x, c = nnls_gram(S, s, m, sb, n_used, keep, offset)
+        tie = np.append(np.ones(columns, dtype=bool), [False] * linear)
+        x, c = nnls_gram(S, s, m, sb, n_used, keep, offset, tie=tie)
     q = float(x[columns]) if linear else 0.0
     return x[:columns], q, float(c)
 
@@ -216,13 +233,15 @@ def nnls_gram(
     keep: np.ndarray,
     offset: bool,
     cholesky: bool = False,
+    tie: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """min ||c + A x - b||^2 over x >= 0 (and a free c if `offset`) from the sums S = A^T A,
     s = A^T b, m = column sums of A, sb = sum b over n_used rows; the columns not in `keep`
     stay 0. NNLS runs on a square root of the (centred, scaled) Gram matrix: its
     eigendecomposition with the numerically null directions dropped, or (`cholesky`, a
     few times cheaper, in the core) its Cholesky factor with a ridge of 1e-12 of the unit
-    diagonal, the eigendecomposition only if that fails. Returns (x, c)."""
+    diagonal, the eigendecomposition only if that fails. `tie`: columns that take the
+    TIE_BREAK ridge (on the scaled Gram matrix). Returns (x, c)."""
     from scipy.optimize import nnls
 
     total = len(s)
@@ -237,6 +256,8 @@ def nnls_gram(
         d = np.sqrt(np.maximum(np.diag(Gk), 0.0))
         d[d == 0] = 1.0
         Gs = Gk / np.outer(d, d)
+        if tie is not None:
+            Gs = Gs + TIE_BREAK * np.diag(tie[keep].astype(float))
         factor = None
         if cholesky:
             # ||L^T x - L^-1 r||^2 = x^T G x - 2 r^T x + const (in the core: a threaded

@@ -383,6 +383,25 @@ def test_fit_represents_a_popi_on_unseen_inputs():
     assert np.max(np.abs(f.predict(f.compensate(y_d)) - y_d)) < 1e-9 * np.ptp(y_d)
 
 
+def test_the_fit_is_the_same_model_in_other_units_and_for_a_rounding_shift():
+    # the diagonal kernels of the default grid sum to a function linear in the input,
+    # as the linear term is: non-negative least squares took whichever vertex rounding
+    # favoured (q = 0.30 in V, 0 for v + 1e-9, 0.64 in kV), models that agree on the
+    # record and part beyond it; the tie-break makes them one
+    plant = sopi.PlayModel.exponential(sigma=3.548, alpha=0.097, beta=0.034, q=0.65, n=10)
+    t = np.arange(0, 4, 1 / 2000.0)
+    v = 50 + 40 * np.sin(2 * np.pi * t) * (0.6 + 0.4 * np.sin(2 * np.pi * 0.25 * t))
+    y = plant(v - 50)
+    wider = 50 + 44 * np.sin(2 * np.pi * t[:2000])  # 10 % beyond the record's amplitude
+    base = sopi.fit(v, y, model="kp")
+    for scale, shift in [(1e-3, 0.0), (1.0, 1e-9), (2.0, 0.0)]:
+        other = sopi.fit(scale * v + shift, y, model="kp")
+        assert other.model.q / scale == pytest.approx(base.model.q, abs=1e-9 * (1 + base.model.q))
+        np.testing.assert_allclose(
+            other.predict(scale * wider + shift), base.predict(wider), rtol=0, atol=1e-8
+        )
+
+
 def test_bad_input_gets_typed_errors():
     m = KPModel([0.0, 1.0, 2.0], np.ones(6), 0.5, 0.1)
     comp = m.compensator()
