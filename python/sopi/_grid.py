@@ -18,12 +18,14 @@ from .errors import LengthMismatchError, NonFiniteError, ParameterError
 #: Design-matrix entries up to which NNLS runs on the matrix itself (else on its Gram matrix).
 DIRECT_NNLS = 4_000_000
 
-#: A ridge on the kernels' weights (the columns scaled to unit norm) against none on the
-#: linear term: where kernels and the linear term fit the record alike (the kernels of
-#: one half-width on the default KP grid sum to a function linear in the input over all
-#: of its range), the fit takes the linear term. Without it, non-negative least squares
-#: took whichever vertex rounding favoured: q = 0.30, 0 or 0.64 for the same record in V,
-#: shifted by 1e-9 or in kV, models that agree in the record and part beyond it.
+#: A ridge on the kernels' weights (the columns scaled to unit norm), none on the linear
+#: term: where kernels and the linear term fit the record alike (the kernels of one
+#: half-width on the default KP grid sum to a function linear in the input over all of
+#: its range), it makes the solution unique, the one of least kernel weights (the linear
+#: term takes what the non-negative weights let it). Without it, non-negative least
+#: squares took whichever vertex rounding favoured: q = 0.30, 0 or 0.64 for the same
+#: record in V, shifted by 1e-9 or in kV, models that agree in the record and part
+#: beyond it.
 TIE_BREAK = 1e-12
 
 
