@@ -12,8 +12,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import io
 from ._core import __version__
+from .errors import RangeWarning
 from .files import load
 from .identify import LoadedFit
 from .models import Model, StopModel
@@ -203,8 +206,9 @@ def cmd_compensate(args: argparse.Namespace) -> None:
         )
     # The whole command path: output offset off, inverse, input offset on, limits.
     path = fit.compensator(limits, args.slew)
-    # (a rate-dependent model in the path carries its own sample rate)
-    LoadedFit(path, kind="compensator").save(args.output)
+    # (a rate-dependent model in the path carries its own sample rate; the output range
+    # the fit saw goes along, for `sopi apply` to say when targets leave it)
+    LoadedFit(path, kind="compensator", output_range=fit.output_range).save(args.output)
     comp = next(m for m in path.models if not isinstance(m, (Offset, Limits)))
     if isinstance(comp, StopModel):
         what = f"exact compensator: {comp.n} stop operators + linear term {comp.q:.6g}"
@@ -226,6 +230,18 @@ def cmd_apply(args: argparse.Namespace) -> None:
     column = args.column or ("y" if fit.kind == "compensator" else "v")
     m = _read(args, args.data, column)
     x = getattr(m, column)
+    if fit.kind == "compensator" and fit.output_range is not None and len(x):
+        # as fit.compensate has it: beyond the output range the fit saw (with its
+        # margin) the model is extrapolated, and a saturating one commands its edge
+        lo, hi = fit._fitted("output")
+        outside = int(np.sum((x < lo) | (x > hi)))
+        if outside:
+            warnings.warn(
+                f"{outside} of {len(x)} targets leave the output range the fit saw, "
+                f"[{lo:.6g}, {hi:.6g}] (with a 5 % margin): the model is extrapolated there",
+                RangeWarning,
+                stacklevel=2,
+            )
     y, state = fit.model.simulate(x - fit.input_offset, **fit._rate())
     out = fit.output_offset + y
     result = (

@@ -157,6 +157,21 @@ def test_apply_compensator_to_a_desired_trajectory_tracks_it(pipeline, tmp_path)
     assert after * 4 < before
 
 
+def test_apply_says_when_targets_leave_the_fitted_range(pipeline, tmp_path):
+    # it reported the clipped commands only; fit.compensate warns of these targets too
+    t = pipeline["t"]
+    desired = OFFSET + SENSOR_OFFSET + 80.0 * np.sin(2 * np.pi * t)  # twice the range
+    target = write_csv(tmp_path / "far.csv", {"y": desired}, fs=FS)
+    code, out, err = run(["apply", pipeline["dir"] / "comp.json", target, "-o", tmp_path / "c.csv"])
+    assert code == 0, err
+    line = next(x for x in err.splitlines() if "RangeWarning" in x)
+    assert line.startswith("sopi apply: RangeWarning: ") and "leave the output range" in line
+    # within the range: no warning
+    inside = write_csv(tmp_path / "near.csv", {"y": OFFSET + SENSOR_OFFSET + 0 * t}, fs=FS)
+    code, out, err = run(["apply", pipeline["dir"] / "comp.json", inside, "-o", tmp_path / "d.csv"])
+    assert code == 0 and "RangeWarning" not in err, err
+
+
 def test_apply_plant_model_predicts_the_stage(pipeline, tmp_path):
     t = pipeline["t"]
     v = OFFSET + 40.0 * np.sin(10 * np.pi * t)
