@@ -439,6 +439,11 @@ def _fit_output_side(
     equations for any weights come from one Gram matrix of Z (`_lagged_gram`)."""
     from .identify import _moving, slope_design, with_still_operators
 
+    # With an offset fitted, y about its mean (the offset takes it back), as in the free
+    # fit: the normal equations square y's size, and an output zero 1e12 times its span
+    # left nothing of the span in them (relative residual 0.37)
+    y_mean = float(np.mean(y[warmup:])) if offset and len(y) > warmup else 0.0
+    y = y - y_mean
     a = np.exp(-1.0 / (tau * fs))
     full = r
     F = PlayModel(r, np.zeros(len(r))).operators(u)
@@ -481,7 +486,8 @@ def _fit_output_side(
         if done:
             break
     slopes, c0 = play_step(w)  # the slopes and offset that go with the final weights
-    return with_still_operators(full, keep, PlayModel(r, np.diff(slopes), slopes[0])), c0, w
+    model = with_still_operators(full, keep, PlayModel(r, np.diff(slopes), slopes[0]))
+    return model, c0 + y_mean, w
 
 
 def _profiled_weights(

@@ -191,6 +191,26 @@ def test_fit_without_holds_recovers_creep_on_the_output(warmup):
     assert f.output_offset == pytest.approx(5.0, abs=1e-6)
 
 
+def test_an_output_zero_far_beyond_its_span_keeps_the_creep_fit():
+    # lags on the output: 1e6 with a span of 1e-7 left nothing of the span in the
+    # normal equations (relative residual 0.37); about the output's mean it fits to the
+    # data's own rounding
+    h = sopi.PlayModel([0, 5, 10, 15, 20], [0.5, 0.3, 0.2, 0.15, 0.1], 0.6)
+    creep = sopi.CreepModel(h, [0.05, 0.1], [0.1, 1.0], 1000.0, on="output")
+    t = np.arange(4000) / 1000.0
+    u = np.concatenate(
+        [30 * np.sin(np.pi * t), np.zeros(2000), 20 * np.sin(0.6 * np.pi * t[:2000])]
+    )
+    for offset in (0.0, 1e6):
+        y = offset + 1e-9 * creep(u)
+        f = sopi.fit(
+            u, y, creep=True, fs=1000.0, thresholds=[5, 10, 15, 20], time_constants=[0.1, 1.0]
+        )
+        residual = np.sqrt(np.mean((f.prediction - y) ** 2)) / np.std(y)
+        assert residual < 5e-3, (offset, residual)
+        np.testing.assert_allclose(f.model.weights, [0.05, 0.1], rtol=0.1)
+
+
 def test_creep_cuts_the_tracking_error_of_a_creeping_stage():
     u = record()
     y = 5 + MODEL(u) + 0.005 * np.random.default_rng(0).standard_normal(len(u))
