@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -134,6 +135,17 @@ def test_a_compensator_path_with_limits_and_offsets(cc: str, tmp_path: Path) -> 
     got, clipped = run_c(cc, c_header(rails), x, tmp_path)
     want, state = rails.simulate(x)
     assert same_bits(got, want) and clipped == state.clipped > 0
+
+
+def test_the_headers_slew_limit_holds_exactly_as_pythons(cc: str, tmp_path: Path) -> None:
+    # the band's ends c +- slew rounded past it: 508 of these 1500 steps had exceeded 0.1
+    rails = sopi.Limits(0.0, 150.0, 0.1)
+    x = np.concatenate([[0.0], np.full(1510, 150.0), np.zeros(1510)])
+    got, clipped = run_c(cc, c_header(rails), x, tmp_path)
+    want, state = rails.simulate(x)
+    assert np.array_equal(got, want) and clipped == state.clipped
+    steps = [abs(Fraction(b) - Fraction(a)) for a, b in zip(got, got[1:], strict=False)]
+    assert max(steps) <= Fraction(0.1)
 
 
 def test_generalized_models_with_linear_and_shared_envelopes(cc: str, tmp_path: Path) -> None:

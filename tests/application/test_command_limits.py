@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import pickle
 import warnings
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -18,12 +19,15 @@ PLANT = sopi.PlayModel.exponential(3.548, 0.097, 0.034, 0.65, 10)
 
 
 def limits_reference(v, lo, hi, slew=None, previous=None):
-    """The limits from their definition, sample by sample."""
+    """The limits from their definition, sample by sample: |y - previous| <= slew in
+    exact arithmetic (an end of the band rounded past it is the float inside)."""
     out, clipped = [], 0
     for x in v:
         y = min(max(x, lo), hi)
         if slew is not None and previous is not None:
             y = min(max(y, previous - slew), previous + slew)
+            if abs(Fraction(y) - Fraction(previous)) > Fraction(slew):
+                y = float(np.nextafter(y, previous))
         clipped += y != x
         previous = y
         out.append(y)
@@ -58,6 +62,16 @@ def test_limits_match_their_definition_in_every_path(slew):
     # channels
     both = m(np.stack([v, v[::-1]]))
     np.testing.assert_array_equal(both[1], limits_reference(v[::-1], -20.0, 35.0, slew)[0])
+
+
+def test_the_slew_limit_holds_in_exact_arithmetic():
+    # c +- slew rounded to the nearest float had let 508 of these 1500 steps exceed 0.1
+    # (by up to 8.5e-15; at 1e16, with a slew of 1.0000001, by twice the slew)
+    y = sopi.Limits(0.0, 150.0, slew=0.1)(np.concatenate([[0.0], np.full(1510, 150.0)]))
+    steps = [Fraction(b) - Fraction(a) for a, b in zip(y, y[1:], strict=False)]
+    assert max(steps) <= Fraction(0.1) and y[-1] == 150.0
+    far = sopi.Limits(1e16, 1e16 + 1000.0, slew=1.0000001)(np.array([1e16, 1e16 + 1000.0]))
+    assert np.all(np.abs(np.diff(far)) <= 1.0000001)
 
 
 def test_limits_state_ramps_from_a_known_command_and_round_trips():

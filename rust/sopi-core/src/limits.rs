@@ -4,7 +4,10 @@
 //! command, whatever the target or the model, can drive a stage outside its range or
 //! faster than it may move. It counts the samples it changed.
 //!
-//! Per sample, with c the previous output: y = clamp(clamp(x, lo, hi), c - slew, c + slew).
+//! Per sample, with c the previous output: y = clamp(clamp(x, lo, hi), c - slew, c + slew),
+//! with |y - c| <= slew exactly (a band end c +- slew that rounds past the exact band is
+//! the float inside it; where the floats near c are farther apart than slew, beyond
+//! 2^52 slew, the output cannot move).
 //! Since c is within the rails, so is y. Before the first sample there is no previous
 //! output, and the first sample is only clamped to the rails (a stream that must ramp
 //! from a known command starts from `Limits::state_at`).
@@ -24,6 +27,20 @@ pub struct Limits {
     hi: f64,
     // +inf when there is no slew limit: the clamp is then a no-op.
     slew: f64,
+}
+
+/// Whether |y - c| > slew exactly: the rounded difference and its rounding error (Knuth's
+/// two-sum), where the rounded one equals slew.
+#[inline(always)]
+fn beyond(y: f64, c: f64, slew: f64) -> bool {
+    let d = y - c;
+    if d.abs() != slew {
+        return d.abs() > slew;
+    }
+    let back = d - y;
+    let err = (y - (d - back)) + (-c - back);
+    // |d + err| > |d| where err has d's sign
+    err != 0.0 && (err > 0.0) == (d > 0.0)
 }
 
 /// The largest exactly countable number of clipped samples (2^53).
@@ -81,7 +98,16 @@ impl Limits {
         }
         let y = x.clamp(self.lo, self.hi);
         if state[1] != 0.0 {
-            y.clamp(state[0] - self.slew, state[0] + self.slew)
+            let c = state[0];
+            let y = y.clamp(c - self.slew, c + self.slew);
+            // c +- slew, rounded to the nearest float, can lie past the exact band by up
+            // to half an ulp: such an end is stepped in, so that |y - c| <= slew holds
+            // exactly (508 of 1500 steps of a ramp at slew 0.1 toward 150 had exceeded it)
+            if self.slew.is_finite() && beyond(y, c, self.slew) {
+                crate::solve::next_float(y, c > y)
+            } else {
+                y
+            }
         } else {
             y
         }
@@ -160,6 +186,10 @@ mod tests {
                 let mut y = x.max(lo).min(hi);
                 if let (Some(c), Some(s)) = (prev, slew) {
                     y = y.max(c - s).min(c + s);
+                    // an end of the band rounded past the exact band: the float inside
+                    if (y - c).abs() >= s && beyond(y, c, s) {
+                        y = crate::solve::next_float(y, c > y);
+                    }
                 }
                 prev = Some(y);
                 clipped += usize::from(y != x);
@@ -182,9 +212,7 @@ mod tests {
             assert_eq!(Limits::clipped(&state), count as f64);
             assert!(y.iter().all(|y| (-4.0..=6.0).contains(y)));
             if let Some(s) = slew {
-                assert!(y
-                    .windows(2)
-                    .all(|w| (w[1] - w[0]).abs() <= s * (1.0 + 1e-12)));
+                assert!(y.windows(2).all(|w| !beyond(w[1], w[0], s)));
             }
             // chunked == whole, peek == advance
             let mut s2 = m.zero_state();
@@ -200,6 +228,30 @@ mod tests {
             assert_eq!(y2, want);
             assert_eq!(s2, state);
         }
+    }
+
+    #[test]
+    fn the_slew_limit_holds_exactly() {
+        // c +- slew rounded to the nearest float had let 508 of 1500 steps of a ramp at
+        // 0.1 toward 150 exceed 0.1 (by up to 8.5e-15; `beyond` is exact, and the Python
+        // tests check the same ramp in rationals)
+        let m = Limits::new(0.0, 150.0, Some(0.1)).unwrap();
+        let mut v = vec![0.0];
+        v.extend(vec![150.0; 1510]);
+        let y = m.simulate(&v).unwrap();
+        assert!(y.windows(2).all(|w| !beyond(w[1], w[0], 0.1)));
+        // the band shrinks by an ulp at most: the ramp still reaches 150
+        assert_eq!(*y.last().unwrap(), 150.0);
+        assert!(y[1500] > 150.0 - 1e-9);
+        // at 1e16 the floats are 2 apart: a slew of 1 cannot move the output there (the
+        // band's rounded end, 2 away, is past it), one of 2 can
+        let stuck = Limits::new(1e16, 1e16 + 1000.0, Some(1.0)).unwrap();
+        assert_eq!(stuck.simulate(&[1e16, 2e16]).unwrap(), vec![1e16, 1e16]);
+        let moves = Limits::new(1e16, 1e16 + 1000.0, Some(2.0)).unwrap();
+        assert_eq!(
+            moves.simulate(&[1e16, 2e16]).unwrap(),
+            vec![1e16, 1e16 + 2.0]
+        );
     }
 
     #[test]
