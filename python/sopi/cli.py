@@ -12,11 +12,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from . import io
 from ._core import __version__
-from .errors import RangeWarning
 from .files import load
 from .identify import LoadedFit
 from .models import Model, StopModel
@@ -230,18 +227,8 @@ def cmd_apply(args: argparse.Namespace) -> None:
     column = args.column or ("y" if fit.kind == "compensator" else "v")
     m = _read(args, args.data, column)
     x = getattr(m, column)
-    if fit.kind == "compensator" and fit.output_range is not None and len(x):
-        # as fit.compensate has it: beyond the output range the fit saw (with its
-        # margin) the model is extrapolated, and a saturating one commands its edge
-        lo, hi = fit._fitted("output")
-        outside = int(np.sum((x < lo) | (x > hi)))
-        if outside:
-            warnings.warn(
-                f"{outside} of {len(x)} targets leave the output range the fit saw, "
-                f"[{lo:.6g}, {hi:.6g}] (with a 5 % margin): the model is extrapolated there",
-                RangeWarning,
-                stacklevel=2,
-            )
+    if fit.kind == "compensator":
+        fit._warn_outside(x)  # as fit.compensate warns
     y, state = fit.model.simulate(x - fit.input_offset, **fit._rate())
     out = fit.output_offset + y
     result = (

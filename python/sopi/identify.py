@@ -243,6 +243,22 @@ class _OffsetModel(Generic[M]):
             return self.model.at(self.fs)  # type: ignore[attr-defined]
         return self.model
 
+    def _warn_outside(self, target: np.ndarray, stacklevel: int = 2) -> None:
+        """`RangeWarning` when targets leave the output range the fit saw (widened by
+        `RANGE_MARGIN` of its span: beyond it the model is extrapolated); nothing when the
+        fit does not know that range. `stacklevel` as the caller's own (2: its caller)."""
+        if self.output_range is None or not len(target):
+            return
+        lo, hi = self._fitted("output")
+        outside = int(np.sum(target < lo)) + int(np.sum(target > hi))
+        if outside:
+            warnings.warn(
+                f"{outside} of {len(target)} targets leave the output range the fit saw, "
+                f"[{lo:.6g}, {hi:.6g}] (with a 5 % margin): the model is extrapolated there",
+                RangeWarning,
+                stacklevel=stacklevel + 1,
+            )
+
     def _fitted(self, which: str) -> tuple[float, float]:
         seen = self.input_range if which == "input" else self.output_range
         if seen is None:
@@ -313,17 +329,7 @@ class _OffsetModel(Generic[M]):
         were clipped to the limits."""
         path = self.compensator(limits, slew)
         target = as_vector(y_desired, "y_desired")
-        if self.output_range is not None and len(target):
-            lo, hi = self._fitted("output")
-            below, above = int(np.sum(target < lo)), int(np.sum(target > hi))
-            if below or above:
-                warnings.warn(
-                    f"{below + above} of {len(target)} targets leave the output range the fit "
-                    f"saw, [{lo:.6g}, {hi:.6g}] (with a 5 % margin): the model is extrapolated "
-                    "there",
-                    RangeWarning,
-                    stacklevel=2,
-                )
+        self._warn_outside(target)
         # with a lag the output follows the command `lag` samples late: lead the trajectory
         command, state = path.simulate(led(target, self.lag))
         assert isinstance(state, State)  # one signal, one state
