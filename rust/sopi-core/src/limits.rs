@@ -187,7 +187,7 @@ mod tests {
                 if let (Some(c), Some(s)) = (prev, slew) {
                     y = y.max(c - s).min(c + s);
                     // an end of the band rounded past the exact band: the float inside
-                    if (y - c).abs() >= s && beyond(y, c, s) {
+                    if beyond(y, c, s) {
                         y = crate::solve::next_float(y, c > y);
                     }
                 }
