@@ -323,6 +323,14 @@ def _slope_solve(
     return _bounded_lstsq(gram, rhs, lower, upper)
 
 
+#: The envelope search fits at most this many operators per trial (spread over the
+#: thresholds); the final weights use all of them. A trial costs O(samples x n^2) for
+#: the Gram matrix, so at n = 500 the search took minutes; the envelope it finds with 16
+#: differs little (on a simulated stage the final residual at n = 30 and 100 was within
+#: 0.2 % of the full search's).
+_SEARCH_OPERATORS = 16
+
+
 def fit_generalized(
     u: np.ndarray,
     y: np.ndarray,
@@ -337,7 +345,8 @@ def fit_generalized(
     the PI weights on S_0 = g(u) (as `fit_play`: every slope q + p_1 + ... + p_j at least
     1e-6 of the data's gain, so every model searched has a compensator). The operators
     come from the core; each trial costs one pass over the data and a small solve on
-    the Gram matrix."""
+    the Gram matrix. The trials use at most 16 of the operators (`_SEARCH_OPERATORS`),
+    the final weights all n."""
     from scipy.optimize import minimize
 
     from ._arrays import as_count
@@ -364,10 +373,15 @@ def fit_generalized(
         c = s * np.clip(x[1] * reach / s, -2.0, 2.0)
         return Tanh(reach, 1.0 / s, -c / s, reach * np.tanh(c / s))
 
-    def solve(x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, Tanh]:
+    def solve(x: np.ndarray, search: bool = False) -> tuple[float, np.ndarray, np.ndarray, Tanh]:
         g = envelope(x)
         s0 = g(u)  # S_0 = g(u): one envelope for both sides
-        r = _auto_thresholds(s0, n) if given is None else given
+        if given is not None:
+            r = given if not search or len(given) <= _SEARCH_OPERATORS else None
+            if r is None:  # a spread subset of the given thresholds for the search
+                r = given[np.linspace(0, len(given) - 1, _SEARCH_OPERATORS).round().astype(int)]
+        else:
+            r = _auto_thresholds(s0, min(n, _SEARCH_OPERATORS) if search else n)
         # the PI part of S_0 in its slopes (every model searched is invertible)
         B = slope_design(s0, r)[warmup:]
         if offset:
@@ -385,7 +399,7 @@ def fit_generalized(
 
     def cost(x: np.ndarray) -> float:
         try:
-            return solve(x)[0]
+            return solve(x, search=True)[0]
         except ValueError:
             return np.inf
 

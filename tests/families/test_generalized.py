@@ -295,3 +295,20 @@ def test_fit_search_scores_the_true_residual():
     f = sopi.fit(v, y, model="generalized", warmup=1000)
     assert abs(f.output_offset - np.mean(y)) < np.ptp(y)
     assert f.peak_percent_error < 2.0
+
+
+def test_fit_searches_its_envelope_with_at_most_16_operators():
+    """Each trial of the envelope search costs O(samples x n^2): at n = 500 the fit of
+    20 000 samples took 107 s (found by audit). The trials fit 16 operators; the final
+    weights all n. So n = 33, whose thresholds hold n = 16's, finds the same envelope
+    and, with the extra operators, a residual no larger."""
+    fs = 2000.0
+    t = np.arange(0, 3, 1 / fs)
+    v = 50 + 30 * np.sin(2 * np.pi * t) + 8 * np.sin(2 * np.pi * 5 * t)
+    y = sopi.SimulatedActuator(seed=2).measure(v, fs)
+    few = sopi.fit(v, y, model="generalized", n=16, warmup=1000)
+    many = sopi.fit(v, y, model="generalized", n=33, warmup=1000)
+    assert many.model.n == 33
+    assert many.model.rising == few.model.rising
+    assert many.cost <= few.cost * (1 + 1e-9)
+    assert many.cost < 0.999 * few.cost  # the extra operators are used
