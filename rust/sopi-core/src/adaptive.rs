@@ -15,6 +15,9 @@ use crate::error::{Error, Result};
 use crate::play::play;
 use crate::prelude::*;
 
+/// 2^-64: the scale of the solve's second try, where values overflowed at scale 1.
+const SCALE: f64 = 1.0 / 18_446_744_073_709_551_616.0;
+
 /// An adaptive exact compensator of a play model with fixed thresholds.
 #[derive(Debug, Clone)]
 pub struct AdaptiveInverse {
@@ -91,24 +94,26 @@ impl AdaptiveInverse {
         Ok(self.advance(target))
     }
 
-    fn advance(&mut self, target: f64) -> f64 {
-        let t = target - self.output_offset;
+    /// The command (a deviation from the input offset) whose model output is `target`,
+    /// from the memory, computed on every value times `s` (a power of two).
+    fn solve(&self, target: f64, s: f64) -> f64 {
+        let t = target * s - self.output_offset * s;
+        let (u0, z, r) = (self.u * s, &self.z, &self.r);
         // the model's output at the last command: every F_j is z_j there
-        let mut value =
-            self.q * self.u + self.p.iter().zip(&self.z).map(|(p, z)| p * z).sum::<f64>();
-        let mut u = self.u;
+        let mut value = self.q * u0 + self.p.iter().zip(z).map(|(p, z)| p * (z * s)).sum::<f64>();
+        let mut u = u0;
         let mut slope = self.q;
-        let n = self.r.len();
+        let n = r.len();
         if t >= value {
             // rising: operator j moves once u passes z_j + r_j
             let mut j = 0;
-            while j < n && self.z[j] + self.r[j] <= u {
+            while j < n && z[j] * s + r[j] * s <= u {
                 slope += self.p[j];
                 j += 1;
             }
             loop {
                 let next = if j < n {
-                    self.z[j] + self.r[j]
+                    z[j] * s + r[j] * s
                 } else {
                     f64::INFINITY
                 };
@@ -124,13 +129,13 @@ impl AdaptiveInverse {
             }
         } else {
             let mut j = 0;
-            while j < n && self.z[j] - self.r[j] >= u {
+            while j < n && z[j] * s - r[j] * s >= u {
                 slope += self.p[j];
                 j += 1;
             }
             loop {
                 let next = if j < n {
-                    self.z[j] - self.r[j]
+                    z[j] * s - r[j] * s
                 } else {
                     f64::NEG_INFINITY
                 };
@@ -145,9 +150,25 @@ impl AdaptiveInverse {
                 j += 1;
             }
         }
+        u
+    }
+
+    fn advance(&mut self, target: f64) -> f64 {
+        let mut u = self.solve(target, 1.0);
+        if !u.is_finite() {
+            // The model's output at the last command, or the step to the target,
+            // overflowed (commands near the float range's end): the same walk on values
+            // scaled by 2^-64 (exact, powers of two) finds what fits; a command beyond
+            // the range is clamped below, as a finite one past the rails is.
+            u = self.solve(target, SCALE) / SCALE;
+        }
+        if u.is_nan() {
+            // (weights near the float range's end overflow even so): hold the command
+            u = self.u;
+        }
         // what the stage receives is the clamped command: the memory follows it
         let command = (self.input_offset + u).clamp(self.lo, self.hi);
-        let u = command - self.input_offset;
+        let u = (command - self.input_offset).clamp(-f64::MAX, f64::MAX);
         for (z, &r) in self.z.iter_mut().zip(&self.r) {
             *z = play(u, r, *z);
         }
@@ -251,5 +272,30 @@ mod tests {
         assert_eq!(inv.step(-100.0).unwrap(), -2.0);
         assert!(inv.set_model(&[1.0, -0.1], 0.0).is_err());
         assert!(inv.step(f64::NAN).is_err());
+    }
+
+    #[test]
+    fn targets_near_the_float_range_end_do_not_lock_the_commands() {
+        // q = 1, p = (1, 1): far from the thresholds a command u gives 3 u. Targets
+        // -1e308 after 1e308 overflowed the step (-2e308): the command went to the rail
+        // -f64::MAX, whose output overflowed in turn, and from there every command
+        // alternated between the rails (found by audit).
+        let plant = PlayModel::new(vec![1.0, 2.0], vec![1.0, 1.0], 1.0).unwrap();
+        let big = f64::MAX;
+        let mut inv =
+            AdaptiveInverse::new(vec![1.0, 2.0], &slopes(&plant), 0.0, 0.0, -big, big).unwrap();
+        for t in [1e308, -1e308, 6e307, -1e308] {
+            let c = inv.step(t).unwrap();
+            assert!((c - t / 3.0).abs() <= 1e-15 * t.abs(), "{t}: {c}");
+        }
+        // and back to ordinary targets: from far below, 3 u - 3 = 0 (the memory holds
+        // u + r_j rounded to u, so the answer is that to the state's rounding)
+        let c = inv.step(0.0).unwrap();
+        assert!((c - 1.0).abs() <= 1.0, "{c}");
+        // the largest targets, whose output at the last command overflows
+        for t in [big, -big, big, -1e308] {
+            let c = inv.step(t).unwrap();
+            assert!((c - t / 3.0).abs() <= 1e-15 * t.abs(), "{t}: {c}");
+        }
     }
 }
