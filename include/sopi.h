@@ -145,14 +145,17 @@ void sopi_model_free(sopi_model *m);
 sopi_stream *sopi_stream_new(const sopi_model *m);
 
 /* One sample: *y = the output for the input x. On error (x NaN or infinite:
- * SOPI_ERR_NON_FINITE) the state and *y are unchanged. Allocation-free. One thread at a
- * time per stream. */
+ * SOPI_ERR_NON_FINITE) the state and *y are unchanged. An output that overflows (its
+ * exact value beyond the doubles, inputs near 1e308) is SOPI_ERR_NON_FINITE too, with the
+ * state advanced and *y unchanged. Allocation-free. One thread at a time per stream. */
 int sopi_stream_step(sopi_stream *s, double x, double *y);
 
 /* n samples: y[k] = the output for x[k], exactly as n calls of sopi_stream_step. y may
  * be x itself (in place) but must not overlap it otherwise (SOPI_ERR_PARAMETER). Every
- * sample is checked first: on error nothing is written and the state is unchanged.
- * NULL arrays are allowed when n is 0. Allocation-free. One thread at a time. */
+ * sample is checked first: on error nothing is written and the state is unchanged. An
+ * output that overflows is SOPI_ERR_NON_FINITE with the state advanced and y's contents
+ * unspecified. NULL arrays are allowed when n is 0. Allocation-free. One thread at a
+ * time. */
 int sopi_stream_process(sopi_stream *s, const double *x, double *y, size_t n);
 
 /* Return to the zero state (clip count 0 too). Allocation-free. One thread at a time. */

@@ -182,8 +182,30 @@ def test_an_overflowing_output_is_an_error_on_every_path():
             model(np.vstack([np.zeros(4), v]))
         with pytest.raises(sopi.NonFiniteError, match="overflows"):
             model.step(model.zero_state(), 1e10)
+        # streams too (they returned inf)
+        with pytest.raises(sopi.NonFiniteError, match="overflows: element 2 is inf"):
+            model.stream().process(v)
+        stream = model.stream()
+        assert stream.step(0.0) == model(v[:1])[0]
+        with pytest.raises(sopi.NonFiniteError, match="overflows"):
+            stream.step(1e10)
         # the exact output is representable up to there
         assert np.all(np.isfinite(model(np.array([1e7, -1e7]))))
+
+
+def test_a_stream_whose_earlier_stage_overflows_raises():
+    """Two offsets of 1e308 take the input to inf, the play stage then holds inf - inf =
+    NaN: the call raised, the stream returned NaN for that sample and every one after
+    (found by audit)."""
+    chain = sopi.series(sopi.Offset(1e308), sopi.Offset(1e308), sopi.PlayModel([1.0], [-0.5], 1.0))
+    with pytest.raises(sopi.NonFiniteError, match="overflows: element 0 is NaN"):
+        chain.stream().process(np.array([1e308, 0.0]))
+    stream = chain.stream()
+    for x in (1e308, 0.5):  # the state holds inf now: set or reset it to go on
+        with pytest.raises(sopi.NonFiniteError, match="overflows"):
+            stream.step(x)
+    stream.state = chain.zero_state()
+    assert stream.step(-1e308) == chain(np.array([-1e308]))[0]
 
 
 # ------------------------------------------------------------------------------ parameters

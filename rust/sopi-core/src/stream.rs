@@ -44,18 +44,25 @@ impl<M: Hysteresis> Stream<M> {
         Ok(())
     }
 
-    /// One sample in, one sample out.
+    /// One sample in, one sample out. An output that overflows (its exact value beyond
+    /// the doubles) is `Error::Overflow`, with the state advanced, as `Hysteresis::step`.
     #[inline]
     pub fn step(&mut self, x: f64) -> Result<f64> {
         check::finite_scalar("input sample", x)?;
-        Ok(self.model.advance(&mut self.state, x))
+        let y = self.model.advance(&mut self.state, x);
+        if !y.is_finite() {
+            check::outputs(&[y], 0)?;
+        }
+        Ok(y)
     }
 
-    /// A block of samples; all are checked before any is applied.
+    /// A block of samples; all are checked before any is applied. An output that
+    /// overflows is `Error::Overflow` (its index in the block), with the state advanced
+    /// over the whole block.
     pub fn process(&mut self, v: &[f64], y: &mut [f64]) -> Result<()> {
         check::length("output buffer", v.len(), y.len())?;
         check::finite("input", v)?;
         self.model.run(&mut self.state, v, y);
-        Ok(())
+        check::outputs(y, 0)
     }
 }

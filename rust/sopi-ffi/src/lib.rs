@@ -387,7 +387,8 @@ pub unsafe extern "C" fn sopi_stream_new(m: *const sopi_model) -> *mut sopi_stre
 }
 
 /// One sample: `*y` is the output for input `x`. On error (`x` not finite) the state and
-/// `*y` are left as they are. Allocation-free.
+/// `*y` are left as they are; an output that overflows is an error with the state
+/// advanced and `*y` left as it is. Allocation-free.
 ///
 /// # Safety
 /// `s` is NULL or a live stream used by no other thread meanwhile; `y` NULL or writable.
@@ -454,7 +455,8 @@ fn run_block(s: &mut sopi_stream, input: &[f64], output: &mut [f64]) -> Result<(
 
 /// `n` samples: y[k] is the output for x[k]. `y` may be `x` itself (in place) but must
 /// not overlap it otherwise. Every sample is checked before any is applied: on error the
-/// state and `y` are left as they are. Allocation-free.
+/// state and `y` are left as they are; an output that overflows is an error with the
+/// state advanced and `y` unspecified. Allocation-free.
 ///
 /// # Safety
 /// `s` is NULL or a live stream used by no other thread; `x` and `y` point to `n`
