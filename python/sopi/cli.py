@@ -16,6 +16,7 @@ from . import io
 from ._core import __version__
 from .files import load
 from .identify import LoadedFit
+from .lag import led
 from .models import Model, StopModel
 from .stages import Limits, Offset
 
@@ -205,7 +206,10 @@ def cmd_compensate(args: argparse.Namespace) -> None:
     path = fit.compensator(limits, args.slew)
     # (a rate-dependent model in the path carries its own sample rate; the output range
     # the fit saw goes along, for `sopi apply` to say when targets leave it)
-    LoadedFit(path, kind="compensator", output_range=fit.output_range).save(args.output)
+    # (and the sensor lag, for `sopi apply` to lead the targets by it as fit.compensate does)
+    LoadedFit(path, kind="compensator", output_range=fit.output_range, lag=fit.lag).save(
+        args.output
+    )
     comp = next(m for m in path.models if not isinstance(m, (Offset, Limits)))
     if isinstance(comp, StopModel):
         what = f"exact compensator: {comp.n} stop operators + linear term {comp.q:.6g}"
@@ -219,6 +223,8 @@ def cmd_compensate(args: argparse.Namespace) -> None:
         what += f"\ncommands limited to [{rails.lo:.6g}, {rails.hi:.6g}]{slew}"
     else:
         what += "\ncommands not limited (--no-limits)"
+    if fit.lag:
+        what += f"\ncommands lead the targets by the sensor lag, {fit.lag} samples"
     print(f"{what}\nwrote {args.output}")
 
 
@@ -229,8 +235,13 @@ def cmd_apply(args: argparse.Namespace) -> None:
     x = getattr(m, column)
     if fit.kind == "compensator":
         fit._warn_outside(x)  # as fit.compensate warns
-    y, state = fit.model.simulate(x - fit.input_offset, **fit._rate())
-    out = fit.output_offset + y
+    if fit.kind == "compensator":
+        # with a sensor lag the command leads the targets by it, as fit.compensate's does
+        y, state = fit.model.simulate(led(x - fit.input_offset, fit.lag), **fit._rate())
+        out = fit.output_offset + y
+    else:
+        # the measured output follows the input `lag` samples late, as fit.predict's does
+        out, state = fit.plant().simulate(x)
     result = (
         io.Measurement(v=out, y=x, fs=m.fs, t=m.t)
         if fit.kind == "compensator"

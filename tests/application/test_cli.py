@@ -188,6 +188,35 @@ def test_apply_plant_model_predicts_the_stage(pipeline, tmp_path):
     assert peak_percent(result.y, measured, 40.0) < 2.0
 
 
+def test_apply_leads_and_delays_by_the_sensor_lag_as_the_fit_does(pipeline, tmp_path):
+    """`sopi compensate` dropped the fit's lag and `sopi apply` ran the command path (or
+    the plant) without it: 28 times fit.compensate's tracking error on a stage whose
+    sensor lags 17 samples (found by audit)."""
+    lag = 17
+    t, v = pipeline["t"], pipeline["v"]
+    y = np.concatenate([np.full(lag, pipeline["y"][0]), pipeline["y"][:-lag]])
+    data = write_csv(tmp_path / "lagged.csv", {"t": t, "v": v, "y": y})
+    fit_args = ["fit", data, "-o", tmp_path / "fit.json", "-n", N_OPS, "--warmup", WARMUP]
+    assert run([*fit_args, "--lag", lag])[0] == 0
+    code, out, err = run(["compensate", tmp_path / "fit.json", "-o", tmp_path / "comp.json"])
+    assert code == 0 and f"lead the targets by the sensor lag, {lag} samples" in out, err
+    fit = sopi.load(tmp_path / "fit.json")
+    assert fit.lag == lag and sopi.load(tmp_path / "comp.json").lag == lag
+    desired = OFFSET + SENSOR_OFFSET + 40.0 * np.sin(2 * np.pi * 1.5 * t)
+    target = write_csv(tmp_path / "desired.csv", {"y": desired}, fs=FS)
+    code, _, err = run(["apply", tmp_path / "comp.json", target, "-o", tmp_path / "c.csv"])
+    assert code == 0, err
+    assert np.array_equal(sopi.io.read(tmp_path / "c.csv").v, fit.compensate(desired))
+    source = write_csv(tmp_path / "v.csv", {"v": v}, fs=FS)
+    code, _, err = run(["apply", tmp_path / "fit.json", source, "-o", tmp_path / "p.csv"])
+    assert code == 0, err
+    predicted = sopi.io.read(tmp_path / "p.csv").y
+    assert np.array_equal(predicted, fit.predict(v))
+    assert np.array_equal(
+        predicted[lag:], fit.model(v[:-lag] - fit.input_offset) + fit.output_offset
+    )
+
+
 # -- plot -------------------------------------------------------------------------------
 def assert_png(path):
     raw = path.read_bytes()
