@@ -350,7 +350,7 @@ def fit_generalized(
     from scipy.optimize import minimize
 
     from ._arrays import as_count
-    from .identify import _auto_thresholds, slope_design
+    from .identify import _auto_thresholds, _moving, slope_design
 
     n = as_count(n, "n")
     u, y = as_vector(u, "u"), as_vector(y, "y")
@@ -373,7 +373,11 @@ def fit_generalized(
         c = s * np.clip(x[1] * reach / s, -2.0, 2.0)
         return Tanh(reach, 1.0 / s, -c / s, reach * np.tanh(c / s))
 
-    def solve(x: np.ndarray, search: bool = False) -> tuple[float, np.ndarray, np.ndarray, Tanh]:
+    def solve(
+        x: np.ndarray, search: bool = False
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, Tanh]:
+        """The cost, the thresholds r, q and the weights on them, the solution (slopes of
+        the operators kept, the offset) and the envelope."""
         g = envelope(x)
         s0 = g(u)  # S_0 = g(u): one envelope for both sides
         if given is not None:
@@ -382,8 +386,11 @@ def fit_generalized(
                 r = given[np.linspace(0, len(given) - 1, _SEARCH_OPERATORS).round().astype(int)]
         else:
             r = _auto_thresholds(s0, min(n, _SEARCH_OPERATORS) if search else n)
-        # the PI part of S_0 in its slopes (every model searched is invertible)
-        B = slope_design(s0, r)[warmup:]
+        # the PI part of S_0 in its slopes (every model searched is invertible); an
+        # operator held still over the scored samples gets weight 0, as in `fit_play`
+        F = PlayModel(r, np.zeros(len(r))).operators(s0)
+        keep = _moving(F[warmup:], offset)
+        B = slope_design(s0, r[keep], F[:, keep])[warmup:]
         if offset:
             B = np.column_stack([B, np.ones(len(B))])
         gram, rhs = B.T @ B, B.T @ yw
@@ -395,7 +402,10 @@ def fit_generalized(
         # (an envelope that saturates over most of the record) that expansion cancels to
         # noise, even below 0, and the search took such a model for the best one
         e = B @ a - yw
-        return float(e @ e), a, r, g
+        slopes = a[: int(keep.sum()) + 1]
+        p = np.zeros(len(r))
+        p[keep] = np.diff(slopes)
+        return float(e @ e), r, np.append(slopes[0], p), a, g
 
     def cost(x: np.ndarray) -> float:
         try:
@@ -413,10 +423,9 @@ def fit_generalized(
         options={"xatol": 1e-4, "fatol": 1e-12 * (yy or 1.0), "maxfev": 200},
     )
     x = res.x if res.fun <= cost(x0) else x0
-    _, a, r, g = solve(x)
-    slopes = a[: len(r) + 1]
+    _, r, qp, a, g = solve(x)
     c = float(a[-1]) if offset else 0.0
-    return GeneralizedPlayModel(r, np.diff(slopes), g, g, slopes[0]), c
+    return GeneralizedPlayModel(r, qp[1:], g, g, qp[0]), c
 
 
 FAMILY = Family(

@@ -360,7 +360,7 @@ def _fit_modified_unit(
     dead_zones: np.ndarray | None,
     refine: bool,
 ) -> tuple[ModifiedPlayModel, float]:
-    from .identify import _SEARCH_ROWS, _auto_thresholds
+    from .identify import _SEARCH_ROWS, _auto_thresholds, _moving, with_still_operators
 
     n = as_count(n, "n", minimum=0)
     if thresholds is None:
@@ -380,7 +380,14 @@ def _fit_modified_unit(
                 "10 the error hardly changes): give fewer, or place them with dead_zones="
             )
     iterations = as_count(iterations, "iterations")
-    B = slope_design(u, r)
+    # an operator held still over the scored samples gets weight 0, as in `fit_play`: its
+    # constant is not determined by the record, and whatever the solver gave it (weights
+    # of 7-24 on a decaying record) mispredicted every input that moves it
+    full = r
+    F = PlayModel(r, np.zeros(len(r))).operators(u)
+    keep = _moving(F[warmup:], offset)
+    r = r[keep]
+    B = slope_design(u, r, F[:, keep])
     Bw, yw = B[warmup:], y[warmup:]
     # Long recordings: the alternating steps and a first refinement on every stride-th
     # sample, then the refinement on all of them from there (a few steps)
@@ -422,7 +429,8 @@ def _fit_modified_unit(
         if stride > 1:
             a, b, c = _refine(Bs, ys, z, a, b, c, offset, 0, floor_a, floor_b)
         a, b, c = _refine(B, y, z, a, b, c, offset, warmup, floor_a, floor_b)
-    return _build(r, a, z, b), c
+    plant = with_still_operators(full, keep, PlayModel(r, np.diff(a), a[0]))
+    return ModifiedPlayModel(plant, z, _weights(z, b)), c
 
 
 def _weights(z: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -433,10 +441,6 @@ def _weights(z: np.ndarray, b: np.ndarray) -> np.ndarray:
     d[i0 + 1 :] = np.diff(b[i0:])
     d[:i0] = b[:i0] - b[1 : i0 + 1]
     return d
-
-
-def _build(r: np.ndarray, a: np.ndarray, z: np.ndarray, b: np.ndarray) -> ModifiedPlayModel:
-    return ModifiedPlayModel(PlayModel(r, np.diff(a), a[0]), z, _weights(z, b))
 
 
 def _refine(

@@ -754,6 +754,35 @@ def test_operators_still_past_the_warmup_get_weight_zero(creep):
     assert np.all(g.model.weights[:-1] != 0.0)
 
 
+@pytest.mark.parametrize("family", ["generalized", "modified"])
+def test_other_families_give_still_operators_weight_zero(family):
+    """The generalized and modified fits gave operators held still past the warmup weights
+    of 7-24: the record fitted alike, but an unseen input that moved them was mispredicted
+    by 27 um and compensated 30 times worse than by a gain (found by audit)."""
+    fs = 1000.0
+    t = np.arange(4000) / fs
+    v = np.zeros(4000)
+    v[200:1000], v[1000:2000], v[2000:3000] = 40.0, 80.0, 20.0
+    v[3000:] = np.clip(40 + 40 * np.sin(2 * np.pi * 2 * t[3000:]), 0, 80)
+    y = sopi.SimulatedActuator(seed=1).measure(v, fs)
+    f = sopi.fit(v, y, model=family, warmup_s=1.0, fs=fs)
+    u = v - f.input_offset
+    if family == "generalized":
+        inner, x = f.model.inner, f.model.envelope_output(u)
+    else:
+        inner, x = f.model.plant, u
+    still = np.ptp(inner.operators(x)[1000:], axis=0) == 0
+    assert still.sum() >= 3
+    assert np.all(inner.weights[still] == 0.0) and np.count_nonzero(inner.weights[~still]) >= 3
+    # a sine over the record's range, which moves every operator: predicted as well as
+    # the play fit does (it was 70 times worse)
+    w = 40 + 39 * np.sin(2 * np.pi * 1.3 * t)
+    truth = sopi.SimulatedActuator(seed=2).measure(w, fs)[1000:]
+    play = sopi.fit(v, y, warmup_s=1.0, fs=fs)
+    err = np.sqrt(np.mean((f.predict(w)[1000:] - truth) ** 2))
+    assert err < 1.5 * np.sqrt(np.mean((play.predict(w)[1000:] - truth) ** 2)), err
+
+
 def test_without_an_offset_a_still_operator_is_the_fits_constant():
     """With offset=False an operator still over the fitted samples is the only constant
     column, so its weight is determined: the fit keeps it and recovers the plant."""
