@@ -584,8 +584,10 @@ class _TextReader:
             text = tail + chunk
             cut = text.rfind("\n") + 1 if chunk else len(text)
             block, tail = text[:cut], text[cut:]
-            if len(tail) > _MAX_LINE:
-                raise self.error(start + block.count("\n"), f"longer than {_MAX_LINE} characters")
+            # only the first line can be longer than a block: it began in the last tail
+            first = text.find("\n")
+            if (first if first >= 0 else len(text)) > _MAX_LINE:
+                raise self.error(start, f"longer than {_MAX_LINE} characters")
             if block.strip():
                 self.block(block, start)
             start += block.count("\n")

@@ -419,6 +419,14 @@ def test_a_line_longer_than_any_measurement_row(tmp_path, capsys):
     with pytest.raises(ValueError, match="line 3: longer than") as e:
         io.read(path)
     assert "line.csv" in str(e.value)
+    # a line across two blocks of text, each part shorter than the limit: it was read
+    # (the check saw only the part after each block's last line break; found by audit)
+    for extra in (10, 500_000):
+        path.write_text("v,y,c\n1,2," + "9" * (2**20 + extra) + "\n3,4,5\n", encoding="utf-8")
+        with pytest.raises(ValueError, match="line 2: longer than"):
+            io.read(path)
+    path.write_text("v,y,c\n1,2," + "9" * (2**20 - 10) + "\n3,4,5\n", encoding="utf-8")
+    assert len(io.read(path).v) == 2  # within the limit
     header = tmp_path / "header.csv"
     header.write_text("v" * (2**21) + "\n", encoding="utf-8")
     with pytest.raises(ValueError, match="line 1: longer than"):
