@@ -904,6 +904,8 @@ def fit_compensator(
         raise ValueError(f"family must be 'free' or 'exponential', got {family!r}")
     v = as_vector(v, "v")
     _finite(v, "v")
+    if n > len(v):  # (the exponential family's n too: 10**9 operators took 15 GB)
+        raise ValueError(f"too few samples: {len(v)} for n = {n} operators")
     unknowns = (3 if family == "exponential" else n) + bool(linear)
     if len(v) < unknowns + 2:
         raise ValueError(f"too few samples: {len(v)} for {unknowns} unknowns")

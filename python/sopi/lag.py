@@ -99,6 +99,10 @@ def estimate_lag(v: ArrayLike, y: ArrayLike, max_lag: int = MAX_LAG, warmup: int
             raise NonFiniteError(f"{name} must be finite, but holds NaN or inf")
     max_lag = as_count(max_lag, "max_lag", minimum=0)
     warmup = as_count(warmup, "warmup", minimum=0)
+    if max_lag >= len(v):  # no turn can be followed that far (10**9 took gigabytes)
+        raise ValueError(f"max_lag = {max_lag} is not below the record's {len(v)} samples")
+    if warmup >= len(v):
+        raise ValueError(f"warmup = {warmup} leaves none of the record's {len(v)} samples")
     span = float(np.ptp(v[warmup:])) if warmup < len(v) else 0.0
     cost = np.zeros(max_lag + 1)
     used = 0

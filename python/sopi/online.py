@@ -128,6 +128,7 @@ class OnlineFit:
             x, z = as_real(v, "v"), as_real(y, "y")
             if abs(x) > LARGEST_SAMPLE or abs(z) > LARGEST_SAMPLE:
                 _too_large(np.array([x]), np.array([z]))
+            self._check_offset(np.array([x]))
             return self._core.update(x, z)
         va, ya = as_vector(v, "v"), as_vector(y, "y")
         if len(va) != len(ya):
@@ -136,7 +137,25 @@ class OnlineFit:
             raise LengthMismatchError(f"length mismatch: v has {len(va)} samples, y has {len(ya)}")
         if np.any(np.abs(va) > LARGEST_SAMPLE) or np.any(np.abs(ya) > LARGEST_SAMPLE):
             _too_large(va, ya)
+        self._check_offset(va)
         return self._core.update_block(va, ya)
+
+    def _check_offset(self, v: np.ndarray) -> None:
+        """ParameterError where v - input_offset (what the operators see) is beyond
+        LARGEST_SAMPLE: an offset of 1e308 gave NaN errors and learnt nothing, silently."""
+        x0 = self._core.input_offset
+        if x0 is None or not len(v) or not np.all(np.isfinite(v)):
+            return  # the first sample becomes the offset; NaN and inf: the core's error
+        with np.errstate(over="ignore"):
+            big = np.flatnonzero(~(np.abs(v - x0) <= LARGEST_SAMPLE))
+        if big.size:
+            from .errors import ParameterError
+
+            raise ParameterError(
+                f"v[{big[0]}] - input_offset = {v[big[0]]:.3g} - {x0:.3g} is beyond "
+                f"{LARGEST_SAMPLE:.0e}, where the online fit's squares overflow: give an "
+                "input_offset near the data (the command at rest)"
+            )
 
     @property
     def model(self) -> PlayModel:

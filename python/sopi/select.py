@@ -235,6 +235,10 @@ def _segments(n: int, warmup: int, segments: Segments) -> list[tuple[int, int]]:
         raise TypeError("segments must be a count or (start, stop) sample pairs, got a bool")
     if isinstance(segments, (int, np.integer)):
         k = as_count(segments, "segments")
+        if k > n - warmup:  # (10**9 took gigabytes of edges)
+            raise ValueError(
+                f"segments = {k} is more than the {n - warmup} samples scored past the warmup"
+            )
         edges = np.linspace(warmup, n, k + 1).astype(int)
         return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
     out = []

@@ -35,6 +35,9 @@ def test_detrending_each_segment_removes_a_wandering_sensor_zero():
     quarter = len(y) // 4
     pairs = [(i * quarter, (i + 1) * quarter) for i in range(4)]
     assert holdout_rms(drift, segments=pairs, detrend="mean") < 1e-6
+    # more segments than samples: refused at once (10**9 took gigabytes of edges)
+    with pytest.raises(ValueError, match="segments = 1000000000 is more than"):
+        sopi.compare(v, y, candidates=PI_ONLY, segments=10**9)
 
 
 def test_scores_by_peak_or_a_users_function_rank_the_families():

@@ -56,6 +56,16 @@ def test_bad_settings():
         of.update(np.nan, 1.0)
     with pytest.raises(sopi.LengthMismatchError):
         of.update([1.0, 2.0], [1.0])
+    # an input offset far from the data: NaN errors, nothing learnt (found by audit)
+    far = sopi.OnlineFit(R, input_offset=1e308)
+    for v, y in ((np.linspace(0, 5, 5), np.linspace(0, 4, 5)), (1.0, 1.0)):
+        with pytest.raises(sopi.ParameterError, match="input_offset"):
+            far.update(v, y)
+    assert far.samples == 0
+    # (n + 1)^2 values: refused by the allocator, not an abort of the process (n = 10^5
+    # asked for 80 GB); this many cannot be mapped at all
+    with pytest.raises(MemoryError, match="information matrix"):
+        sopi.OnlineFit(np.arange(1.0, 5e6 + 1))
 
 
 def drifting_stage(k, n):

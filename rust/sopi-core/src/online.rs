@@ -30,6 +30,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::alloc;
 use crate::check;
 use crate::error::{Error, Result};
 use crate::play::{play, PlayModel};
@@ -113,17 +114,24 @@ impl OnlineFit {
             theta0[n + 1] = output_offset;
         }
         let prior = 1.0 / covariance;
+        // (n + 1)^2 values twice, so fallible: n = 10^5 asked for 80 GB and aborted
+        let cells = alloc::product("online fit's information matrix values", dim, dim)?;
+        let mut info = alloc::zeros("online fit's information matrix values", cells)?;
+        for i in 0..dim {
+            info[i * dim + i] = prior;
+        }
+        let chol = alloc::zeros("online fit's Cholesky factor values", cells)?;
         Ok(Self {
             r: thresholds,
             lambda,
             offset,
             floor: min_slope,
             prior,
-            info: DMatrix::identity(dim, dim) * prior,
+            info: DMatrix::from_vec(dim, dim, info),
             b: &theta0 * prior,
             theta: theta0.clone(),
             theta0,
-            chol: vec![0.0; dim * dim],
+            chol,
             inv_diag: vec![0.0; dim],
             z: vec![0.0; n],
             input_offset,
