@@ -20,10 +20,21 @@ _REAL_KINDS = "iuf"
 MAX_COUNT = 2**53
 
 
+def _not_masked(x: Any, name: str) -> None:
+    # numpy would hand over the masked samples' values as if they were measured
+    if isinstance(x, np.ma.MaskedArray):
+        raise TypeError(
+            f"{name} is a masked array: fill its masked samples ({name}.filled(value)) or "
+            f"drop them ({name}.compressed()) first"
+        )
+
+
 def as_vector(x: Any, name: str) -> np.ndarray:
     """`x` as a 1-D C-contiguous float64 array (no copy when it already is one)."""
     if isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 1 and x.flags.c_contiguous:
+        _not_masked(x, name)
         return x
+    _not_masked(x, name)
     try:
         a = np.asarray(x)
     except (ValueError, TypeError) as e:
@@ -38,6 +49,7 @@ def as_vector(x: Any, name: str) -> np.ndarray:
 def as_signals(x: Any, name: str) -> np.ndarray:
     """`x` as a 1-D signal or a 2-D block of signals (channels x samples, channels first),
     C-contiguous float64 (no copy when it already is)."""
+    _not_masked(x, name)
     if isinstance(x, np.ndarray) and x.ndim == 2:
         if x.dtype.kind not in _REAL_KINDS:
             raise TypeError(f"{name} must hold real numbers, got dtype {x.dtype}")

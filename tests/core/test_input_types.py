@@ -34,3 +34,21 @@ def test_a_loaded_fit_needs_a_positive_sample_rate():
         sopi.LoadedFit(sopi.PlayModel([1.0], [0.5], 1.0), fs=-1)
     with pytest.raises(sopi.ParameterError, match="10\\*\\*7"):
         sopi.envelopes.Table.sample(np.tanh, -1.0, 1.0, n=10**12)
+
+
+def test_masked_arrays_are_refused_naming_the_fix():
+    """numpy hands a masked array's hidden samples over as data: a model used the masked
+    1e6, io.Measurement kept the masked array, a fit failed inside numpy (found by
+    audit)."""
+    m = sopi.PlayModel([0.0, 1.0], [0.5, 0.2], q=0.6)
+    v = np.ma.array([1.0, 1e6, 2.0], mask=[0, 1, 0])
+    for call in (
+        lambda: m(v),
+        lambda: m(np.ma.vstack([v, v])),
+        lambda: m.simulate(v),
+        lambda: m.stream().process(v),
+        lambda: sopi.io.Measurement(v=v, y=[1.0, 2.0, 3.0]),
+        lambda: sopi.fit(np.ma.array(np.sin(np.arange(200.0) / 9)), np.sin(np.arange(200.0) / 9)),
+    ):
+        with pytest.raises(TypeError, match=r"masked array: fill .*filled\(value\)"):
+            call()
