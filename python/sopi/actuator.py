@@ -77,6 +77,24 @@ class ActuatorOptions:
     """Time constants of the creep relaxations, s (equal shares of `creep`)."""
 
     def check(self) -> None:
+        # the shapes first, each named: saturation="a" had raised IndexError, 0.0
+        # "'float' object is not subscriptable"
+        sat = self.saturation
+        if sat is not None and (
+            isinstance(sat, (str, bytes)) or not isinstance(sat, (tuple, list)) or len(sat) != 2
+        ):
+            raise TypeError(f"saturation must be (low, high) in V or None, got {sat!r}")
+        if sat is not None:
+            for x in sat:
+                as_real(x, "saturation")
+        if self.bandwidth is not None:
+            as_real(self.bandwidth, "bandwidth")
+        as_real(self.creep, "creep")
+        times = self.creep_times
+        if isinstance(times, (str, bytes)) or not isinstance(times, (tuple, list)):
+            raise TypeError(f"creep_times must be a tuple of time constants in s, got {times!r}")
+        for t in times:
+            as_real(t, "creep_times")
         for name in ("d", "alpha", "beta", "gamma", "resonance", "damping", "noise", "quadratic"):
             value = as_real(getattr(self, name), name)
             if not np.isfinite(value):

@@ -900,6 +900,7 @@ def fit_compensator(
     if not isinstance(plant, PlayModel):
         raise TypeError(f"plant must be a PlayModel, got {type(plant).__name__}")
     n = as_count(n, "n")
+    linear = as_flag(linear, "linear")
     if family not in ("free", "exponential"):
         raise ValueError(f"family must be 'free' or 'exponential', got {family!r}")
     v = as_vector(v, "v")

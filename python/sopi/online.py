@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core
-from ._arrays import LARGEST_SAMPLE, as_count, as_real, as_vector
+from ._arrays import LARGEST_SAMPLE, as_count, as_flag, as_real, as_vector
 from .models import PlayModel, StopModel
 
 if TYPE_CHECKING:
@@ -85,7 +85,7 @@ class OnlineFit:
         self._core = _core.OnlineFit(
             r,
             as_real(forgetting, "forgetting"),
-            bool(offset),
+            as_flag(offset, "offset"),
             slopes,
             as_real(output_offset, "output_offset"),
             as_real(covariance, "covariance"),

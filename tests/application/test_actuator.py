@@ -264,6 +264,23 @@ def test_unknown_option_is_a_type_error():
 
 
 @pytest.mark.parametrize(
+    "options, name",
+    [
+        ({"saturation": "a"}, "saturation"),  # had raised IndexError
+        ({"saturation": 0.0}, "saturation"),  # "'float' object is not subscriptable"
+        ({"saturation": (0.0, "x")}, "saturation"),
+        ({"creep_times": 1.0}, "creep_times"),
+        ({"creep_times": (1.0, "a")}, "creep_times"),
+        ({"bandwidth": [1.0, 2.0]}, "bandwidth"),
+        ({"creep": "big"}, "creep"),
+    ],
+)
+def test_options_of_the_wrong_type_are_type_errors_naming_them(options, name):
+    with pytest.raises(TypeError, match=name):
+        sopi.SimulatedActuator(**options)
+
+
+@pytest.mark.parametrize(
     "options",
     [
         {"noise": -0.001},

@@ -56,6 +56,10 @@ def test_bad_settings():
         of.update(np.nan, 1.0)
     with pytest.raises(sopi.LengthMismatchError):
         of.update([1.0, 2.0], [1.0])
+    # flags are True or False, not anything truthy ("no" had switched the offset on)
+    for bad in ("no", None, np.array([1, 2])):
+        with pytest.raises(TypeError, match="offset must be True or False"):
+            sopi.OnlineFit(R, offset=bad)
     # an input offset far from the data: NaN errors, nothing learnt (found by audit)
     far = sopi.OnlineFit(R, input_offset=1e308)
     for v, y in ((np.linspace(0, 5, 5), np.linspace(0, 4, 5)), (1.0, 1.0)):

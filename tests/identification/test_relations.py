@@ -320,6 +320,9 @@ def test_fit_compensator_bad_excitation():
         sopi.fit_compensator(plant, v[:4])
     with pytest.raises(ValueError, match=r"(?i)too few samples"):
         sopi.fit_compensator(plant, v[:11], n=10, family="free")
+    for bad in ("no", 1, None):  # "no" had added a linear term
+        with pytest.raises(TypeError, match="linear must be True or False"):
+            sopi.fit_compensator(plant, v, linear=bad)
     # the exponential family's operators too (10**9 of them took 15 GB)
     with pytest.raises(ValueError, match=r"too few samples: .* n = 1000000000 operators"):
         sopi.fit_compensator(plant, v, n=10**9)
