@@ -328,6 +328,13 @@ def fit_modified(
     refine = as_flag(refine, "refine")
     u = as_vector(u, "u")
     y = as_vector(y, "y")
+    # checked as given, before the scaling below (its messages had named scaled values)
+    if thresholds is not None:
+        thresholds = as_vector(thresholds, "thresholds")
+        PlayModel(thresholds, np.zeros(len(thresholds)))
+    if dead_zones is not None:
+        dead_zones = as_vector(dead_zones, "dead_zones")
+        DeadZone(dead_zones, np.ones(len(dead_zones)))
     us, ys = unit_scales(u, y, warmup)
     m, c = _fit_modified_unit(
         u / us,

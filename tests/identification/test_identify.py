@@ -597,6 +597,15 @@ def test_too_few_samples_counts_the_thresholds_and_zones_given():
         sopi.fit(v, y, model="modified", n=3, zones=100)
 
 
+def test_modified_fit_names_the_thresholds_as_given():
+    # the fit scales its data to their ranges; its messages named the scaled values
+    v, y = good_data()
+    with pytest.raises(ValueError, match="element 0 is -1$"):
+        sopi.fit(v, y, model="modified", thresholds=[-1.0, 2.0])
+    with pytest.raises(ValueError, match=r"element 1 \(1\) does not exceed element 0 \(2\)"):
+        sopi.fit(v, y, model="modified", thresholds=[2.0, 1.0])
+
+
 def test_unknown_family():
     v, y = good_data()
     with pytest.raises(ValueError, match=r"(?i)family"):
