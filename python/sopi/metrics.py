@@ -39,7 +39,12 @@ def peak_percent_error(y: ArrayLike, ref: ArrayLike) -> float:
     scale = np.max(np.abs(b))
     if scale == 0:
         raise ValueError("ref is identically zero, so a percent error is undefined")
-    return float(100.0 * np.max(np.abs(a - b)) / scale)
+    with np.errstate(over="ignore"):
+        d = np.max(np.abs(a - b))
+    if not np.isfinite(d):
+        # y and ref are finite, so only the difference overflowed: halve both
+        d, scale = np.max(np.abs(a / 2 - b / 2)), scale / 2
+    return float(100.0 * (d / scale))
 
 
 def norm_percent_error(y: ArrayLike, ref: ArrayLike) -> float:

@@ -169,6 +169,11 @@ class Model:
         self, a: np.ndarray, states: State | Sequence[State] | None
     ) -> tuple[np.ndarray, tuple[State, ...]]:
         flat = None
+        if isinstance(states, State):
+            raise TypeError(
+                f"a 2-D input ({a.shape[0]} channels) takes one state per channel: "
+                "state=[s1, s2, ...] (or None)"
+            )
         if states is not None:
             states = tuple(states)
             if len(states) != a.shape[0]:

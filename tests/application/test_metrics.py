@@ -47,6 +47,9 @@ def test_norm_percent_error_at_any_scale():
     big = 1.5e308
     assert metrics.norm_percent_error([big, -big], [-big, big]) == pytest.approx(200.0)
     assert metrics.norm_percent_error([1e200], [1.0]) == pytest.approx(1e202)
+    # the peak error alike (it gave inf; found by audit)
+    assert metrics.peak_percent_error([big, -big], [-big, big]) == 200.0
+    assert metrics.peak_percent_error([1e308], [-1e308]) == 200.0
 
 
 def test_metrics_accept_lists_and_arrays_alike():

@@ -52,3 +52,12 @@ def test_masked_arrays_are_refused_naming_the_fix():
     ):
         with pytest.raises(TypeError, match=r"masked array: fill .*filled\(value\)"):
             call()
+
+
+def test_a_two_dimensional_input_takes_a_state_per_channel():
+    m = sopi.PlayModel([1.0], [0.5], 1.0)
+    v = np.vstack([np.linspace(0, 3, 5), np.linspace(0, -3, 5)])
+    with pytest.raises(TypeError, match=r"2 channels\) takes one state per channel"):
+        m.simulate(v, m.zero_state())  # "'PlayState' object is not iterable"
+    y, states = m.simulate(v, [m.zero_state(), m.zero_state()])
+    assert np.array_equal(y, m(v)) and len(states) == 2
