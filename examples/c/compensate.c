@@ -21,7 +21,8 @@
  *
  * Build (from the repository root, after `cargo build -p sopi-ffi --release`):
  *   cc -std=c99 -O2 -Iinclude examples/c/compensate.c target/release/libsopi.a \
- *      -lpthread -ldl -lm -o compensate
+ *      -lpthread -ldl -lm -Wl,--gc-sections -o compensate
+ * (--gc-sections drops the library's unused code: about 1 MB stripped instead of 2.)
  */
 #include <math.h>
 #include <stdio.h>

@@ -46,11 +46,19 @@ def finite_real(x: Any, name: str) -> float:
     return f
 
 
+#: The most grid levels the core takes (as its check::MAX_LEVELS).
+MAX_LEVELS = 4096
+
+
 def check_grid(grid: Any) -> np.ndarray:
     """The levels x_0 < ... < x_K: finite, strictly increasing, at least one (read-only copy)."""
     x = finite_vector(grid, "grid")
     if len(x) == 0:
         raise ParameterError("grid must hold at least one switching level")
+    if len(x) > MAX_LEVELS:  # before the weights' check, which wants (K+1)(K+2)/2 of them
+        raise ParameterError(
+            f"too large: the grid levels: {len(x)} exceeds the limit of {MAX_LEVELS}"
+        )
     with np.errstate(over="ignore"):  # a step that overflows is still a step up
         bad = np.flatnonzero(np.diff(x) <= 0)
     if bad.size:

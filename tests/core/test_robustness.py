@@ -54,6 +54,9 @@ def test_absurd_operator_counts_and_grids_are_refused_before_allocating():
     for family in (sopi.PreisachModel, lambda g, w: sopi.KPModel(g, w, 0.1)):
         with pytest.raises(sopi.ParameterError, match=r"grid levels.*4097.*limit"):
             family(grid, weights)
+        # whatever the weights (their count had been checked first; found by audit)
+        with pytest.raises(sopi.ParameterError, match=r"grid levels.*4097.*limit"):
+            family(grid, np.zeros(3))
 
 
 def test_huge_operator_count_in_a_small_address_space_is_an_error():
