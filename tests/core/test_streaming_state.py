@@ -276,3 +276,40 @@ def test_long_stream_blocks():
     stream = model.stream()
     out = np.concatenate([stream.process(b) for b in np.array_split(v, 37)])
     np.testing.assert_array_equal(out, model(v))
+
+
+def test_a_stream_busy_in_another_thread_says_so():
+    """A stream whose process() runs (the GIL released) in one thread, called from another:
+    pyo3's RuntimeError('Already borrowed') named nothing (found by audit)."""
+    import threading
+
+    model = sopi.PlayModel(np.linspace(0.1, 5.0, 200), np.full(200, 0.01), 1.0)
+    stream = model.stream()
+    v = 3.0 * np.sin(np.arange(3_000_000) / 50.0)
+    started = threading.Event()
+
+    def run():
+        started.set()
+        stream.process(v)
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    started.wait()
+    errors = []
+    while worker.is_alive():
+        try:
+            stream.step(0.5)
+        except RuntimeError as e:
+            errors.append(str(e))
+    worker.join()
+    assert errors, "the steps never met the running process()"
+    assert all("in use by another thread" in e and "model.stream()" in e for e in errors)
+    with pytest.raises(RuntimeError, match="in use by another thread"):
+        worker = threading.Thread(target=run)
+        worker.start()
+        started.wait()
+        try:
+            while worker.is_alive():
+                _ = stream.state
+        finally:
+            worker.join()

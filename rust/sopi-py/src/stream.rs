@@ -1,7 +1,7 @@
 //! `sopi._core.Stream`: a model of any family with its state, for per-sample loops.
 
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
-use pyo3::exceptions::PyTypeError;
+use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyType};
 use sopi_core::{Model, Stream};
@@ -17,35 +17,51 @@ pub(crate) struct PyStream {
     pub(crate) owner: Option<(Py<PyType>, Py<PyAny>)>,
 }
 
+/// The stream, borrowed for a call; a clear error where another thread's `process`
+/// holds it (with the GIL released), not pyo3's "Already borrowed".
+fn busy<'py>(slf: &Bound<'py, PyStream>) -> PyResult<PyRefMut<'py, PyStream>> {
+    slf.try_borrow_mut().map_err(|_| {
+        PyRuntimeError::new_err(
+            "the stream is in use by another thread (its process() is running): a stream \
+             serves one thread at a time; give each thread its own, model.stream()",
+        )
+    })
+}
+
 #[pymethods]
 impl PyStream {
-    fn step(&mut self, x: &Bound<'_, PyAny>) -> PyResult<f64> {
+    fn step(slf: &Bound<'_, Self>, x: &Bound<'_, PyAny>) -> PyResult<f64> {
         let x = crate::args::real(x, "x")?;
-        self.inner.step(x).map_err(value_error)
+        busy(slf)?.inner.step(x).map_err(value_error)
     }
 
     fn process<'py>(
-        &mut self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         v: PyReadonlyArray1<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let v = slice(&v, "input")?;
         let mut y = vec![0.0; v.len()];
-        let inner = &mut self.inner;
+        let mut this = busy(slf)?;
+        let inner = &mut this.inner;
         py.detach(|| inner.process(v, &mut y))
             .map_err(value_error)?;
         Ok(y.into_pyarray(py))
     }
 
-    fn get_state<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.inner.state())
+    fn get_state<'py>(
+        slf: &Bound<'py, Self>,
+        py: Python<'py>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        Ok(PyArray1::from_slice(py, busy(slf)?.inner.state()))
     }
 
     /// Samples clipped so far by the command limits in the stream's model.
     #[getter]
-    fn clipped(&mut self) -> u64 {
-        let state = self.inner.state().to_vec();
-        self.inner.model().clipped(&state) as u64
+    fn clipped(slf: &Bound<'_, Self>) -> PyResult<u64> {
+        let mut this = busy(slf)?;
+        let state = this.inner.state().to_vec();
+        Ok(this.inner.model().clipped(&state) as u64)
     }
 
     /// Name the state class and the model whose states `state` builds.
@@ -55,23 +71,25 @@ impl PyStream {
 
     /// The current state as a state object of the bound class (state.rs).
     #[getter]
-    fn current<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let Some((cls, src)) = &self.owner else {
+    fn current<'py>(slf: &Bound<'py, Self>, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let mut this = busy(slf)?;
+        let Some((cls, src)) = &this.owner else {
             return Err(PyTypeError::new_err("the stream has no state class (bind)"));
         };
         let (cls, src) = (cls.bind(py).clone(), src.bind(py).clone());
-        let raw = crate::state::to_bytes(py, self.inner.state())?;
+        let raw = crate::state::to_bytes(py, this.inner.state())?;
         crate::state::new_state(py, &cls, &raw, &src)
     }
 
     /// Replace the state by one given as its bytes, after checking it in full.
-    fn set_state_bytes(&mut self, raw: &Bound<'_, PyBytes>) -> PyResult<()> {
+    fn set_state_bytes(slf: &Bound<'_, Self>, raw: &Bound<'_, PyBytes>) -> PyResult<()> {
         let st = crate::state::from_bytes(raw.as_bytes())?;
-        self.inner.set_state(&st).map_err(value_error)
+        busy(slf)?.inner.set_state(&st).map_err(value_error)
     }
 
-    fn set_state(&mut self, state: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
-        self.inner
+    fn set_state(slf: &Bound<'_, Self>, state: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        busy(slf)?
+            .inner
             .set_state(slice(&state, "state")?)
             .map_err(value_error)
     }
