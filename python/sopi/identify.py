@@ -729,7 +729,7 @@ def _fit_free_with(
         r = r[r > 0] if r.size and r[0] == 0 else r  # r = 0 is the linear term already
     full = r
     F = PlayModel(r, np.zeros(len(r))).operators(u)[warmup:]
-    keep = _moving(F, offset)
+    keep = _moving(F, offset, _span(u, warmup) if thresholds is None else 0.0)
     r, F = r[keep], F[:, keep]
     m = len(r)
     if extra is not None:
@@ -773,16 +773,33 @@ def _fit_free_with(
     return model, c, np.maximum(x[m + 1 : mk + 1], 0.0)
 
 
-def _moving(F: np.ndarray, offset: bool) -> np.ndarray:
+#: With an offset fitted, play operators that move by less than this fraction of their
+#: input's span over the fitted samples get weight 0 (`_moving`).
+MIN_MOVE = 0.01
+
+
+def _span(u: np.ndarray, warmup: int) -> float:
+    """The span of the operators' input over the fitted samples."""
+    return float(np.ptp(u[warmup:])) if len(u) > warmup else 0.0
+
+
+def _moving(F: np.ndarray, offset: bool, span: float = 0.0) -> np.ndarray:
     """Which play operators (columns of F, their outputs over the fitted samples) the fit
     keeps. One held still is a constant there: with an offset fitted, or beside another
     still one, its weight is not determined (every value fits alike), so the fit leaves
     it at 0 rather than at whatever the solver's last step gave it (weights of 50 traded
     against an offset of -2000 after a warmup that alone moved the operator). Without an
-    offset the first still one that is not 0 stays: it is the fit's only constant."""
+    offset the first still one that is not 0 stays: it is the fit's only constant.
+
+    With an offset, so are operators that move by less than MIN_MOVE of `span` (the
+    operators' input's span there; the fits pass it for the thresholds they spread
+    themselves, not for thresholds given): the record barely determines their weights (one
+    that moved by 0.35 % of the span took -0.99 against q = 0.53, and mispredicted every
+    input that moved it more; found by audit), and these thresholds lie at the record's
+    reach, so what they add is extrapolation."""
     if F.shape[0] == 0:
         return np.ones(F.shape[1], dtype=bool)
-    keep = np.ptp(F, axis=0) > 0
+    keep = np.ptp(F, axis=0) > (MIN_MOVE * span if offset else 0.0)
     if not offset:
         constant = np.flatnonzero(~keep & np.any(F != 0, axis=0))
         if constant.size:

@@ -367,7 +367,7 @@ def _fit_modified_unit(
     dead_zones: np.ndarray | None,
     refine: bool,
 ) -> tuple[ModifiedPlayModel, float]:
-    from .identify import _SEARCH_ROWS, _auto_thresholds, _moving, with_still_operators
+    from .identify import _SEARCH_ROWS, _auto_thresholds, _moving, _span, with_still_operators
 
     n = as_count(n, "n", minimum=0)
     if thresholds is None:
@@ -392,7 +392,7 @@ def _fit_modified_unit(
     # of 7-24 on a decaying record) mispredicted every input that moves it
     full = r
     F = PlayModel(r, np.zeros(len(r))).operators(u)
-    keep = _moving(F[warmup:], offset)
+    keep = _moving(F[warmup:], offset, _span(u, warmup) if thresholds is None else 0.0)
     r = r[keep]
     B = slope_design(u, r, F[:, keep])
     Bw, yw = B[warmup:], y[warmup:]

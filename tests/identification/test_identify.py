@@ -792,6 +792,36 @@ def test_other_families_give_still_operators_weight_zero(family):
     assert err < 1.5 * np.sqrt(np.mean((play.predict(w)[1000:] - truth) ** 2)), err
 
 
+def test_operators_the_record_barely_moves_get_weight_zero():
+    """An operator of the spread thresholds that the scored record moved by 0.35 % of the
+    input's span took weight -0.99 (q = 0.53): the record fitted alike, but compensated
+    targets tracked 18 times worse than with a plain gain (found by audit). Operators
+    moving by less than 1 % are left at 0, as still ones; given thresholds are kept."""
+    fs, t_end = 1000.0, 4.2486
+    t = np.arange(0, t_end, 1 / fs)
+    shape = 0.7 * np.sin(2 * np.pi * 5 * t) + 0.3 * np.sin(2 * np.pi * 11.5 * t + 5.01387103)
+    v = 46.955 + 15.345 * (1 - 0.5 * t / t_end) * shape
+    y = sopi.SimulatedActuator(seed=704, noise=0.03).measure(v, fs)
+    f = sopi.fit(v, y, warmup=110, n=20)
+    moved = np.ptp(f.model.operators(v - f.input_offset)[110:], axis=0) / np.ptp(v[110:])
+    small = (moved > 0) & (moved < 0.01)
+    assert small.sum() >= 1  # the record's shape
+    assert np.all(f.model.weights[moved < 0.01] == 0.0)
+    lo, hi = f.output_range
+    mid, h = (lo + hi) / 2, (hi - lo) / 2.2
+    yd = mid + 0.45 * h * np.sin(2 * np.pi * 7.47 * t + 1) * (
+        0.6 + 0.4 * np.cos(2 * np.pi * 0.3 * t)
+    )
+    tracked = sopi.SimulatedActuator(seed=5, noise=0.03).measure(f.compensate(yd), fs)
+    k, b = np.polyfit(v[110:], y[110:], 1)
+    plain = sopi.SimulatedActuator(seed=5, noise=0.03).measure((yd - b) / k, fs)
+    rms = lambda e: np.sqrt(np.mean(e[110:] ** 2))  # noqa: E731
+    assert rms(tracked - yd) < rms(plain - yd)
+    # the same thresholds given: every one that moves is fitted
+    g = sopi.fit(v, y, warmup=110, thresholds=f.model.thresholds)
+    assert np.all(g.model.weights[small] != 0.0)
+
+
 def test_without_an_offset_a_still_operator_is_the_fits_constant():
     """With offset=False an operator still over the fitted samples is the only constant
     column, so its weight is determined: the fit keeps it and recovers the plant."""
