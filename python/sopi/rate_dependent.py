@@ -350,7 +350,7 @@ def fit_rate_dependent(
     sample (the operators still run over all), the weights then solved on all."""
     from scipy.optimize import minimize_scalar
 
-    from .identify import _SEARCH_ROWS, _auto_thresholds, _bounded_lstsq
+    from .identify import _SEARCH_ROWS, _auto_thresholds, _bounded_lstsq, _moving
 
     fs = as_rate(fs)
     u, y = as_vector(u, "u"), as_vector(y, "y")
@@ -368,14 +368,18 @@ def fit_rate_dependent(
     ones = [np.ones(len(uw))] if offset else []
 
     def solve(gain: float, stride: int = 1) -> tuple[float, np.ndarray]:
-        """(cost, parameters) at `gain`, on every stride-th sample."""
+        """(cost, parameters) at `gain`, on every stride-th sample; operators held still
+        or barely moved past the warmup get weight 0, as in `fit_play` (`_moving`)."""
         F, _ = _core.rate_operators(_core.rate_model(r, zeros, 0.0, gain, fs), u)
+        keep = _moving(F[warmup:], offset, span if thresholds is None else 0.0)
+        used = np.concatenate([[True], keep, [True] * len(ones)])
         rows = slice(None, None, stride)
         yr = yw[rows]
-        B = np.column_stack([uw[rows], F[warmup:][rows], *(o[rows] for o in ones)])
+        B = np.column_stack([uw[rows], F[warmup:][rows][:, keep], *(o[rows] for o in ones)])
         gram, rhs = B.T @ B, B.T @ yr
-        x = _bounded_lstsq(gram, rhs, lower, upper)
-        return float(np.sum((B @ x - yr) ** 2)), x
+        x = np.zeros(len(used))
+        x[used] = _bounded_lstsq(gram, rhs, lower[used], upper[used])
+        return float(np.sum((B @ x[used] - yr) ** 2)), x
 
     rate = float(np.max(np.abs(np.diff(u)))) * fs if len(u) > 1 else 0.0
     reach = float(np.max(np.abs(u))) or 1.0

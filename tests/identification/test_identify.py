@@ -822,6 +822,25 @@ def test_operators_the_record_barely_moves_get_weight_zero():
     assert np.all(g.model.weights[small] != 0.0)
 
 
+def test_the_rate_dependent_fit_leaves_barely_moved_operators_at_zero():
+    """Its operators, thresholds grown by the rate, move no more than the play model's:
+    on this record (found by audit) the two last moved by 0.3 % and 0 % of the span past
+    the warmup and took weights 1.4 and 2.3, and the compensator tracked 24 times worse
+    than a gain."""
+    fs, t_end = 10000.0, 3.82941090920103
+    t = np.arange(0, t_end, 1 / fs)
+    shape = 0.7 * np.sin(np.pi * t) + 0.3 * np.sin(2 * np.pi * 1.15 * t + 4.917027907058068)
+    v = 51.3874029297819 + 30.31407993291924 * (1 - 0.5 * t / t_end) * shape
+    y = sopi.SimulatedActuator(seed=730, noise=0.003).measure(v, fs)
+    f = sopi.fit(v, y, model="rate-dependent", warmup=9573, n=5, fs=fs)
+    play = sopi.fit(v, y, warmup=9573, n=5)
+    assert np.array_equal(f.model.thresholds, play.model.thresholds)
+    moved = np.ptp(play.model.operators(v - play.input_offset)[9573:], axis=0) / np.ptp(v[9573:])
+    assert np.count_nonzero(moved < 0.01) == 2
+    assert np.all(f.model.weights[moved < 0.01] == 0.0)
+    assert np.all(f.model.weights <= 0.2)
+
+
 def test_without_an_offset_a_still_operator_is_the_fits_constant():
     """With offset=False an operator still over the fitted samples is the only constant
     column, so its weight is determined: the fit keeps it and recovers the plant."""
