@@ -60,6 +60,11 @@ def as_signals(x: Any, name: str) -> np.ndarray:
         raise ValueError(f"{name} must be an array of real numbers: {e}") from None
     if a.ndim == 2:
         return as_signals(a, name)
+    if a.ndim > 2:
+        raise ValueError(
+            f"{name} must be 1-D (one signal) or 2-D (channels x samples), got an array of "
+            f"shape {a.shape}"
+        )
     return as_vector(a, name)
 
 
@@ -83,7 +88,11 @@ LARGEST_SAMPLE = 1e150
 def as_real_array(x: Any, name: str) -> np.ndarray:
     """`x` (any shape) as a C-contiguous float64 array; TypeError for bools, complex
     numbers, text and objects, as for the input of a model."""
-    a = np.asarray(x)
+    _not_masked(x, name)
+    try:
+        a = np.asarray(x)
+    except (ValueError, TypeError) as e:  # ragged nested lists
+        raise ValueError(f"{name} must be an array of real numbers: {e}") from None
     if a.dtype.kind not in _REAL_KINDS:
         raise TypeError(f"{name} must hold real numbers, got dtype {a.dtype}")
     return np.ascontiguousarray(a, dtype=np.float64)

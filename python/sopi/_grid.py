@@ -76,9 +76,10 @@ def _triangle_rows(weights: Any, levels: int) -> np.ndarray:
     rows = [np.asarray(row) for row in weights]
     lengths = [row.size if row.ndim == 1 else -1 for row in rows]
     if lengths != list(range(1, levels + 1)):
+        got = [row.size if row.ndim == 1 else f"shape {row.shape}" for row in rows]
         raise LengthMismatchError(
             f"weights given as rows must be the lower triangle of a grid of {levels} "
-            f"levels, rows of 1, 2, ..., {levels} values; got rows of {lengths} values"
+            f"levels, rows of 1, 2, ..., {levels} values; got rows of {got} values"
         )
     return np.concatenate(rows)
 
@@ -92,6 +93,11 @@ def check_weights(weights: Any, levels: int) -> np.ndarray:
         a = np.asarray(weights)
     except ValueError:  # rows of different lengths: the triangle's, or a mistake
         a = _triangle_rows(weights, levels)
+    if a.ndim > 2:
+        raise ValueError(
+            f"weights must be 1-D (node order) or 2-D ({levels} x {levels}), got an array of "
+            f"shape {a.shape}"
+        )
     if a.ndim == 2:
         a = as_real_array(a, "weights")
         if a.shape != (levels, levels):

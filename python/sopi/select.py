@@ -305,12 +305,16 @@ class Score:
         elif score == "peak":
             value = peak
         elif callable(score):
-            value = float(
-                score(
-                    np.concatenate([prediction[a:b] for a, b in blocks]),
-                    np.concatenate([y[a:b] for a, b in blocks]),
-                )
+            got = score(
+                np.concatenate([prediction[a:b] for a, b in blocks]),
+                np.concatenate([y[a:b] for a, b in blocks]),
             )
+            try:
+                value = float(got)
+            except (TypeError, ValueError):
+                raise TypeError(
+                    f"the score callable must return a number, got {type(got).__name__} {got!r}"
+                ) from None
             if math.isnan(value):
                 # min() over NaN scores picks whichever came first: a winner by accident
                 raise ValueError("the score callable returned NaN: it must return a number")
@@ -416,6 +420,15 @@ def compare(
     elif lag == "auto":
         va, ya = np.asarray(v, dtype=float), np.asarray(y, dtype=float)
         lag = _lag(lag, va, ya, as_count(warmup, "warmup", minimum=0))
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be a callable taking a line of text, got {progress!r}")
+    if isinstance(candidates, (str, bytes)) or not isinstance(candidates, Sequence):
+        raise TypeError(
+            "candidates must be a sequence of (label, family, options) triples, got "
+            f"{type(candidates).__name__}"
+        )
+    if not candidates and fs is None:
+        raise ValueError("candidates is empty: give at least one (label, family, options)")
     if fs is not None:
         candidates = (
             *candidates,

@@ -94,3 +94,34 @@ def test_the_vectorised_helpers_take_real_numbers_only():
         assert np.shape(f(np.zeros((2, 3)))) == (2, 3)
     with pytest.raises(TypeError, match="real numbers"):
         Table.sample(lambda x: x + 1j, 0.0, 1.0)
+
+
+def test_messages_name_the_argument_and_what_it_takes():
+    """Each of these surfaced numpy's or Python's own message, or misstated what is
+    accepted (found by audit)."""
+    m = sopi.PlayModel([0.0, 1.0], [0.5, 0.2], q=0.6)
+    g = np.linspace(-3, 3, 6)
+    t = np.arange(3000) / 1000.0
+    v = 40 + 35 * np.sin(2 * np.pi * t)
+    y = m(v - v[0])
+    cases = [
+        (lambda: m.initial_loading([[1.0, 2.0], [1.0]]), ValueError, "x must be an array"),
+        (lambda: m(np.zeros((2, 2, 3))), ValueError, r"1-D \(one signal\) or 2-D"),
+        (lambda: sopi.PreisachModel(g, np.ones((6, 6, 1))), ValueError, r"1-D \(node order\)"),
+        (
+            lambda: sopi.PreisachModel(g, [[[0.1]]] + [[0.1] * (i + 1) for i in range(1, 6)]),
+            sopi.LengthMismatchError,
+            r"'shape \(1, 1\)', 2, 3",
+        ),
+        (lambda: sopi.compare(v, y, candidates=[]), ValueError, "candidates is empty"),
+        (lambda: sopi.compare(v, y, candidates=None), TypeError, "candidates must be"),
+        (lambda: sopi.compare(v, y, progress=5), TypeError, "progress must be a callable"),
+        (
+            lambda: sopi.compare(v, y, score=lambda p, q: "a"),
+            TypeError,
+            "score callable must return a number",
+        ),
+    ]
+    for call, kind, pattern in cases:
+        with pytest.raises(kind, match=pattern):
+            call()
