@@ -213,6 +213,8 @@ def read(
     rate = None if fs is None else _rate_arg(p, fs)
     sep = _delimiter_arg(p, delimiter)
     if not p.is_file():
+        if p.exists():  # (it said "no such file" of a directory or a FIFO)
+            raise ValueError(f"{p}: not a regular file (a directory, FIFO or device)")
         raise ValueError(f"{p}: no such file")
     suffix = p.suffix.lower()
     if suffix in TEXT_SUFFIXES:

@@ -205,6 +205,9 @@ def test_missing_file(tmp_path):
     with pytest.raises(ValueError, match="no such file") as e:
         io.read(tmp_path / "nothing.csv")
     assert "nothing.csv" in str(e.value)
+    (tmp_path / "dir.csv").mkdir()  # it said "no such file" of what exists
+    with pytest.raises(ValueError, match="dir.csv: not a regular file"):
+        io.read(tmp_path / "dir.csv")
 
 
 def test_unknown_suffix(tmp_path):
