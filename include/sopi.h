@@ -153,8 +153,8 @@ int sopi_stream_step(sopi_stream *s, double x, double *y);
 /* n samples: y[k] = the output for x[k], exactly as n calls of sopi_stream_step. y may
  * be x itself (in place) but must not overlap it otherwise (SOPI_ERR_PARAMETER). Every
  * sample is checked first: on error nothing is written and the state is unchanged. An
- * output that overflows is SOPI_ERR_NON_FINITE with the state advanced and y's contents
- * unspecified. NULL arrays are allowed when n is 0. Allocation-free. One thread at a
+ * output that overflows is SOPI_ERR_NON_FINITE naming the first such sample, with the
+ * state advanced over all n samples and y's contents unspecified. NULL arrays are allowed when n is 0. Allocation-free. One thread at a
  * time. */
 int sopi_stream_process(sopi_stream *s, const double *x, double *y, size_t n);
 

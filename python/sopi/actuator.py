@@ -80,9 +80,7 @@ class ActuatorOptions:
         # the shapes first, each named: saturation="a" had raised IndexError, 0.0
         # "'float' object is not subscriptable"
         sat = self.saturation
-        if sat is not None and (
-            isinstance(sat, (str, bytes)) or not isinstance(sat, (tuple, list)) or len(sat) != 2
-        ):
+        if sat is not None and (isinstance(sat, (str, bytes)) or np.shape(sat) != (2,)):
             raise TypeError(f"saturation must be (low, high) in V or None, got {sat!r}")
         if sat is not None:
             for x in sat:
@@ -91,7 +89,7 @@ class ActuatorOptions:
             as_real(self.bandwidth, "bandwidth")
         as_real(self.creep, "creep")
         times = self.creep_times
-        if isinstance(times, (str, bytes)) or not isinstance(times, (tuple, list)):
+        if isinstance(times, (str, bytes)) or np.ndim(times) != 1:
             raise TypeError(f"creep_times must be a tuple of time constants in s, got {times!r}")
         for t in times:
             as_real(t, "creep_times")

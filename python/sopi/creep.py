@@ -427,6 +427,7 @@ def _fit_output_side(
     fs: float,
     segs: list[tuple[int, int]],
     iterations: int = 30,
+    spread: bool = False,
 ) -> tuple[PlayModel, float, np.ndarray]:
     """y = H[u] + sum_i c_i L_i[H[u]] (+ offset) by alternating linear least squares: the
     play model's slopes (> 0) with the lag filter fixed, then the creep weights (>= 0) with
@@ -437,7 +438,7 @@ def _fit_output_side(
     With H[u] = B @ slopes (`slope_design`) the model is G @ slopes with
     G = B + sum_i c_i L_i[B] = Z W, W = [I; c_1 I; ...; c_K I], so the slopes' normal
     equations for any weights come from one Gram matrix of Z (`_lagged_gram`)."""
-    from .identify import _moving, slope_design, with_still_operators
+    from .identify import _moving, _span, slope_design, with_still_operators
 
     # With an offset fitted, y about its mean (the offset takes it back), as in the free
     # fit: the normal equations square y's size, and an output zero 1e12 times its span
@@ -447,8 +448,8 @@ def _fit_output_side(
     a = np.exp(-1.0 / (tau * fs))
     full = r
     F = PlayModel(r, np.zeros(len(r))).operators(u)
-    keep = _moving(F[warmup:], offset)
-    r = r[keep]  # operators still past the warmup: weight 0 (`_moving`)
+    keep = _moving(F[warmup:], offset, _span(u, warmup) if spread else 0.0)
+    r = r[keep]  # operators still (or, spread, barely moved) past the warmup: weight 0
     B = slope_design(u, r, F[:, keep])  # H[u] = B @ slopes
     m = B.shape[1]
     M, Zy, Zs = _lagged_gram(B, y, a, warmup)
@@ -557,7 +558,9 @@ def fit_creep(
         else:
             r = as_vector(thresholds, "thresholds")
             r = r[r > 0] if r.size and r[0] == 0 else r
-        play, c, weights = _fit_output_side(u, y, r, offset, warmup, tau, fs, segs)
+        play, c, weights = _fit_output_side(
+            u, y, r, offset, warmup, tau, fs, segs, spread=thresholds is None
+        )
         return CreepModel(play, weights, tau, fs, "output"), c
     L = lag_design(u, tau, fs)
     if not segs:

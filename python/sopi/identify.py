@@ -30,7 +30,7 @@ from .errors import (
     ParameterError,
     RangeWarning,
 )
-from .lag import delayed, estimate_lag, led
+from .lag import MAX_LAG, delayed, estimate_lag, led
 from .models import SCHEMA_VERSION, Model, PlayModel, Series, StopModel, from_dict, series
 from .stages import Delay, Limits, Offset
 
@@ -174,7 +174,8 @@ def _lag(lag: Any, v: np.ndarray, y: np.ndarray, warmup: int) -> int:
     if isinstance(lag, str):
         if lag != "auto":
             raise ValueError(f"lag must be a number of samples or 'auto', got {lag!r}")
-        return estimate_lag(v, y, warmup=warmup)
+        # (a record shorter than the default range: its turns say so, IdentificationError)
+        return estimate_lag(v, y, max_lag=min(MAX_LAG, len(v) - 1), warmup=warmup)
     k = as_count(lag, "lag", minimum=0)
     if k >= len(v) // 2:
         raise ValueError(f"lag = {k} samples leaves too little of a {len(v)}-sample record")
@@ -773,6 +774,9 @@ def _fit_free_with(
     return model, c, np.maximum(x[m + 1 : mk + 1], 0.0)
 
 
+#: The most operators a model takes (the core's check::MAX_OPERATORS).
+MAX_OPERATORS = 2**24
+
 #: With an offset fitted, play operators that move by less than this fraction of their
 #: input's span over the fitted samples get weight 0 (`_moving`).
 MIN_MOVE = 0.01
@@ -922,8 +926,10 @@ def fit_compensator(
         raise ValueError(f"family must be 'free' or 'exponential', got {family!r}")
     v = as_vector(v, "v")
     _finite(v, "v")
-    if n > len(v):  # (the exponential family's n too: 10**9 operators took 15 GB)
-        raise ValueError(f"too few samples: {len(v)} for n = {n} operators")
+    if n > MAX_OPERATORS:  # the core's limit, before the fit sizes arrays by n (10**9: 15 GB)
+        raise ParameterError(
+            f"too large: the operator count: {n} exceeds the limit of {MAX_OPERATORS}"
+        )
     unknowns = (3 if family == "exponential" else n) + bool(linear)
     if len(v) < unknowns + 2:
         raise ValueError(f"too few samples: {len(v)} for {unknowns} unknowns")

@@ -654,12 +654,15 @@ class Stream:
         self._start = self._core.get_state()
 
     def step(self, x: float) -> float:
-        """One input sample in, one output sample out. A NaN/inf sample raises ValueError
-        and leaves the state untouched."""
+        """One input sample in, one output sample out. A NaN/inf sample raises
+        NonFiniteError and leaves the state untouched; an output that overflows (its exact
+        value beyond the doubles) raises NonFiniteError with the state advanced."""
         return self._core.step(x)  # (the core checks x as Model.step does, naming it)
 
     def process(self, block: ArrayLike) -> np.ndarray:
-        """A block of input samples; checked in full before any is applied."""
+        """A block of input samples; checked in full before any is applied. An output that
+        overflows raises NonFiniteError naming the first such sample, with the state
+        advanced over the whole block."""
         return self._core.process(as_vector(block, "block"))
 
     def _set_state(self, state: State) -> None:

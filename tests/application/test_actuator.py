@@ -280,6 +280,15 @@ def test_options_of_the_wrong_type_are_type_errors_naming_them(options, name):
         sopi.SimulatedActuator(**options)
 
 
+def test_array_options_are_taken_as_sequences():
+    v = 50 + 40 * np.sin(np.linspace(0, 6, 300))
+    plain = sopi.SimulatedActuator(saturation=(-20.0, 120.0), creep=0.02, creep_times=(0.1, 1.0))
+    arrays = sopi.SimulatedActuator(
+        saturation=np.array([-20.0, 120.0]), creep=0.02, creep_times=np.array([0.1, 1.0])
+    )
+    assert np.array_equal(plain.measure(v, 100.0), arrays.measure(v, 100.0))
+
+
 @pytest.mark.parametrize(
     "options",
     [

@@ -820,6 +820,11 @@ def test_operators_the_record_barely_moves_get_weight_zero():
     # the same thresholds given: every one that moves is fitted
     g = sopi.fit(v, y, warmup=110, thresholds=f.model.thresholds)
     assert np.all(g.model.weights[small] != 0.0)
+    # with creep lags too, on either side (on the output it had kept -0.96; found by review)
+    for side in ("input", "output"):
+        with pytest.warns(sopi.IdentificationWarning, match="holds still nowhere"):
+            c = sopi.fit(v, y, warmup=110, n=20, fs=fs, creep=3, creep_on=side)
+        assert np.all(c.model.hysteresis.weights[moved < 0.01] == 0.0), side
 
 
 def test_the_rate_dependent_fit_leaves_barely_moved_operators_at_zero():

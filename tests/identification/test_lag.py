@@ -124,9 +124,12 @@ def test_lag_errors():
     ramp = np.linspace(0, 1, 1000)
     with pytest.raises(sopi.IdentificationError, match="no clean turning point"):
         estimate_lag(ramp, ramp)
-    # no lag as long as the record can be found: refused at once (10**9 took gigabytes)
+    # no lag as long as the record can be found: refused at once (10**9 took gigabytes);
+    # a short record's lag="auto" keeps its own error
     with pytest.raises(ValueError, match="max_lag = 1000000000 is not below"):
         estimate_lag(u, PLANT(u), max_lag=10**9)
+    with pytest.raises(sopi.IdentificationError, match="no clean turning point"):
+        sopi.fit_play(u[:90], PLANT(u[:90]), lag="auto")
     with pytest.raises(ValueError, match="warmup = 1000000000 leaves none"):
         estimate_lag(u, PLANT(u), warmup=10**9)
 

@@ -188,3 +188,30 @@ def test_the_model_stays_invertible_when_min_slope_is_below_the_gains_rounding(g
     assert m.q + m.weights[0] > 0
     of.compensator()
     of.adaptive()
+
+
+def test_an_online_fit_or_compensator_busy_in_another_thread_says_so():
+    """Their block calls release the GIL: a second thread's call got pyo3's bare
+    'Already borrowed' (found by review)."""
+    import threading
+
+    of = sopi.OnlineFit(np.linspace(0.1, 5.0, 50), input_offset=0.0)
+    of.update(np.linspace(0, 3, 200), 0.8 * np.linspace(0, 3, 200))
+    ad = of.adaptive(refresh=10**9)
+    t = 3.0 * np.sin(np.arange(300_000) / 50.0)
+    v = 3.0 * np.sin(np.arange(30_000) / 50.0)
+    for block, other, what in (
+        (lambda: ad.process(t), lambda: ad.step(0.5), "adaptive compensator"),
+        (lambda: of.update(v, 0.8 * v), lambda: of.update(0.5, 0.4), "online fit"),
+        (lambda: of.update(v, 0.8 * v), lambda: of.samples, "online fit"),
+    ):
+        worker = threading.Thread(target=block)
+        worker.start()
+        errors = set()
+        while worker.is_alive():
+            try:
+                other()
+            except RuntimeError as e:
+                errors.add(str(e))
+        worker.join()
+        assert len(errors) == 1 and f"the {what} is in use" in errors.pop()

@@ -323,9 +323,11 @@ def test_fit_compensator_bad_excitation():
     for bad in ("no", 1, None):  # "no" had added a linear term
         with pytest.raises(TypeError, match="linear must be True or False"):
             sopi.fit_compensator(plant, v, linear=bad)
-    # the exponential family's operators too (10**9 of them took 15 GB)
-    with pytest.raises(ValueError, match=r"too few samples: .* n = 1000000000 operators"):
+    # the exponential family's operators: the core's limit, checked first (10**9 took
+    # 15 GB); a record needs samples for its three unknowns only
+    with pytest.raises(sopi.ParameterError, match=r"operator count: 1000000000 exceeds"):
         sopi.fit_compensator(plant, v, n=10**9)
+    assert sopi.fit_compensator(plant, v[:8], n=10).model.n == 10
     with pytest.raises(ValueError, match=r"(?i)family"):
         sopi.fit_compensator(plant, v, family="polynomial")
     with pytest.raises(ValueError, match=r"(?i)thresholds"):

@@ -95,6 +95,16 @@ pub fn core_code(e: &sopi_core::Error) -> i32 {
     }
 }
 
+impl FfiError {
+    /// A core error's element index moved on by `offset` (a block of a longer call).
+    pub fn shifted(self, offset: usize) -> Self {
+        match self {
+            Self::Core(e) => Self::Core(e.shifted(offset)),
+            other => other,
+        }
+    }
+}
+
 impl From<sopi_core::Error> for FfiError {
     fn from(e: sopi_core::Error) -> Self {
         Self::Core(e)

@@ -440,12 +440,24 @@ fn batch_allocates(m: &Model) -> bool {
     }
 }
 
-/// `input` through the stream into `output` (same lengths), without allocating.
+/// `input` through the stream into `output` (same lengths), without allocating. An
+/// output that overflows is the error of the first such sample (its index in `input`),
+/// with the state advanced over all of `input`, as the core's `Stream::process`.
 fn run_block(s: &mut sopi_stream, input: &[f64], output: &mut [f64]) -> Result<()> {
     if s.per_sample {
         sopi_core::check::finite("input", input)?;
-        for (&x, y) in input.iter().zip(output.iter_mut()) {
-            *y = s.stream.step(x)?;
+        let mut first = None;
+        for (k, (&x, y)) in input.iter().zip(output.iter_mut()).enumerate() {
+            match s.stream.step(x) {
+                Ok(out) => *y = out,
+                Err(e) => {
+                    // (only an overflow: the inputs are finite) the state has advanced
+                    first.get_or_insert(e.shifted(k));
+                }
+            }
+        }
+        if let Some(e) = first {
+            return Err(e.into());
         }
     } else {
         s.stream.process(input, output)?;
@@ -480,12 +492,16 @@ pub unsafe extern "C" fn sopi_stream_process(
             let y = unsafe { doubles_mut(y, n, "the samples x = y are NULL")? };
             sopi_core::check::finite("input", y)?;
             let mut block = [0.0; IN_PLACE_BLOCK];
-            for chunk in y.chunks_mut(IN_PLACE_BLOCK) {
+            let mut first = None;
+            for (i, chunk) in y.chunks_mut(IN_PLACE_BLOCK).enumerate() {
                 let input = &mut block[..chunk.len()];
                 input.copy_from_slice(chunk);
-                run_block(s, input, chunk)?;
+                // an overflow: the first one's index in x, the state advanced over all
+                if let Err(e) = run_block(s, input, chunk) {
+                    first.get_or_insert(e.shifted(i * IN_PLACE_BLOCK));
+                }
             }
-            return Ok(());
+            return first.map_or(Ok(()), Err);
         }
         let (xa, ya) = (x as usize, y as usize);
         let bytes = n.saturating_mul(std::mem::size_of::<f64>());

@@ -254,6 +254,58 @@ fn bad_samples_leave_the_stream_as_it_was() {
 }
 
 #[test]
+fn an_overflow_in_a_block_is_reported_alike_on_every_path() {
+    // q = 1e300: 1e10 overflows. One operator (the core's batch kernel) and 100 (the
+    // memory stack: sample by sample) had differed: the state advanced only up to the
+    // sample, and in place the index was the 256-sample chunk's (found by review).
+    let mut x: Vec<f64> = signal(300);
+    x[280] = 1e10;
+    for n_ops in [1usize, 100] {
+        let r: Vec<f64> = (0..n_ops).map(|j| 0.1 + j as f64 * 0.05).collect();
+        let p = vec![0.01; n_ops];
+        unsafe {
+            let m = sopi_model_play_new(r.as_ptr(), p.as_ptr(), n_ops, 1e300);
+            assert!(!m.is_null(), "{}", last_error());
+            let n = sopi_model_state_len(m);
+            // the state after every sample, stepped one by one (the overflowing one an
+            // error, its state advanced)
+            let one = sopi_stream_new(m);
+            let mut y = 0.0;
+            for &v in &x {
+                let code = sopi_stream_step(one, v, &mut y);
+                assert_eq!(code == SOPI_OK, v != 1e10);
+            }
+            let mut want = vec![0.0; n];
+            sopi_stream_get_state(one, want.as_mut_ptr(), n);
+            for in_place in [false, true] {
+                let s = sopi_stream_new(m);
+                let mut buf = x.clone();
+                let mut out = vec![0.0; x.len()];
+                let code = if in_place {
+                    let q = buf.as_mut_ptr();
+                    sopi_stream_process(s, q, q, x.len())
+                } else {
+                    sopi_stream_process(s, x.as_ptr(), out.as_mut_ptr(), x.len())
+                };
+                assert_eq!(code, SOPI_ERR_NON_FINITE);
+                let msg = last_error();
+                assert!(msg.contains("element 280"), "{n_ops} {in_place}: {msg}");
+                let mut got = vec![0.0; n];
+                sopi_stream_get_state(s, got.as_mut_ptr(), n);
+                assert_eq!(
+                    bits(&got),
+                    bits(&want),
+                    "{n_ops} operators, in place {in_place}"
+                );
+                sopi_stream_free(s);
+            }
+            sopi_stream_free(one);
+            sopi_model_free(m);
+        }
+    }
+}
+
+#[test]
 fn states_round_trip_and_are_checked() {
     let v = signal(500);
     let want = play().simulate(&v).unwrap();

@@ -12,6 +12,7 @@ pub(crate) use model::PyModel;
 
 mod args;
 mod bank;
+mod busy;
 mod creep;
 mod errors;
 mod generalized;

@@ -1,7 +1,7 @@
 //! `sopi._core.Stream`: a model of any family with its state, for per-sample loops.
 
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
-use pyo3::exceptions::{PyRuntimeError, PyTypeError};
+use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyType};
 use sopi_core::{Model, Stream};
@@ -17,15 +17,13 @@ pub(crate) struct PyStream {
     pub(crate) owner: Option<(Py<PyType>, Py<PyAny>)>,
 }
 
-/// The stream, borrowed for a call; a clear error where another thread's `process`
-/// holds it (with the GIL released), not pyo3's "Already borrowed".
+/// The stream, borrowed for a call (see busy.rs).
 fn busy<'py>(slf: &Bound<'py, PyStream>) -> PyResult<PyRefMut<'py, PyStream>> {
-    slf.try_borrow_mut().map_err(|_| {
-        PyRuntimeError::new_err(
-            "the stream is in use by another thread (its process() is running): a stream \
-             serves one thread at a time; give each thread its own, model.stream()",
-        )
-    })
+    crate::busy::mutable(
+        slf,
+        "the stream is in use by another thread (its process() is running): a stream \
+         serves one thread at a time; give each thread its own, model.stream()",
+    )
 }
 
 #[pymethods]
