@@ -10,12 +10,13 @@ plus `NAME_clipped(&s)`, the samples the command limits in the model clipped so 
 `sopi export MODEL.json --c -o FILE.h [--name NAME]` is the command line's way to it.
 
 The step function is the core's recurrence written out: the same operations in the same
-order (the play operators' weighted sums in sixteen lanes combined as the core combines
-them, a stop operator as E = v - F from its play form, the core's own tanh), so compiled
-without contraction of multiplies and adds into fused ones (`-ffp-contract=off` with GCC
-and Clang; x86-64 builds for CPUs without FMA never contract) its outputs agree with
-sopi's to rounding (a few ulps: the core now sums its kernels in stop form, which keeps
-extreme inputs from cancelling; tested to 1e-12 of the output's scale).
+order (the weighted sums in sixteen lanes combined as the core combines them, in the stop
+form the core runs: a play model as (q + sum p_j) v - sum p_j (v - F_j), a stop operator as
+E = v - F from its play form; the core's own tanh), so compiled without contraction of
+multiplies and adds into fused ones (`-ffp-contract=off` with GCC and Clang; x86-64 builds
+for CPUs without FMA never contract) its outputs are sopi's bit for bit (tested), and to
+rounding (a few ulps) where a model has 64 or more operators (the core then runs its
+memory-stack kernel) or the Tanh envelope's atanh amplifies them.
 
 What exports: play and stop models, series, Offset, Limits, Delay, the modified PI model
 and its compensator, the generalized PI models (play and stop form) and their compensator
@@ -148,13 +149,23 @@ class _Writer:
                 f"{key}: {n} operators: sopi runs its memory-stack kernel here, so the "
                 "outputs agree with sopi to rounding (a few ulps), not bit for bit"
             )
+        q, weights = m.q, m.weights
+        if not stop:
+            # a play model in the stop form the core runs it in (play.rs): weights -p_j
+            # and linear term q + sum_j p_j, summed in order as Rust's `sum` does, so
+            # weights that nearly cancel cancel alike (q x + sum p_j F_j lost 1e-8 far
+            # from the thresholds)
+            total = -0.0
+            for p in weights.tolist():
+                total += p
+            q, weights, stop = q + total, -weights, True
         if n == 0:
             r = w = z = "0"
         else:
             r = self.array(f"{key}_r", m.thresholds)
-            w = self.array(f"{key}_w", m.weights)
+            w = self.array(f"{key}_w", weights)
             z = self.state("double", f"{key}_z", count=n)
-        return f"{self.name}__pi({r}, {w}, {z}, {n}, {_literal(m.q)}, {arg}, {int(stop)})"
+        return f"{self.name}__pi({r}, {w}, {z}, {n}, {_literal(q)}, {arg}, {int(stop)})"
 
     def dead_zone(self, key: str, z: np.ndarray, slope: np.ndarray, arg: str = "u") -> str:
         """sum_s slope_s (clamp(x, lo_s, hi_s) - anchor_s), the core's segment form."""
@@ -394,7 +405,9 @@ class _Writer:
     # -- the header ---------------------------------------------------------------------
     def render(self, what: str) -> str:
         n = self.name
-        guard = f"{n.upper()}_H"
+        # the name as given (plant and PLANT are two headers) and a suffix of sopi's own,
+        # so that no other header's guard (the C library's SOPI_H) hides this one
+        guard = f"{n}_SOPI_EXPORT_H"
         helpers = []
         if "pi" in self.helpers:
             helpers.append(_PI.replace("NAME", n))

@@ -1,8 +1,7 @@
 """`sopi export --c`: the generated C header compiled with the system C compiler and a tiny
-driver, its outputs compared with Python's on the same model and signal: to rounding
-(1e-12 of the output's scale, compiled with -ffp-contract=off; the header steps the play
-form of the recurrence, the core its stop form, and models with 64 or more operators run
-on the core's memory-stack kernel).
+driver, its outputs compared with Python's on the same model and signal: bit for bit
+(compiled with -ffp-contract=off), and to rounding (1e-12 of the output's scale) for models
+with 64 or more operators, which the core runs on its memory-stack kernel.
 
 Skipped without a C compiler unless SOPI_REQUIRE_C_TESTS is set (as in CI).
 """
@@ -75,14 +74,12 @@ def run_c(cc: str, header: str, x: np.ndarray, tmp: Path, name: str = "sopi_mode
 
 
 def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
-    """Equal to rounding: the header steps the play form of the recurrence, the core now
-    its stop form (bounded terms at extreme inputs), which differ in the last bits."""
-    scale = 1.0 + float(np.max(np.abs(b))) if b.size else 1.0
-    return a.shape == b.shape and bool(np.max(np.abs(a - b), initial=0.0) <= 1e-12 * scale)
+    return a.shape == b.shape and bool(np.array_equal(a, b))
 
 
 def _uses_stack(m: sopi.Model) -> bool:
     inner = [m, *getattr(m, "models", ())]
+    inner += [getattr(s, "hysteresis", None) or getattr(s, "inverse", None) for s in inner]
     return any(getattr(s, "n", 0) >= STACK_OPERATORS for s in inner)
 
 
@@ -226,13 +223,14 @@ def test_a_fit_with_a_lag_exports_its_delay(cc: str, tmp_path: Path) -> None:
 def test_two_headers_in_one_program(cc: str, tmp_path: Path) -> None:
     plant = MODELS["play"]()
     (tmp_path / "a.h").write_text(c_header(plant, "plant"))
-    (tmp_path / "b.h").write_text(c_header(plant.compensator(), "comp"))
+    # names that differ in case only: their include guards had been one (found by audit)
+    (tmp_path / "b.h").write_text(c_header(plant.compensator(), "PLANT"))
     src = tmp_path / "both.c"
     src.write_text(
         '#include <stdio.h>\n#include "a.h"\n#include "b.h"\n'
-        "int main(void) { plant_state p; comp_state c; double x; plant_reset(&p); "
-        'comp_reset(&c); while (scanf("%lf", &x) == 1) '
-        'printf("%.17g\\n", plant_step(&p, comp_step(&c, x))); return 0; }\n'
+        "int main(void) { plant_state p; PLANT_state c; double x; plant_reset(&p); "
+        'PLANT_reset(&c); while (scanf("%lf", &x) == 1) '
+        'printf("%.17g\\n", plant_step(&p, PLANT_step(&c, x))); return 0; }\n'
     )
     exe = tmp_path / "both"
     res = subprocess.run(
@@ -307,3 +305,21 @@ def test_the_cli_says_where_a_header_departs_from_sopi(tmp_path: Path, capsys) -
     err = capsys.readouterr().err
     assert "note: " in err and "creep lags follow the output asked" in err
     assert "creep lags follow the output asked" in out.read_text()
+
+
+def test_a_play_model_steps_bit_for_bit_also_where_its_weights_cancel(
+    cc: str, tmp_path: Path
+) -> None:
+    """The header summed q x + sum p_j F_j, the core its stop form (q + sum p_j) x -
+    sum p_j (x - F_j): for weights that cancel (q + sum p_j = 0, a saturating model) at
+    inputs 10^6 times the thresholds they parted by 5e-10 of the output (found by audit).
+    Now the header runs the stop form too: the same bits (dense kernel)."""
+    rng = np.random.default_rng(3)
+    r = np.sort(rng.uniform(0.1, 5.0, 12))
+    p = rng.uniform(-1.0, 1.0, 12)
+    for q in (0.7, -float(np.sum(p))):
+        m = sopi.PlayModel(r, p, q)
+        for scale in (25.0, 1e6):
+            x = noisy_input(3000, seed=4, amplitude=scale)
+            got, _ = run_c(cc, c_header(m), x, tmp_path)
+            assert np.array_equal(got, m(x)), (q, scale)
