@@ -17,6 +17,18 @@ def noisy_input(samples: int, seed: int = 0, amplitude: float = 30.0) -> np.ndar
     return v + 0.01 * amplitude * rng.standard_normal(samples)
 
 
+def steps_then_sine(fs: float = 1000.0) -> tuple[np.ndarray, np.ndarray]:
+    """4 s of a stage's record: steps 40, 80, 20 V held 0.8-1 s each, then a clipped sine
+    over 0-80 V; (input, the simulated stage's output at fs Hz). Operators whose
+    thresholds only the first steps reach hold still after them."""
+    t = np.arange(int(4 * fs)) / fs
+    v = np.zeros(len(t))
+    k = int(fs)
+    v[k // 5 : k], v[k : 2 * k], v[2 * k : 3 * k] = 40.0, 80.0, 20.0
+    v[3 * k :] = np.clip(40 + 40 * np.sin(2 * np.pi * 2 * t[3 * k :]), 0, 80)
+    return v, sopi.SimulatedActuator(seed=1).measure(v, fs)
+
+
 def _play() -> sopi.PlayModel:
     return sopi.PlayModel.exponential(sigma=3.548, alpha=0.097, beta=0.034, q=0.65, n=10)
 

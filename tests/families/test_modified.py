@@ -5,6 +5,7 @@ import pickle
 import numpy as np
 import pytest
 from reference import dead_zone_ref, piecewise_monotone, popi_ref
+from zoo import steps_then_sine
 
 import sopi
 from sopi.modified import DeadZone
@@ -200,12 +201,7 @@ def test_a_measured_inputs_noise_about_its_start_leaves_the_fit_invertible():
     """The input rests at its start, then rises: with a noise of 1e-6 about the start, the
     dead zones' negative side spans only the noise. Zones placed there took slopes of 1e12
     and the fit raised NotInvertibleError; now it fits as the clean record does."""
-    fs = 1000.0
-    t = np.arange(4000) / fs
-    v = np.zeros(4000)
-    v[200:1000], v[1000:2000], v[2000:3000] = 40.0, 80.0, 20.0
-    v[3000:] = np.clip(40 + 40 * np.sin(2 * np.pi * 2 * t[3000:]), 0, 80)
-    y = sopi.SimulatedActuator(seed=1).measure(v, fs)
+    v, y = steps_then_sine()
     noisy = v + 1e-6 * np.random.default_rng(0).standard_normal(len(v))
     clean, f = sopi.fit(v, y, model="modified"), sopi.fit(noisy, y, model="modified")
     assert f.norm_percent_error == pytest.approx(clean.norm_percent_error, rel=1e-3)

@@ -12,6 +12,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from reference import invertible_weights, piecewise_monotone, popi_ref, random_thresholds
 from strategies import models, seeds
+from zoo import steps_then_sine
 
 import sopi
 
@@ -746,10 +747,7 @@ def test_operators_still_past_the_warmup_get_weight_zero(creep):
     as the offset is: their weights are not determined, so the fit leaves them at 0 (the
     creep fit had traded weights of 55 against an offset of -1974)."""
     fs = 1000.0
-    t = np.arange(4000) / fs
-    v = np.zeros(4000)
-    v[200:1000], v[1000:2000], v[2000:3000] = 40.0, 80.0, 20.0
-    v[3000:] = np.clip(40 + 40 * np.sin(2 * np.pi * 2 * t[3000:]), 0, 80)
+    v, _ = steps_then_sine(fs)
     y = sopi.SimulatedActuator(seed=1, creep=0.03).measure(v, fs)
     f = sopi.fit(v, y, fs=fs, warmup_s=1.0, creep=creep)
     h = f.model.hysteresis if creep else f.model
@@ -770,10 +768,7 @@ def test_other_families_give_still_operators_weight_zero(family):
     by 27 um and compensated 30 times worse than by a gain (found by audit)."""
     fs = 1000.0
     t = np.arange(4000) / fs
-    v = np.zeros(4000)
-    v[200:1000], v[1000:2000], v[2000:3000] = 40.0, 80.0, 20.0
-    v[3000:] = np.clip(40 + 40 * np.sin(2 * np.pi * 2 * t[3000:]), 0, 80)
-    y = sopi.SimulatedActuator(seed=1).measure(v, fs)
+    v, y = steps_then_sine(fs)
     f = sopi.fit(v, y, model=family, warmup_s=1.0, fs=fs)
     u = v - f.input_offset
     if family == "generalized":
