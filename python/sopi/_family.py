@@ -51,7 +51,9 @@ def operators_given(options: Mapping[str, Any]) -> int:
     th = options.get("thresholds")
     if th is not None:
         return len(as_vector(th, "thresholds"))
-    return as_count(options.get("n", 10), "n", minimum=0)
+    # (a count below the family's least is the fit's to refuse, in its own words: this
+    # count only sizes the record it needs)
+    return max(0, as_count(options.get("n", 10), "n", minimum=-(2**63)))
 
 
 def operator_unknowns(extra: int, zones: bool = False) -> Callable[[Mapping[str, Any]], int]:

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _core, _json
-from ._arrays import as_rate, as_real, as_vector, frozen
+from ._arrays import as_count, as_rate, as_real, as_vector, frozen
 from ._family import Family, operator_unknowns
 from ._state import State, _PlayMemoryState
 from .errors import LengthMismatchError, MissingSampleRateError
@@ -353,6 +353,7 @@ def fit_rate_dependent(
     from .identify import _SEARCH_ROWS, _auto_thresholds, _bounded_lstsq, _moving
 
     fs = as_rate(fs)
+    n = as_count(n, "n", minimum=0)
     u, y = as_vector(u, "u"), as_vector(y, "y")
     r = _auto_thresholds(u, n) if thresholds is None else as_vector(thresholds, "thresholds")
     zeros = np.zeros(len(r))

@@ -122,6 +122,13 @@ def test_messages_name_the_argument_and_what_it_takes():
             "score callable must return a number",
         ),
     ]
+    # a negative n is the family's to refuse, with its own least (the registry's count
+    # had said ">= 0" where the fit says ">= 1")
+    for n in (0, -1):
+        cases.append((lambda n=n: sopi.fit(v, y, model="generalized", n=n), ValueError, ">= 1"))
+    cases.append(
+        (lambda: sopi.fit(v, y, model="rate-dependent", n=-1, fs=1e3), ValueError, ">= 0, got -1")
+    )
     for call, kind, pattern in cases:
         with pytest.raises(kind, match=pattern):
             call()
