@@ -76,23 +76,23 @@ class ActuatorOptions:
     creep_times: tuple[float, ...] = field(default=(0.1, 1.0, 10.0))
     """Time constants of the creep relaxations, s (equal shares of `creep`)."""
 
-    def check(self) -> None:
-        # the shapes first, each named: saturation="a" had raised IndexError, 0.0
-        # "'float' object is not subscriptable"
+    def __post_init__(self) -> None:
+        # The sequences as tuples of floats, each named where it is not one: saturation="a"
+        # had raised IndexError, 0.0 "'float' object is not subscriptable"; and a caller's
+        # array kept as given made the options unhashable and changed with it.
         sat = self.saturation
-        if sat is not None and (isinstance(sat, (str, bytes)) or np.shape(sat) != (2,)):
-            raise TypeError(f"saturation must be (low, high) in V or None, got {sat!r}")
         if sat is not None:
-            for x in sat:
-                as_real(x, "saturation")
+            items = _items(sat, "saturation", "(low, high) in V or None")
+            if len(items) != 2:
+                raise TypeError(f"saturation must be (low, high) in V or None, got {sat!r}")
+            object.__setattr__(self, "saturation", tuple(as_real(x, "saturation") for x in items))
+        times = _items(self.creep_times, "creep_times", "a tuple of time constants in s")
+        object.__setattr__(self, "creep_times", tuple(as_real(t, "creep_times") for t in times))
+
+    def check(self) -> None:
         if self.bandwidth is not None:
             as_real(self.bandwidth, "bandwidth")
         as_real(self.creep, "creep")
-        times = self.creep_times
-        if isinstance(times, (str, bytes)) or np.ndim(times) != 1:
-            raise TypeError(f"creep_times must be a tuple of time constants in s, got {times!r}")
-        for t in times:
-            as_real(t, "creep_times")
         for name in ("d", "alpha", "beta", "gamma", "resonance", "damping", "noise", "quadratic"):
             value = as_real(getattr(self, name), name)
             if not np.isfinite(value):
@@ -108,6 +108,17 @@ class ActuatorOptions:
             raise ValueError(f"saturation must be (low, high) with low < high: {self.saturation}")
         if any(not t > 0 for t in self.creep_times):
             raise ValueError(f"creep_times must be > 0 s: {self.creep_times}")
+
+
+def _items(x: Any, name: str, what: str) -> list[Any]:
+    """The elements of a sequence option (a tuple, a list, a 1-D array), else a TypeError
+    naming it."""
+    if isinstance(x, (str, bytes)) or (isinstance(x, np.ndarray) and x.ndim != 1):
+        raise TypeError(f"{name} must be {what}, got {x!r}")
+    try:
+        return list(x)
+    except TypeError:
+        raise TypeError(f"{name} must be {what}, got {x!r}") from None
 
 
 #: Ready-made stages for the demo: the default piezo stage, one with asymmetric loops

@@ -437,7 +437,7 @@ class _Writer:
             " * One state per channel; a state is plain data (copy it to save it).\n"
             " * The step repeats sopi's recurrence operation by operation: compiled without\n"
             " * fused multiply-adds (-ffp-contract=off for GCC and Clang), it gives sopi's\n"
-            " * outputs to rounding (a few ulps)." + notes + "\n */",
+            " * outputs bit for bit." + notes + "\n */",
             f"#ifndef {guard}\n#define {guard}\n",
             includes + "/* parameters */",
             *self.params,

@@ -174,8 +174,8 @@ def _lag(lag: Any, v: np.ndarray, y: np.ndarray, warmup: int) -> int:
     if isinstance(lag, str):
         if lag != "auto":
             raise ValueError(f"lag must be a number of samples or 'auto', got {lag!r}")
-        # (a record shorter than the default range: its turns say so, IdentificationError)
-        return estimate_lag(v, y, max_lag=min(MAX_LAG, len(v) - 1), warmup=warmup)
+        # a short record: lags below half of it, as a given lag must be
+        return estimate_lag(v, y, max_lag=min(MAX_LAG, len(v) // 2), warmup=warmup)
     k = as_count(lag, "lag", minimum=0)
     if k >= len(v) // 2:
         raise ValueError(f"lag = {k} samples leaves too little of a {len(v)}-sample record")

@@ -273,6 +273,8 @@ def test_unknown_option_is_a_type_error():
         ({"creep_times": (1.0, "a")}, "creep_times"),
         ({"bandwidth": [1.0, 2.0]}, "bandwidth"),
         ({"creep": "big"}, "creep"),
+        ({"saturation": [1.0, [2.0, 3.0]]}, "saturation"),  # ragged: numpy's ValueError
+        ({"creep_times": ((0.1,), (1.0, 2.0))}, "creep_times"),
     ],
 )
 def test_options_of_the_wrong_type_are_type_errors_naming_them(options, name):
@@ -287,6 +289,9 @@ def test_array_options_are_taken_as_sequences():
         saturation=np.array([-20.0, 120.0]), creep=0.02, creep_times=np.array([0.1, 1.0])
     )
     assert np.array_equal(plain.measure(v, 100.0), arrays.measure(v, 100.0))
+    # kept as tuples of floats: equal, hashable, not the caller's array
+    assert arrays.options == plain.options and hash(arrays.options) == hash(plain.options)
+    assert arrays.options.saturation == (-20.0, 120.0)
 
 
 @pytest.mark.parametrize(

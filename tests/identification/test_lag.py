@@ -11,7 +11,7 @@ import pytest
 
 import sopi
 from sopi.cli import main
-from sopi.lag import estimate_lag
+from sopi.lag import delayed, estimate_lag
 
 FS = 5000.0
 T = np.arange(0, 3, 1 / FS)
@@ -128,8 +128,11 @@ def test_lag_errors():
     # a short record's lag="auto" keeps its own error
     with pytest.raises(ValueError, match="max_lag = 1000000000 is not below"):
         estimate_lag(u, PLANT(u), max_lag=10**9)
-    with pytest.raises(sopi.IdentificationError, match="no clean turning point"):
-        sopi.fit_play(u[:90], PLANT(u[:90]), lag="auto")
+    # a record shorter than the default range: lags below half of it, as a given lag
+    # (a range as long as the record had excluded every turn; found by review)
+    k = np.arange(100)
+    short = 3 * np.sin(2 * np.pi * k / 80)
+    assert sopi.fit_play(short, delayed(PLANT(short), 2, PLANT(short)[0]), lag="auto").lag == 2
     with pytest.raises(ValueError, match="warmup = 1000000000 leaves none"):
         estimate_lag(u, PLANT(u), warmup=10**9)
 
