@@ -45,24 +45,25 @@ def grid_unknowns(fewest_levels: int) -> Callable[[Mapping[str, Any]], int]:
     return count
 
 
-def operators_given(options: Mapping[str, Any]) -> int:
+def operators_given(options: Mapping[str, Any], least: int = 1) -> int:
     """The operators a fit's options ask for: `thresholds` given (each, r = 0 included),
-    else `n` (default 10)."""
+    else `n` (default 10), at least `least` (the family's own least: its message, before
+    the record's length is judged by it)."""
     th = options.get("thresholds")
     if th is not None:
         return len(as_vector(th, "thresholds"))
-    # (a count below the family's least is the fit's to refuse, in its own words: this
-    # count only sizes the record it needs)
-    return max(0, as_count(options.get("n", 10), "n", minimum=-(2**63)))
+    return as_count(options.get("n", 10), "n", minimum=least)
 
 
-def operator_unknowns(extra: int, zones: bool = False) -> Callable[[Mapping[str, Any]], int]:
-    """Unknowns of a fit with the operators its options ask for and `extra` more; with
-    `zones`, a dead-zone weight each (`dead_zones` given, else `zones` on either side of 0
-    and the one at 0, option default 3)."""
+def operator_unknowns(
+    extra: int, zones: bool = False, least: int = 1
+) -> Callable[[Mapping[str, Any]], int]:
+    """Unknowns of a fit with the operators its options ask for (`n` at least `least`)
+    and `extra` more; with `zones`, a dead-zone weight each (`dead_zones` given, else
+    `zones` on either side of 0 and the one at 0, option default 3)."""
 
     def count(options: Mapping[str, Any]) -> int:
-        k = operators_given(options) + extra
+        k = operators_given(options, least) + extra
         if zones:
             dz = options.get("dead_zones")
             if dz is not None:

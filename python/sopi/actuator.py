@@ -88,6 +88,11 @@ class ActuatorOptions:
             object.__setattr__(self, "saturation", tuple(as_real(x, "saturation") for x in items))
         times = _items(self.creep_times, "creep_times", "a tuple of time constants in s")
         object.__setattr__(self, "creep_times", tuple(as_real(t, "creep_times") for t in times))
+        # and the numbers as floats (a 0-d array had been kept, unhashable and the caller's)
+        for name in _NUMBERS:
+            object.__setattr__(self, name, as_real(getattr(self, name), name))
+        if self.bandwidth is not None:
+            object.__setattr__(self, "bandwidth", as_real(self.bandwidth, "bandwidth"))
 
     def check(self) -> None:
         if self.bandwidth is not None:
@@ -108,6 +113,22 @@ class ActuatorOptions:
             raise ValueError(f"saturation must be (low, high) with low < high: {self.saturation}")
         if any(not t > 0 for t in self.creep_times):
             raise ValueError(f"creep_times must be > 0 s: {self.creep_times}")
+
+
+#: The options that are plain numbers.
+_NUMBERS = (
+    "d",
+    "alpha",
+    "beta",
+    "gamma",
+    "resonance",
+    "damping",
+    "noise",
+    "sensor_offset",
+    "amplifier_gain",
+    "creep",
+    "quadratic",
+)
 
 
 def _items(x: Any, name: str, what: str) -> list[Any]:

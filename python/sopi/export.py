@@ -16,7 +16,7 @@ E = v - F from its play form; the core's own tanh), so compiled without contract
 multiplies and adds into fused ones (`-ffp-contract=off` with GCC and Clang; x86-64 builds
 for CPUs without FMA never contract) its outputs are sopi's bit for bit (tested), and to
 rounding (a few ulps) where a model has 64 or more operators (the core then runs its
-memory-stack kernel) or the Tanh envelope's atanh amplifies them.
+memory-stack kernel).
 
 What exports: play and stop models, series, Offset, Limits, Delay, the modified PI model
 and its compensator, the generalized PI models (play and stop form) and their compensator

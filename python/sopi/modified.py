@@ -521,6 +521,6 @@ FAMILY = Family(
     "modified",
     fit_modified,
     frozenset({"n", "thresholds", "zones", "dead_zones", "iterations", "refine"}),
-    operator_unknowns(2, zones=True),
+    operator_unknowns(2, zones=True, least=0),
     "Kuhnen's modified PI model: a PI model, then a dead-zone superposition",
 )

@@ -427,7 +427,7 @@ FAMILY = Family(
     "rate-dependent",
     fit_rate_dependent,
     frozenset({"n", "thresholds"}),
-    operator_unknowns(3),
+    operator_unknowns(3, least=0),
     "PI thresholds growing with the input rate (needs fs); fit it on several frequencies",
     needs_fs=True,
 )

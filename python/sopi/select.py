@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 from . import bouc_wen, generalized, identify, kp, modified, preisach, rate_dependent
 from . import creep as creep_module
 from ._arrays import as_count, as_flag, as_rate, as_vector
-from ._family import Family
+from ._family import Family, operators_given
 from .errors import (
     IdentificationWarning,
     LengthMismatchError,
@@ -184,8 +184,10 @@ def _fit_with_creep(
             )
         k = given
     own_options = {o: x for o, x in options.items() if o not in creep_options}
-    n = as_count(options.get("n", 10), "n")
-    unknowns = n + 1 if model == "play" else family.unknowns(own_options)
+    # the play fit with creep is fit_creep's (n, or thresholds given, and q); every other
+    # family counts (and checks) its own options
+    n = as_count(options.get("n", 10), "n") if model == "play" else 0
+    unknowns = operators_given(options) + 1 if model == "play" else family.unknowns(own_options)
     warmup = _warmup(warmup, warmup_s, fs)
     v, y, warmup = _measurement(v, y, warmup, unknowns + k + offset)
     lag = _lag(lag, v, y, warmup)

@@ -292,6 +292,12 @@ def test_array_options_are_taken_as_sequences():
     # kept as tuples of floats: equal, hashable, not the caller's array
     assert arrays.options == plain.options and hash(arrays.options) == hash(plain.options)
     assert arrays.options.saturation == (-20.0, 120.0)
+    # the numbers as floats too (a 0-d array had been kept)
+    zero_d = sopi.SimulatedActuator(d=np.array(1.06), bandwidth=np.float32(500.0))
+    assert type(zero_d.options.d) is float and type(zero_d.options.bandwidth) is float
+    hash(zero_d.options)
+    with pytest.raises(TypeError, match="d must be a real number"):
+        sopi.ActuatorOptions(d="x")
 
 
 @pytest.mark.parametrize(

@@ -122,12 +122,29 @@ def test_messages_name_the_argument_and_what_it_takes():
             "score callable must return a number",
         ),
     ]
-    # a negative n is the family's to refuse, with its own least (the registry's count
-    # had said ">= 0" where the fit says ">= 1")
-    for n in (0, -1):
+    # a count below the family's least, in its words (the registry's had said ">= 0"
+    # where the fit says ">= 1"), also on a record too short for it, and with creep lags
+    for n in (0, -1, -(2**64)):
         cases.append((lambda n=n: sopi.fit(v, y, model="generalized", n=n), ValueError, ">= 1"))
+        cases.append(
+            (lambda n=n: sopi.fit(v[:5], y[:5], model="generalized", n=n), ValueError, ">= 1")
+        )
+    for creep in (None, 1):
+        cases.append(
+            (
+                lambda c=creep: sopi.fit(v, y, model="rate-dependent", n=-1, fs=1e3, creep=c),
+                ValueError,
+                ">= 0, got -1",
+            )
+        )
+    # with creep lags, given thresholds count, not n (40 on 20 samples had been fitted)
+    many = np.linspace(0.5, 20.0, 40)
     cases.append(
-        (lambda: sopi.fit(v, y, model="rate-dependent", n=-1, fs=1e3), ValueError, ">= 0, got -1")
+        (
+            lambda: sopi.fit(v[:20], y[:20], thresholds=many, creep=1, fs=1e3),
+            ValueError,
+            "too few samples",
+        )
     )
     for call, kind, pattern in cases:
         with pytest.raises(kind, match=pattern):
