@@ -389,8 +389,14 @@ def fit_generalized(
         # the PI part of S_0 in its slopes (every model searched is invertible); an
         # operator held still over the scored samples gets weight 0, as in `fit_play`
         F = PlayModel(r, np.zeros(len(r))).operators(s0)
-        keep = _moving(F[warmup:], offset, float(np.ptp(s0[warmup:])) if given is None else 0.0)
-        B = slope_design(s0, r[keep], F[:, keep])[warmup:]
+        if search:
+            # (the trials keep every operator: one held still is a constant, which the
+            # offset's column spans already, and the ranges cost a third of a trial)
+            keep = np.ones(len(r), dtype=bool)
+        else:
+            span = float(np.ptp(s0[warmup:])) if given is None else 0.0
+            keep = _moving(F[warmup:], offset, span)
+        B = slope_design(s0, r[keep], F if keep.all() else F[:, keep])[warmup:]
         if offset:
             B = np.column_stack([B, np.ones(len(B))])
         gram, rhs = B.T @ B, B.T @ yw
