@@ -368,15 +368,20 @@ def fit_rate_dependent(
     upper = np.full(len(lower), np.inf)
     ones = [np.ones(len(uw))] if offset else []
 
-    def solve(gain: float, stride: int = 1) -> tuple[float, np.ndarray]:
+    def solve(gain: float, stride: int = 1, search: bool = False) -> tuple[float, np.ndarray]:
         """(cost, parameters) at `gain`, on every stride-th sample; operators held still
-        or barely moved past the warmup get weight 0, as in `fit_play` (`_moving`)."""
+        or barely moved past the warmup get weight 0, as in `fit_play` (`_moving`), but in
+        the gain search's trials (the ranges over 10^6 samples had doubled that fit)."""
         F, _ = _core.rate_operators(_core.rate_model(r, zeros, 0.0, gain, fs), u)
-        keep = _moving(F[warmup:], offset, span if thresholds is None else 0.0)
+        if search:
+            keep = np.ones(len(r), dtype=bool)
+        else:
+            keep = _moving(F[warmup:], offset, span if thresholds is None else 0.0)
         used = np.concatenate([[True], keep, [True] * len(ones)])
         rows = slice(None, None, stride)
         yr = yw[rows]
-        B = np.column_stack([uw[rows], F[warmup:][rows][:, keep], *(o[rows] for o in ones)])
+        Fw = F[warmup:][rows]
+        B = np.column_stack([uw[rows], Fw if keep.all() else Fw[:, keep], *(o[rows] for o in ones)])
         gram, rhs = B.T @ B, B.T @ yr
         x = np.zeros(len(used))
         x[used] = _bounded_lstsq(gram, rhs, lower[used], upper[used])
@@ -391,7 +396,7 @@ def fit_rate_dependent(
     # over all of them), the weights then solved on all
     stride = max(1, len(yw) // _SEARCH_ROWS)
     res = minimize_scalar(
-        lambda g: solve(g, stride)[0],
+        lambda g: solve(g, stride, search=True)[0],
         bounds=(0.0, top),
         method="bounded",
         options={"xatol": top * 1e-9},
