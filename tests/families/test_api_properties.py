@@ -259,7 +259,9 @@ def test_bad_calls_raise_only_value_or_type_errors(m, bad, x):
     ]
     for call in calls:
         only_value_or_type_errors(call)
-    # a stream that refuses a sample, a block or a state is left as it was
+    # a stream that refuses a sample, a block or a state is left as it was (an output
+    # that overflows is not a refusal: the samples were taken, the state advanced over
+    # them, as documented)
     start = m.simulate(v)[1]
     for call in (
         lambda s: s.step(x),
@@ -270,7 +272,9 @@ def test_bad_calls_raise_only_value_or_type_errors(m, bad, x):
         stream = m.stream(start)
         try:
             call(stream)
-        except (ValueError, TypeError):
+        except (ValueError, TypeError) as e:
+            if "overflows" in str(e):
+                continue
             assert stream.state == start
             assert np.array_equal(stream.process(v), m.simulate(v, start)[0])
 
