@@ -31,10 +31,9 @@ def _not_masked(x: Any, name: str) -> None:
 
 def as_vector(x: Any, name: str) -> np.ndarray:
     """`x` as a 1-D C-contiguous float64 array (no copy when it already is one)."""
-    if isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 1 and x.flags.c_contiguous:
-        _not_masked(x, name)
-        return x
     _not_masked(x, name)
+    if isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 1 and x.flags.c_contiguous:
+        return x
     try:
         a = np.asarray(x)
     except (ValueError, TypeError) as e:

@@ -235,7 +235,6 @@ def cmd_apply(args: argparse.Namespace) -> None:
     x = getattr(m, column)
     if fit.kind == "compensator":
         fit._warn_outside(x)  # as fit.compensate warns
-    if fit.kind == "compensator":
         # with a sensor lag the command leads the targets by it, as fit.compensate's does
         y, state = fit.model.simulate(led(x - fit.input_offset, fit.lag), **fit._rate())
         out = fit.output_offset + y

@@ -350,7 +350,7 @@ def fit_generalized(
     from scipy.optimize import minimize
 
     from ._arrays import as_count
-    from .identify import _auto_thresholds, _moving, slope_design
+    from .identify import _auto_thresholds, _moving, _span, slope_design, with_still_operators
 
     n = as_count(n, "n")
     u, y = as_vector(u, "u"), as_vector(y, "y")
@@ -376,16 +376,17 @@ def fit_generalized(
     def solve(
         x: np.ndarray, search: bool = False
     ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, Tanh]:
-        """The cost, the thresholds r, q and the weights on them, the solution (slopes of
+        """The cost, the thresholds r, which of them are kept, the solution (slopes of
         the operators kept, the offset) and the envelope."""
         g = envelope(x)
         s0 = g(u)  # S_0 = g(u): one envelope for both sides
-        if given is not None:
-            r = given if not search or len(given) <= _SEARCH_OPERATORS else None
-            if r is None:  # a spread subset of the given thresholds for the search
-                r = given[np.linspace(0, len(given) - 1, _SEARCH_OPERATORS).round().astype(int)]
-        else:
+        if given is None:
             r = _auto_thresholds(s0, min(n, _SEARCH_OPERATORS) if search else n)
+        elif search and len(given) > _SEARCH_OPERATORS:
+            # a spread subset of the given thresholds for the search
+            r = given[np.linspace(0, len(given) - 1, _SEARCH_OPERATORS).round().astype(int)]
+        else:
+            r = given
         # the PI part of S_0 in its slopes (every model searched is invertible); an
         # operator held still over the scored samples gets weight 0, as in `fit_play`
         F = PlayModel(r, np.zeros(len(r))).operators(s0)
@@ -394,8 +395,7 @@ def fit_generalized(
             # offset's column spans already, and the ranges cost a third of a trial)
             keep = np.ones(len(r), dtype=bool)
         else:
-            span = float(np.ptp(s0[warmup:])) if given is None else 0.0
-            keep = _moving(F[warmup:], offset, span)
+            keep = _moving(F[warmup:], offset, _span(s0, warmup) if given is None else 0.0)
         B = slope_design(s0, r[keep], F if keep.all() else F[:, keep])[warmup:]
         if offset:
             B = np.column_stack([B, np.ones(len(B))])
@@ -408,10 +408,7 @@ def fit_generalized(
         # (an envelope that saturates over most of the record) that expansion cancels to
         # noise, even below 0, and the search took such a model for the best one
         e = B @ a - yw
-        slopes = a[: int(keep.sum()) + 1]
-        p = np.zeros(len(r))
-        p[keep] = np.diff(slopes)
-        return float(e @ e), r, np.append(slopes[0], p), a, g
+        return float(e @ e), r, keep, a, g
 
     def cost(x: np.ndarray) -> float:
         try:
@@ -429,9 +426,11 @@ def fit_generalized(
         options={"xatol": 1e-4, "fatol": 1e-12 * (yy or 1.0), "maxfev": 200},
     )
     x = res.x if res.fun <= cost(x0) else x0
-    _, r, qp, a, g = solve(x)
+    _, r, keep, a, g = solve(x)
+    slopes = a[: int(keep.sum()) + 1]
     c = float(a[-1]) if offset else 0.0
-    return GeneralizedPlayModel(r, qp[1:], g, g, qp[0]), c
+    pi = with_still_operators(r, keep, PlayModel(r[keep], np.diff(slopes), slopes[0]))
+    return GeneralizedPlayModel(r, pi.weights, g, g, pi.q), c
 
 
 FAMILY = Family(

@@ -103,7 +103,7 @@ def estimate_lag(v: ArrayLike, y: ArrayLike, max_lag: int = MAX_LAG, warmup: int
         raise ValueError(f"max_lag = {max_lag} is not below the record's {len(v)} samples")
     if warmup >= len(v):
         raise ValueError(f"warmup = {warmup} leaves none of the record's {len(v)} samples")
-    span = float(np.ptp(v[warmup:])) if warmup < len(v) else 0.0
+    span = float(np.ptp(v[warmup:]))
     cost = np.zeros(max_lag + 1)
     used = 0
     for i in turning_points(v[warmup:]):

@@ -36,15 +36,10 @@ def peak_error(y: ArrayLike, ref: ArrayLike) -> float:
 def peak_percent_error(y: ArrayLike, ref: ArrayLike) -> float:
     """100 max |y - ref| / max |ref| (Tables 3.1, 3.4, 4.3)."""
     a, b = _pair(y, ref)
-    scale = np.max(np.abs(b))
-    if scale == 0:
+    if not np.any(b):
         raise ValueError("ref is identically zero, so a percent error is undefined")
-    with np.errstate(over="ignore"):
-        d = np.max(np.abs(a - b))
-    if not np.isfinite(d):
-        # y and ref are finite, so only the difference overflowed: halve both
-        d, scale = np.max(np.abs(a / 2 - b / 2)), scale / 2
-    return float(100.0 * (d / scale))
+    d, b = _difference(a, b)
+    return float(100.0 * (np.max(np.abs(d)) / np.max(np.abs(b))))
 
 
 def norm_percent_error(y: ArrayLike, ref: ArrayLike) -> float:
@@ -52,13 +47,19 @@ def norm_percent_error(y: ArrayLike, ref: ArrayLike) -> float:
     a, b = _pair(y, ref)
     if not np.any(b):
         raise ValueError("ref is identically zero, so a percent error is undefined")
-    with np.errstate(over="ignore"):
-        d = a - b
-    if not np.all(np.isfinite(d)):
-        # y and ref are finite, so only the difference overflowed: halve both
-        d, b = a / 2 - b / 2, b / 2
+    d, b = _difference(a, b)
     (td, nd), (tb, nb) = _norm(d), _norm(b)
     return float(100.0 * (td / tb) * (nd / nb))
+
+
+def _difference(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a - b, b), both halved where the difference overflows (a and b are finite, so
+    only it can): a ratio of the two is the same."""
+    with np.errstate(over="ignore"):
+        d = a - b
+    if np.all(np.isfinite(d)):
+        return d, b
+    return a / 2 - b / 2, b / 2
 
 
 def _norm(x: np.ndarray) -> tuple[float, float]:
