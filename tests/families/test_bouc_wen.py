@@ -51,6 +51,11 @@ def test_counterclockwise_and_rate_independent():
 def test_compensator_is_exact(seed, d, a, beta, t):
     gamma = t * beta
     alpha = a * (beta + gamma) / (2 * beta)  # inside the monotone range
+    if alpha > 0 and alpha * d == 0:
+        # a subnormal alpha whose product with d underflows: refused by name, by design
+        with pytest.raises(sopi.ParameterError, match="underflows"):
+            sopi.BoucWenModel(d, alpha, beta, gamma)
+        return
     plant = sopi.BoucWenModel(d, alpha, beta, gamma)
     y_d = piecewise_monotone(np.random.default_rng(seed), n_samples=2000, scale=30.0)
     out = sopi.series(plant.compensator(), plant)(y_d)
