@@ -14,8 +14,10 @@
 //! operators (AVX2 and FMA where the CPU has them, the same bits in portable lanes
 //! otherwise): per sample one sweep gives the output at the last input and the first
 //! piece's slope both ways, the target's side picks one without a branch, and the linear
-//! answer is checked against the plant's own step, which moves the state. A target
-//! beyond the first piece takes one more pass for the operators' breakpoints and walks
+//! answer is checked against the plant's own step, which moves the state. After a
+//! reversal, where operators trail the band for a short way, the answer is the line past
+//! them if it lies farther (the same sweep gives it). A target beyond those pieces takes
+//! one more pass for the operators' breakpoints and walks
 //! the pieces between them; where rounding defeats that answer, the walk over the map's
 //! own pieces and, last, a bisection over the floats.
 //!
@@ -697,6 +699,8 @@ impl RatePlay {
         // Only a bitwise equal slope reuses its reciprocal, so the commands do not depend
         // on what is kept.
         let mut kept = [[f64::NAN, 1.0]; 4];
+        // the same for the slope past the trailing operators (with RATE)
+        let mut kept2 = [[f64::NAN, 1.0]; 4];
         let mut was_up = 0usize;
         let mut done = 0;
         let zero = V::splat(0.0);
@@ -713,6 +717,9 @@ impl RatePlay {
             let (above, below) = (V::splat(snap), V::splat(-snap));
             let zs = z.get();
             let (mut up_s, mut down_s) = (zero, zero);
+            // with RATE: the trailing operators' slopes and what they add once their
+            // trailing edge has passed them (see below), both ways
+            let (mut up_t, mut down_t, mut up_b, mut down_b) = (zero, zero, zero, zero);
             for c in 0..zs.len() {
                 let (r, p) = (V::load(&pad.r[c]), V::load(&pad.p[c]));
                 // an output dragged by the leading edge (slope 1 - k) or behind the
@@ -722,12 +729,13 @@ impl RatePlay {
                 let (a, b) = (dz.add(r), dz.sub(r));
                 if RATE {
                     let (slow, fast) = (V::load(&pad.slow[c]), V::load(&pad.fast[c]));
-                    let up_lead = slow.and(a.le(above));
-                    let up_trail = fast.and(b.gt(above));
-                    let down_lead = slow.and(below.le(b));
-                    let down_trail = fast.and(below.gt(a));
-                    up_s = up_s.add(up_lead.or(up_trail));
-                    down_s = down_s.add(down_lead.or(down_trail));
+                    let (up_trail, down_trail) = (b.gt(above), below.gt(a));
+                    up_s = up_s.add(slow.and(a.le(above)));
+                    down_s = down_s.add(slow.and(below.le(b)));
+                    up_t = up_t.add(fast.and(up_trail));
+                    down_t = down_t.add(fast.and(down_trail));
+                    up_b = up_b.add(p.mul(b).and(up_trail));
+                    down_b = down_b.add(p.mul(a).and(down_trail));
                 } else {
                     // the band never narrows: from a reachable state no output lies
                     // behind it (a state that does fails the check and walks)
@@ -746,7 +754,11 @@ impl RatePlay {
             let mut xv = V::blend(rising, x_up, x_down);
             let d = delta.first();
             let up = (d > 0.0) as usize;
-            let slope = q + V::blend(rising, up_s, down_s).sum();
+            let (lead, trail) = (
+                V::blend(rising, up_s, down_s),
+                V::blend(rising, up_t, down_t),
+            );
+            let mut slope = q + if RATE { lead.add(trail) } else { lead }.sum();
             if kept[key[up]][0] != slope || d.abs() <= tol.abs {
                 // a new slope (or a target met at v): the answer anew
                 kept[key[up]] = [slope, 1.0 / slope];
@@ -756,6 +768,27 @@ impl RatePlay {
                     d.mul_add(kept[key[up]][1], v)
                 };
                 xv = V::splat(x);
+            }
+            if RATE && d.abs() > tol.abs {
+                // Operators behind the trailing edge (after a reversal: the last step's
+                // band was wider by its growth) follow that edge for a short way, then
+                // stay. Past them the map is the line y(v) + s2 (x - v) + B, s2 the
+                // slope without them and B the sum of p_j times the distance their
+                // outputs lie behind the band at v; before, the first piece, above that
+                // line. Their inverses' farther answer is the map's while no other
+                // breakpoint intervenes (the check below tells), and is the first
+                // piece's answer where none trails (B = 0, s2 = the slope).
+                let (s2, off) = (q + lead.sum(), V::blend(rising, up_b, down_b).sum());
+                if kept2[key[up]][0] != s2 {
+                    kept2[key[up]] = [s2, 1.0 / s2];
+                }
+                let x2 = (d - off).mul_add(kept2[key[up]][1], v);
+                let x1 = xv.first();
+                // a select, not a branch: whether an operator trails changes with every
+                // reversal of a noisy target
+                let past = (x2 - x1) * d > 0.0;
+                xv = V::splat(select(past, x2, x1));
+                slope = select(past, s2, slope);
             }
             let x = xv.first();
             let (zn, wn) = (z_next.get_mut(), w_next.get_mut());
@@ -1562,6 +1595,51 @@ mod tests {
         assert_eq!(si, sp);
         // the walk: about two evaluations per sample, not the bracket's four
         assert!(evaluations < 3 * target.len() as u32, "{evaluations}");
+    }
+
+    #[test]
+    fn reversals_after_fast_steps_meet_targets_past_the_trailing_operators() {
+        // A fast step leaves the dragged operators behind the band at its end by its
+        // growth; the way back first drags them along the trailing edge, then leaves
+        // them. Targets before, at and past that bend, and far past the next operators'
+        // breakpoints, after steps of either sign and size: each command is the
+        // bracketing solver's to rounding and meets its target on the plant.
+        let r = vec![0.5, 1.0, 1.5, 2.0, 2.5];
+        let p = vec![0.3, 0.0, 0.2, 0.25, 0.1];
+        for k in [0.05, 0.2, 0.6] {
+            let m = RatePlay::new(r.clone(), p.clone(), 0.4, k / 1e3, 1e3).unwrap();
+            let inv = RatePlayInverse::new(m.clone(), Tolerance::default()).unwrap();
+            for (first, step) in [(0.0, 3.0), (1.0, -4.0), (-2.0, 0.7), (2.0, 6.0)] {
+                let mut st = m.zero_state();
+                m.advance(&mut st, first);
+                let y_from = m.advance(&mut st, first + step);
+                let back = -step.signum();
+                for reach in [0.05, 0.3, 0.8, 1.5, 4.0, 9.0] {
+                    // the output a plain play model would lose going back by `reach`
+                    let target = y_from + back * reach * 0.6;
+                    let root = inv.command(&st, target);
+                    let old = inv.command_bracketed(&st, target);
+                    let case = format!("k {k}, step {first} -> {step}, reach {reach}");
+                    assert!(
+                        (root.x - old.x).abs() <= 1e-13 * (1.0 + old.x.abs()),
+                        "{case}: {root:?} {old:?}"
+                    );
+                    let mut plant = st.clone();
+                    let (mut comp, u) = (st.clone(), root.x);
+                    assert_eq!(
+                        inv.advance(&mut comp, target).to_bits(),
+                        u.to_bits(),
+                        "{case}"
+                    );
+                    let y = m.advance(&mut plant, u);
+                    assert!(
+                        (y - target).abs() <= 1e-13 * (1.0 + target.abs()),
+                        "{case}: {y}"
+                    );
+                    assert_eq!(comp, plant, "{case}");
+                }
+            }
+        }
     }
 
     /// The plant's outputs for the commands `u` from the zero state, and its final state.
