@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike
 from . import _json, metrics
 from ._arrays import LARGEST_SAMPLE, MAX_COUNT, as_count, as_flag, as_rate, as_real, as_vector
 from ._family import Family, operator_unknowns, unit_scales
-from ._state import State
+from ._state import SeriesState, State
 from .errors import (
     IdentificationError,
     LengthMismatchError,
@@ -244,18 +244,25 @@ class _OffsetModel(Generic[M]):
             return self.model.at(self.fs)  # type: ignore[attr-defined]
         return self.model
 
-    def _warn_outside(self, target: np.ndarray, stacklevel: int = 2) -> None:
+    def _warn_outside(
+        self, target: np.ndarray, stacklevel: int = 2, which: Literal["output", "input"] = "output"
+    ) -> None:
         """`RangeWarning` when targets leave the output range the fit saw (widened by
-        `RANGE_MARGIN` of its span: beyond it the model is extrapolated); nothing when the
-        fit does not know that range. `stacklevel` as the caller's own (2: its caller)."""
-        if self.output_range is None or not len(target):
+        `RANGE_MARGIN` of its span: beyond it the model is extrapolated), or with
+        which="input" when an input history (`after`) leaves the input range; nothing when
+        the fit does not know that range. `stacklevel` as the caller's own (2: its
+        caller)."""
+        seen = self.output_range if which == "output" else self.input_range
+        if seen is None or not len(target):
             return
-        lo, hi = self._fitted("output")
+        lo, hi = self._fitted(which)
         outside = int(np.sum(target < lo)) + int(np.sum(target > hi))
         if outside:
+            what = "targets" if which == "output" else "samples of the history `after`"
+            extrapolated = "the model is" if which == "output" else "its state is"
             warnings.warn(
-                f"{outside} of {len(target)} targets leave the output range the fit saw, "
-                f"[{lo:.6g}, {hi:.6g}] (with a 5 % margin): the model is extrapolated there",
+                f"{outside} of {len(target)} {what} leave the {which} range the fit saw, "
+                f"[{lo:.6g}, {hi:.6g}] (with a 5 % margin): {extrapolated} extrapolated there",
                 RangeWarning,
                 stacklevel=stacklevel + 1,
             )
@@ -314,25 +321,76 @@ class _OffsetModel(Generic[M]):
             stages.append(rails)
         return series(*stages)
 
+    def compensator_state(
+        self, after: ArrayLike, limits: Rails = "fitted", slew: float | None = None
+    ) -> State:
+        """The state of `compensator(limits, slew)` in which it stands where the input
+        history `after` (the plant inputs, in measured units: the record's `v`, or the
+        commands sent since) has left the stage, for `compensate(..., after=after)` or a
+        stream (`compensator(limits, slew).stream(state)`) to continue from.
+
+        The compensator is run on the outputs the fitted model gives for `after`,
+        output_offset + model(after - input_offset), without the sensor lag (a delay of
+        the measurement: the stage's hysteresis has seen all of `after`), and its final
+        state is kept: the inverse then holds the memory the stage's loops hold (exactly
+        for the exact inverses, to the stated accuracy for the numerical ones). The
+        limits' stage starts from the last sample of `after` as the previous command (a
+        slew limit ramps from it) with no clipped samples counted; the history is not
+        clipped to the limits (it has happened). An empty `after` is no history: the
+        zero state, the stage at rest at `input_offset` (where the fit's record started).
+
+        Warns with `sopi.RangeWarning` when `after` leaves the input range the fit saw
+        (widened by 5 % of its span: beyond it the state is extrapolated)."""
+        return self._state_after(self.compensator(limits, slew), after)
+
+    def _state_after(self, path: Series, after: ArrayLike) -> State:
+        """`compensator_state` of the command path `path` (its caller's caller warns)."""
+        history = as_vector(after, "after")
+        if not len(history):
+            return path.zero_state()
+        _finite(history, "after")
+        self._warn_outside(history, stacklevel=3, which="input")
+        # the outputs the stage gave for `after`: the model itself, no sensor delay
+        model = self._plant_model()
+        y = model.simulate(history - self.input_offset)[0]
+        _, state = path.simulate(self.output_offset + y)
+        assert isinstance(state, SeriesState)  # one signal, one state per stage
+        rails = path.models[-1]
+        if not isinstance(rails, Limits):
+            return state
+        # the stage's last command was the history's last sample, none of it clipped
+        return SeriesState((*state.states[:-1], rails.state_at(float(history[-1]))))
+
     def compensate(
-        self, y_desired: ArrayLike, limits: Rails = "fitted", slew: float | None = None
+        self,
+        y_desired: ArrayLike,
+        limits: Rails = "fitted",
+        slew: float | None = None,
+        *,
+        after: ArrayLike | None = None,
     ) -> np.ndarray:
         """The command that makes the fitted plant follow `y_desired`: `compensator(limits,
         slew)` run on it from the zero state, i.e. input_offset +
-        model.compensator()(y_desired - output_offset), clamped to the limits. With a lag the
-        command leads the trajectory by `lag` samples (command[k] aims at y_desired[k + lag],
-        the last samples hold the final target), so the measured output follows
-        `y_desired` itself; a stream of `compensator()` cannot look ahead: feed it the target
-        `lag` samples early.
+        model.compensator()(y_desired - output_offset), clamped to the limits. The zero
+        state takes the stage to be where the fit's record started, at rest at
+        `input_offset`; with `after` (an input history in measured units, e.g. the
+        record's `v`) the path starts from `compensator_state(after, limits, slew)`
+        instead, where that history left the stage's loops. With a lag the command leads
+        the trajectory by `lag` samples (command[k] aims at y_desired[k + lag], the last
+        samples hold the final target), so the measured output follows `y_desired`
+        itself; a stream of `compensator()` cannot look ahead: feed it the target `lag`
+        samples early.
 
         Warns with `sopi.RangeWarning` when `y_desired` leaves the output range the fit saw
-        (widened by 5 % of its span: beyond it the model is extrapolated) and when commands
-        were clipped to the limits."""
+        (widened by 5 % of its span: beyond it the model is extrapolated), when commands
+        were clipped to the limits (those for `y_desired`: the history is not clipped) and
+        when `after` leaves the input range the fit saw."""
         path = self.compensator(limits, slew)
         target = as_vector(y_desired, "y_desired")
+        start = None if after is None else self._state_after(path, after)
         self._warn_outside(target)
         # with a lag the output follows the command `lag` samples late: lead the trajectory
-        command, state = path.simulate(led(target, self.lag))
+        command, state = path.simulate(led(target, self.lag), start)
         assert isinstance(state, State)  # one signal, one state
         if state.clipped:
             rails = path.models[-1]

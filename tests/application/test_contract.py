@@ -86,7 +86,14 @@ SIGNATURES = [
     (sopi.fit, [("v", EMPTY), ("y", EMPTY), ("model", "play"), ("fs", None)]),
     (sopi.Limits, [("lo", EMPTY), ("hi", EMPTY), ("slew", None)]),
     (sopi.Fit.compensator, [("self", EMPTY), ("limits", "fitted"), ("slew", None)]),
-    (sopi.Fit.compensate, [("self", EMPTY), ("y_desired", EMPTY)]),
+    (
+        sopi.Fit.compensate,
+        [("self", EMPTY), ("y_desired", EMPTY), ("limits", "fitted"), ("slew", None)],
+    ),
+    (
+        sopi.Fit.compensator_state,
+        [("self", EMPTY), ("after", EMPTY), ("limits", "fitted"), ("slew", None)],
+    ),
     (sopi.Fit.predict, [("self", EMPTY), ("v", EMPTY), ("state", None)]),
     (
         sopi.io.read,

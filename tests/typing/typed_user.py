@@ -25,5 +25,8 @@ stepped: tuple[float, sopi.State] = plant.step(after, 1.0)
 per_channel: tuple[sopi.State, ...] = plant.simulate(np.zeros((2, 3)), [state, state])[1]
 fit = sopi.fit(np.linspace(0.0, 1.0, 50), np.linspace(0.0, 1.0, 50))
 command: np.ndarray = fit.compensate(np.full(5, 0.5), limits=(-5.0, 5.0), slew=1.0)
+history = np.linspace(0.0, 1.0, 50)
+start: sopi.State = fit.compensator_state(history, limits=None, slew=0.5)
+resumed: np.ndarray = fit.compensate(np.full(5, 0.5), (-5.0, 5.0), 1.0, after=history)
 
 not_a_model: sopi.HysteresisModel = plant.stream()  # type: ignore[assignment]
