@@ -688,7 +688,7 @@ impl RatePlay {
         let (q, mut v) = (self.q, state[n]);
         let mut z = B::zeros(m);
         let mut w = B::zeros(m);
-        let (mut z_next, mut w_next) = (B::zeros(m), B::zeros(m));
+        let mut z_next = B::zeros(m);
         load_quads(&state[..n], z.get_mut());
         for (c, (zc, wc)) in z.get().iter().zip(w.get_mut()).enumerate() {
             let (x, r) = (V::splat(v), V::load(&pad.r[c]));
@@ -791,8 +791,7 @@ impl RatePlay {
                 slope = select(past, s2, slope);
             }
             let x = xv.first();
-            let (zn, wn) = (z_next.get_mut(), w_next.get_mut());
-            let mut y = self.step_lanes::<V, RATE>(zs, zn, wn, v, xv);
+            let (mut y, mut at_x) = self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, xv);
             let (x, xv) = if close(tol, x, y, target, slope, || self.size(x, z_next.get())) {
                 (x, xv)
             } else {
@@ -801,30 +800,23 @@ impl RatePlay {
                 let y0 = target - d;
                 let (x2, slope2) =
                     self.walk_events::<V, B>(zs, v, y0, target, up == 1, tol.max_iter);
-                let (zn, wn) = (z_next.get_mut(), w_next.get_mut());
-                y = self.step_lanes::<V, RATE>(zs, zn, wn, v, V::splat(x2));
+                (y, at_x) = self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, V::splat(x2));
                 if x2.is_finite()
                     && close(tol, x2, y, target, slope2, || self.size(x2, z_next.get()))
                 {
                     (x2, V::splat(x2))
                 } else {
                     let x = self.walk_on::<V, B, RATE>(zs, v, target, up == 1, tol);
-                    let (zn, wn) = (z_next.get_mut(), w_next.get_mut());
-                    self.step_lanes::<V, RATE>(zs, zn, wn, v, V::splat(x));
+                    (_, at_x) = self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, V::splat(x));
                     (x, V::splat(x))
                 }
             };
-            // The output at x as the next sample sees it (from w), by a shorter sum than
-            // the plant's, in every lane; here, after the answer is known, so that it
-            // is not kept (spilled) across the rare paths above.
-            let w_at = if RATE { w_next.get() } else { z_next.get() };
-            y_at_v = V::splat(q).mul(xv).add(self.output_at(w_at));
+            // the output at x as the next sample sees it (from the band at x), in every
+            // lane
+            y_at_v = V::splat(q).mul(xv).add(at_x.all_sum());
             // (a copy, not a swap: swapped arrays of vectors are carried through general
             // registers)
             z.get_mut().copy_from_slice(z_next.get());
-            if RATE {
-                w.get_mut().copy_from_slice(w_next.get());
-            }
             v = x;
             vv = xv;
             *out = x;
@@ -837,50 +829,48 @@ impl RatePlay {
     }
 
     /// The plant's step to x (in every lane of `xv`) from z (blocks of four) and last
-    /// input v: the next operator outputs into `z_next` and, with `RATE`, the band at x
-    /// clamping z into `w_next` (without, that is z_next). Returns the output, `advance`'s
+    /// input v: the next operator outputs into `z_next`. Returns the output, `advance`'s
     /// bit for bit but for the sign of a zero (the filler lanes add exact zeros;
-    /// `advance` adds a final + 0), for the check.
+    /// `advance` adds a final + 0), for the check; and, lane by lane, sum_j p_j w_j for
+    /// w the band at x clamping z (with `RATE`; without, that is z_next), the next
+    /// sample's output at its last input in `output_at`'s order. (Summed here: kept as
+    /// a buffer, those outputs had taken registers the loop spilled for.)
     #[inline(always)]
     fn step_lanes<V: Lanes, const RATE: bool>(
         &self,
         z: &[V],
         z_next: &mut [V],
-        w_next: &mut [V],
         v: f64,
         xv: V,
-    ) -> f64 {
+    ) -> (f64, V) {
         let pad = &self.pad;
         let x = xv.first();
         let extra = V::splat(if RATE { self.growth(x, v) } else { 0.0 });
-        let mut acc = V::splat(0.0);
+        let (mut acc, mut at_x) = (V::splat(0.0), V::splat(0.0));
         for c in 0..z.len() {
             let (r, p) = (V::load(&pad.r[c]), V::load(&pad.p[c]));
             let rk = if RATE { r.add(extra) } else { r };
             z_next[c] = xv.sub(rk).max(xv.add(rk).min(z[c]));
-            if RATE {
-                w_next[c] = xv.sub(r).max(xv.add(r).min(z[c]));
-            }
+            let w = if RATE {
+                xv.sub(r).max(xv.add(r).min(z[c]))
+            } else {
+                z_next[c]
+            };
             acc = acc.add(p.mul(z_next[c]));
+            // from the first block's term, not from 0: one addition less on the chain
+            // from one command to the next
+            at_x = if c == 0 { p.mul(w) } else { at_x.add(p.mul(w)) };
         }
-        self.q * x + acc.sum()
+        (self.q * x + acc.sum(), at_x)
     }
 
-    /// sum_j p_j w_j in every lane, summed pairwise over the blocks (a shorter chain
-    /// than the plant's running sum; it only has to be the same on every path).
+    /// sum_j p_j w_j in every lane, block by block as `step_lanes` sums it (it only
+    /// has to be the same on every path).
     #[inline(always)]
     fn output_at<V: Lanes>(&self, w: &[V]) -> V {
-        let p = &self.pad.p;
-        let t = |c: usize| V::load(&p[c]).mul(w[c]);
-        let sum = match w.len() {
-            0 => V::splat(0.0), // no operators: the linear part alone
-            1 => t(0),
-            2 => t(0).add(t(1)),
-            3 => t(0).add(t(1)).add(t(2)),
-            4 => t(0).add(t(1)).add(t(2).add(t(3))),
-            m => (1..m).fold(t(0), |acc, c| acc.add(t(c))),
-        };
-        sum.all_sum()
+        let mut terms = w.iter().zip(&self.pad.p).map(|(wc, p)| V::load(p).mul(*wc));
+        let first = terms.next().unwrap_or(V::splat(0.0)); // no operators: 0
+        terms.fold(first, |acc, t| acc.add(t)).all_sum()
     }
 
     /// The linear answer on the piece of the one-step map from the last input v in the
@@ -991,8 +981,8 @@ impl RatePlay {
         slope: f64,
         tol: Tolerance,
     ) -> (f64, bool) {
-        let (mut a, mut b) = (B::zeros(z.len()), B::zeros(z.len()));
-        let y = self.step_lanes::<V, RATE>(z, a.get_mut(), b.get_mut(), v, V::splat(x));
+        let mut a = B::zeros(z.len());
+        let (y, _) = self.step_lanes::<V, RATE>(z, a.get_mut(), v, V::splat(x));
         (y, close(tol, x, y, target, slope, || self.size(x, a.get())))
     }
 
