@@ -325,8 +325,8 @@ class _OffsetModel(Generic[M]):
         self, after: ArrayLike, limits: Rails = "fitted", slew: float | None = None
     ) -> State:
         """The state of `compensator(limits, slew)` in which it stands where the input
-        history `after` (the plant inputs, in measured units: the record's `v`, or the
-        commands sent since) has left the stage, for `compensate(..., after=after)` or a
+        history `after` (the plant inputs, in measured units: the record's `v`, followed by
+        any commands sent since) has left the stage, for `compensate(..., after=after)` or a
         stream (`compensator(limits, slew).stream(state)`) to continue from.
 
         The compensator is run on the outputs the fitted model gives for `after`,
@@ -352,14 +352,30 @@ class _OffsetModel(Generic[M]):
         self._warn_outside(history, stacklevel=3, which="input")
         # the outputs the stage gave for `after`: the model itself, no sensor delay
         model = self._plant_model()
-        y = model.simulate(history - self.input_offset)[0]
+        try:
+            y = model.simulate(history - self.input_offset)[0]
+        except NonFiniteError as e:
+            raise NonFiniteError(
+                f"after: the fitted model's output for it is not finite ({e})"
+            ) from None
         _, state = path.simulate(self.output_offset + y)
         assert isinstance(state, SeriesState)  # one signal, one state per stage
         rails = path.models[-1]
         if not isinstance(rails, Limits):
             return state
-        # the stage's last command was the history's last sample, none of it clipped
-        return SeriesState((*state.states[:-1], rails.state_at(float(history[-1]))))
+        last = float(history[-1])
+        if rails.slew is not None and not rails.lo <= last <= rails.hi:
+            # the rails hold: the first command steps inside them, by more than the slew
+            warnings.warn(
+                f"the history `after` ends at {last:.6g}, outside the limits [{rails.lo:.6g}, "
+                f"{rails.hi:.6g}]: the first command steps to the nearer limit, by more than "
+                f"the slew limit {rails.slew:.6g} per sample",
+                RangeWarning,
+                stacklevel=3,
+            )
+        # the stage's last command was the history's last sample (clamped to the rails),
+        # none of it clipped
+        return SeriesState((*state.states[:-1], rails.state_at(last)))
 
     def compensate(
         self,
@@ -837,7 +853,7 @@ MAX_OPERATORS = 2**24
 
 #: With an offset fitted, play operators that move by less than this fraction of their
 #: input's span over the fitted samples get weight 0 (`_moving`).
-MIN_MOVE = 0.01
+MIN_MOVE = 0.05
 
 
 def _span(u: np.ndarray, warmup: int) -> float:
@@ -857,8 +873,13 @@ def _moving(F: np.ndarray, offset: bool, span: float = 0.0) -> np.ndarray:
     operators' input's span there; the fits pass it for the thresholds they spread
     themselves, not for thresholds given): the record barely determines their weights (one
     that moved by 0.35 % of the span took -0.99 against q = 0.53, and mispredicted every
-    input that moved it more; found by audit), and these thresholds lie at the record's
-    reach, so what they add is extrapolation."""
+    input that moved it more; one that moved 1.3 % took 0.85 of q on a short record, and
+    the compensator tracked 6 times worse than a plain gain), and these thresholds lie at
+    the record's reach, so what they add is extrapolation. 5 %: on 180 random simulated
+    records (short, decaying, noisy, lagged; every family) fits that compensate worse than
+    a gain went from 28 to 19 (3 % left a rate-dependent fit 3 times worse); 10 % dropped
+    operators that stationary records do determine (a noisy record's residual grew to 1.4
+    times its noise)."""
     if F.shape[0] == 0:
         return np.ones(F.shape[1], dtype=bool)
     keep = np.ptp(F, axis=0) > (MIN_MOVE * span if offset else 0.0)

@@ -224,6 +224,40 @@ def test_limits_and_slew_start_from_the_last_command_of_the_history():
     assert state.states[-1].previous == V[-1] and state.clipped == 0
 
 
+def test_a_history_ending_outside_the_rails_steps_inside_them_and_warns_of_the_slew():
+    """The rails hold: the previous command is the nearer rail, so the first command is
+    within `slew` of it and inside the rails; the step from where the stage is exceeds the
+    slew limit, which the warning says (found by review: it had gone unsaid)."""
+    fit = fitted("play", {})
+    rails, slew = (40.0, 55.0), 0.05
+    assert V[-1] > rails[1]
+    desired = trajectory(fit, fit.predict(V)[-1], seconds=0.3)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        command = fit.compensate(desired, limits=rails, slew=slew, after=V)
+    said = [str(w.message) for w in caught if w.category is sopi.RangeWarning]
+    assert any("outside the limits" in m and "more than the slew" in m for m in said), said
+    assert any("commands were clipped" in m for m in said), said  # the targets lie above
+    assert rails[0] <= command.min() and command.max() <= rails[1]
+    assert abs(command[0] - rails[1]) <= slew + 1e-12
+    assert np.all(np.abs(np.diff(command)) <= slew + 1e-12)
+    with pytest.warns(sopi.RangeWarning, match="more than the slew"):
+        state = fit.compensator_state(V, limits=rails, slew=slew)
+    assert state.states[-1].previous == rails[1]
+    # without a slew limit a step to the rail is what the rails are for: no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fit.compensator_state(V, limits=rails)
+
+
+def test_a_history_whose_model_output_overflows_is_refused_naming_after():
+    fit = fitted("play", {})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", sopi.RangeWarning)  # far outside the fitted range
+        with pytest.raises(sopi.NonFiniteError, match="^after: the fitted model's output"):
+            fit.compensator_state([1.7e308])
+
+
 def test_the_history_is_not_clipped_and_does_not_warn_within_the_fitted_range():
     fit = fitted("play", {})
     desired = trajectory(fit, fit.predict(V)[-1], seconds=0.3)

@@ -822,6 +822,41 @@ def test_operators_the_record_barely_moves_get_weight_zero():
         assert np.all(c.model.hysteresis.weights[moved < 0.01] == 0.0), side
 
 
+def test_operators_moved_by_a_few_percent_get_weight_zero_too():
+    """On a short, decaying record with a sensor lag (found by a random end-to-end audit)
+    the modified fit's play operator that the scored samples moved by 1.3 % of the span
+    took 0.85 of q, and the compensator tracked 3.7 times worse than a plain gain. Up to
+    `MIN_MOVE` (5 %) such operators are left at 0: about a gain's error here."""
+    from sopi.identify import MIN_MOVE
+
+    fs, t_end, lag, warmup = 5000.0, 4.0113388117787085, 3, 2510
+    t = np.arange(0, t_end, 1 / fs)
+    shape = 0.7 * np.sin(2 * np.pi * t) + 0.3 * np.sin(2 * np.pi * 2.3 * t + 3.3763606)
+    v = 57.80112965981649 + 19.916254378353493 * (1 - 0.5 * t / t_end) * shape
+
+    def stage(u, seed):  # the simulated stage, read by a sensor `lag` samples late
+        y = sopi.SimulatedActuator(seed=seed).measure(u, fs)
+        return np.concatenate([np.full(lag, y[0]), y[:-lag]])
+
+    y = stage(v, 477)
+    f = sopi.fit(v, y, model="modified", warmup=warmup, lag=lag, n=10)
+    play = f.model.plant
+    moved = np.ptp(play.operators(v - f.input_offset)[warmup:], axis=0) / np.ptp(v[warmup:])
+    assert np.any((moved > 0.01) & (moved < MIN_MOVE))  # the record's shape
+    assert np.all(np.asarray(play.weights)[moved < MIN_MOVE] == 0.0)
+    lo, hi = f.output_range
+    mid, h = (lo + hi) / 2, (hi - lo) / 2.2
+    yd = mid + 0.45 * h * np.sin(2 * np.pi * 1.3 * t + 1) * (
+        0.6 + 0.4 * np.cos(2 * np.pi * 0.3 * t)
+    )
+    k, b = np.polyfit(v[warmup:-lag], y[warmup + lag :], 1)
+    gain = (yd - b) / k
+    rms = lambda e: np.sqrt(np.mean(e[warmup:] ** 2))  # noqa: E731
+    tracked = rms(stage(f.compensate(yd), 484) - yd)
+    plain = rms(stage(np.concatenate([gain[lag:], np.full(lag, gain[-1])]), 484) - yd)
+    assert tracked < 1.2 * plain, (tracked, plain)
+
+
 def test_the_rate_dependent_fit_leaves_barely_moved_operators_at_zero():
     """Its operators, thresholds grown by the rate, move no more than the play model's:
     on this record (found by audit) the two last moved by 0.3 % and 0 % of the span past

@@ -668,11 +668,13 @@ impl RatePlay {
     /// Per sample: from w (the band at the last input v clamping the outputs z) the
     /// output at v, and from z the slope of the first linear piece both ways; the
     /// target's side picks one by a lane mask (the side changes unpredictably, so not by
-    /// a branch), and its linear answer is checked against the plant's own output. A miss
-    /// (the target lies beyond the first piece) goes to the walk over further pieces
-    /// (`walk_on`). The next z and w are computed together from the old z (clamping to
-    /// the narrower band of the two gives w directly, bit for bit) into spare buffers,
-    /// swapped in once the answer passes.
+    /// a branch), and its linear answer is checked against the plant's own output. After
+    /// a reversal the answer past the operators trailing the band may replace it (see
+    /// below). A miss (the target lies beyond those pieces) goes to the walk over further
+    /// pieces (`walk_events`, then `walk_on`). The next z is computed from the old z into
+    /// a spare buffer, copied in once the answer passes; the output at the new input (w,
+    /// the band there clamping the old z: the narrower band of the two, bit for bit) is
+    /// summed in the same pass.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // one counter over several arrays of blocks
     fn inverse_lanes<V: Lanes, B: Buf<V>, const RATE: bool>(
