@@ -445,7 +445,9 @@ impl BoucWen {
         let dx = self.d * x;
         let miss = ((dx - h) - target).abs();
         let bound = (2.0 * f64::EPSILON) * (dx.abs() + h.abs());
-        x.is_finite() & (miss < f64::INFINITY) & ((miss <= tol.abs) | (miss <= bound))
+        // (a command that is not finite has an output that is not: the miss is not
+        // finite either)
+        (miss < f64::INFINITY) & ((miss <= tol.abs) | (miss <= bound))
     }
 
     /// Whether output `y` = d x - h at the command x meets `target`: within the tolerance,
