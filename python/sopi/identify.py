@@ -332,15 +332,20 @@ class _OffsetModel(Generic[M]):
         The compensator is run on the outputs the fitted model gives for `after`,
         output_offset + model(after - input_offset), without the sensor lag (a delay of
         the measurement: the stage's hysteresis has seen all of `after`), and its final
-        state is kept: the inverse then holds the memory the stage's loops hold (exactly
-        for the exact inverses, to the stated accuracy for the numerical ones). The
-        limits' stage starts from the last sample of `after` as the previous command (a
-        slew limit ramps from it) with no clipped samples counted; the history is not
-        clipped to the limits (it has happened). An empty `after` is no history: the
-        zero state, the stage at rest at `input_offset` (where the fit's record started).
+        state is kept: the inverse then holds the memory the stage's loops hold (to
+        rounding for the exact inverses, to the stated accuracy for the numerical ones).
+        The limits' stage starts from the last sample of `after` as the previous command
+        (a slew limit ramps from it; from the nearer rail where `after` ends outside the
+        rails) with no clipped samples counted; the history is not clipped to the limits
+        (it has happened). An empty `after` is no history: the zero state, the stage at
+        rest at `input_offset` (where the fit's record started).
 
         Warns with `sopi.RangeWarning` when `after` leaves the input range the fit saw
-        (widened by 5 % of its span: beyond it the state is extrapolated)."""
+        (widened by 5 % of its span: beyond it the state is extrapolated) and when, with a
+        slew limit, it ends outside the rails (the first command then steps by more than
+        the slew). Raises `ValueError` or `TypeError` for an `after` that is not a 1-D
+        array of real numbers, `NonFiniteError` for NaN or inf in it or where the model's
+        output for it overflows, and `TypeError` for a fitted compensator."""
         return self._state_after(self.compensator(limits, slew), after)
 
     def _state_after(self, path: Series, after: ArrayLike) -> State:
@@ -399,8 +404,8 @@ class _OffsetModel(Generic[M]):
 
         Warns with `sopi.RangeWarning` when `y_desired` leaves the output range the fit saw
         (widened by 5 % of its span: beyond it the model is extrapolated), when commands
-        were clipped to the limits (those for `y_desired`: the history is not clipped) and
-        when `after` leaves the input range the fit saw."""
+        were clipped to the limits (those for `y_desired`: the history is not clipped), and
+        as `compensator_state` does for `after`."""
         path = self.compensator(limits, slew)
         target = as_vector(y_desired, "y_desired")
         start = None if after is None else self._state_after(path, after)
@@ -851,9 +856,11 @@ def _fit_free_with(
 #: The most operators a model takes (the core's check::MAX_OPERATORS).
 MAX_OPERATORS = 2**24
 
-#: With an offset fitted, play operators that move by less than this fraction of their
-#: input's span over the fitted samples get weight 0 (`_moving`).
-MIN_MOVE = 0.05
+#: With an offset fitted, play operators of the fit's own thresholds that move by less
+#: than this fraction of their input's span over the fitted samples get weight 0, and so
+#: do those that move one way only by less than MIN_ONE_WAY of it (`_moving`).
+MIN_MOVE = 0.01
+MIN_ONE_WAY = 0.10
 
 
 def _span(u: np.ndarray, warmup: int) -> float:
@@ -871,18 +878,28 @@ def _moving(F: np.ndarray, offset: bool, span: float = 0.0) -> np.ndarray:
 
     With an offset, so are operators that move by less than MIN_MOVE of `span` (the
     operators' input's span there; the fits pass it for the thresholds they spread
-    themselves, not for thresholds given): the record barely determines their weights (one
-    that moved by 0.35 % of the span took -0.99 against q = 0.53, and mispredicted every
-    input that moved it more; one that moved 1.3 % took 0.85 of q on a short record, and
-    the compensator tracked 6 times worse than a plain gain), and these thresholds lie at
-    the record's reach, so what they add is extrapolation. 5 %: on 180 random simulated
-    records (short, decaying, noisy, lagged; every family) fits that compensate worse than
-    a gain went from 28 to 19 (3 % left a rate-dependent fit 3 times worse); 10 % dropped
-    operators that stationary records do determine (a noisy record's residual grew to 1.4
-    times its noise)."""
+    themselves, not for thresholds given), and those that move one way only (dragged up,
+    or down, never both) by less than MIN_ONE_WAY of it: the record barely determines
+    their weights, and these thresholds lie at its reach, so what they add is
+    extrapolation. One that moved by 0.35 % of the span took -0.99 against q = 0.53 and
+    mispredicted every input that moved it more; on short or decaying records (one or two
+    cycles, the first larger than the rest) the operators that only the first excursion
+    reaches move one way by a few %: one that moved 1.3 % took 0.85 of q, and the
+    compensator tracked 3.7 times worse than a plain gain. On 180 random simulated records
+    (short, decaying, noisy, lagged; every family) the fits that compensate worse than a
+    gain went from 28 to 17 with this rule (28 of them compensate better, 5 worse, by up to
+    a third); dropping every operator below 5 % instead left 19, and cost the shipped
+    recording's fit without its sensor lag 22 % of its accuracy (there its operators at
+    5 % move both ways, every cycle: this rule leaves that fit as it was)."""
     if F.shape[0] == 0:
         return np.ones(F.shape[1], dtype=bool)
-    keep = np.ptp(F, axis=0) > (MIN_MOVE * span if offset else 0.0)
+    moved = np.ptp(F, axis=0)
+    if not offset or span == 0.0:
+        keep = moved > 0.0
+    else:
+        steps = np.diff(F, axis=0)
+        both_ways = np.any(steps > 0, axis=0) & np.any(steps < 0, axis=0)
+        keep = (moved > MIN_MOVE * span) & (both_ways | (moved > MIN_ONE_WAY * span))
     if not offset:
         constant = np.flatnonzero(~keep & np.any(F != 0, axis=0))
         if constant.size:

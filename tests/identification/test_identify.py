@@ -791,7 +791,8 @@ def test_operators_the_record_barely_moves_get_weight_zero():
     """An operator of the spread thresholds that the scored record moved by 0.35 % of the
     input's span took weight -0.99 (q = 0.53): the record fitted alike, but compensated
     targets tracked 18 times worse than with a plain gain (found by audit). Operators
-    moving by less than 1 % are left at 0, as still ones; given thresholds are kept."""
+    moving by less than `MIN_MOVE` (5 %) are left at 0, as still ones (this one, below
+    1 %, was the first case found); given thresholds are kept."""
     fs, t_end = 1000.0, 4.2486
     t = np.arange(0, t_end, 1 / fs)
     shape = 0.7 * np.sin(2 * np.pi * 5 * t) + 0.3 * np.sin(2 * np.pi * 11.5 * t + 5.01387103)
@@ -822,12 +823,19 @@ def test_operators_the_record_barely_moves_get_weight_zero():
         assert np.all(c.model.hysteresis.weights[moved < 0.01] == 0.0), side
 
 
-def test_operators_moved_by_a_few_percent_get_weight_zero_too():
+def _one_way(F: np.ndarray) -> np.ndarray:
+    """Which columns of F move one way only (never both up and down)."""
+    steps = np.diff(F, axis=0)
+    return ~(np.any(steps > 0, axis=0) & np.any(steps < 0, axis=0))
+
+
+def test_operators_only_the_first_excursion_moves_get_weight_zero():
     """On a short, decaying record with a sensor lag (found by a random end-to-end audit)
-    the modified fit's play operator that the scored samples moved by 1.3 % of the span
-    took 0.85 of q, and the compensator tracked 3.7 times worse than a plain gain. Up to
-    `MIN_MOVE` (5 %) such operators are left at 0: about a gain's error here."""
-    from sopi.identify import MIN_MOVE
+    the modified fit's play operator that the scored samples moved one way only, by 1.3 %
+    of the span, took 0.85 of q, and the compensator tracked 3.7 times worse than a plain
+    gain. Operators that move one way only by less than `MIN_ONE_WAY` (10 %) are left at
+    0: about a gain's error here."""
+    from sopi.identify import MIN_MOVE, MIN_ONE_WAY
 
     fs, t_end, lag, warmup = 5000.0, 4.0113388117787085, 3, 2510
     t = np.arange(0, t_end, 1 / fs)
@@ -841,9 +849,11 @@ def test_operators_moved_by_a_few_percent_get_weight_zero_too():
     y = stage(v, 477)
     f = sopi.fit(v, y, model="modified", warmup=warmup, lag=lag, n=10)
     play = f.model.plant
-    moved = np.ptp(play.operators(v - f.input_offset)[warmup:], axis=0) / np.ptp(v[warmup:])
-    assert np.any((moved > 0.01) & (moved < MIN_MOVE))  # the record's shape
-    assert np.all(np.asarray(play.weights)[moved < MIN_MOVE] == 0.0)
+    F = play.operators(v - f.input_offset)[warmup:]
+    moved = np.ptp(F, axis=0) / np.ptp(v[warmup:])
+    one_way = _one_way(F) & (moved < MIN_ONE_WAY)
+    assert np.any(one_way & (moved > MIN_MOVE))  # the record's shape
+    assert np.all(np.asarray(play.weights)[one_way | (moved < MIN_MOVE)] == 0.0)
     lo, hi = f.output_range
     mid, h = (lo + hi) / 2, (hi - lo) / 2.2
     yd = mid + 0.45 * h * np.sin(2 * np.pi * 1.3 * t + 1) * (
@@ -855,6 +865,25 @@ def test_operators_moved_by_a_few_percent_get_weight_zero_too():
     tracked = rms(stage(f.compensate(yd), 484) - yd)
     plain = rms(stage(np.concatenate([gain[lag:], np.full(lag, gain[-1])]), 484) - yd)
     assert tracked < 1.2 * plain, (tracked, plain)
+
+
+def test_operators_every_cycle_moves_both_ways_keep_their_weights():
+    """On a steady record the operators at its reach move by a few % of the span, but
+    both ways, every cycle: the record determines them, and the fit keeps them (dropping
+    every operator below 5 % had cost the shipped recording's fit without its sensor lag
+    22 % of its accuracy)."""
+    from sopi.identify import MIN_ONE_WAY
+
+    fs = 2000.0
+    t = np.arange(0, 6.0, 1 / fs)
+    v = 50 + 40 * np.sin(2 * np.pi * t) * (1 - 0.05 * np.sin(2 * np.pi * 0.17 * t))
+    y = sopi.SimulatedActuator(seed=3).measure(v, fs)
+    f = sopi.fit(v, y, warmup=1000, n=20)
+    F = f.model.operators(v - f.input_offset)[1000:]
+    moved = np.ptp(F, axis=0) / np.ptp(v[1000:])
+    few = (moved > 0.01) & (moved < MIN_ONE_WAY)
+    assert np.any(few) and not np.any(_one_way(F) & few)  # the record's shape
+    assert np.all(np.asarray(f.model.weights)[few] != 0.0)
 
 
 def test_the_rate_dependent_fit_leaves_barely_moved_operators_at_zero():
