@@ -665,8 +665,9 @@ impl RatePlay {
     /// The compensator's block loop ([`Monotone::run_inverse`]), four operators at a time
     /// in lanes `V`, the operator outputs in buffers `B` (registers for up to 16
     /// operators); `RATE` false for rate_gain 0, where the band never narrows and w is z.
-    /// Per sample: from w (the band at the last input v clamping the outputs z) the
-    /// output at v, and from z the slope of the first linear piece both ways; the
+    /// Per sample: the output at v (from w, the band at v clamping the outputs z, summed
+    /// by the last sample's step; by `output_at` for the first), and from z the slope of
+    /// the first linear piece both ways; the
     /// target's side picks one by a lane mask (the side changes unpredictably, so not by
     /// a branch), and its linear answer is checked against the plant's own output. After
     /// a reversal the answer past the operators trailing the band may replace it (see
@@ -776,10 +777,11 @@ impl RatePlay {
                 // band was wider by its growth) follow that edge for a short way, then
                 // stay. Past them the map is the line y(v) + s2 (x - v) + B, s2 the
                 // slope without them and B the sum of p_j times the distance their
-                // outputs lie behind the band at v; before, the first piece, above that
-                // line. Their inverses' farther answer is the map's while no other
-                // breakpoint intervenes (the check below tells), and is the first
-                // piece's answer where none trails (B = 0, s2 = the slope).
+                // outputs lie behind the band at v; before, it is the first piece, which
+                // starts at y(v), short of that line in the direction of travel. The map
+                // is the nearer of the two, so its inverse is the farther of their
+                // answers, while no other breakpoint intervenes (the check below tells);
+                // where none trails (B = 0, s2 = the slope) the first piece's.
                 let (s2, off) = (q + lead.sum(), V::blend(rising, up_b, down_b).sum());
                 if kept2[key[up]][0] != s2 {
                     kept2[key[up]] = [s2, 1.0 / s2];
@@ -797,7 +799,7 @@ impl RatePlay {
             let (x, xv) = if close(tol, x, y, target, slope, || self.size(x, z_next.get())) {
                 (x, xv)
             } else {
-                // beyond the first piece: the walk over the operators' breakpoints, else
+                // beyond those pieces: the walk over the operators' breakpoints, else
                 // (rounding) the full walk
                 let y0 = target - d;
                 let (x2, slope2) =
@@ -876,8 +878,9 @@ impl RatePlay {
     }
 
     /// The linear answer on the piece of the one-step map from the last input v in the
-    /// direction `up` that holds `target` (where the first piece, from y0 = g(v), ends
-    /// short of it), and that piece's slope: the operators' breakpoints (`breakpoints`)
+    /// direction `up` that holds `target` (where the first piece, from y0 = g(v), and
+    /// the line past the operators trailing the band end short of it), and that piece's
+    /// slope: the operators' breakpoints (`breakpoints`)
     /// from one pass, then the pieces between them in order, each for a least distance
     /// over the blocks, not a sweep of the map. The output at the answer is not known
     /// here: the caller checks it, and a target beyond every breakpoint takes the last
@@ -1283,7 +1286,8 @@ impl Monotone for RatePlay {
     }
 
     /// The first piece both ways from one scan, its linear answer with a kept reciprocal
-    /// of its slope, the walk beyond it where needed, and saturation for targets beyond
+    /// of its slope (after a reversal, the line past the operators trailing the band),
+    /// the walk beyond them where needed, and saturation for targets beyond
     /// every finite command's output; each answer checked against the plant's output.
     fn run_inverse(
         &self,
