@@ -11,6 +11,7 @@ go into the output folder.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,7 @@ import numpy as np
 
 from . import paper
 from .actuator import SimulatedActuator
+from .errors import IdentificationWarning
 from .identify import Fit, fit_compensator, fit_play, relations
 from .metrics import norm_percent_error, peak_error, peak_percent_error
 from .models import StopModel
@@ -89,12 +91,15 @@ def run_demo(
     progress("[2/5] identifying POPI models on the complex harmonic input")
     train = names[2]
     v_train = OFFSET + desired[train]
-    fits: dict[str, Fit] = {
-        "exponential, n = 10 (paper)": fit_play(
-            v_train, measured[train], n=10, family="exponential", warmup=warmup
-        ),
-        "free, n = 20 (sopi)": fit_play(v_train, measured[train], n=20, warmup=warmup),
-    }
+    with warnings.catch_warnings():
+        # --quick's 2 s hold 1.5 cycles past the warmup, as asked: not the user's record
+        warnings.filterwarnings("ignore", "the input turns", IdentificationWarning)
+        fits: dict[str, Fit] = {
+            "exponential, n = 10 (paper)": fit_play(
+                v_train, measured[train], n=10, family="exponential", warmup=warmup
+            ),
+            "free, n = 20 (sopi)": fit_play(v_train, measured[train], n=20, warmup=warmup),
+        }
     rows = []
     for label, fit in fits.items():
         for n in names:

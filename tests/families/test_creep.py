@@ -546,6 +546,7 @@ def test_holds_between_slow_ramps_are_found():
     assert abs(a - 2_000_100) <= 500 and b == 2_020_000
 
 
+@pytest.mark.filterwarnings("ignore:the input turns:sopi.IdentificationWarning")  # a short record
 def test_np_true_is_true():
     u = record()[:5000]
     f = sopi.fit(50 + u, MODEL(u), creep=np.True_, fs=FS, thresholds=PLAY.thresholds)

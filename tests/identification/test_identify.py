@@ -5,6 +5,7 @@ data are the outputs of known models, so the right answer is known exactly.
 """
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -151,6 +152,7 @@ def test_free_fit_predicts_unseen_inputs(n):
 
 
 # -- 2. noise, offsets, transients --------------------------------------------------------------
+@pytest.mark.filterwarnings("ignore:the input turns:sopi.IdentificationWarning")  # a short record
 @settings(max_examples=25)
 @given(seed=seeds, noise=st.floats(min_value=0.0, max_value=0.5))
 def test_noisy_offset_data_with_the_true_thresholds(seed, noise):
@@ -510,6 +512,7 @@ def test_loading_shape_matches_second_differences(model, kind):
     assert m.loading_shape() == shape_from_slopes(d2, scale)
 
 
+@pytest.mark.filterwarnings("ignore:the input turns:sopi.IdentificationWarning")  # a short record
 @settings(max_examples=20)
 @given(seed=seeds)
 def test_fitted_free_models_shape_is_consistent(seed):
@@ -886,6 +889,28 @@ def test_operators_every_cycle_moves_both_ways_keep_their_weights():
     assert np.all(np.asarray(f.model.weights)[few] != 0.0)
 
 
+def test_a_record_of_less_than_two_cycles_warns_every_family():
+    """Fits on fewer than two cycles past the warmup compensated other trajectories worse
+    than a plain gain in 8 of 36 random simulated records (9 of 144 on more): the fit
+    says so, naming the count and pointing at the caller's line; two cycles or more
+    fit without it."""
+    fs = 1000.0
+    t = np.arange(0, 3.0, 1 / fs)
+    v = 50 + 30 * np.sin(2 * np.pi * 0.5 * t) * (1 - 0.2 * t / 3)  # 1.5 cycles: 3 turns
+    y = sopi.SimulatedActuator(seed=4).measure(v, fs)
+    for model in ("play", "modified", "preisach", "bouc-wen"):
+        with pytest.warns(sopi.IdentificationWarning, match="turns 3 times") as caught:
+            sopi.fit(v, y, model=model)
+        assert caught[0].filename == __file__, model
+    with pytest.warns(sopi.IdentificationWarning, match="turns 3 times"):
+        sopi.fit_play(v, y, n=5)
+    steady = 50 + 30 * np.sin(2 * np.pi * 1.0 * t)  # 3 cycles
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sopi.fit(steady, sopi.SimulatedActuator(seed=4).measure(steady, fs))
+
+
+@pytest.mark.filterwarnings("ignore:the input turns:sopi.IdentificationWarning")  # a short record
 def test_the_rate_dependent_fit_leaves_barely_moved_operators_at_zero():
     """Its operators, thresholds grown by the rate, move no more than the play model's:
     on this record (found by audit) the two last moved by 0.3 % and 0 % of the span past

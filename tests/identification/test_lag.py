@@ -115,6 +115,7 @@ def test_every_family_takes_a_lag(family):
         assert np.all(np.isfinite(f.compensate(y)))
 
 
+@pytest.mark.filterwarnings("ignore:the input turns:sopi.IdentificationWarning")  # a short record
 def test_lag_errors():
     u = SIGNALS["sine"]
     with pytest.raises(ValueError, match="'auto'"):

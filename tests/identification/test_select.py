@@ -91,6 +91,7 @@ def test_compare_command(tmp_path, capsys):
     assert code == 1 and len(err) == 1 and err[0].startswith("sopi compare")
 
 
+@pytest.mark.filterwarnings("ignore:the input turns:sopi.IdentificationWarning")  # a short record
 @pytest.mark.parametrize("family", ["preisach", "kp"])
 def test_grid_families_through_fit(family, tmp_path):
     grid = np.linspace(-35, 35, 8)
