@@ -940,9 +940,12 @@ def _moving(F: np.ndarray, offset: bool, span: float = 0.0) -> np.ndarray:
     if not offset or span == 0.0:
         keep = moved > 0.0
     else:
-        steps = np.diff(F, axis=0)
-        both_ways = np.any(steps > 0, axis=0) & np.any(steps < 0, axis=0)
-        keep = (moved > MIN_MOVE * span) & (both_ways | (moved > MIN_ONE_WAY * span))
+        keep = moved > MIN_MOVE * span
+        # column by column: a copy of the whole difference matrix would double the fit's
+        # largest array
+        for j in np.flatnonzero(keep & (moved <= MIN_ONE_WAY * span)):
+            steps = np.diff(F[:, j])
+            keep[j] = bool(np.any(steps > 0) and np.any(steps < 0))
     if not offset:
         constant = np.flatnonzero(~keep & np.any(F != 0, axis=0))
         if constant.size:
