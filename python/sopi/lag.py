@@ -54,8 +54,10 @@ def led(y: np.ndarray, lag: int) -> np.ndarray:
 def turning_points(v: np.ndarray, reversal: float = REVERSAL) -> list[int]:
     """Indices of the input's turning points: the extremes of a zigzag that counts a turn
     when the input moves back by `reversal` of its span."""
+    if len(v) < 3:
+        return []
     h = reversal * float(np.ptp(v))
-    if h == 0 or len(v) < 3:
+    if h == 0:
         return []
     d = np.diff(v)
     # candidates: the samples where the direction changes (a plateau counts at both ends)

@@ -172,3 +172,14 @@ def test_cli_lag_and_warmup_in_seconds(tmp_path, capsys):
     assert fit.lag == 2
     assert main(["fit", str(tmp_path / "rec.csv"), "-o", out, "--warmup", "soon"]) == 1
     assert "--warmup" in capsys.readouterr().err
+
+
+def test_turning_points_of_a_sine_and_of_records_too_short_to_turn():
+    t = np.linspace(0, 2, 2001)
+    v = np.sin(2 * np.pi * t)  # turns at t = 1/4, 3/4, 5/4, 7/4
+    points = sopi.lag.turning_points(v)
+    assert [round(t[k], 3) for k in points if 0 < k < len(v) - 1] == [0.25, 0.75, 1.25, 1.75]
+    # a reversal smaller than 5 % of the span is not a turn
+    assert sopi.lag.turning_points(np.array([0.0, 1.0, 0.97, 2.0])) == [0]
+    for short in ([], [1.0], [1.0, 2.0], [3.0, 3.0, 3.0]):
+        assert sopi.lag.turning_points(np.array(short)) == []
