@@ -666,7 +666,7 @@ impl RatePlay {
     /// in lanes `V`, the operator outputs in buffers `B` (registers for up to 16
     /// operators); `RATE` false for rate_gain 0, where the band never narrows and w is z.
     /// Per sample: the output at v (from w, the band at v clamping the outputs z, summed
-    /// by the last sample's step; by `output_at` for the first), and from z the slope of
+    /// by the last sample's step), and from z the slope of
     /// the first linear piece both ways; the
     /// target's side picks one by a lane mask (the side changes unpredictably, so not by
     /// a branch), and its linear answer is checked against the plant's own output. After
@@ -690,13 +690,8 @@ impl RatePlay {
         let pad = &self.pad;
         let (q, mut v) = (self.q, state[n]);
         let mut z = B::zeros(m);
-        let mut w = B::zeros(m);
         let mut z_next = B::zeros(m);
         load_quads(&state[..n], z.get_mut());
-        for (c, (zc, wc)) in z.get().iter().zip(w.get_mut()).enumerate() {
-            let (x, r) = (V::splat(v), V::load(&pad.r[c]));
-            *wc = x.sub(r).max(x.add(r).min(*zc));
-        }
         // 1 / slope of the first piece, kept by previous direction and direction: the
         // slope mostly repeats, and the division then leaves the chain of dependent steps.
         // Only a bitwise equal slope reuses its reciprocal, so the commands do not depend
@@ -709,8 +704,9 @@ impl RatePlay {
         let zero = V::splat(0.0);
         let mut vv = V::splat(v);
         // The output at v in every lane, as `step_lanes` carries it from one sample to
-        // the next (here from the state, by the same sum).
-        let mut y_at_v = V::splat(q).mul(vv).add(self.output_at(w.get()));
+        // the next: here its step to v itself (no growth, so the band at v) from the state
+        let (_, at_v) = self.step_lanes::<V, RATE>(z.get(), z_next.get_mut(), v, vv);
+        let mut y_at_v = V::splat(q).mul(vv).add(at_v.all_sum());
         for (&target, out) in targets.iter().zip(commands.iter_mut()) {
             if target.is_nan() {
                 break; // the generic step's: a NaN command
@@ -837,8 +833,9 @@ impl RatePlay {
     /// bit for bit but for the sign of a zero (the filler lanes add exact zeros;
     /// `advance` adds a final + 0), for the check; and, lane by lane, sum_j p_j w_j for
     /// w the band at x clamping z (with `RATE`; without, that is z_next), the next
-    /// sample's output at its last input in `output_at`'s order. (Summed here: kept as
-    /// a buffer, those outputs had taken registers the loop spilled for.)
+    /// sample's output at its last input (the loop's first sample takes it from a step to
+    /// v itself). (Summed here: kept as a buffer, those outputs had taken registers the
+    /// loop spilled for.)
     #[inline(always)]
     fn step_lanes<V: Lanes, const RATE: bool>(
         &self,
@@ -866,15 +863,6 @@ impl RatePlay {
             at_x = if c == 0 { p.mul(w) } else { at_x.add(p.mul(w)) };
         }
         (self.q * x + acc.sum(), at_x)
-    }
-
-    /// sum_j p_j w_j in every lane, block by block as `step_lanes` sums it (it only
-    /// has to be the same on every path).
-    #[inline(always)]
-    fn output_at<V: Lanes>(&self, w: &[V]) -> V {
-        let mut terms = w.iter().zip(&self.pad.p).map(|(wc, p)| V::load(p).mul(*wc));
-        let first = terms.next().unwrap_or(V::splat(0.0)); // no operators: 0
-        terms.fold(first, |acc, t| acc.add(t)).all_sum()
     }
 
     /// The linear answer on the piece of the one-step map from the last input v in the
