@@ -11,8 +11,8 @@
 //! continuous, so targets are met to rounding.
 //!
 //! The compensator walks the pieces itself (`RatePlay::run_inverse`), vectorised over the
-//! operators (AVX2 and FMA where the CPU has them, the same bits in portable lanes
-//! otherwise): per sample one sweep gives the output at the last input and the first
+//! operators with weight (AVX2 and FMA where the CPU has them, the same bits in portable
+//! lanes otherwise; the operators without weight only advance): per sample one sweep gives the output at the last input and the first
 //! piece's slope both ways, the target's side picks one without a branch, and the linear
 //! answer is checked against the plant's own step, which moves the state. After a
 //! reversal, where operators trail the band for a short way, the answer is the line past
@@ -44,8 +44,11 @@ pub struct RatePlay {
     /// distances to the one-step map's breakpoints.
     inv_slow: f64,
     inv_fast: f64,
-    /// The parameters padded to whole blocks of four for the compensator's scan.
+    /// The parameters padded to whole blocks of four for the scan of `segments` and the
+    /// batch model.
     pad: Padded,
+    /// The compensator's operators: those with weight, in blocks of four (see `Live`).
+    live: Live,
 }
 
 /// Four operators' worth of one parameter or output: the compensator's unit of work.
@@ -95,6 +98,95 @@ impl Padded {
                     .collect::<Vec<_>>(),
                 f64::INFINITY,
             ),
+        }
+    }
+}
+
+/// The operators with weight, in blocks of four, each in its lane of `Padded` (operator j
+/// in lane j % 4, in order), so that every lane sums the same terms in the same order
+/// and the output is the model's bit for bit (a weight 0 adds an exact zero). The
+/// compensator's work is for these: a fitted model has many weights at 0 (nonnegative
+/// least squares leaves them there), whose operators change neither the output nor its
+/// slopes. Their outputs are part of the state all the same: they fill the blocks'
+/// free slots, and the rest advance with each command in blocks of their own.
+#[derive(Debug, Clone, PartialEq)]
+struct Live {
+    pad: Padded,
+    /// The operator in each slot of `pad`, `None` in a filler slot.
+    slots: Vec<[Option<usize>; 4]>,
+    /// The operators without weight, four to a block (filler: `None`) ...
+    idle: Vec<[Option<usize>; 4]>,
+    /// ... and their thresholds (filler: infinite, never moved).
+    idle_r: Vec<Quad>,
+}
+
+impl Live {
+    fn new(r: &[f64], p: &[f64], k: f64) -> Self {
+        // the c-th operator with weight of each lane goes to block c of that lane
+        let mut by_lane: [Vec<usize>; 4] = Default::default();
+        let mut idle = Vec::new();
+        for (j, &w) in p.iter().enumerate() {
+            if w == 0.0 {
+                idle.push(j);
+            } else {
+                by_lane[j % 4].push(j);
+            }
+        }
+        let m = by_lane.iter().map(Vec::len).max().unwrap_or(0);
+        let mut slots: Vec<[Option<usize>; 4]> = (0..m)
+            .map(|c| core::array::from_fn(|l| by_lane[l].get(c).copied()))
+            .collect();
+        // Operators without weight take the slots left over first: there they advance
+        // with the others and add exact zeros to every sum (their weight 0 leaves them
+        // out of the slopes and, as `idle`, of the breakpoints).
+        let mut rest = idle.into_iter();
+        for slot in slots.iter_mut().flatten().filter(|s| s.is_none()) {
+            *slot = rest.next();
+        }
+        let idle: Vec<usize> = rest.collect();
+        // the padded parameters of the slots: a filler's are `Padded`'s own filler
+        let flat = |v: &[f64], with: f64| -> Vec<f64> {
+            let at = |s: &Option<usize>| s.map_or(with, |j| v[j]);
+            slots.iter().flat_map(|b| b.iter().map(at)).collect()
+        };
+        // (weight 0 and threshold +inf: a filler never moves nor counts, as `Padded`'s)
+        let pad = Padded::new(&flat(r, f64::INFINITY), &flat(p, 0.0), k);
+        let idle: Vec<[Option<usize>; 4]> = idle
+            .chunks(4)
+            .map(|c| core::array::from_fn(|l| c.get(l).copied()))
+            .collect();
+        let idle_r = idle
+            .iter()
+            .map(|b| b.map(|s| s.map_or(f64::INFINITY, |j| r[j])))
+            .collect();
+        Self {
+            pad,
+            slots,
+            idle,
+            idle_r,
+        }
+    }
+
+    /// The outputs of `slots` (of the state's operator outputs `z`) into blocks, the
+    /// filler lanes 0.
+    #[inline(always)]
+    fn load<V: Lanes>(slots: &[[Option<usize>; 4]], z: &[f64], blocks: &mut [V]) {
+        for (block, s) in blocks.iter_mut().zip(slots) {
+            *block = V::load(&s.map(|s| s.map_or(0.0, |j| z[j])));
+        }
+    }
+
+    /// The outputs of `slots` back from blocks into the state's `z`.
+    #[inline(always)]
+    fn store<V: Lanes>(slots: &[[Option<usize>; 4]], blocks: &[V], z: &mut [f64]) {
+        for (block, s) in blocks.iter().zip(slots) {
+            let mut quad = [0.0; 4];
+            block.store(&mut quad);
+            for (&s, x) in s.iter().zip(quad) {
+                if let Some(j) = s {
+                    z[j] = x;
+                }
+            }
         }
     }
 }
@@ -388,6 +480,17 @@ mod avx {
     }
 }
 
+/// The running sum `acc` of block terms with block `c`'s term `t`: the first block's
+/// term itself (see the scan in `inverse_lanes`).
+#[inline(always)]
+fn join<V: Lanes>(c: usize, acc: V, t: V) -> V {
+    if c == 0 {
+        t
+    } else {
+        acc.add(t)
+    }
+}
+
 /// `a` if `cond`, else `b` (a blend in the vectorised scan).
 #[inline(always)]
 fn select(cond: bool, a: f64, b: f64) -> f64 {
@@ -421,7 +524,9 @@ fn lanes(acc: [f64; 4]) -> f64 {
 /// [`Tolerance::meets`], or off by no more than a few ulps of `size`, the sum of the terms whose
 /// rounding the output carries (a small output from large operator terms cannot be
 /// computed closer than that, whatever the command). `size` only runs when `meets`
-/// fails. A command or output that is not finite never passes.
+/// fails. A command or output that is not finite never passes: the output at a command
+/// that is not finite is not finite either (q x is infinite or NaN, q > 0, and adding
+/// the operators' sum leaves it so), so the miss tells both.
 #[inline(always)]
 fn close(
     tol: Tolerance,
@@ -432,12 +537,9 @@ fn close(
     size: impl FnOnce() -> f64,
 ) -> bool {
     let miss = (y - target).abs();
-    // (an infinite command or output never passes: its size would be infinite too)
     // one branch on the common outcome (`&`, not `&&`), `size` only where that fails
-    (x.is_finite() & (miss < f64::INFINITY) & tol.meets(x, y, target, slope))
-        || (x.is_finite()
-            && miss < f64::INFINITY
-            && miss <= SNAP * f64::EPSILON * min(size(), f64::MAX))
+    ((miss < f64::INFINITY) & tol.meets(x, y, target, slope))
+        || (miss < f64::INFINITY && miss <= SNAP * f64::EPSILON * min(size(), f64::MAX))
 }
 
 /// The floats as integers in the same order (-0 and +0 one apart), for bisection.
@@ -542,6 +644,7 @@ impl RatePlay {
             });
         }
         let pad = Padded::new(&r, &p, k);
+        let live = Live::new(&r, &p, k);
         Ok(Self {
             r,
             p,
@@ -552,6 +655,7 @@ impl RatePlay {
             inv_slow: 1.0 / (1.0 - k),
             inv_fast: 1.0 / (1.0 + k),
             pad,
+            live,
         })
     }
 
@@ -663,19 +767,20 @@ impl RatePlay {
     }
 
     /// The compensator's block loop ([`Monotone::run_inverse`]), four operators at a time
-    /// in lanes `V`, the operator outputs in buffers `B` (registers for up to 16
-    /// operators); `RATE` false for rate_gain 0, where the band never narrows and w is z.
+    /// in lanes `V`, the blocks of `Live` (the operators with weight, and those without
+    /// in their free slots) in buffers `B` (registers for up to four blocks); `RATE`
+    /// false for rate_gain 0, where the band never narrows and w is z.
     /// Per sample: the output at v (from w, the band at v clamping the outputs z, summed
-    /// by the last sample's step), and from z the slope of
-    /// the first linear piece both ways; the
-    /// target's side picks one by a lane mask (the side changes unpredictably, so not by
+    /// by the last sample's step), and from z the slope of the first linear piece both
+    /// ways; the target's side picks one by a lane mask (the side changes unpredictably, so not by
     /// a branch), and its linear answer is checked against the plant's own output. After
     /// a reversal the answer past the operators trailing the band may replace it (see
     /// below). A miss (the target lies beyond those pieces) goes to the walk over further
     /// pieces (`walk_events`, then `walk_on`). The next z is computed from the old z into
     /// a spare buffer, copied in once the answer passes; the output at the new input (w,
     /// the band there clamping the old z: the narrower band of the two, bit for bit) is
-    /// summed in the same pass.
+    /// summed in the same pass. The operators without weight left over advance once the
+    /// command is known.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // one counter over several arrays of blocks
     fn inverse_lanes<V: Lanes, B: Buf<V>, const RATE: bool>(
@@ -686,12 +791,24 @@ impl RatePlay {
         tol: Tolerance,
     ) -> usize {
         let n = self.r.len();
-        let m = n.div_ceil(4);
-        let pad = &self.pad;
+        let live = &self.live;
+        let pad = &live.pad;
+        let m = pad.r.len();
         let (q, mut v) = (self.q, state[n]);
         let mut z = B::zeros(m);
         let mut z_next = B::zeros(m);
-        load_quads(&state[..n], z.get_mut());
+        Live::load(&live.slots, &state[..n], z.get_mut());
+        // the operators without weight: advanced with each command, off the chain from
+        // one command to the next
+        // (on the stack for up to 16 of them: a stream calls this for every sample)
+        let (mut stack, mut heap) = ([V::splat(0.0); 4], Vec::new());
+        let idle: &mut [V] = if live.idle.len() <= stack.len() {
+            &mut stack[..live.idle.len()]
+        } else {
+            heap.resize(live.idle.len(), V::splat(0.0));
+            &mut heap
+        };
+        Live::load(&live.idle, &state[..n], idle);
         // 1 / slope of the first piece, kept by previous direction and direction: the
         // slope mostly repeats, and the division then leaves the chain of dependent steps.
         // Only a bitwise equal slope reuses its reciprocal, so the commands do not depend
@@ -705,7 +822,7 @@ impl RatePlay {
         let mut vv = V::splat(v);
         // The output at v in every lane, as `step_lanes` carries it from one sample to
         // the next: here its step to v itself (no growth, so the band at v) from the state
-        let (_, at_v) = self.step_lanes::<V, RATE>(z.get(), z_next.get_mut(), v, vv);
+        let (_, at_v, _) = self.step_lanes::<V, RATE>(z.get(), z_next.get_mut(), v, vv);
         let mut y_at_v = V::splat(q).mul(vv).add(at_v.all_sum());
         for (&target, out) in targets.iter().zip(commands.iter_mut()) {
             if target.is_nan() {
@@ -719,6 +836,8 @@ impl RatePlay {
             // with RATE: the trailing operators' slopes and what they add once their
             // trailing edge has passed them (see below), both ways
             let (mut up_t, mut down_t, mut up_b, mut down_b) = (zero, zero, zero, zero);
+            // (each sum from its first block's term, not from 0 + it: x + 0 is not x for
+            // x = -0, so the compiler keeps every such addition)
             for c in 0..zs.len() {
                 let (r, p) = (V::load(&pad.r[c]), V::load(&pad.p[c]));
                 // an output dragged by the leading edge (slope 1 - k) or behind the
@@ -729,17 +848,17 @@ impl RatePlay {
                 if RATE {
                     let (slow, fast) = (V::load(&pad.slow[c]), V::load(&pad.fast[c]));
                     let (up_trail, down_trail) = (b.gt(above), below.gt(a));
-                    up_s = up_s.add(slow.and(a.le(above)));
-                    down_s = down_s.add(slow.and(below.le(b)));
-                    up_t = up_t.add(fast.and(up_trail));
-                    down_t = down_t.add(fast.and(down_trail));
-                    up_b = up_b.add(p.mul(b).and(up_trail));
-                    down_b = down_b.add(p.mul(a).and(down_trail));
+                    up_s = join(c, up_s, slow.and(a.le(above)));
+                    down_s = join(c, down_s, slow.and(below.le(b)));
+                    up_t = join(c, up_t, fast.and(up_trail));
+                    down_t = join(c, down_t, fast.and(down_trail));
+                    up_b = join(c, up_b, p.mul(b).and(up_trail));
+                    down_b = join(c, down_b, p.mul(a).and(down_trail));
                 } else {
                     // the band never narrows: from a reachable state no output lies
                     // behind it (a state that does fails the check and walks)
-                    up_s = up_s.add(p.and(a.le(above)));
-                    down_s = down_s.add(p.and(below.le(b)));
+                    up_s = join(c, up_s, p.and(a.le(above)));
+                    down_s = join(c, down_s, p.and(below.le(b)));
                 }
             }
             // the command in every lane: both sides' answers, the one on delta's side, each
@@ -791,7 +910,8 @@ impl RatePlay {
                 slope = select(past, s2, slope);
             }
             let x = xv.first();
-            let (mut y, mut at_x) = self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, xv);
+            let (mut y, mut at_x, mut extra) =
+                self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, xv);
             let (x, xv) = if close(tol, x, y, target, slope, || self.size(x, z_next.get())) {
                 (x, xv)
             } else {
@@ -800,14 +920,16 @@ impl RatePlay {
                 let y0 = target - d;
                 let (x2, slope2) =
                     self.walk_events::<V, B>(zs, v, y0, target, up == 1, tol.max_iter);
-                (y, at_x) = self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, V::splat(x2));
+                (y, at_x, extra) =
+                    self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, V::splat(x2));
                 if x2.is_finite()
                     && close(tol, x2, y, target, slope2, || self.size(x2, z_next.get()))
                 {
                     (x2, V::splat(x2))
                 } else {
                     let x = self.walk_on::<V, B, RATE>(zs, v, target, up == 1, tol);
-                    (_, at_x) = self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, V::splat(x));
+                    (_, at_x, extra) =
+                        self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, V::splat(x));
                     (x, V::splat(x))
                 }
             };
@@ -817,19 +939,26 @@ impl RatePlay {
             // (a copy, not a swap: swapped arrays of vectors are carried through general
             // registers)
             z.get_mut().copy_from_slice(z_next.get());
+            // (the threshold growth of the last step, the one to x)
+            for (zc, r) in idle.iter_mut().zip(&live.idle_r) {
+                let rk = V::load(r).add(extra);
+                *zc = xv.sub(rk).max(xv.add(rk).min(*zc));
+            }
             v = x;
             vv = xv;
             *out = x;
             was_up = up;
             done += 1;
         }
-        store_quads(z.get(), &mut state[..n]);
+        Live::store(&live.slots, z.get(), &mut state[..n]);
+        Live::store(&live.idle, idle, &mut state[..n]);
         state[n] = v;
         done
     }
 
     /// The plant's step to x (in every lane of `xv`) from z (blocks of four) and last
-    /// input v: the next operator outputs into `z_next`. Returns the output, `advance`'s
+    /// input v: the next operator outputs into `z_next`. Returns the threshold growth of
+    /// the step (last, for the operators advanced apart), and before it the output, `advance`'s
     /// bit for bit but for the sign of a zero (the filler lanes add exact zeros;
     /// `advance` adds a final + 0), for the check; and, lane by lane, sum_j p_j w_j for
     /// w the band at x clamping z (with `RATE`; without, that is z_next), the next
@@ -843,8 +972,8 @@ impl RatePlay {
         z_next: &mut [V],
         v: f64,
         xv: V,
-    ) -> (f64, V) {
-        let pad = &self.pad;
+    ) -> (f64, V, V) {
+        let pad = &self.live.pad;
         let x = xv.first();
         let extra = V::splat(if RATE { self.growth(x, v) } else { 0.0 });
         let (mut acc, mut at_x) = (V::splat(0.0), V::splat(0.0));
@@ -857,12 +986,12 @@ impl RatePlay {
             } else {
                 z_next[c]
             };
-            acc = acc.add(p.mul(z_next[c]));
-            // from the first block's term, not from 0: one addition less on the chain
-            // from one command to the next
-            at_x = if c == 0 { p.mul(w) } else { at_x.add(p.mul(w)) };
+            // from the first block's term, not from 0: one addition less (on the chain
+            // from one command to the next, for at_x)
+            acc = join(c, acc, p.mul(z_next[c]));
+            at_x = join(c, at_x, p.mul(w));
         }
-        (self.q * x + acc.sum(), at_x)
+        (self.q * x + acc.sum(), at_x, extra)
     }
 
     /// The linear answer on the piece of the one-step map from the last input v in the
@@ -884,7 +1013,7 @@ impl RatePlay {
         up: bool,
         max_iter: u32,
     ) -> (f64, f64) {
-        let pad = &self.pad;
+        let pad = &self.live.pad;
         let m = z.len();
         let vv = V::splat(v);
         // the walk's direction by a multiplication by +-1 (exact), not a branch per block
@@ -948,7 +1077,7 @@ impl RatePlay {
     /// leaves weights at 0).
     #[inline(always)]
     fn breakpoints<V: Lanes>(&self, z: V, rk: V, c: usize, xv: V, flip: V, snap: V) -> (V, V, V) {
-        let pad = &self.pad;
+        let pad = &self.live.pad;
         let (slow, fast) = (V::load(&pad.slow[c]), V::load(&pad.fast[c]));
         let (inf, idle) = (V::splat(f64::INFINITY), V::load(&pad.idle[c]));
         // the stored output ahead of the input (> 0) or behind it, in the walk's direction
@@ -975,7 +1104,7 @@ impl RatePlay {
         tol: Tolerance,
     ) -> (f64, bool) {
         let mut a = B::zeros(z.len());
-        let (y, _) = self.step_lanes::<V, RATE>(z, a.get_mut(), v, V::splat(x));
+        let (y, _, _) = self.step_lanes::<V, RATE>(z, a.get_mut(), v, V::splat(x));
         (y, close(tol, x, y, target, slope, || self.size(x, a.get())))
     }
 
@@ -984,7 +1113,7 @@ impl RatePlay {
     #[inline(always)]
     fn size<V: Lanes>(&self, x: f64, z: &[V]) -> f64 {
         let mut acc = V::splat(0.0);
-        for (zc, p) in z.iter().zip(&self.pad.p) {
+        for (zc, p) in z.iter().zip(&self.live.pad.p) {
             acc = acc.add(V::load(p).mul(*zc).abs());
         }
         (self.q * x).abs() + acc.sum()
@@ -995,7 +1124,7 @@ impl RatePlay {
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // one counter over several arrays of blocks
     fn piece_lanes<V: Lanes>(&self, z: &[V], v: f64, x: f64, up: bool) -> Piece {
-        let pad = &self.pad;
+        let pad = &self.live.pad;
         let (xv, extra) = (V::splat(x), V::splat(self.growth(x, v)));
         // the walk's direction by a multiplication by +-1 (exact), not a branch per block
         let flip = V::splat(if up { 1.0 } else { -1.0 });
@@ -1136,7 +1265,7 @@ impl RatePlay {
         tol: Tolerance,
     ) -> usize {
         let (s, t, c) = (state, targets, commands);
-        match (self.pad.r.len(), self.k > 0.0) {
+        match (self.live.pad.r.len(), self.k > 0.0) {
             (1, false) => self.inverse_lanes::<V, [V; 1], false>(s, t, c, tol),
             (2, false) => self.inverse_lanes::<V, [V; 2], false>(s, t, c, tol),
             (3, false) => self.inverse_lanes::<V, [V; 3], false>(s, t, c, tol),
@@ -1636,9 +1765,12 @@ mod tests {
     #[test]
     fn own_inverse_agrees_on_every_path_bit_for_bit() {
         // n up to 24 (past the 16 operators kept in registers), with and without rate
-        // gain, on the plant's own outputs and on targets it never produced
+        // gain, on the plant's own outputs and on targets it never produced; every
+        // weight positive, and some, most or all of them 0 (operators the compensator
+        // advances in free slots of the blocks, and past them in blocks of their own,
+        // more than 16 of those too)
         let mut rng = crate::testing::Lcg::new(17);
-        for (n, gain) in [
+        let cases = [
             (1, 0.0),
             (3, 3e-4),
             (4, 0.0),
@@ -1646,8 +1778,22 @@ mod tests {
             (13, 0.0),
             (17, 3e-4),
             (24, 0.0),
-        ] {
-            let (r, p) = random_model(40 + n as u64, n);
+        ];
+        type Zeros = fn(usize, f64) -> bool;
+        let zeros: [Zeros; 5] = [
+            |_, _| false,
+            |j, _| j % 4 == 0,
+            |_, u| u < 0.5,
+            |j, _| j != 5,
+            |_, _| true,
+        ];
+        for ((n, gain), zero) in cases.into_iter().flat_map(|c| zeros.map(|z| (c, z))) {
+            let (r, mut p) = random_model(40 + n as u64, n);
+            for (j, p) in p.iter_mut().enumerate() {
+                if zero(j, rng.uniform()) {
+                    *p = 0.0;
+                }
+            }
             let m = RatePlay::new(r, p, 0.4, gain, 1e3).unwrap();
             let inv = RatePlayInverse::new(m.clone(), Tolerance::default()).unwrap();
             let comp = Model::RateDependentInverse(inv.clone());
