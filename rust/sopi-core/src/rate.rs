@@ -277,7 +277,7 @@ trait Lanes: Copy {
     fn blend(mask: Self, a: Self, b: Self) -> Self;
     /// (l0 + l2) + (l1 + l3), the order of `lanes`.
     fn sum(self) -> f64;
-    /// The least lane.
+    /// The least lane, as min(min(l0, l2), min(l1, l3)).
     fn least(self) -> f64;
     /// `sum` in every lane.
     fn all_sum(self) -> Self;
@@ -357,7 +357,7 @@ impl Lanes for Quad {
     }
     #[inline(always)]
     fn least(self) -> f64 {
-        min(min(self[0], self[1]), min(self[2], self[3]))
+        min(min(self[0], self[2]), min(self[1], self[3]))
     }
     #[inline(always)]
     fn all_sum(self) -> Self {
@@ -448,9 +448,11 @@ mod avx {
         }
         #[inline(always)]
         fn least(self) -> f64 {
-            let mut q = [0.0; 4];
-            self.store(&mut q);
-            q.least()
+            // min(l0, l2), min(l1, l3) in both halves, then their min: the portable
+            // order (in registers, not through memory: it is on the walk's chain)
+            let m = self.min(Self(unsafe { _mm256_permute2f128_pd::<1>(self.0, self.0) }));
+            m.min(Self(unsafe { _mm256_permute_pd::<0b0101>(m.0) }))
+                .first()
         }
         #[inline(always)]
         fn all_sum(self) -> Self {
