@@ -116,7 +116,7 @@ struct Live {
     slots: Vec<[Option<usize>; 4]>,
     /// The operators without weight, four to a block (filler: `None`) ...
     idle: Vec<[Option<usize>; 4]>,
-    /// ... and their thresholds (filler: infinite, never moved).
+    /// ... and their thresholds (filler: infinite, never moved); at least one block.
     idle_r: Vec<Quad>,
 }
 
@@ -151,10 +151,15 @@ impl Live {
         };
         // (weight 0 and threshold +inf: a filler never moves nor counts, as `Padded`'s)
         let pad = Padded::new(&flat(r, f64::INFINITY), &flat(p, 0.0), k);
-        let idle: Vec<[Option<usize>; 4]> = idle
+        let mut idle: Vec<[Option<usize>; 4]> = idle
             .chunks(4)
             .map(|c| core::array::from_fn(|l| c.get(l).copied()))
             .collect();
+        // at least one block, of fillers where there are none (the compensator advances
+        // the first in a register, without a test)
+        if idle.is_empty() {
+            idle.push([None; 4]);
+        }
         let idle_r = idle
             .iter()
             .map(|b| b.map(|s| s.map_or(f64::INFINITY, |j| r[j])))
@@ -224,6 +229,16 @@ impl<V: Lanes> Buf<V> for Vec<V> {
     fn get_mut(&mut self) -> &mut [V] {
         self
     }
+}
+
+/// Blocks of a padded parameter in lanes.
+#[inline(always)]
+fn held<V: Lanes, B: Buf<V>>(quads: &[Quad]) -> B {
+    let mut b = B::zeros(quads.len());
+    for (x, q) in b.get_mut().iter_mut().zip(quads) {
+        *x = V::load(q);
+    }
+    b
 }
 
 /// The operator outputs `z` into blocks of four lanes, the filler lanes 0.
@@ -539,8 +554,7 @@ fn close(
     size: impl FnOnce() -> f64,
 ) -> bool {
     let miss = (y - target).abs();
-    // one branch on the common outcome (`&`, not `&&`), `size` only where that fails
-    ((miss < f64::INFINITY) & tol.meets(x, y, target, slope))
+    tol.meets_finite(x, y, target, slope)
         || (miss < f64::INFINITY && miss <= SNAP * f64::EPSILON * min(size(), f64::MAX))
 }
 
@@ -800,17 +814,28 @@ impl RatePlay {
         let mut z = B::zeros(m);
         let mut z_next = B::zeros(m);
         Live::load(&live.slots, &state[..n], z.get_mut());
-        // the operators without weight: advanced with each command, off the chain from
-        // one command to the next
-        // (on the stack for up to 16 of them: a stream calls this for every sample)
+        // The parameters as values before the loop, not loaded from `pad` in it: the
+        // compiler keeps such loads only as long as registers last, then spills them to
+        // the stack for later use (a store a sample), where a value of the function's
+        // own is spilled once
+        let (rs, ps) = (held::<V, B>(&pad.r), held::<V, B>(&pad.p));
+        let (slows, fasts) = (held::<V, B>(&pad.slow), held::<V, B>(&pad.fast));
+        let rp = (rs.get(), ps.get());
+        // the operators without weight left over: advanced with each command, off the
+        // chain from one command to the next; the first block in a register, the rest on
+        // the stack for up to 16 more (a stream calls this for every sample)
+        let (idle_r0, mut idle0) = (V::load(&live.idle_r[0]), [V::splat(0.0)]);
+        Live::load(&live.idle[..1], &state[..n], &mut idle0);
+        let [mut idle0] = idle0;
+        let more = live.idle.len() - 1;
         let (mut stack, mut heap) = ([V::splat(0.0); 4], Vec::new());
-        let idle: &mut [V] = if live.idle.len() <= stack.len() {
-            &mut stack[..live.idle.len()]
+        let idle: &mut [V] = if more <= stack.len() {
+            &mut stack[..more]
         } else {
-            heap.resize(live.idle.len(), V::splat(0.0));
+            heap.resize(more, V::splat(0.0));
             &mut heap
         };
-        Live::load(&live.idle, &state[..n], idle);
+        Live::load(&live.idle[1..], &state[..n], idle);
         // 1 / slope of the first piece, kept by previous direction and direction: the
         // slope mostly repeats, and the division then leaves the chain of dependent steps.
         // Only a bitwise equal slope reuses its reciprocal, so the commands do not depend
@@ -824,7 +849,7 @@ impl RatePlay {
         let mut vv = V::splat(v);
         // The output at v in every lane, as `step_lanes` carries it from one sample to
         // the next: here its step to v itself (no growth, so the band at v) from the state
-        let (_, at_v, _) = self.step_lanes::<V, RATE>(z.get(), z_next.get_mut(), v, vv);
+        let (_, at_v, _) = self.step_lanes::<V, RATE>(z.get(), z_next.get_mut(), v, vv, rp);
         let mut y_at_v = V::splat(q).mul(vv).add(at_v.all_sum());
         for (&target, out) in targets.iter().zip(commands.iter_mut()) {
             if target.is_nan() {
@@ -841,14 +866,14 @@ impl RatePlay {
             // (each sum from its first block's term, not from 0 + it: x + 0 is not x for
             // x = -0, so the compiler keeps every such addition)
             for c in 0..zs.len() {
-                let (r, p) = (V::load(&pad.r[c]), V::load(&pad.p[c]));
+                let (r, p) = (rs.get()[c], ps.get()[c]);
                 // an output dragged by the leading edge (slope 1 - k) or behind the
                 // trailing one (1 + k), going up and going down: from z - v + r
                 // (above the lower edge) and z - v - r (above the upper edge)
                 let dz = zs[c].sub(vv);
                 let (a, b) = (dz.add(r), dz.sub(r));
                 if RATE {
-                    let (slow, fast) = (V::load(&pad.slow[c]), V::load(&pad.fast[c]));
+                    let (slow, fast) = (slows.get()[c], fasts.get()[c]);
                     let (up_trail, down_trail) = (b.gt(above), below.gt(a));
                     up_s = join(c, up_s, slow.and(a.le(above)));
                     down_s = join(c, down_s, slow.and(below.le(b)));
@@ -913,7 +938,7 @@ impl RatePlay {
             }
             let x = xv.first();
             let (mut y, mut at_x, mut extra) =
-                self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, xv);
+                self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, xv, rp);
             let (x, xv) = if close(tol, x, y, target, slope, || self.size(x, z_next.get())) {
                 (x, xv)
             } else {
@@ -923,7 +948,7 @@ impl RatePlay {
                 let (x2, slope2) =
                     self.walk_events::<V, B>(zs, v, y0, target, up == 1, tol.max_iter);
                 (y, at_x, extra) =
-                    self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, V::splat(x2));
+                    self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, V::splat(x2), rp);
                 if x2.is_finite()
                     && close(tol, x2, y, target, slope2, || self.size(x2, z_next.get()))
                 {
@@ -931,7 +956,7 @@ impl RatePlay {
                 } else {
                     let x = self.walk_on::<V, B, RATE>(zs, v, target, up == 1, tol);
                     (_, at_x, extra) =
-                        self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, V::splat(x));
+                        self.step_lanes::<V, RATE>(zs, z_next.get_mut(), v, V::splat(x), rp);
                     (x, V::splat(x))
                 }
             };
@@ -942,7 +967,9 @@ impl RatePlay {
             // registers)
             z.get_mut().copy_from_slice(z_next.get());
             // (the threshold growth of the last step, the one to x)
-            for (zc, r) in idle.iter_mut().zip(&live.idle_r) {
+            let rk = idle_r0.add(extra);
+            idle0 = xv.sub(rk).max(xv.add(rk).min(idle0));
+            for (zc, r) in idle.iter_mut().zip(&live.idle_r[1..]) {
                 let rk = V::load(r).add(extra);
                 *zc = xv.sub(rk).max(xv.add(rk).min(*zc));
             }
@@ -953,7 +980,8 @@ impl RatePlay {
             done += 1;
         }
         Live::store(&live.slots, z.get(), &mut state[..n]);
-        Live::store(&live.idle, idle, &mut state[..n]);
+        Live::store(&live.idle[..1], &[idle0], &mut state[..n]);
+        Live::store(&live.idle[1..], idle, &mut state[..n]);
         state[n] = v;
         done
     }
@@ -974,13 +1002,13 @@ impl RatePlay {
         z_next: &mut [V],
         v: f64,
         xv: V,
+        (rs, ps): (&[V], &[V]),
     ) -> (f64, V, V) {
-        let pad = &self.live.pad;
         let x = xv.first();
         let extra = V::splat(if RATE { self.growth(x, v) } else { 0.0 });
         let (mut acc, mut at_x) = (V::splat(0.0), V::splat(0.0));
         for c in 0..z.len() {
-            let (r, p) = (V::load(&pad.r[c]), V::load(&pad.p[c]));
+            let (r, p) = (rs[c], ps[c]);
             let rk = if RATE { r.add(extra) } else { r };
             z_next[c] = xv.sub(rk).max(xv.add(rk).min(z[c]));
             let w = if RATE {
@@ -1106,7 +1134,10 @@ impl RatePlay {
         tol: Tolerance,
     ) -> (f64, bool) {
         let mut a = B::zeros(z.len());
-        let (y, _, _) = self.step_lanes::<V, RATE>(z, a.get_mut(), v, V::splat(x));
+        let pad = &self.live.pad;
+        let (r, p) = (held::<V, B>(&pad.r), held::<V, B>(&pad.p));
+        let (y, _, _) =
+            self.step_lanes::<V, RATE>(z, a.get_mut(), v, V::splat(x), (r.get(), p.get()));
         (y, close(tol, x, y, target, slope, || self.size(x, a.get())))
     }
 

@@ -26,6 +26,7 @@ use core::mem::MaybeUninit;
 
 use crate::check;
 use crate::error::{Error, Result};
+use crate::kernel::{max, min};
 use crate::model::Hysteresis;
 use crate::prelude::*;
 
@@ -60,6 +61,20 @@ impl Tolerance {
         // `|`, not `||`: which bound holds varies from sample to sample (a branch on it
         // is mispredicted)
         (miss <= self.abs) | (miss <= ulp * target.abs() + ulp * x.abs() * slope)
+    }
+
+    /// `meets`, and the miss finite (a command whose output overflows never meets, however
+    /// large its bound): one comparison with the larger bound, capped at the largest
+    /// float, so that the only branch is on the outcome (the compiler makes one of each
+    /// comparison otherwise, and which bound holds varies from sample to sample).
+    #[inline(always)]
+    pub fn meets_finite(&self, x: f64, y: f64, target: f64, slope: f64) -> bool {
+        let miss = (y - target).abs();
+        let ulp = ROUNDING * f64::EPSILON;
+        // (MAX first, then the bound: a NaN rounding bound leaves the tolerance alone,
+        // as in `meets`)
+        let rounding = min(f64::MAX, ulp * target.abs() + ulp * x.abs() * slope);
+        miss <= max(rounding, self.abs)
     }
 
     /// A tolerance, checked: abs finite and >= 0, max_iter >= 1.
@@ -1108,6 +1123,29 @@ mod tests {
 
     fn tol() -> Tolerance {
         Tolerance::default()
+    }
+
+    #[test]
+    fn meets_finite_is_meets_with_a_finite_miss() {
+        let specials = [0.0, -0.0, 1e-300, 1.0, -3.5, 1e300, f64::MAX, f64::INFINITY];
+        let mut values: Vec<f64> = specials.iter().flat_map(|&x| [x, -x]).collect();
+        values.extend([f64::NAN, 1.0 + f64::EPSILON, 1.0 - 1e-15, 2e-12]);
+        for tol in [Tolerance::default(), Tolerance::new(0.0, 8).unwrap()] {
+            for &x in &values {
+                for &y in &values {
+                    for &target in &values {
+                        for slope in [0.5, 1.0, 1e300, f64::INFINITY] {
+                            let miss = (y - target).abs();
+                            assert_eq!(
+                                tol.meets_finite(x, y, target, slope),
+                                tol.meets(x, y, target, slope) && miss < f64::INFINITY,
+                                "{x} {y} {target} {slope}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]
