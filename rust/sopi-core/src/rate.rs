@@ -1934,4 +1934,192 @@ mod tests {
             .to_string()
             .contains("weight 2"));
     }
+
+    /// Random models (n 1 to 40, weights 0 in patterns: none, all, all but one, one lane,
+    /// all lanes but one, halves, most; +0 and -0; a first threshold of 0 or -0), rate
+    /// gains with k = gain fs in [0, 0.99], scales 1e-100 to 1e100, initial states zero
+    /// or arbitrary, targets from the plant, random, a sine, holds, near repeats, zeros,
+    /// some beyond reach and some NaN: the block through `Model`, the step by step
+    /// commands (`advance`, `command`), random chunks and the portable lanes agree bit for
+    /// bit, their states are the plant's driven by the commands bit for bit, and the
+    /// plant meets every reachable target to rounding.
+    #[test]
+    fn fuzzed_inverse_paths_agree_bit_for_bit() {
+        use crate::model::Hysteresis as _;
+        let mut rng = crate::testing::Lcg::new(61);
+        let mut u = move || rng.uniform();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        // (a few hundred thousand samples in release; fewer in a debug build)
+        let cases = if cfg!(debug_assertions) { 40 } else { 300 };
+        let mut samples = 0;
+        for case in 0..cases {
+            let n = 1 + (u() * 40.0) as usize;
+            let scale = 10f64.powf(-100.0 + 200.0 * u());
+            let mut r = vec![[0.0, -0.0, scale * 0.3 * u()][(u() * 3.0) as usize]];
+            for j in 1..n {
+                r.push(r[j - 1] + scale * (0.01 + u()));
+            }
+            let spread = u() < 0.3;
+            let mut p: Vec<f64> = (0..n)
+                .map(|_| {
+                    if spread {
+                        10f64.powf(-6.0 * u())
+                    } else {
+                        0.01 + u()
+                    }
+                })
+                .collect();
+            let (pattern, lane) = ((u() * 10.0) as u32, (u() * 4.0) as usize);
+            let (one, frac, sign) = ((u() * n as f64) as usize, u(), (u() * 3.0) as u32);
+            for (j, w) in p.iter_mut().enumerate() {
+                let zero = match pattern {
+                    0 => false,
+                    1 => true,
+                    2 => j != one,
+                    3 => u() < frac,
+                    4 => j % 4 == lane,
+                    5 => j % 4 != lane,
+                    6 => j < n / 2,
+                    7 => j >= n / 2,
+                    8 => u() < 0.9,
+                    _ => j == one,
+                };
+                if zero {
+                    let negative = sign == 1 || (sign == 2 && u() < 0.5);
+                    *w = if negative { -0.0 } else { 0.0 };
+                }
+            }
+            let q = 0.01 + 2.0 * u();
+            let k = match (u() * 5.0) as u32 {
+                0 | 1 => 0.0,
+                2 => 1e-6 * u(),
+                3 => 0.99,
+                _ => 0.99 * u(),
+            };
+            let fs = [1.0, 1e3, 48e3, 1e6][(u() * 4.0) as usize];
+            let m = RatePlay::new(r, p.clone(), q, k / fs, fs).unwrap();
+            let tol = match (u() * 8.0) as u32 {
+                0 => Tolerance::new(1e-9 * scale * u(), 100).unwrap(),
+                1 => Tolerance::new(0.0, 1 + (u() * 3.0) as u32).unwrap(),
+                _ => Tolerance::default(),
+            };
+            let inv = RatePlayInverse::new(m.clone(), tol).unwrap();
+            let amp = scale * (0.3 + 30.0 * u());
+            let big = amp * (q + p.iter().sum::<f64>());
+            let len = 200 + (u() * 3000.0) as usize;
+            let nan_rate = if u() < 0.2 { 0.003 } else { 0.0 };
+            let mut targets: Vec<f64> = Vec::with_capacity(len + 300);
+            while targets.len() < len {
+                let seg = 1 + (u() * 300.0) as usize;
+                match (u() * 6.4) as u32 {
+                    0 | 1 => {
+                        let mut st = m.zero_state();
+                        let mut x = amp * (2.0 * u() - 1.0);
+                        for _ in 0..seg {
+                            if u() < 0.1 {
+                                x = amp * (2.0 * u() - 1.0);
+                            }
+                            x += 0.05 * amp * (2.0 * u() - 1.0) + 0.02 * amp * (u() - 0.5).powi(3);
+                            targets.push(m.advance(&mut st, x));
+                        }
+                    }
+                    2 => targets.extend((0..seg).map(|_| big * (2.0 * u() - 1.0))),
+                    3 => {
+                        let (w, phase, a) = (0.001 + 0.2 * u(), 6.3 * u(), big * u());
+                        targets.extend((0..seg).map(|i| a * (w * i as f64 + phase).sin()));
+                    }
+                    4 => {
+                        let t = big * (2.0 * u() - 1.0);
+                        targets.extend(core::iter::repeat_n(t, seg.min(20)));
+                    }
+                    5 => {
+                        let t = big * (2.0 * u() - 1.0);
+                        targets.extend((0..seg).map(|_| t * (1.0 + 1e-15 * (2.0 * u() - 1.0))));
+                    }
+                    6 => {
+                        let far = [1e300, -1e300, f64::MAX, -f64::MAX, 1.7e308, 1e307, -1e306];
+                        targets.push(far[(u() * far.len() as f64) as usize]);
+                    }
+                    _ => {
+                        let zeros = [0.0, -0.0, 5e-324, -5e-324, f64::MIN_POSITIVE];
+                        let pick = |x: f64| zeros[(x * zeros.len() as f64) as usize];
+                        targets.extend((0..seg.min(10)).map(|_| pick(u())));
+                    }
+                }
+            }
+            for t in targets.iter_mut() {
+                if u() < nan_rate {
+                    *t = f64::NAN;
+                }
+            }
+            let mut start = m.zero_state();
+            if u() < 0.25 {
+                start.iter_mut().for_each(|s| *s = amp * (2.0 * u() - 1.0));
+            }
+            let case = format!("case {case}: n {n}, scale {scale:e}, k {k}, zeros {pattern}");
+            // the block, through the model
+            let (mut sa, mut ca) = (start.clone(), vec![0.0; targets.len()]);
+            Model::RateDependentInverse(inv.clone()).run(&mut sa, &targets, &mut ca);
+            // step by step, and the command without a step
+            let mut sb = start.clone();
+            for (i, &t) in targets.iter().enumerate() {
+                if !t.is_nan() {
+                    let x = inv.command(&sb, t).x;
+                    assert_eq!(x.to_bits(), ca[i].to_bits(), "{case}: command {i}");
+                }
+                let x = inv.advance(&mut sb, t);
+                assert_eq!(x.to_bits(), ca[i].to_bits(), "{case}: advance {i}");
+            }
+            // random chunks
+            let (mut sc, mut cc) = (start.clone(), vec![0.0; targets.len()]);
+            let mut i = 0;
+            while i < targets.len() {
+                let size = 1 + (u() * if u() < 0.5 { 8.0 } else { 500.0 }) as usize;
+                let end = (i + size).min(targets.len());
+                inv.run(&mut sc, &targets[i..end], &mut cc[i..end]);
+                i = end;
+            }
+            assert_eq!(bits(&cc), bits(&ca), "{case}: chunks");
+            // the portable lanes, a NaN target as the generic step takes it
+            let (mut sd, mut cd) = (start.clone(), vec![0.0; targets.len()]);
+            let mut i = 0;
+            while i < targets.len() {
+                i += m.inverse_sized::<Quad>(&mut sd, &targets[i..], &mut cd[i..], tol);
+                if i < targets.len() {
+                    assert!(targets[i].is_nan(), "{case}: portable stopped at {i}");
+                    cd[i] = f64::NAN;
+                    i += 1;
+                }
+            }
+            assert_eq!(bits(&cd), bits(&ca), "{case}: portable");
+            // the plant driven by the commands (a NaN target: no command, no step)
+            let mut plant = start.clone();
+            for (i, (&x, &t)) in ca.iter().zip(&targets).enumerate() {
+                if t.is_nan() {
+                    assert!(x.is_nan(), "{case}: {i}");
+                    continue;
+                }
+                let y = m.advance(&mut plant, x);
+                let size = (q * x).abs()
+                    + p.iter()
+                        .zip(&plant[..n])
+                        .map(|(p, z)| (p * z).abs())
+                        .sum::<f64>();
+                assert!(
+                    t.abs() > 1e250 || (y - t).abs() <= tol.abs + 1e-12 * (t.abs() + size),
+                    "{case}: at {i} {y} vs {t} (command {x})"
+                );
+            }
+            for (path, s) in [
+                ("block", &sa),
+                ("steps", &sb),
+                ("chunks", &sc),
+                ("portable", &sd),
+            ] {
+                assert_eq!(bits(s), bits(&plant), "{case}: {path}'s state");
+            }
+            samples += targets.len();
+        }
+        assert!(samples > 1500 * cases, "{samples}");
+    }
 }

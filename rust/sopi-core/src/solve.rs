@@ -64,7 +64,7 @@ impl Tolerance {
     }
 
     /// `meets`, and the miss finite (a command whose output overflows never meets, however
-    /// large its bound): one comparison with the larger bound, capped at the largest
+    /// large its bound), for a finite `abs` (as `new` and `Solved::new` ensure): one comparison with the larger bound, capped at the largest
     /// float, so that the only branch is on the outcome (the compiler makes one of each
     /// comparison otherwise, and which bound holds varies from sample to sample).
     #[inline(always)]
@@ -741,9 +741,12 @@ pub struct Solved<M> {
 }
 
 impl<M: Monotone> Solved<M> {
-    /// The compensator of `plant`; `NotInvertible` when the plant is not monotone.
+    /// The compensator of `plant`; `NotInvertible` when the plant is not monotone, and
+    /// `InvalidParameter` for a tolerance that `Tolerance::new` refuses (its fields are
+    /// public: a literal can hold a NaN or a negative `abs`, or no iteration).
     pub fn new(plant: M, tol: Tolerance) -> Result<Self> {
         plant.check_monotone()?;
+        Tolerance::new(tol.abs, tol.max_iter)?;
         Ok(Self { plant, tol })
     }
 
@@ -1123,6 +1126,26 @@ mod tests {
 
     fn tol() -> Tolerance {
         Tolerance::default()
+    }
+
+    #[test]
+    fn compensators_refuse_a_tolerance_that_new_refuses() {
+        let plant = crate::rate::RatePlay::new(vec![0.0, 1.0], vec![0.5, 0.5], 1.0, 0.0, 1e3);
+        let plant = plant.unwrap();
+        for (abs, max_iter) in [
+            (f64::NAN, 100),
+            (f64::INFINITY, 100),
+            (-1e-9, 100),
+            (0.0, 0),
+        ] {
+            let bad = Tolerance { abs, max_iter };
+            let err = Solved::new(plant.clone(), bad).unwrap_err();
+            assert!(
+                err.to_string().contains("tolerance"),
+                "{abs} {max_iter}: {err}"
+            );
+        }
+        assert!(Solved::new(plant, Tolerance::new(1e-9, 1).unwrap()).is_ok());
     }
 
     #[test]
