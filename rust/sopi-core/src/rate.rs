@@ -12,14 +12,15 @@
 //!
 //! The compensator walks the pieces itself (`RatePlay::run_inverse`), vectorised over the
 //! operators with weight (AVX2 and FMA where the CPU has them, the same bits in portable
-//! lanes otherwise; the operators without weight only advance): per sample one sweep gives the output at the last input and the first
-//! piece's slope both ways, the target's side picks one without a branch, and the linear
-//! answer is checked against the plant's own step, which moves the state. After a
-//! reversal, where operators trail the band for a short way, the answer is the line past
-//! them if it lies farther (the same sweep gives it). A target beyond those pieces takes
-//! one more pass for the operators' breakpoints and walks
-//! the pieces between them; where rounding defeats that answer, the walk over the map's
-//! own pieces and, last, a bisection over the floats.
+//! lanes otherwise; the operators without weight only advance): per sample one sweep gives
+//! the operators' states both ways (which the band drags, which trail it), the first
+//! piece's slope for the target's side comes with its reciprocal from the last sample
+//! with those states (summed anew where they are new), and the linear answer is checked
+//! against the plant's own step, which moves the state. After a reversal, where operators
+//! trail the band for a short way, the answer is the line past them if it lies farther
+//! (the same sweep gives it). A target beyond those pieces takes one more pass for the
+//! operators' breakpoints and walks the pieces between them; where rounding defeats that
+//! answer, the walk over the map's own pieces and, last, a bisection over the floats.
 //!
 //! State layout: `[z_1, ..., z_n, v_prev]`, zero initially.
 
@@ -118,6 +119,9 @@ struct Live {
     idle: Vec<[Option<usize>; 4]>,
     /// ... and their thresholds (filler: infinite, never moved); at least one block.
     idle_r: Vec<Quad>,
+    /// By block of `pad`, the lanes of operators with weight in bits 0-3 and again in
+    /// 4-7: the states (`Kept`) of the others change no slope.
+    weighted: Vec<u64>,
 }
 
 impl Live {
@@ -164,11 +168,21 @@ impl Live {
             .iter()
             .map(|b| b.map(|s| s.map_or(f64::INFINITY, |j| r[j])))
             .collect();
+        let weighted = slots
+            .iter()
+            .map(|b| {
+                let lanes = (0..4)
+                    .filter(|&l| b[l].is_some_and(|j| p[j] != 0.0))
+                    .fold(0, |bits, l| bits | 1 << l);
+                lanes | lanes << 4
+            })
+            .collect();
         Self {
             pad,
             slots,
             idle,
             idle_r,
+            weighted,
         }
     }
 
@@ -229,6 +243,33 @@ impl<V: Lanes> Buf<V> for Vec<V> {
     fn get_mut(&mut self) -> &mut [V] {
         self
     }
+}
+
+/// The compensator's slopes of the first piece and past the operators trailing the band
+/// (`RatePlay::inverse_lanes`), their reciprocals, and the operators' states they were
+/// summed for (which lead, which trail the band, by block; `known` where the states
+/// fit the key).
+#[derive(Clone, Copy)]
+struct Kept {
+    states: u64,
+    known: bool,
+    slope: f64,
+    inv: f64,
+    s2: f64,
+    inv2: f64,
+}
+
+impl Kept {
+    /// Nothing kept: NaN slopes (no slope is equal to them), reciprocals 1 for the
+    /// guesses made before the check.
+    const NONE: Self = Self {
+        states: 0,
+        known: false,
+        slope: f64::NAN,
+        inv: 1.0,
+        s2: f64::NAN,
+        inv2: 1.0,
+    };
 }
 
 /// Blocks of a padded parameter in lanes.
@@ -298,6 +339,8 @@ trait Lanes: Copy {
     fn all_sum(self) -> Self;
     /// Lane 0.
     fn first(self) -> f64;
+    /// The sign bits of the lanes (of a mask: which lanes are set), lane l in bit l.
+    fn bits(self) -> u64;
     /// self * b + c, rounded once (`f64::mul_add` lane by lane).
     fn fma(self, b: Self, c: Self) -> Self;
 }
@@ -381,6 +424,10 @@ impl Lanes for Quad {
     #[inline(always)]
     fn first(self) -> f64 {
         self[0]
+    }
+    #[inline(always)]
+    fn bits(self) -> u64 {
+        (0..4).map(|l| (self[l].to_bits() >> 63) << l).sum()
     }
     #[inline(always)]
     fn fma(self, b: Self, c: Self) -> Self {
@@ -480,6 +527,10 @@ mod avx {
         #[inline(always)]
         fn first(self) -> f64 {
             unsafe { _mm256_cvtsd_f64(self.0) }
+        }
+        #[inline(always)]
+        fn bits(self) -> u64 {
+            unsafe { _mm256_movemask_pd(self.0) as u32 as u64 }
         }
         #[inline(always)]
         fn fma(self, b: Self, c: Self) -> Self {
@@ -787,9 +838,13 @@ impl RatePlay {
     /// in their free slots) in buffers `B` (registers for up to four blocks); `RATE`
     /// false for rate_gain 0, where the band never narrows and w is z.
     /// Per sample: the output at v (from w, the band at v clamping the outputs z, summed
-    /// by the last sample's step), and from z the slope of the first linear piece both
-    /// ways; the target's side picks one by a lane mask (the side changes unpredictably, so not by
-    /// a branch), and its linear answer is checked against the plant's own output. After
+    /// by the last sample's step), and from z the operators' states both ways as bits;
+    /// the answers of both sides with the reciprocals kept for them, one picked by a lane
+    /// mask (the side changes unpredictably, so not by a branch); the slope kept for the
+    /// target's side and its states, else summed (`first_slopes`); and the linear answer
+    /// checked against the plant's own output. (The states, not the slopes, are what the
+    /// sweep computes: bits in integer registers, where the sums had taken the vector
+    /// units that the loop is short of.) After
     /// a reversal the answer past the operators trailing the band may replace it (see
     /// below). A miss (the target lies beyond those pieces) goes to the walk over further
     /// pieces (`walk_events`, then `walk_on`). The next z is computed from the old z into
@@ -819,7 +874,6 @@ impl RatePlay {
         // the stack for later use (a store a sample), where a value of the function's
         // own is spilled once
         let (rs, ps) = (held::<V, B>(&pad.r), held::<V, B>(&pad.p));
-        let (slows, fasts) = (held::<V, B>(&pad.slow), held::<V, B>(&pad.fast));
         let rp = (rs.get(), ps.get());
         // the operators without weight left over: advanced with each command, off the
         // chain from one command to the next; the first block in a register, the rest on
@@ -836,13 +890,15 @@ impl RatePlay {
             &mut heap
         };
         Live::load(&live.idle[1..], &state[..n], idle);
-        // 1 / slope of the first piece, kept by previous direction and direction: the
-        // slope mostly repeats, and the division then leaves the chain of dependent steps.
-        // Only a bitwise equal slope reuses its reciprocal, so the commands do not depend
-        // on what is kept.
-        let mut kept = [[f64::NAN, 1.0]; 4];
-        // the same for the slope past the trailing operators (with RATE)
-        let mut kept2 = [[f64::NAN, 1.0]; 4];
+        // The slope of the first piece and 1 / it (with RATE also the slope past the
+        // trailing operators, s2, and 1 / s2), kept by previous direction and direction
+        // with the operators' states that decide them (`Kept`): the states mostly repeat,
+        // and then neither the sums over the blocks nor the division run. The same states
+        // give the same slopes bit for bit, and a new state whose slope is bitwise the
+        // same reuses its reciprocal, so the commands do not depend on what is kept.
+        let mut kept = [Kept::NONE; 4];
+        // (the states of up to 8 blocks fit the key; beyond, the sums run every sample)
+        let keyed = m <= 8;
         let mut was_up = 0usize;
         let mut done = 0;
         let zero = V::splat(0.0);
@@ -859,33 +915,26 @@ impl RatePlay {
             let snap = SNAP * f64::EPSILON * v.abs();
             let (above, below) = (V::splat(snap), V::splat(-snap));
             let zs = z.get();
-            let (mut up_s, mut down_s) = (zero, zero);
-            // with RATE: the trailing operators' slopes and what they add once their
-            // trailing edge has passed them (see below), both ways
-            let (mut up_t, mut down_t, mut up_b, mut down_b) = (zero, zero, zero, zero);
-            // (each sum from its first block's term, not from 0 + it: x + 0 is not x for
-            // x = -0, so the compiler keeps every such addition)
+            // The operators' states both ways, eight bits a block in a key (which lead,
+            // which trail), and with RATE what the trailing ones add once their trailing
+            // edge has passed them (see below). (Each sum from its first block's term,
+            // not from 0 + it: x + 0 is not x for x = -0, so the compiler keeps every
+            // such addition.)
+            let (mut key_up, mut key_down) = (0u64, 0u64);
+            let (mut up_b, mut down_b) = (zero, zero);
             for c in 0..zs.len() {
+                let (shift, weighted) = (8 * (c % 8) as u32, live.weighted[c]);
                 let (r, p) = (rs.get()[c], ps.get()[c]);
-                // an output dragged by the leading edge (slope 1 - k) or behind the
-                // trailing one (1 + k), going up and going down: from z - v + r
-                // (above the lower edge) and z - v - r (above the upper edge)
-                let dz = zs[c].sub(vv);
-                let (a, b) = (dz.add(r), dz.sub(r));
+                let (a, b, up_lead, down_lead) = Self::leads(zs[c], vv, r, above, below);
                 if RATE {
-                    let (slow, fast) = (slows.get()[c], fasts.get()[c]);
                     let (up_trail, down_trail) = (b.gt(above), below.gt(a));
-                    up_s = join(c, up_s, slow.and(a.le(above)));
-                    down_s = join(c, down_s, slow.and(below.le(b)));
-                    up_t = join(c, up_t, fast.and(up_trail));
-                    down_t = join(c, down_t, fast.and(down_trail));
+                    key_up |= ((up_lead.bits() | up_trail.bits() << 4) & weighted) << shift;
+                    key_down |= ((down_lead.bits() | down_trail.bits() << 4) & weighted) << shift;
                     up_b = join(c, up_b, p.mul(b).and(up_trail));
                     down_b = join(c, down_b, p.mul(a).and(down_trail));
                 } else {
-                    // the band never narrows: from a reachable state no output lies
-                    // behind it (a state that does fails the check and walks)
-                    up_s = join(c, up_s, p.and(a.le(above)));
-                    down_s = join(c, down_s, p.and(below.le(b)));
+                    key_up |= (up_lead.bits() & weighted) << shift;
+                    key_down |= (down_lead.bits() & weighted) << shift;
                 }
             }
             // the command in every lane: both sides' answers, the one on delta's side, each
@@ -894,26 +943,33 @@ impl RatePlay {
             let delta = V::splat(target).sub(y_at_v);
             let rising = delta.gt(zero);
             let key = [was_up << 1, was_up << 1 | 1];
-            let x_up = delta.fma(V::splat(kept[key[1]][1]), vv);
-            let x_down = delta.fma(V::splat(kept[key[0]][1]), vv);
+            let x_up = delta.fma(V::splat(kept[key[1]].inv), vv);
+            let x_down = delta.fma(V::splat(kept[key[0]].inv), vv);
             let mut xv = V::blend(rising, x_up, x_down);
             let d = delta.first();
             let up = (d > 0.0) as usize;
-            let (lead, trail) = (
-                V::blend(rising, up_s, down_s),
-                V::blend(rising, up_t, down_t),
-            );
-            let mut slope = q + if RATE { lead.add(trail) } else { lead }.sum();
-            if kept[key[up]][0] != slope || d.abs() <= tol.abs {
-                // a new slope (or a target met at v): the answer anew
-                kept[key[up]] = [slope, 1.0 / slope];
-                let x = if d.abs() <= tol.abs {
-                    v
-                } else {
-                    d.mul_add(kept[key[up]][1], v)
-                };
-                xv = V::splat(x);
+            let states = if up == 1 { key_up } else { key_down };
+            let at = &mut kept[key[up]];
+            if !(keyed & at.known & (at.states == states)) || d.abs() <= tol.abs {
+                // new states (or a target met at v): the slopes from the sums, and where
+                // the first piece's is new, the answer anew
+                let (slope, s2) = self.first_slopes::<V, RATE>(zs, vv, above, below, up == 1);
+                (at.states, at.known) = (states, keyed);
+                if at.slope != slope || d.abs() <= tol.abs {
+                    (at.slope, at.inv) = (slope, 1.0 / slope);
+                    let x = if d.abs() <= tol.abs {
+                        v
+                    } else {
+                        d.mul_add(at.inv, v)
+                    };
+                    xv = V::splat(x);
+                }
+                if RATE && at.s2 != s2 {
+                    (at.s2, at.inv2) = (s2, 1.0 / s2);
+                }
             }
+            let at = kept[key[up]];
+            let mut slope = at.slope;
             if RATE && d.abs() > tol.abs {
                 // Operators behind the trailing edge (after a reversal: the last step's
                 // band was wider by its growth) follow that edge for a short way, then
@@ -924,11 +980,8 @@ impl RatePlay {
                 // is the nearer of the two, so its inverse is the farther of their
                 // answers, while no other breakpoint intervenes (the check below tells);
                 // where none trails (B = 0, s2 = the slope) the first piece's.
-                let (s2, off) = (q + lead.sum(), V::blend(rising, up_b, down_b).sum());
-                if kept2[key[up]][0] != s2 {
-                    kept2[key[up]] = [s2, 1.0 / s2];
-                }
-                let x2 = (d - off).mul_add(kept2[key[up]][1], v);
+                let (s2, off) = (at.s2, V::blend(rising, up_b, down_b).sum());
+                let x2 = (d - off).mul_add(at.inv2, v);
                 let x1 = xv.first();
                 // a select, not a branch: whether an operator trails changes with every
                 // reversal of a noisy target
@@ -984,6 +1037,54 @@ impl RatePlay {
         Live::store(&live.idle[1..], idle, &mut state[..n]);
         state[n] = v;
         done
+    }
+
+    /// From the outputs `z` of a block, the last input v (`vv`) and the thresholds `r`:
+    /// z - v + r and z - v - r (the outputs' distances above the band's lower and upper
+    /// edge), and the masks of the outputs that the band's leading edge drags going up
+    /// and going down (distances within rounding of 0, `above` and `below`, count as
+    /// reached).
+    #[inline(always)]
+    fn leads<V: Lanes>(z: V, vv: V, r: V, above: V, below: V) -> (V, V, V, V) {
+        let dz = z.sub(vv);
+        let (a, b) = (dz.add(r), dz.sub(r));
+        (a, b, a.le(above), below.le(b))
+    }
+
+    /// The slope of the one-step map's first piece from v in the direction `up`, and
+    /// with `RATE` the slope past the operators trailing the band (without theirs): q
+    /// plus what the operators dragged by the leading edge add (p (1 - k)), and for the
+    /// first the trailing ones (p (1 + k)), summed over the blocks in their order. Where
+    /// the band never narrows (rate gain 0), no output lies behind it from a reachable
+    /// state (a state that does fails the check and walks), and both are the first.
+    #[inline(always)]
+    fn first_slopes<V: Lanes, const RATE: bool>(
+        &self,
+        z: &[V],
+        vv: V,
+        above: V,
+        below: V,
+        up: bool,
+    ) -> (f64, f64) {
+        let pad = &self.live.pad;
+        let (mut lead, mut trail) = (V::splat(0.0), V::splat(0.0));
+        for (c, &zc) in z.iter().enumerate() {
+            let r = V::load(&pad.r[c]);
+            let (a, b, up_lead, down_lead) = Self::leads(zc, vv, r, above, below);
+            let (leads, trails) = if up {
+                (up_lead, b.gt(above))
+            } else {
+                (down_lead, below.gt(a))
+            };
+            if RATE {
+                lead = join(c, lead, V::load(&pad.slow[c]).and(leads));
+                trail = join(c, trail, V::load(&pad.fast[c]).and(trails));
+            } else {
+                lead = join(c, lead, V::load(&pad.p[c]).and(leads));
+            }
+        }
+        let first = self.q + if RATE { lead.add(trail) } else { lead }.sum();
+        (first, self.q + lead.sum())
     }
 
     /// The plant's step to x (in every lane of `xv`) from z (blocks of four) and last
