@@ -970,7 +970,10 @@ impl RatePlay {
             }
             let at = kept[key[up]];
             let mut slope = at.slope;
-            if RATE && d.abs() > tol.abs {
+            // (trailing operators: bits 4-7 of a block's states; where none trails, the
+            // line below is the first piece, and skipping it, a branch, measured faster
+            // than its work: 2-3 % on the benchmark's noisy targets)
+            if RATE && d.abs() > tol.abs && states & 0xf0f0_f0f0_f0f0_f0f0 != 0 {
                 // Operators behind the trailing edge (after a reversal: the last step's
                 // band was wider by its growth) follow that edge for a short way, then
                 // stay. Past them the map is the line y(v) + s2 (x - v) + B, s2 the
@@ -983,8 +986,8 @@ impl RatePlay {
                 let (s2, off) = (at.s2, V::blend(rising, up_b, down_b).sum());
                 let x2 = (d - off).mul_add(at.inv2, v);
                 let x1 = xv.first();
-                // a select, not a branch: whether an operator trails changes with every
-                // reversal of a noisy target
+                // a select, not a branch: which answer lies farther changes from one
+                // reversal of a noisy target to the next
                 let past = (x2 - x1) * d > 0.0;
                 xv = V::splat(select(past, x2, x1));
                 slope = select(past, s2, slope);
