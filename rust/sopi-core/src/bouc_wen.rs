@@ -21,7 +21,6 @@
 
 use crate::check;
 use crate::error::{Error, Result};
-use crate::kernel::{max, min};
 use crate::model::Hysteresis;
 use crate::prelude::*;
 use crate::solve::{Monotone, Solved, Tolerance};
@@ -447,10 +446,8 @@ impl BoucWen {
         let miss = ((dx - h) - target).abs();
         let bound = (2.0 * f64::EPSILON) * (dx.abs() + h.abs());
         // (a command that is not finite has an output that is not: the miss is not
-        // finite either.) One comparison with the larger bound capped at the largest
-        // float, as `Tolerance::meets_finite`: the compiler branches on each comparison
-        // of `(a <= b) | (a <= c)`, and which bound holds varies from sample to sample.
-        miss <= max(min(f64::MAX, bound), tol.abs)
+        // finite either, and `admits` refuses it)
+        tol.admits(miss, bound)
     }
 
     /// Whether output `y` = d x - h at the command x meets `target`: within the tolerance,

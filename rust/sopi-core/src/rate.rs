@@ -168,11 +168,12 @@ impl Live {
             .iter()
             .map(|b| b.map(|s| s.map_or(f64::INFINITY, |j| r[j])))
             .collect();
-        let weighted = slots
+        let weighted = pad
+            .p
             .iter()
-            .map(|b| {
+            .map(|w| {
                 let lanes = (0..4)
-                    .filter(|&l| b[l].is_some_and(|j| p[j] != 0.0))
+                    .filter(|&l| w[l] != 0.0)
                     .fold(0, |bits, l| bits | 1 << l);
                 lanes | lanes << 4
             })
@@ -589,7 +590,7 @@ fn lanes(acc: [f64; 4]) -> f64 {
 }
 
 /// Whether output `y` at the command `x` (on a piece of slope `slope`) meets `target`:
-/// [`Tolerance::meets`], or off by no more than a few ulps of `size`, the sum of the terms whose
+/// [`Tolerance::meets_finite`], or off by no more than a few ulps of `size`, the sum of the terms whose
 /// rounding the output carries (a small output from large operator terms cannot be
 /// computed closer than that, whatever the command). `size` only runs when `meets`
 /// fails. A command or output that is not finite never passes: the output at a command
@@ -981,8 +982,7 @@ impl RatePlay {
                 // outputs lie behind the band at v; before, it is the first piece, which
                 // starts at y(v), short of that line in the direction of travel. The map
                 // is the nearer of the two, so its inverse is the farther of their
-                // answers, while no other breakpoint intervenes (the check below tells);
-                // where none trails (B = 0, s2 = the slope) the first piece's.
+                // answers, while no other breakpoint intervenes (the check below tells).
                 let (s2, off) = (at.s2, V::blend(rising, up_b, down_b).sum());
                 let x2 = (d - off).mul_add(at.inv2, v);
                 let x1 = xv.first();

@@ -64,17 +64,26 @@ impl Tolerance {
     }
 
     /// `meets`, and the miss finite (a command whose output overflows never meets, however
-    /// large its bound), for a finite `abs` (as `new` and `Solved::new` ensure): one comparison with the larger bound, capped at the largest
-    /// float, so that the only branch is on the outcome (the compiler makes one of each
-    /// comparison otherwise, and which bound holds varies from sample to sample).
+    /// large its bound), for a finite `abs` (as `new` and `Solved::new` ensure), by
+    /// `admits`.
     #[inline(always)]
     pub fn meets_finite(&self, x: f64, y: f64, target: f64, slope: f64) -> bool {
-        let miss = (y - target).abs();
         let ulp = ROUNDING * f64::EPSILON;
-        // (MAX first, then the bound: a NaN rounding bound leaves the tolerance alone,
-        // as in `meets`)
-        let rounding = min(f64::MAX, ulp * target.abs() + ulp * x.abs() * slope);
-        miss <= max(rounding, self.abs)
+        self.admits(
+            (y - target).abs(),
+            ulp * target.abs() + ulp * x.abs() * slope,
+        )
+    }
+
+    /// Whether `miss` is within the tolerance or within `rounding` (a bound the caller
+    /// computes), and finite (for a finite `abs`): one comparison with the larger bound,
+    /// capped at the largest float, so that the only branch is on the outcome (the
+    /// compiler makes one of each comparison of `(a <= b) | (a <= c)` otherwise, and which
+    /// bound holds varies from sample to sample). A NaN `rounding` leaves the tolerance
+    /// alone, as in `meets` (MAX first, then the bound); a NaN miss never passes.
+    #[inline(always)]
+    pub fn admits(&self, miss: f64, rounding: f64) -> bool {
+        miss <= max(min(f64::MAX, rounding), self.abs)
     }
 
     /// A tolerance, checked: abs finite and >= 0, max_iter >= 1.
